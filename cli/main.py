@@ -1,0 +1,29 @@
+"""Entry point of the ``rmae`` command. Each area registers its group here; imports stay lazy-cheap."""
+
+from __future__ import annotations
+
+import importlib
+
+import typer
+
+app = typer.Typer(
+    help="RMAE bus: keep a musculoskeletal robot moving when a redundant muscle breaks.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+)
+
+# (module, attribute, group name or None to merge commands at the top level)
+_GROUPS: list[tuple[str, str, str | None]] = [
+    ("cli.sim", "app", "sim"),
+]
+
+for _module, _attr, _name in _GROUPS:
+    _sub = getattr(importlib.import_module(_module), _attr)
+    if _name is None:
+        app.registered_commands.extend(_sub.registered_commands)
+    else:
+        app.add_typer(_sub, name=_name)
+
+
+if __name__ == "__main__":
+    app()

@@ -1,0 +1,1 @@
+"""In-process, lock-step reproductions of the paper's experiments."""

@@ -1,0 +1,1 @@
+"""Runs the services compose.yaml declares as local processes, with a Python zenoh router."""

@@ -1,0 +1,1 @@
+"""RMAE: the intersensory autoencoder and its algorithms on plain arrays (no zenoh, no MuJoCo)."""

@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# The project's test command: lint, type-check and the whole pytest suite, in .venv/.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/bootstrap.sh
+PY=.venv/bin/python
+echo "== ruff" && $PY -m ruff check . && $PY -m ruff format --check .
+echo "== mypy" && $PY -m mypy schemas rmae
+echo "== pytest"
+set +e
+$PY -m pytest "$@"
+rc=$?
+set -e
+if [ "$rc" -eq 5 ]; then echo "pytest collected no tests: failing" >&2; exit 1; fi
+exit "$rc"

@@ -1,0 +1,1 @@
+"""One package per bus process; services.runtime holds what every process shares."""
