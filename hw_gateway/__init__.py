@@ -1,1 +1,1 @@
-"""The gateway process: one Plant contract and its backends, safety limits, watchdog, arbitration."""
+"""The gateway process: one Plant contract and its backends, safety limits, watchdog, authority."""

@@ -98,7 +98,7 @@ class _LifecycleGuard:
 
 
 class Plant(ABC):
-    """Base class of every backend: the lifecycle is handled here, the plant in the ``_do_*`` hooks."""
+    """Base of every backend: the lifecycle is handled here, the plant in the ``_do_*`` hooks."""
 
     def __init__(self, spec: RobotSpec) -> None:
         self.spec = spec

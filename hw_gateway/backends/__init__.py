@@ -10,7 +10,7 @@ from typing import Annotated, Any
 from pydantic import Field, TypeAdapter
 
 from hw_gateway.backends.mirror import MirrorConfig, MirrorPlant
-from hw_gateway.backends.sim import SimConfig, SimBackend
+from hw_gateway.backends.sim import SimBackend, SimConfig
 
 BackendConfig = Annotated[MirrorConfig | SimConfig, Field(discriminator="kind")]
 BACKEND_KINDS: tuple[str, ...] = ("mirror", "sim")

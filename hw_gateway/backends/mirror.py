@@ -2,8 +2,9 @@
 
 It lets the controller, estimator and verifier be exercised over a real bus without MuJoCo. The
 lengths follow the last command exactly; the tension is ``f_bias`` plus an optional spring that
-pulls when a muscle is shortened below its resting length (its first command), so a pull test sees a tension rise on
-an intact muscle and none on a muscle marked ruptured. Joint angles stay at the nominal posture.
+pulls when a muscle is shortened below its resting length (its first command), so a pull test
+sees a tension rise on an intact muscle and none on a muscle marked ruptured. Joint angles stay
+at the nominal posture.
 """
 
 from __future__ import annotations
