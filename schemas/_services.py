@@ -1,0 +1,152 @@
+"""Request and reply messages of the services (``rmae/<robot>/svc/<service>/<op>``)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, ClassVar, Literal
+
+from pydantic import Field
+
+from schemas._base import (
+    LENGTH_ABS_MAX_MM,
+    BusMessage,
+    Float,
+    MessageCheckError,
+    MuscleNumber,
+    Name,
+    NonNegInt,
+    TimeNs,
+    Version,
+    need_muscle,
+    need_muscles,
+)
+from schemas.robot import RobotSpec
+
+Count = Annotated[int, Field(ge=0, le=2**63 - 1)]
+Text = Annotated[str, Field(max_length=10_000)]
+ParamValue = float | int | bool | str
+
+
+class Status(BusMessage):
+    """What every service answers on ``svc/<service>/status``."""
+
+    SCHEMA: ClassVar[str] = "rmae.Status"
+    service: Name
+    msgs_in: Count = 0
+    msgs_out: Count = 0
+    rejects: dict[str, Count] = Field(
+        default_factory=dict, description="rejected messages by reason"
+    )
+    last_seq: NonNegInt | None = None
+    model_version: Version | None = None
+    rupture_version: Version | None = None
+    detail: dict[str, Any] = Field(default_factory=dict)
+
+
+class Reply(BusMessage):
+    """Generic answer of a request: ``ok`` or an ``error`` saying why not."""
+
+    SCHEMA: ClassVar[str] = "rmae.Reply"
+    ok: bool
+    error: Text | None = None
+    detail: dict[str, Any] = Field(default_factory=dict)
+
+
+class SnapshotRequest(BusMessage):
+    """Ask the model-store to snapshot the current model."""
+
+    SCHEMA: ClassVar[str] = "rmae.SnapshotRequest"
+    reason: Text = "manual"
+
+
+class SnapshotInfo(BusMessage):
+    """One stored snapshot of a model."""
+
+    SCHEMA: ClassVar[str] = "rmae.SnapshotInfo"
+    snapshot_id: Name
+    model_version: Version
+    t_ns: TimeNs
+    reason: Text
+    r: list[Annotated[int, Field(ge=0, le=1)]]
+    sha256: Annotated[str, Field(pattern=r"^[0-9a-f]{64}$")]
+
+
+class SnapshotList(BusMessage):
+    """The model-store's snapshots, oldest first."""
+
+    SCHEMA: ClassVar[str] = "rmae.SnapshotList"
+    snapshots: list[SnapshotInfo] = Field(default_factory=list)
+
+
+class RestoreRequest(BusMessage):
+    """Bring back a snapshot (None: the latest) after repair; the muscles listed become intact."""
+
+    SCHEMA: ClassVar[str] = "rmae.RestoreRequest"
+    snapshot_id: Name | None = None
+    repaired_muscles: list[MuscleNumber] = Field(default_factory=list)
+
+    def check(self, spec: RobotSpec) -> None:
+        need_muscles("repaired_muscles", self.repaired_muscles, spec)
+
+
+class VerifyRequest(BusMessage):
+    """Run the pull test on these muscles now."""
+
+    SCHEMA: ClassVar[str] = "rmae.VerifyRequest"
+    muscles: list[MuscleNumber] = Field(min_length=1)
+
+    def check(self, spec: RobotSpec) -> None:
+        need_muscles("muscles", self.muscles, spec)
+
+
+class SetOffsetRequest(BusMessage):
+    """Re-initialise a muscle's length origin: its current length reads ``l_mm`` from now on."""
+
+    SCHEMA: ClassVar[str] = "rmae.SetOffsetRequest"
+    muscle: MuscleNumber
+    l_mm: Float
+
+    def check(self, spec: RobotSpec) -> None:
+        need_muscle("muscle", self.muscle, spec)
+        if abs(self.l_mm) > LENGTH_ABS_MAX_MM:
+            raise MessageCheckError("l_mm", f"{self.l_mm} beyond ±{LENGTH_ABS_MAX_MM:g} mm")
+
+
+class AuthorityRequest(BusMessage):
+    """Take (or hand back) command authority at the gateway."""
+
+    SCHEMA: ClassVar[str] = "rmae.AuthorityRequest"
+    source: Literal["controller", "verifier", "scenario", "manual"]
+    take: bool
+
+
+class SimRuptureRequest(BusMessage):
+    """Sim only: rupture a muscle, (a) no force or (b) wire end off with a length-origin offset."""
+
+    SCHEMA: ClassVar[str] = "rmae.SimRuptureRequest"
+    muscle: MuscleNumber
+    kind: Literal["a", "b"]
+    offset_mm: Float = 0.0
+
+    def check(self, spec: RobotSpec) -> None:
+        need_muscle("muscle", self.muscle, spec)
+        if abs(self.offset_mm) > LENGTH_ABS_MAX_MM:
+            raise MessageCheckError("offset_mm", f"{self.offset_mm} beyond ±{LENGTH_ABS_MAX_MM:g}")
+
+
+class SimRepairRequest(BusMessage):
+    """Sim only: repair a ruptured muscle."""
+
+    SCHEMA: ClassVar[str] = "rmae.SimRepairRequest"
+    muscle: MuscleNumber
+
+    def check(self, spec: RobotSpec) -> None:
+        need_muscle("muscle", self.muscle, spec)
+
+
+class SimEffectRequest(BusMessage):
+    """Sim only: switch a named physical effect on (with parameters) or off."""
+
+    SCHEMA: ClassVar[str] = "rmae.SimEffectRequest"
+    name: Name
+    params: dict[str, ParamValue] = Field(default_factory=dict)
+    enable: bool = True

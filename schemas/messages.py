@@ -1,0 +1,269 @@
+"""Every message on the RMAE bus, as frozen pydantic models in physical units.
+
+Each message class names its wire schema (``SCHEMA``) and ``VERSION``; the codec tags payloads with
+both. Field validation here is robot-independent (types, finite floats, signs, equal list lengths);
+``check(spec)`` adds what needs the robot: lengths against D and M, value ranges, muscle numbers.
+Range checks are sanity bands that reject absurd data; the gateway enforces the real safety limits.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from typing import Annotated, ClassVar, Literal
+
+from pydantic import Field, model_validator
+
+from schemas._base import (
+    LENGTH_ABS_MAX_MM,
+    MODEL_BLOB_MAX_BYTES,
+    TENSION_MAX_FACTOR,
+    TENSION_TOLERANCE_N,
+    THETA_ESTIMATE_MARGIN_RAD,
+    THETA_MEASURED_MARGIN_RAD,
+    THETA_TARGET_MARGIN_RAD,
+    TORQUE_ABS_MAX_NM,
+    BusMessage,
+    Float,
+    MessageCheckError,
+    MuscleNumber,
+    Name,
+    NonNegInt,
+    TimeNs,
+    Version,
+    command_band_mm,
+    need_band,
+    need_len,
+    need_muscles,
+    need_theta,
+    same_len,
+)
+from schemas._services import (
+    AuthorityRequest,
+    Reply,
+    RestoreRequest,
+    SetOffsetRequest,
+    SimEffectRequest,
+    SimRepairRequest,
+    SimRuptureRequest,
+    SnapshotInfo,
+    SnapshotList,
+    SnapshotRequest,
+    Status,
+    VerifyRequest,
+)
+from schemas.robot import RobotSpec
+
+# ---------------------------------------------------------------- streaming messages
+
+
+class SensorFrame(BusMessage):
+    """One gateway reading per control period (``rmae/<robot>/sensors``)."""
+
+    SCHEMA: ClassVar[str] = "rmae.SensorFrame"
+    robot: Name
+    seq: NonNegInt
+    t_ns: TimeNs = Field(description="plant time")
+    theta_rad: list[Float] | None = Field(description="joint angles; None if not measured")
+    tension_n: list[Float]
+    length_mm: list[Float]
+    source: Literal["sim", "hw", "replay"]
+
+    @model_validator(mode="after")
+    def _lengths(self) -> SensorFrame:
+        same_len(self, "tension_n", "length_mm")
+        return self
+
+    def check(self, spec: RobotSpec) -> None:
+        if self.robot != spec.name:
+            raise MessageCheckError("robot", f"frame is for {self.robot!r}, bus is {spec.name!r}")
+        need_theta("theta_rad", self.theta_rad, spec, THETA_MEASURED_MARGIN_RAD)
+        need_len("tension_n", self.tension_n, spec.M, "M")
+        need_len("length_mm", self.length_mm, spec.M, "M")
+        f_max = TENSION_MAX_FACTOR * spec.control.tension_max_n
+        need_band("tension_n", self.tension_n, -TENSION_TOLERANCE_N, f_max)
+        need_band("length_mm", self.length_mm, -LENGTH_ABS_MAX_MM, LENGTH_ABS_MAX_MM)
+
+
+class JointTarget(BusMessage):
+    """A posture to reach (``rmae/<robot>/target``), optionally with the torque to hold it."""
+
+    SCHEMA: ClassVar[str] = "rmae.JointTarget"
+    seq: NonNegInt
+    t_ns: TimeNs
+    theta_ref_rad: list[Float]
+    tau_ref_nm: list[Float] | None = None
+    source: Name = "scenario"
+
+    @model_validator(mode="after")
+    def _lengths(self) -> JointTarget:
+        same_len(self, "theta_ref_rad", "tau_ref_nm")
+        return self
+
+    def check(self, spec: RobotSpec) -> None:
+        need_theta("theta_ref_rad", self.theta_ref_rad, spec, THETA_TARGET_MARGIN_RAD)
+        need_len("tau_ref_nm", self.tau_ref_nm, spec.D, "D")
+        need_band("tau_ref_nm", self.tau_ref_nm, -TORQUE_ABS_MAX_NM, TORQUE_ABS_MAX_NM)
+
+
+class LengthCommand(BusMessage):
+    """Target muscle lengths (``rmae/<robot>/command``) answering sensor frame ``answers_seq``."""
+
+    SCHEMA: ClassVar[str] = "rmae.LengthCommand"
+    seq: NonNegInt
+    answers_seq: NonNegInt = Field(description="seq of the sensor frame this command answers")
+    t_ns: TimeNs
+    l_ref_mm: list[Float]
+    source: Literal["controller", "verifier", "scenario", "manual"]
+
+    def check(self, spec: RobotSpec) -> None:
+        need_len("l_ref_mm", self.l_ref_mm, spec.M, "M")
+        need_band("l_ref_mm", self.l_ref_mm, *command_band_mm(spec))
+
+
+class Estimate(BusMessage):
+    """Estimated joint angles (``rmae/<robot>/estimate``)."""
+
+    SCHEMA: ClassVar[str] = "rmae.Estimate"
+    answers_seq: NonNegInt
+    t_ns: TimeNs
+    theta_est_rad: list[Float]
+    method: Literal["plain", "A", "A_prime"]
+
+    def check(self, spec: RobotSpec) -> None:
+        need_theta("theta_est_rad", self.theta_est_rad, spec, THETA_ESTIMATE_MARGIN_RAD)
+
+
+class AnomalyReport(BusMessage):
+    """Per-muscle anomaly scores d_j and the muscles above threshold (``rmae/<robot>/anomaly``)."""
+
+    SCHEMA: ClassVar[str] = "rmae.AnomalyReport"
+    answers_seq: NonNegInt
+    t_ns: TimeNs
+    d: list[Annotated[float, Field(ge=0.0, allow_inf_nan=False)]] = Field(
+        description="anomaly score per muscle, in muscle order"
+    )
+    flagged: list[MuscleNumber] = Field(description="muscle numbers with d_j > threshold")
+    threshold: Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+
+    def check(self, spec: RobotSpec) -> None:
+        need_len("d", self.d, spec.M, "M")
+        need_muscles("flagged", self.flagged, spec)
+
+
+MuscleState = Literal["intact", "a", "b", "c"]
+
+
+class RuptureState(BusMessage):
+    """The verifier's verdict per muscle (``rmae/<robot>/rupture``, latched).
+
+    ``r`` is 0 for a ruptured muscle (state "a") and 1 otherwise; "b" (length origin offset) and
+    "c" (false alarm) leave the muscle working.
+    """
+
+    SCHEMA: ClassVar[str] = "rmae.RuptureState"
+    version: Version
+    t_ns: TimeNs
+    r: list[Annotated[int, Field(ge=0, le=1)]]
+    states: list[MuscleState]
+    offsets_mm: list[Float]
+    reason: Annotated[str, Field(max_length=2000)] = ""
+
+    @model_validator(mode="after")
+    def _consistent(self) -> RuptureState:
+        same_len(self, "r", "states", "offsets_mm")
+        for i, (r, s) in enumerate(zip(self.r, self.states, strict=True)):
+            if (r == 0) != (s == "a"):
+                raise ValueError(f"muscle index {i}: r={r} contradicts state {s!r}")
+        return self
+
+    def check(self, spec: RobotSpec) -> None:
+        need_len("r", self.r, spec.M, "M")
+        need_band("offsets_mm", self.offsets_mm, -LENGTH_ABS_MAX_MM, LENGTH_ABS_MAX_MM)
+
+    @classmethod
+    def all_intact(cls, spec: RobotSpec, t_ns: int = 0) -> RuptureState:
+        """Version 0: every muscle intact."""
+        m = spec.M
+        return cls(version=0, t_ns=t_ns, r=[1] * m, states=["intact"] * m, offsets_mm=[0.0] * m)
+
+
+class ModelUpdate(BusMessage):
+    """A trained RMAE network (``rmae/<robot>/model``, latched); ``blob`` is its serialized form."""
+
+    SCHEMA: ClassVar[str] = "rmae.ModelUpdate"
+    version: Version
+    t_ns: TimeNs
+    robot: Name
+    D: Annotated[int, Field(ge=1, le=1000)]
+    M: Annotated[int, Field(ge=1, le=1000)]
+    r: list[Annotated[int, Field(ge=0, le=1)]] = Field(
+        description="rupture vector it was trained with"
+    )
+    origin: Literal["initial", "online", "restored"]
+    blob: Annotated[bytes, Field(max_length=MODEL_BLOB_MAX_BYTES)]
+    sha256: Annotated[str, Field(pattern=r"^[0-9a-f]{64}$")]
+
+    @model_validator(mode="after")
+    def _digest(self) -> ModelUpdate:
+        if len(self.r) != self.M:
+            raise ValueError(f"r has {len(self.r)} values, M={self.M}")
+        if hashlib.sha256(self.blob).hexdigest() != self.sha256:
+            raise ValueError("sha256 does not match blob")
+        return self
+
+    def check(self, spec: RobotSpec) -> None:
+        if self.robot != spec.name:
+            raise MessageCheckError("robot", f"model is for {self.robot!r}, bus is {spec.name!r}")
+        if self.D != spec.D:
+            raise MessageCheckError("D", f"model has D={self.D}, robot has D={spec.D}")
+        if self.M != spec.M:
+            raise MessageCheckError("M", f"model has M={self.M}, robot has M={spec.M}")
+
+    @staticmethod
+    def digest(blob: bytes) -> str:
+        return hashlib.sha256(blob).hexdigest()
+
+
+class LatchedSpec(BusMessage):
+    """The robot description the gateway serves (``rmae/<robot>/spec``, latched)."""
+
+    SCHEMA: ClassVar[str] = "rmae.RobotSpec"
+    t_ns: TimeNs = 0
+    spec: RobotSpec
+
+    def check(self, spec: RobotSpec) -> None:
+        if self.spec.name != spec.name:
+            raise MessageCheckError("spec.name", f"{self.spec.name!r} is not {spec.name!r}")
+
+
+ALL_MESSAGES: tuple[type[BusMessage], ...] = (
+    SensorFrame,
+    JointTarget,
+    LengthCommand,
+    Estimate,
+    AnomalyReport,
+    RuptureState,
+    ModelUpdate,
+    LatchedSpec,
+    Status,
+    Reply,
+    SnapshotRequest,
+    SnapshotInfo,
+    SnapshotList,
+    RestoreRequest,
+    VerifyRequest,
+    SetOffsetRequest,
+    AuthorityRequest,
+    SimRuptureRequest,
+    SimRepairRequest,
+    SimEffectRequest,
+)
+BY_SCHEMA: dict[str, type[BusMessage]] = {c.SCHEMA: c for c in ALL_MESSAGES}
+
+__all__ = [c.__name__ for c in ALL_MESSAGES] + [
+    "ALL_MESSAGES",
+    "BY_SCHEMA",
+    "BusMessage",
+    "MessageCheckError",
+    "MuscleState",
+]
