@@ -1,0 +1,170 @@
+"""The selection layer: which candidate effect, if any, the measured data asks for.
+
+It knows nothing about MuJoCo. An ``Engine`` fits a set of candidate effects jointly and scores the
+fit on training and held-out trajectories; this module shortlists candidates, runs the greedy
+accept/reject loop with joint refits, and states the verdict.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Protocol
+
+from sim_plant.gap.stats import bic
+
+
+@dataclass(frozen=True, order=True)
+class Candidate:
+    """One effect of the registry, on one muscle for per-muscle effects."""
+
+    effect: str
+    muscle: int | None = None
+
+    @property
+    def key(self) -> str:
+        return self.effect if self.muscle is None else f"{self.effect}#{self.muscle}"
+
+
+@dataclass
+class FitResult:
+    """A joint fit of ``candidates``: values, 95 % CI half-widths and the scores that judge it."""
+
+    candidates: tuple[Candidate, ...]
+    params: dict[str, dict[str, float]]
+    ci: dict[str, dict[str, float]]
+    train_chi2: float
+    n_train: int
+    held_chi2n: float
+    at_bound: list[str] = field(default_factory=list)
+    insignificant: list[str] = field(default_factory=list)
+
+    @property
+    def n_params(self) -> int:
+        return sum(len(p) for p in self.params.values())
+
+    @property
+    def bic(self) -> float:
+        return bic(self.train_chi2, self.n_params, self.n_train)
+
+    @property
+    def ci_finite(self) -> bool:
+        return all(math.isfinite(v) for c in self.ci.values() for v in c.values())
+
+
+class Engine(Protocol):
+    """What the selection layer needs from a fitting engine."""
+
+    def baseline(self) -> FitResult:
+        """The nominal model, nothing fitted."""
+
+    def screen(self, current: FitResult, candidate: Candidate) -> float:
+        """A cheap prediction of the training χ² with ``candidate`` added (lower is better)."""
+
+    def fit(self, candidates: tuple[Candidate, ...], warm: FitResult | None) -> FitResult:
+        """Fit all ``candidates`` jointly (multi-start), score on training and held-out data."""
+
+
+@dataclass(frozen=True)
+class Rules:
+    """When a candidate is accepted."""
+
+    min_rel_drop: float = 0.03  # held-out χ²/N must fall by this fraction of its current value
+    min_delta_bic: float = 10.0
+    shortlist: int = 4  # candidates fully fitted per round
+    max_effects: int = 3
+    floor_chi2n: float = 1.5  # a held-out gap at or below this is at the noise floor
+    tie_rel: float = 0.01  # alternatives within this relative held-out margin are reported as ties
+
+
+@dataclass
+class Trial:
+    """One fully fitted candidate in one round, and why it was or was not taken."""
+
+    round: int
+    candidate: Candidate
+    screen_chi2: float
+    fit: FitResult
+    reasons: list[str]
+
+    @property
+    def passed(self) -> bool:
+        return not self.reasons
+
+
+@dataclass
+class Selection:
+    verdict: str
+    baseline: FitResult
+    final: FitResult
+    trials: list[Trial]
+    screens: list[dict[str, float]]
+    ties: dict[str, list[str]]
+
+
+def judge(current: FitResult, new: FitResult, rules: Rules) -> list[str]:
+    """Reasons to reject ``new`` against ``current`` (empty: accept)."""
+    reasons = []
+    drop = current.held_chi2n - new.held_chi2n
+    if drop < rules.min_rel_drop * current.held_chi2n:
+        reasons.append(
+            f"held-out chi2/N {current.held_chi2n:.3f} -> {new.held_chi2n:.3f}: not a clear drop"
+        )
+    d_bic = current.bic - new.bic
+    if d_bic <= rules.min_delta_bic:
+        reasons.append(f"delta BIC {d_bic:.1f} <= {rules.min_delta_bic}")
+    if not new.ci_finite:
+        reasons.append("confidence interval not finite")
+    if new.at_bound:
+        reasons.append(f"at a bound: {', '.join(new.at_bound)}")
+    if new.insignificant:
+        reasons.append(f"not distinguishable from nominal: {', '.join(new.insignificant)}")
+    return reasons
+
+
+def _round(
+    engine: Engine, current: FitResult, library: list[Candidate], rules: Rules, k: int
+) -> tuple[dict[str, float], list[Trial]]:
+    taken = {c.key for c in current.candidates}
+    pool = [c for c in library if c.key not in taken]
+    scores = {c.key: engine.screen(current, c) for c in pool}
+    pool.sort(key=lambda c: scores[c.key])
+    trials = []
+    for cand in pool[: rules.shortlist]:
+        res = engine.fit((*current.candidates, cand), warm=current)
+        trials.append(Trial(k, cand, scores[cand.key], res, judge(current, res, rules)))
+    return scores, trials
+
+
+def greedy(engine: Engine, library: list[Candidate], rules: Rules | None = None) -> Selection:
+    """Add the best passing candidate, refit all accepted jointly, until none passes."""
+    rules = rules or Rules()
+    base = engine.baseline()
+    current = base
+    all_trials: list[Trial] = []
+    screens: list[dict[str, float]] = []
+    ties: dict[str, list[str]] = {}
+    for k in range(rules.max_effects):
+        if current.held_chi2n <= rules.floor_chi2n and k > 0:
+            break
+        scores, trials = _round(engine, current, library, rules, k)
+        screens.append(scores)
+        all_trials.extend(trials)
+        passing = [t for t in trials if t.passed]
+        if not passing:
+            break
+        best = min(passing, key=lambda t: t.fit.held_chi2n)
+        margin = rules.tie_rel * best.fit.held_chi2n
+        ties[best.candidate.key] = [
+            t.candidate.key
+            for t in passing
+            if t is not best and t.fit.held_chi2n - best.fit.held_chi2n <= margin
+        ]
+        current = best.fit
+    if current.candidates:
+        verdict = "effects"
+    elif base.held_chi2n <= rules.floor_chi2n:
+        verdict = "none"
+    else:
+        verdict = "unexplained"
+    return Selection(verdict, base, current, all_trials, screens, ties)
