@@ -1,0 +1,72 @@
+"""The model-store's disk layer: atomic writes, checksums, snapshots, restore."""
+
+from __future__ import annotations
+
+import pytest
+
+from rmae.model import RmaeModel
+from schemas.messages import ModelUpdate
+from services.model_store.store import ModelStore, SnapshotNotFoundError, StoreCorruptError
+
+
+def _update(version: int, r=(1, 1, 1)) -> ModelUpdate:
+    model = RmaeModel.new("elbow1", 1, 3, seed=version)
+    model.version = version
+    blob = model.to_bytes()
+    return ModelUpdate(
+        version=version,
+        t_ns=version * 10,
+        robot="elbow1",
+        D=1,
+        M=3,
+        r=list(r),
+        origin="online",
+        blob=blob,
+        sha256=ModelUpdate.digest(blob),
+    )
+
+
+def test_latest_roundtrip_and_empty(tmp_path):
+    store = ModelStore(tmp_path, "elbow1")
+    assert store.latest() is None
+    store.save_latest(_update(3))
+    store.save_latest(_update(4))
+    got = store.latest()
+    assert got is not None and got.version == 4 and got == _update(4)
+    leftovers = [p.name for p in store.dir.iterdir() if p.name.endswith(".tmp")]
+    assert leftovers == []
+
+
+def test_corrupt_latest_is_refused(tmp_path):
+    store = ModelStore(tmp_path, "elbow1")
+    store.save_latest(_update(1))
+    path = store.dir / "latest.bin"
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    path.write_bytes(bytes(data))
+    with pytest.raises(StoreCorruptError, match="checksum"):
+        store.latest()
+
+
+def test_snapshots_list_and_restore(tmp_path):
+    store = ModelStore(tmp_path, "elbow1")
+    with pytest.raises(SnapshotNotFoundError):
+        store.load_snapshot()
+    a = store.snapshot(_update(5), "rupture (a) of #2", [1, 0, 1], t_ns=100)
+    b = store.snapshot(_update(9, (1, 1, 1)), "offset (b) of #2", [1, 1, 1], t_ns=200)
+    assert [s.snapshot_id for s in store.list()] == [a.snapshot_id, b.snapshot_id]
+    assert a.reason == "rupture (a) of #2" and a.r == [1, 0, 1] and a.model_version == 5
+    info, upd = store.load_snapshot()
+    assert info == b and upd.version == 9
+    info, upd = store.load_snapshot(a.snapshot_id)
+    assert upd == _update(5)
+    with pytest.raises(SnapshotNotFoundError):
+        store.load_snapshot("nope")
+
+
+def test_corrupt_snapshot_is_refused(tmp_path):
+    store = ModelStore(tmp_path, "elbow1")
+    info = store.snapshot(_update(2), "x", [1, 1, 1], t_ns=0)
+    (store.snap_dir / f"{info.snapshot_id}.bin").write_bytes(b"garbage")
+    with pytest.raises(StoreCorruptError):
+        store.load_snapshot(info.snapshot_id)
