@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from fnmatch import fnmatchcase
 
 from schemas._base import BusMessage
 from schemas.messages import (
@@ -146,3 +147,20 @@ def parse(key: str) -> ParsedKey:
     if len(rest) == 3 and rest[0] == "svc":
         return ParsedKey(robot, "svc", check_chunk(rest[1], "service"), check_chunk(rest[2], "op"))
     raise BadKeyError(f"{key!r} is not a known rmae key")
+
+
+def matches(pattern: str, key: str) -> bool:
+    """Whether concrete ``key`` matches a key glob: ``*`` is one chunk, ``**`` any number of
+    chunks (including none), and shell wildcards work inside a chunk (``sens*``)."""
+    return _match(pattern.split("/"), key.split("/"))
+
+
+def _match(pat: list[str], parts: list[str]) -> bool:
+    if not pat:
+        return not parts
+    head, rest = pat[0], pat[1:]
+    if head == "**":
+        return any(_match(rest, parts[i:]) for i in range(len(parts) + 1))
+    if not parts:
+        return False
+    return fnmatchcase(parts[0], head) and _match(rest, parts[1:])

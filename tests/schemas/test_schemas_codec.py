@@ -111,3 +111,19 @@ def test_keys_builders_and_parse() -> None:
     for bad_key in ["rmae/x", "zzz/x/sensors", "rmae/x/unknown", "rmae/x/svc/a", "rmae//sensors"]:
         with pytest.raises(keys.BadKeyError):
             keys.parse(bad_key)
+
+
+@pytest.mark.parametrize(
+    ("pattern", "key", "expected"),
+    [
+        ("rmae/**", "rmae/elbow1/sensors", True),
+        ("rmae/*/sensors", "rmae/elbow1/sensors", True),
+        ("rmae/*/sensors", "rmae/elbow1/svc/a/status", False),
+        ("rmae/elbow1/svc/**", "rmae/elbow1/svc/a/status", True),
+        ("rmae/**/status", "rmae/elbow1/svc/a/status", True),
+        ("rmae/elbow1/sens*", "rmae/elbow1/sensors", True),
+        ("rmae/elbow1", "rmae/elbow1/sensors", False),
+    ],
+)
+def test_key_glob(pattern, key, expected) -> None:
+    assert keys.matches(pattern, key) is expected
