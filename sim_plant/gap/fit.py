@@ -66,8 +66,9 @@ def _vectorised(free: Sequence[FreeParam], residual: Residual) -> Callable[..., 
     return fn
 
 
-def _jacobian(free: Sequence[FreeParam], residual: Residual, x: np.ndarray, r0: np.ndarray,
-              rel_step: float) -> np.ndarray:
+def _jacobian(
+    free: Sequence[FreeParam], residual: Residual, x: np.ndarray, r0: np.ndarray, rel_step: float
+) -> np.ndarray:
     """Forward differences in physical units, stepping inward from a bound."""
     J = np.zeros((r0.size, len(free)))
     for i, p in enumerate(free):
@@ -104,8 +105,13 @@ def fit(
         x0 = np.clip(np.asarray(x0, dtype=float), lo + 0.02 * (hi - lo), hi - 0.02 * (hi - lo))
         pd = _pdict(free, x0)
         opt, _res = sysid.optimize(
-            pd, fn, optimizer="mujoco", verbose=False, max_iters=max_iters,
-            eps=rel_step, xtol=1e-4,
+            pd,
+            fn,
+            optimizer="mujoco",
+            verbose=False,
+            max_iters=max_iters,
+            eps=rel_step,
+            xtol=1e-4,
         )
         x = opt.as_vector() * np.array([p.scale for p in free])
         r = residual(x)

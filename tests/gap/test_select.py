@@ -106,9 +106,16 @@ def test_judge_requires_a_clear_held_out_drop() -> None:
     base = eng.baseline()
     good = eng.fit((Candidate("d"),), None)
     assert judge(base, good, Rules()) == []
-    fake = FitResult(good.candidates, good.params, good.ci, good.train_chi2, good.n_train,
-                     base.held_chi2n * 0.99)
+    fake = FitResult(
+        good.candidates, good.params, good.ci, good.train_chi2, good.n_train, base.held_chi2n * 0.99
+    )
     assert any("clear drop" in r for r in judge(base, fake, Rules()))
-    inf = FitResult(good.candidates, good.params, {"d": {"beta": float("inf")}},
-                    good.train_chi2, good.n_train, good.held_chi2n)
+    inf = FitResult(
+        good.candidates,
+        good.params,
+        {"d": {"beta": float("inf")}},
+        good.train_chi2,
+        good.n_train,
+        good.held_chi2n,
+    )
     assert any("finite" in r for r in judge(base, inf, Rules()))

@@ -1,0 +1,133 @@
+"""Sensor-side effects: encoder offset, loadcell bias and gain, and a pure sensor delay.
+
+The encoder offset is seen by the low-level stiffness loop too (it closes on the encoder, as on
+hardware); loadcell and delay effects change only what is read.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from sim_plant.effects import register
+from sim_plant.effects.base import Effect, EffectParams, Reading, param
+
+if TYPE_CHECKING:
+    import mujoco
+
+    from sim_plant.plant import SimPlant
+
+
+class EncoderOffsetParams(EffectParams):
+    offset_mm: float = param(5.0, "mm", -60.0, 60.0, "added to the true length by the encoder")
+
+
+@register
+class EncoderOffset(Effect):
+    """The muscle-length origin is off: l_enc = l_true + l_0 (and the motor loop closes on it)."""
+
+    name = "encoder_offset"
+    summary = "muscle-length encoder offset, l_meas = l_true + l0 (the stiffness loop sees it)"
+    Params = EncoderOffsetParams
+    per_muscle = True
+
+    def on_model(self, model: mujoco.MjModel, plant: SimPlant) -> None:
+        for i in self.muscle_indices(plant.spec):
+            plant.encoder_offset_mm[i] += float(self.params.offset_mm)  # type: ignore[attr-defined]
+
+
+class LoadcellBiasParams(EffectParams):
+    bias_n: float = param(2.0, "N", -30.0, 30.0, "added to the measured tension")
+
+
+@register
+class LoadcellBias(Effect):
+    """A loadcell zero error: only the tension channel of that muscle moves."""
+
+    name = "loadcell_bias"
+    summary = "loadcell bias, T_meas = T + b (sensor only)"
+    Params = LoadcellBiasParams
+    per_muscle = True
+
+    def on_reading(self, reading: Reading, plant: SimPlant) -> Reading:
+        f = reading.tension_n.copy()
+        f[self.muscle_indices(plant.spec)] += float(self.params.bias_n)  # type: ignore[attr-defined]
+        return reading.replace(tension_n=f)
+
+
+class LoadcellGainParams(EffectParams):
+    gain: float = param(1.1, "1", 0.3, 3.0, "factor on the measured tension")
+
+
+@register
+class LoadcellGain(Effect):
+    """A loadcell calibration error: the tension reads proportionally high or low."""
+
+    name = "loadcell_gain"
+    summary = "loadcell gain, T_meas = g T (sensor only)"
+    Params = LoadcellGainParams
+    per_muscle = True
+
+    def on_reading(self, reading: Reading, plant: SimPlant) -> Reading:
+        f = reading.tension_n.copy()
+        f[self.muscle_indices(plant.spec)] *= float(self.params.gain)  # type: ignore[attr-defined]
+        return reading.replace(tension_n=f)
+
+
+class SensorDelayParams(EffectParams):
+    delay_ms: float = param(20.0, "ms", 0.0, 200.0, "every sensor reads the plant this long ago")
+
+
+@register
+class SensorDelay(Effect):
+    """All sensors lag the plant by a pure delay (bus latency, filtering).
+
+    The raw reading is buffered every physics step and read back by linear interpolation, so
+    the delay is a continuous parameter, not a multiple of the control period.
+    """
+
+    name = "sensor_delay"
+    summary = "pure delay of every sensor channel, y_meas(t) = y(t - tau)"
+    Params = SensorDelayParams
+
+    def on_model(self, model: mujoco.MjModel, plant: SimPlant) -> None:
+        n = int(float(self.params.delay_ms) * 1e-3 / plant.dt_s) + 3  # type: ignore[attr-defined]
+        if not hasattr(self, "_buf") or self._buf.maxlen != n:
+            self._buf: deque[tuple[float, np.ndarray]] = deque(maxlen=n)
+
+    def on_reset(self, plant: SimPlant) -> None:
+        self._buf.clear()
+
+    def before_step(self, plant: SimPlant) -> None:
+        r = plant.raw_reading()
+        self._buf.append((plant.time_s, np.concatenate([r.theta_rad, r.tension_n, r.length_mm])))
+
+    def _at(self, t_s: float) -> np.ndarray | None:
+        if not self._buf:
+            return None
+        times = [b[0] for b in self._buf]
+        if t_s <= times[0]:
+            return self._buf[0][1]
+        k = int(np.searchsorted(times, t_s))
+        if k >= len(times):
+            return self._buf[-1][1]
+        (t0, y0), (t1, y1) = self._buf[k - 1], self._buf[k]
+        w = (t_s - t0) / (t1 - t0) if t1 > t0 else 1.0
+        return (1.0 - w) * y0 + w * y1
+
+    def on_reading(self, reading: Reading, plant: SimPlant) -> Reading:
+        now = plant.raw_reading()
+        past = self._at(plant.time_s - float(self.params.delay_ms) * 1e-3)  # type: ignore[attr-defined]
+        if past is None:
+            return reading
+        D, M = len(now.theta_rad), len(now.tension_n)
+        # keep what earlier effects changed on top of the raw reading
+        shift = np.concatenate([reading.theta_rad - now.theta_rad,
+                                reading.tension_n - now.tension_n,
+                                reading.length_mm - now.length_mm])  # fmt: skip
+        y = past + shift
+        return reading.replace(
+            theta_rad=y[:D].copy(), tension_n=y[D : D + M].copy(), length_mm=y[D + M :].copy()
+        )
