@@ -1,1 +1,1 @@
-"""MuJoCo twins built from a RobotSpec, named physical effects, rupture injection, the geometric model."""
+"""MuJoCo twins built from a RobotSpec: physical effects, rupture injection, the geometric model."""

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 from schemas.robot import RobotSpec
@@ -15,7 +15,7 @@ def available_robots() -> list[str]:
     return sorted(p.stem for p in _HERE.glob("*.json"))
 
 
-@lru_cache(maxsize=None)
+@cache
 def load_robot(name: str) -> RobotSpec:
     """The shipped description ``name``; a path to a JSON file works too."""
     path = Path(name)

@@ -1,0 +1,109 @@
+"""The arm5 description (Musashi-like left arm), authored for ``_build``.
+
+Frames: world x forward, y left, z up; the shoulder centre is the world origin and the arm hangs
+along -z at theta = 0. S-p flexes forward, S-r abducts to the left, S-y turns about the upper-arm
+axis, E-p flexes the elbow, E-y turns the forearm about its axis.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from schemas.robots._build import CONTROL, body, muscle
+
+TORSO_Y = -0.17  # torso body origin in world y; torso points are written in world coordinates
+
+
+def _t(x: float, y: float, z: float) -> tuple[str, tuple[float, float, float]]:
+    return ("torso", (x, y - TORSO_Y, z))
+
+
+def _hinge(name: str, b: str, axis: Any, lo: float, hi: float) -> dict[str, Any]:
+    return {"name": name, "body": b, "axis": axis, "range_rad": (lo, hi),
+            "damping_nms_per_rad": 0.3, "armature_kgm2": 0.005}  # fmt: skip
+
+
+def arm5() -> dict[str, Any]:
+    ua, fa = "upperarm", "forearm"
+    front, back = (0.05, -TORSO_Y, 0.0), (-0.045, -TORSO_Y, 0.03)
+    return {
+        "name": "arm5",
+        "description": (
+            "Musashi-like left arm, 5 DOF (S-p, S-r, S-y, E-p, E-y), 10 muscles. #7 (biceps) is "
+            "polyarticular (shoulder + elbow, over the humeral head). #8 and #9 are elbow-flexing "
+            "synergists with similar moment arms; #2, #8 and #9 may rupture and every joint "
+            "direction keeps a muscle pulling it without any one of them (S-p-: #6, E-p+: #7, "
+            "E-y-: the other synergist). #2 and #7 wrap the humeral head, #10 (triceps) the elbow."
+        ),
+        "bodies": [
+            body("torso", "world", (0, TORSO_Y, 0), 8.0, (0, 0, -0.2), (0, 0, -0.4), 0.08),
+            body("shoulder_p", "world", (0, 0, 0), 0.1, (0, 0, 0), (0, 0.02, 0), 0.03),
+            body("shoulder_r", "shoulder_p", (0, 0, 0), 0.1, (0, 0, 0), (0, 0, -0.02), 0.03),
+            body(ua, "shoulder_r", (0, 0, 0), 1.0, (0, 0, -0.14), (0, 0, -0.28), 0.025),
+            body("elbow_link", ua, (0, 0, -0.28), 0.05, (0, 0, 0), (0, 0.01, 0), 0.02),
+            body(fa, "elbow_link", (0, 0, 0), 1.0, (0, 0, -0.12), (0, 0, -0.26), 0.02),
+        ],
+        "joints": [
+            _hinge("S-p", "shoulder_p", (0, -1, 0), -0.4, 1.2),
+            _hinge("S-r", "shoulder_r", (1, 0, 0), 0.0, 1.0),
+            _hinge("S-y", ua, (0, 0, 1), -0.6, 0.6),
+            _hinge("E-p", "elbow_link", (0, -1, 0), 0.0, 2.0),
+            _hinge("E-y", fa, (0, 0, 1), -0.6, 0.6),
+        ],
+        "wraps": [
+            {
+                "name": "humeral_head",
+                "body": "torso",
+                "pos_m": (0, -TORSO_Y, 0),
+                "axis": (0, 1, 0),
+                "radius_m": 0.035,
+            },
+            {
+                "name": "elbow_wrap",
+                "body": ua,
+                "pos_m": (0, 0, -0.28),
+                "axis": (0, 1, 0),
+                "radius_m": 0.025,
+            },
+        ],  # fmt: skip
+        "muscles": [
+            muscle(1, "anterior_deltoid", [_t(0.06, 0.03, 0.05), (ua, (0.035, 0.015, -0.12))]),
+            muscle(
+                2,
+                "posterior_deltoid",
+                [_t(-0.06, 0.03, 0.05), (ua, (-0.035, 0.015, -0.12))],
+                [("humeral_head", 0, back)],
+                rupturable=True,
+            ),  # fmt: skip
+            muscle(3, "lateral_deltoid", [_t(0.0, 0.08, 0.05), (ua, (0.0, 0.035, -0.12))]),
+            muscle(4, "pectoralis", [_t(0.07, -0.10, -0.05), (ua, (0.03, -0.01, -0.08))]),
+            muscle(5, "infraspinatus", [_t(-0.08, -0.05, 0.0), (ua, (-0.03, 0.01, -0.05))]),
+            muscle(6, "latissimus", [_t(-0.05, -0.10, -0.25), (ua, (0.01, -0.02, -0.10))]),
+            muscle(
+                7,
+                "biceps",
+                [_t(0.04, 0.0, 0.05), (ua, (0.03, 0.03, -0.20)), (fa, (0.035, 0.0, -0.06))],
+                [("humeral_head", 0, front)],
+            ),  # fmt: skip
+            muscle(
+                8,
+                "brachialis",
+                [(ua, (0.015, -0.04, -0.18)), (fa, (0.035, 0.0, -0.08))],
+                rupturable=True,
+            ),  # fmt: skip
+            muscle(
+                9,
+                "brachioradialis",
+                [(ua, (0.02, -0.035, -0.2)), (fa, (0.033, 0.005, -0.09))],
+                rupturable=True,
+            ),  # fmt: skip
+            muscle(
+                10,
+                "triceps",
+                [(ua, (-0.03, 0.0, -0.10)), (fa, (-0.027, 0.0, -0.02))],
+                [("elbow_wrap", 0, (-0.04, 0.0, -0.28))],
+            ),  # fmt: skip
+        ],
+        "control": CONTROL,
+        "nominal_theta_rad": [0.3, 0.3, 0.0, 1.0, 0.0],
+    }

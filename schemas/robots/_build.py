@@ -1,0 +1,151 @@
+"""Author the shipped robot descriptions (elbow1.json, arm5.json).
+
+Run ``python -m schemas.robots._build`` after editing. The geometry is written here by hand; only
+each muscle's ``length_origin_mm`` is computed: the wrapped route length at the nominal posture
+minus the elastic stretch at f_bias, so that every encoder reads l ~ 0 mm there. That one step
+needs the MuJoCo twin, so it imports ``sim_plant`` lazily; the package itself never does.
+
+Control constants, shared by both robots and chosen for the paper's network units:
+- K_stiff = 5 N/mm: a 30 mm length error (the size of the straight-line model's error) changes
+  tension by 150 N, still inside 0-200 N (unit N/200) instead of saturating.
+- f_bias = 15 N: keeps every wire taut (the elastic element is stiff enough at 15 N that the dead
+  band never opens in motion) while staying small against the 200 N scale.
+- tension_max = 300 N: head-room above the working range; the elastic element is ~24 mm
+  stretched there.
+- lengths within +-150 mm of 0 over the joint ranges (unit mm/100); l_ref accepted in +-200 mm.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+from schemas.robot import RobotSpec
+
+HERE = Path(__file__).parent
+
+CONTROL: dict[str, Any] = {
+    "k_stiff_n_per_mm": 5.0,
+    "f_bias_n": 15.0,
+    "tension_max_n": 300.0,
+    "length_range_mm": (-200.0, 200.0),
+    "length_rate_max_mm_per_s": 400.0,
+    "dl_verify_max_mm": 100.0,
+    "dl_verify_pull_mm": 10.0,
+    "df_verify_thre_n": 10.0,
+    "dl_verify_thre_mm": 30.0,
+    "period_s": 0.01,
+    "timestep_s": 0.001,
+}
+ELASTIC = {"k1_n_per_m": 2000.0, "k2_n_per_m2": 4.0e5}  # 100 N at 13.5 mm, 200 N at 20 mm
+
+
+def body(
+    name: str, parent: str, pos: Any, mass: float, com: Any, to: Any, r: float = 0.025
+) -> dict[str, Any]:
+    # slender-rod inertia about the CoM, for a link of length |to|
+    length = math.dist((0, 0, 0), to)
+    i_t = mass * length**2 / 12.0 + 1e-4
+    return {"name": name, "parent": parent, "pos_m": pos, "mass_kg": mass, "com_m": com,
+            "inertia_kgm2": (i_t, i_t, 1e-4 + mass * r * r / 2), "visual_to_m": to,
+            "visual_radius_m": r}  # fmt: skip
+
+
+def muscle(number: int, name: str, points: list[tuple[str, Any]], wraps: Any = (),
+           rupturable: bool = False, friction_n: float = 1.0) -> dict[str, Any]:  # fmt: skip
+    return {
+        "number": number, "name": name, "rupturable": rupturable, "routing_friction_n": friction_n,
+        "points": [{"body": b, "pos_m": p} for b, p in points],
+        "wraps": [{"wrap": w, "after_point": k, "sidesite_m": s} for w, k, s in wraps],
+        "elastic": ELASTIC, "length_origin_mm": 0.0,
+    }  # fmt: skip
+
+
+def elbow1() -> dict[str, Any]:
+    """The paper's 1-DOF simulation: a fixed upper arm, a loaded forearm, three muscles."""
+    flex, ext = (0.04, 0.0, 0.0), (-0.04, 0.0, 0.0)
+    return {
+        "name": "elbow1",
+        "description": (
+            "1-DOF elbow: fixed upper arm, forearm (1.5 kg incl. hand load) hinged at the origin, "
+            "theta = 0 hanging straight down, positive = flexion. Muscles #1 and #2 are flexors "
+            "over the front of a R = 30 mm cylinder at the joint, #3 the extensor over its back "
+            "(it wraps over most of the range, where the straight-line model is wrong). "
+            "#2 may rupture: #1 and #3 still pull both ways."
+        ),
+        "bodies": [
+            body("upper", "world", (0, 0, 0), 2.0, (0, 0, 0.14), (0, 0, 0.28)),
+            body("forearm", "upper", (0, 0, 0), 1.5, (0, 0, -0.2), (0, 0, -0.3), 0.02),
+        ],
+        "joints": [
+            {
+                "name": "elbow",
+                "body": "forearm",
+                "axis": (0, -1, 0),
+                "range_rad": (0.0, 2.4),
+                "damping_nms_per_rad": 0.1,
+            }
+        ],  # fmt: skip
+        "wraps": [
+            {
+                "name": "elbow_wrap",
+                "body": "upper",
+                "pos_m": (0, 0, 0),
+                "axis": (0, 1, 0),
+                "radius_m": 0.03,
+            }
+        ],  # fmt: skip
+        "muscles": [
+            muscle(
+                1,
+                "flexor_1",
+                [("upper", (0.032, 0, 0.20)), ("forearm", (0.034, 0, -0.08))],
+                [("elbow_wrap", 0, flex)],
+            ),  # fmt: skip
+            muscle(
+                2,
+                "flexor_2",
+                [("upper", (0.036, 0, 0.15)), ("forearm", (0.032, 0, -0.12))],
+                [("elbow_wrap", 0, flex)],
+                rupturable=True,
+            ),  # fmt: skip
+            muscle(
+                3,
+                "extensor",
+                [("upper", (-0.032, 0, 0.20)), ("forearm", (-0.032, 0, -0.02))],
+                [("elbow_wrap", 0, ext)],
+            ),  # fmt: skip
+        ],
+        "control": CONTROL,
+        "nominal_theta_rad": [1.2],
+    }
+
+
+def calibrate(raw: dict[str, Any]) -> RobotSpec:
+    """Set each length_origin_mm so l = 0 mm at the nominal posture under f_bias."""
+    from sim_plant.model import RouteProbe  # the one downward-pointing import, build time only
+
+    spec = RobotSpec.model_validate(raw)
+    import numpy as np
+
+    nominal = np.array([spec.nominal_theta_rad or [0.0] * spec.D])
+    route = RouteProbe(spec).route_lengths_mm(nominal)[0]
+    for m, r in zip(raw["muscles"], route, strict=True):
+        stretch = spec.muscles[m["number"] - 1].elastic.stretch_m(spec.control.f_bias_n) * 1000.0
+        m["length_origin_mm"] = round(float(r - stretch), 9)
+    return RobotSpec.model_validate(raw)
+
+
+def main() -> None:
+    from schemas.robots._arm5 import arm5
+
+    for make in (elbow1, arm5):
+        spec = calibrate(make())
+        path = HERE / f"{spec.name}.json"
+        path.write_text(spec.model_dump_json(indent=1) + "\n")
+        print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
