@@ -45,6 +45,9 @@ _ARRAY, _UNBOUNDED_SEQ = 48, 144
 _FIELD = re.compile(r"^(?P<base>[\w/]+)(?:<=(?P<slen>\d+))?(?P<arr>\[(?P<bound><=)?(?P<n>\d*)\])?$")
 
 
+_CONSTANT = re.compile(r"^\S+\s+\w+\s*=")
+
+
 class TypeDefinitionError(ValueError):
     """A message definition that the hashing cannot read."""
 
@@ -88,7 +91,7 @@ def individual_description(type_name: str, definitions: dict[str, str]) -> dict[
     fields = []
     for line in definitions[type_name].splitlines():
         line = line.split("#", 1)[0].strip()
-        if not line or "=" in line.split()[-1]:
+        if not line or _CONSTANT.match(line):
             continue  # blank, comment or constant: constants are not part of the description
         ftype, fname = line.split()[:2]
         fields.append({"name": fname, "type": _field_type(ftype, package)})
