@@ -116,7 +116,7 @@ class Plant(ABC):
     def configure(self) -> Result:
         if self.state is not Lifecycle.UNCONFIGURED:
             return Result(Code.REFUSED_STATE, f"configure not allowed while {self.state.value}")
-        res = self._do_configure()
+        res = self._guard(self._do_configure, "configure")
         return (
             self._life.move((Lifecycle.UNCONFIGURED,), Lifecycle.INACTIVE, "configure")
             if res.ok
@@ -126,7 +126,7 @@ class Plant(ABC):
     def activate(self) -> Result:
         if self.state is not Lifecycle.INACTIVE:
             return Result(Code.REFUSED_STATE, f"activate not allowed while {self.state.value}")
-        res = self._do_activate()
+        res = self._guard(self._do_activate, "activate")
         return (
             self._life.move((Lifecycle.INACTIVE,), Lifecycle.ACTIVE, "activate") if res.ok else res
         )

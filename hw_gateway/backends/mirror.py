@@ -23,7 +23,7 @@ class MirrorConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
     kind: Literal["mirror"] = "mirror"
-    rest_length_mm: float = Field(100.0, description="length every muscle starts at [mm]")
+    rest_length_mm: float = Field(0.0, description="length every muscle starts at [mm]")
     pull_stiffness_n_per_mm: float = Field(
         20.0, ge=0.0, description="tension rise per mm of shortening below the rest length [N/mm]"
     )

@@ -1,0 +1,114 @@
+"""The controller's core: the latest model, r and target in; one length command per sensor frame.
+
+Targets carry the plant time from which they hold (``t_ns``), so a target published ahead of time
+takes effect on the same frame however late it travels: with lock-step plants the run stays
+reproducible. Without a target the controller holds the robot's nominal posture.
+"""
+
+from __future__ import annotations
+
+import bisect
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from rmae.controller import Controller
+from rmae.model import RmaeModel
+from schemas.messages import JointTarget, LengthCommand, RuptureState, SensorFrame
+from schemas.robot import RobotSpec
+
+
+def _nominal(spec: RobotSpec) -> np.ndarray:
+    if spec.nominal_theta_rad is not None:
+        return np.asarray(spec.nominal_theta_rad, dtype=float)
+    return np.asarray([0.5 * (lo + hi) for lo, hi in spec.joint_ranges_rad()])
+
+
+@dataclass
+class ControllerCore:
+    spec: RobotSpec
+    use_rupture: bool = True  # False runs the paper's "controller w/o r"
+    controller: Controller | None = None
+    model_version: int | None = None
+    r: np.ndarray | None = None
+    rupture_version: int | None = None
+    targets: list[tuple[int, int, np.ndarray, np.ndarray | None]] = field(default_factory=list)
+    tau_cache: dict[tuple[float, ...], np.ndarray] = field(default_factory=dict)
+    seq_out: int = 0
+    geo: Any = None
+    ignored: Counter[str] = field(default_factory=Counter)
+
+    def on_model(self, model: RmaeModel) -> bool:
+        if self.model_version is not None and model.version <= self.model_version:
+            self.ignored["stale_model"] += 1
+            return False
+        if self.controller is None:
+            self.controller = Controller.from_spec(model, self.spec)
+        else:
+            self.controller.set_model(model)
+        if self.r is not None:
+            self.controller.set_rupture(self.r)
+        self.model_version = model.version
+        return True
+
+    def on_rupture(self, state: RuptureState) -> bool:
+        if self.rupture_version is not None and state.version <= self.rupture_version:
+            return False
+        self.rupture_version = state.version
+        self.r = np.asarray(state.r if self.use_rupture else [1] * self.spec.M, dtype=np.float32)
+        if self.controller is not None:
+            self.controller.set_rupture(self.r)
+        return True
+
+    def on_target(self, target: JointTarget) -> None:
+        tau = None if target.tau_ref_nm is None else np.asarray(target.tau_ref_nm)
+        entry = (target.t_ns, target.seq, np.asarray(target.theta_ref_rad), tau)
+        bisect.insort(self.targets, entry, key=lambda e: (e[0], e[1]))
+        del self.targets[:-64]  # only the recent past and near future matter
+
+    def target_at(self, t_ns: int) -> tuple[np.ndarray, np.ndarray | None]:
+        current = None
+        for entry in self.targets:
+            if entry[0] > t_ns:
+                break
+            current = entry
+        if current is None:
+            return _nominal(self.spec), None
+        return current[2], current[3]
+
+    def tau_ref(self, theta_ref: np.ndarray, given: np.ndarray | None) -> np.ndarray:
+        if given is not None:
+            return given
+        key = tuple(np.round(theta_ref, 6))
+        if key not in self.tau_cache:
+            if len(self.tau_cache) > 256:
+                self.tau_cache.clear()
+            tau = self._geometric().tau_ref_nm(theta_ref)
+            self.tau_cache[key] = np.asarray(tau, dtype=float)
+        return self.tau_cache[key]
+
+    def _geometric(self) -> Any:
+        if self.geo is None:
+            from sim_plant.geometry import GeometricModel  # τ_ref from the geometric model
+
+            self.geo = GeometricModel(self.spec)
+        return self.geo
+
+    def on_frame(self, frame: SensorFrame) -> LengthCommand | None:
+        if self.controller is None:
+            self.ignored["no_model"] += 1
+            return None
+        theta_ref, tau_given = self.target_at(frame.t_ns)
+        res = self.controller.solve(
+            theta_ref, np.asarray(frame.tension_n), self.tau_ref(theta_ref, tau_given)
+        )
+        self.seq_out += 1
+        return LengthCommand(
+            seq=self.seq_out,
+            answers_seq=frame.seq,
+            t_ns=frame.t_ns,
+            l_ref_mm=[float(x) for x in res.l_ref_mm],
+            source="controller",
+        )

@@ -1,0 +1,64 @@
+"""The estimator's core: θ_est per sensor frame with the configured method, aware of r.
+
+Method "plain" ignores r (the paper's estimator w/o r); "A" and "A_prime" use it. A new model or
+rupture state replaces the estimator's state; a stale version is ignored.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from rmae.estimator import Estimator
+from rmae.model import RmaeModel
+from schemas.messages import Estimate, RuptureState, SensorFrame
+from schemas.robot import RobotSpec
+
+Method = Literal["plain", "A", "A_prime"]
+
+
+@dataclass
+class EstimatorCore:
+    spec: RobotSpec
+    method: Method = "A_prime"
+    estimator: Estimator | None = None
+    model_version: int | None = None
+    r: np.ndarray | None = None
+    rupture_version: int | None = None
+    ignored: Counter[str] = field(default_factory=Counter)
+
+    def on_model(self, model: RmaeModel) -> bool:
+        if self.model_version is not None and model.version <= self.model_version:
+            self.ignored["stale_model"] += 1
+            return False
+        if self.estimator is None:
+            self.estimator = Estimator(model, self.method, r=self.r)
+        else:
+            self.estimator.set_model(model)
+        self.model_version = model.version
+        return True
+
+    def on_rupture(self, state: RuptureState) -> bool:
+        if self.rupture_version is not None and state.version <= self.rupture_version:
+            return False
+        self.rupture_version = state.version
+        self.r = np.asarray(state.r, dtype=np.float32)
+        if self.estimator is not None:
+            self.estimator.set_rupture(self.r)
+            self.estimator.reset()
+        return True
+
+    def on_frame(self, frame: SensorFrame) -> Estimate | None:
+        if self.estimator is None:
+            self.ignored["no_model"] += 1
+            return None
+        theta = self.estimator.estimate(np.asarray(frame.tension_n), np.asarray(frame.length_mm))
+        return Estimate(
+            answers_seq=frame.seq,
+            t_ns=frame.t_ns,
+            theta_est_rad=[float(x) for x in np.asarray(theta).reshape(-1)],
+            method=self.method,
+        )

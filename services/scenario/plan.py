@@ -1,0 +1,123 @@
+"""What a scenario does, as data: phases of joint targets, and the rupture to inject.
+
+A scenario is a list of phases run in order. Each phase is a list of targets, each held for
+``move_s`` (the controller drives there) and ``rest_s`` (at rest; the control error is taken at
+its end). Learning phases use fresh random targets; the three evaluation phases reuse one seeded
+set, so their errors compare like with like. The rupture phase keeps moving until the verifier
+has answered, so the run waits on the system, not on a guess of how long it takes.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from schemas.robot import RobotSpec
+
+PhaseName = Literal[
+    "learn", "before_rupture", "rupture", "after_rupture", "relearn", "after_relearning"
+]
+EVAL_PHASES = ("before_rupture", "after_rupture", "after_relearning")
+
+
+class RuptureSpecError(ValueError):
+    """A ``--rupture`` argument that is not ``MUSCLE:a|b@T_S[:OFFSET_MM]`` for this robot."""
+
+
+@dataclass(frozen=True)
+class RuptureSpec:
+    muscle: int
+    kind: Literal["a", "b"]
+    at_s: float | None = None  # plant time from the start of the scenario; None: after phase 2
+    offset_mm: float = 60.0
+
+    @classmethod
+    def parse(cls, text: str, spec: RobotSpec) -> RuptureSpec:
+        m = re.fullmatch(r"(\d+):([ab])(?:@([0-9.]+))?(?::(-?[0-9.]+))?", text.strip())
+        if not m:
+            raise RuptureSpecError(f"--rupture {text!r}: expected MUSCLE:a|b@T_S[:OFFSET_MM]")
+        number = int(m.group(1))
+        if number not in spec.rupturable:
+            raise RuptureSpecError(
+                f"--rupture {text!r}: muscle #{number} is not rupturable on {spec.name} "
+                f"(rupturable: {spec.rupturable})"
+            )
+        at_s = float(m.group(3)) if m.group(3) else None
+        offset = float(m.group(4)) if m.group(4) else 60.0
+        return cls(number, m.group(2), at_s, offset)  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True)
+class Target:
+    theta_ref_rad: tuple[float, ...]
+    move_s: float
+    rest_s: float
+
+
+@dataclass
+class Phase:
+    name: PhaseName
+    targets: list[Target] = field(default_factory=list)
+    learning: bool = True
+
+
+@dataclass
+class ScenarioPlan:
+    phases: list[Phase]
+    rupture: RuptureSpec | None
+    verify_timeout_s: float = 20.0
+
+    def duration_s(self) -> float:
+        return sum(t.move_s + t.rest_s for p in self.phases for t in p.targets)
+
+
+def random_targets(
+    spec: RobotSpec,
+    n: int,
+    rng: np.random.Generator,
+    move_s: float,
+    rest_s: float,
+    margin_frac: float = 0.15,
+) -> list[Target]:
+    """``n`` targets uniform inside the joint ranges, kept ``margin_frac`` away from the limits."""
+    lo = np.array([r[0] for r in spec.joint_ranges_rad()])
+    hi = np.array([r[1] for r in spec.joint_ranges_rad()])
+    pad = margin_frac * (hi - lo)
+    thetas = rng.uniform(lo + pad, hi - pad, size=(n, spec.D))
+    return [Target(tuple(float(x) for x in th), move_s, rest_s) for th in thetas]
+
+
+def build_plan(
+    spec: RobotSpec,
+    rupture: RuptureSpec | None,
+    seed: int = 0,
+    learn_s: float = 40.0,
+    relearn_s: float = 30.0,
+    eval_targets: int = 5,
+    move_s: float = 2.0,
+    rest_s: float = 0.5,
+    learn_rest_s: float = 1.0,
+) -> ScenarioPlan:
+    """The demo's scenario: learn, evaluate, rupture, evaluate, relearn, evaluate."""
+    rng = np.random.default_rng(seed)
+    per_learn = move_s + learn_rest_s
+    per_eval = move_s + rest_s
+    if rupture is not None and rupture.at_s is not None:
+        learn_s = max(0.0, rupture.at_s - eval_targets * per_eval)
+    n_learn = max(0, round(learn_s / per_learn))
+    evals = random_targets(spec, eval_targets, rng, move_s, rest_s)
+    phases = [
+        Phase("learn", random_targets(spec, n_learn, rng, move_s, learn_rest_s)),
+        Phase("before_rupture", list(evals), learning=False),
+    ]
+    if rupture is not None:
+        # keep moving while detection and verification happen; the runner ends it on the verdict
+        phases.append(Phase("rupture", random_targets(spec, 40, rng, move_s, learn_rest_s)))
+        phases.append(Phase("after_rupture", list(evals), learning=False))
+        n_re = max(1, round(relearn_s / per_learn))
+        phases.append(Phase("relearn", random_targets(spec, n_re, rng, move_s, learn_rest_s)))
+        phases.append(Phase("after_relearning", list(evals), learning=False))
+    return ScenarioPlan(phases, rupture)
