@@ -1,0 +1,188 @@
+"""The verifier's core: from an anomaly to a new rupture state, one sensor frame at a time.
+
+It turns the rupture protocol into actions for its shell to carry out: take authority at the
+gateway, send the pull-test commands (the other muscles keep the command they had), ask the gateway
+to re-initialise a length origin for (b), publish the new latched rupture state, hand authority
+back. The pull test itself and the L_verify re-initialisation are rmae.verifier's.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from rmae.model import RmaeModel
+from rmae.params import VerifyParams
+from rmae.verifier import PullTest, Verdict, reinit_length
+from schemas.messages import AnomalyReport, LengthCommand, RuptureState, SensorFrame
+from schemas.robot import RobotSpec
+
+log = logging.getLogger("services.verifier")
+
+
+@dataclass(frozen=True)
+class Action:
+    """A bus step for the shell: ``take``/``release`` authority, ``offset``, ``publish``."""
+
+    kind: Literal["take", "release", "offset", "publish"]
+    muscle: int | None = None
+    l_mm: float | None = None
+    state: RuptureState | None = None
+
+
+@dataclass
+class Outcome:
+    command: LengthCommand | None = None
+    actions: list[Action] = field(default_factory=list)
+
+
+@dataclass
+class VerifierCore:
+    spec: RobotSpec
+    params: VerifyParams
+    state: RuptureState
+    model: RmaeModel | None = None
+    last_l_ref_mm: np.ndarray | None = None
+    queue: list[int] = field(default_factory=list)  # muscle numbers still to test
+    test: PullTest | None = None
+    hold_mm: np.ndarray | None = None
+    phase: Literal["idle", "acquiring", "testing"] = "idle"
+    verdicts: dict[int, str] = field(default_factory=dict)
+    offsets: dict[int, float] = field(default_factory=dict)
+    reason: str = ""
+    seq_out: int = 0
+    counts: Counter[str] = field(default_factory=Counter)
+
+    @classmethod
+    def for_spec(cls, spec: RobotSpec) -> VerifierCore:
+        return cls(spec, VerifyParams.from_control(spec.control), RuptureState.all_intact(spec))
+
+    @property
+    def busy(self) -> bool:
+        return self.phase != "idle"
+
+    # --- inputs ------------------------------------------------------------------------------
+    def on_rupture(self, state: RuptureState) -> bool:
+        """Adopt a newer latched state (after a restart, or a restore by the model-store)."""
+        if state.version <= self.state.version or self.busy:
+            return False
+        self.state = state
+        return True
+
+    def on_command(self, cmd: LengthCommand) -> None:
+        if cmd.source == "controller":
+            self.last_l_ref_mm = np.asarray(cmd.l_ref_mm, dtype=float)
+
+    def on_anomaly(self, report: AnomalyReport, t_s: float) -> list[Action]:
+        r = self.state.r
+        todo = [n for n in report.flagged if r[self.spec.muscle_index(n)] == 1]
+        if not todo or self.busy:
+            return []
+        return self.start(todo, f"anomaly at t={t_s:.2f} s on {todo}")
+
+    def start(self, muscles: list[int], reason: str) -> list[Action]:
+        if self.busy:
+            return []
+        self.queue, self.verdicts, self.offsets, self.reason = list(muscles), {}, {}, reason
+        self.phase = "acquiring"
+        self.counts["verifications"] += 1
+        log.info("verifying muscles %s (%s)", muscles, reason)
+        return [Action("take")]
+
+    def authority_granted(self, granted: bool) -> None:
+        if self.phase != "acquiring":
+            return
+        if granted:
+            self.phase = "testing"
+        else:
+            log.warning("the gateway refused authority; verification abandoned")
+            self.counts["authority_refused"] += 1
+            self.phase, self.queue = "idle", []
+
+    # --- per frame ---------------------------------------------------------------------------
+    def on_frame(self, frame: SensorFrame) -> Outcome:
+        if self.phase != "testing":
+            return Outcome()
+        f = np.asarray(frame.tension_n, dtype=float)
+        l = np.asarray(frame.length_mm, dtype=float)
+        if self.hold_mm is None:
+            self.hold_mm = l.copy() if self.last_l_ref_mm is None else self.last_l_ref_mm.copy()
+        if self.test is None:
+            number = self.queue[0]
+            i = self.spec.muscle_index(number)
+            self.test = PullTest(i, float(self.hold_mm[i]), self.params)
+        step = self.test.step(f, l)
+        out = Outcome()
+        if step.verdict is not None:
+            out.actions += self._conclude(step.verdict, frame)
+        if self.phase == "testing":
+            l_ref = self.hold_mm.copy()
+            if self.test is not None and step.l_ref_mm is not None and step.verdict is None:
+                l_ref[self.test.i] = step.l_ref_mm
+            self.seq_out += 1
+            out.command = LengthCommand(
+                seq=self.seq_out,
+                answers_seq=frame.seq,
+                t_ns=frame.t_ns,
+                l_ref_mm=[float(x) for x in l_ref],
+                source="verifier",
+            )
+        return out
+
+    def _conclude(self, verdict: Verdict, frame: SensorFrame) -> list[Action]:
+        assert self.test is not None
+        number = self.queue.pop(0)
+        i = self.test.i
+        self.verdicts[number] = verdict.value
+        self.counts[f"verdict_{verdict.value}"] += 1
+        log.info("muscle #%d: verdict (%s)", number, verdict.value)
+        actions: list[Action] = []
+        if verdict is Verdict.OFFSET:
+            l_est = self._reinit(i, frame)
+            self.offsets[number] = l_est - float(frame.length_mm[i])  # the correction applied
+            actions.append(Action("offset", muscle=number, l_mm=l_est))
+            assert self.hold_mm is not None
+            self.hold_mm[i] = l_est  # hold the muscle where its new origin says it is
+        self.test = None
+        if not self.queue:
+            actions += [Action("publish", state=self._new_state(frame.t_ns)), Action("release")]
+            self.phase, self.hold_mm = "idle", None
+        return actions
+
+    def _reinit(self, i: int, frame: SensorFrame) -> float:
+        if self.model is None or frame.theta_rad is None:
+            # without a model (or a measured θ) keep the reading: better than a guess
+            return float(frame.length_mm[i])
+        l_est = reinit_length(
+            self.model,
+            i,
+            np.asarray(frame.theta_rad),
+            np.asarray(frame.tension_n),
+            np.asarray(frame.length_mm),
+            self.params,
+        )
+        return float(l_est[i])
+
+    def _new_state(self, t_ns: int) -> RuptureState:
+        states = list(self.state.states)
+        offsets = list(self.state.offsets_mm)
+        for number, v in self.verdicts.items():
+            i = self.spec.muscle_index(number)
+            if v != "c" or states[i] == "intact":
+                states[i] = v  # a false alarm does not undo an earlier (b)
+            if number in self.offsets:
+                offsets[i] = self.offsets[number]
+        r = [0 if s == "a" else 1 for s in states]
+        self.state = RuptureState(
+            version=self.state.version + 1,
+            t_ns=t_ns,
+            r=r,
+            states=states,
+            offsets_mm=offsets,
+            reason=f"{self.reason}: " + ", ".join(f"#{n}={v}" for n, v in self.verdicts.items()),
+        )
+        return self.state

@@ -1,0 +1,88 @@
+"""The verifier core driven frame by frame against the mirror-mock plant (no bus, no MuJoCo)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hw_gateway.backends.mirror import MirrorPlant
+from hw_gateway.core import GatewayCore
+from hw_gateway.safety import Arbiter
+from rmae.model import RmaeModel
+from schemas import load_robot
+from schemas.messages import AnomalyReport, LengthCommand
+from services.verifier.core import VerifierCore
+
+
+@pytest.fixture
+def spec():
+    return load_robot("elbow1")
+
+
+def _gateway(spec):
+    g = GatewayCore(spec, MirrorPlant(spec), Arbiter.for_control(spec.control, 0.5))
+    g.start()
+    cmd = LengthCommand(
+        seq=0, answers_seq=0, t_ns=0, l_ref_mm=[5.0, 0.0, -5.0], source="controller"
+    )
+    g.on_command(cmd)
+    g.step()
+    return g, cmd
+
+
+def _run(spec, kind: str | None):
+    gw, cmd = _gateway(spec)
+    core = VerifierCore.for_spec(spec)
+    model = RmaeModel.new(spec.name, spec.D, spec.M)
+    core.model = model
+    core.on_command(cmd)
+    if kind is not None:
+        gw.plant.inject_rupture(2, kind, offset_mm=50.0)
+        gw.step()
+    report = AnomalyReport(answers_seq=1, t_ns=0, d=[0.0, 99.0, 0.0], flagged=[2], threshold=30.0)
+    actions = core.on_anomaly(report, 0.0)
+    assert [a.kind for a in actions] == ["take"]
+    ok, holder = gw.take_authority("verifier", True)
+    core.authority_granted(ok)
+    done = []
+    for _ in range(300):
+        out = core.on_frame(gw.frame())
+        if out.command is not None:
+            assert gw.on_command(out.command).applied
+        for a in out.actions:
+            done.append(a)
+            if a.kind == "offset":
+                assert gw.set_offset(a.muscle, a.l_mm).ok
+            if a.kind == "release":
+                gw.take_authority("verifier", False)
+        gw.step()
+        if not core.busy:
+            break
+    return core, done, gw
+
+
+@pytest.mark.parametrize(("kind", "verdict"), [("a", "a"), ("b", "b"), (None, "c")])
+def test_pull_test_classifies(spec, kind, verdict):
+    core, done, gw = _run(spec, kind)
+    assert core.verdicts == {2: verdict}
+    kinds = [a.kind for a in done]
+    assert kinds[-2:] == ["publish", "release"]
+    assert ("offset" in kinds) == (verdict == "b")
+    state = done[-2].state
+    assert state.version == 1 and state.states[1] == verdict
+    assert state.r == ([1, 0, 1] if verdict == "a" else [1, 1, 1])
+    assert gw.arbiter.authority.holder == "controller"
+
+
+def test_known_ruptured_muscles_are_not_tested_again(spec):
+    core, _, _ = _run(spec, "a")
+    report = AnomalyReport(answers_seq=1, t_ns=0, d=[0.0, 99.0, 0.0], flagged=[2], threshold=30.0)
+    assert core.on_anomaly(report, 1.0) == []
+
+
+def test_refused_authority_abandons(spec):
+    core = VerifierCore.for_spec(spec)
+    core.start([2], "manual")
+    core.authority_granted(False)
+    assert not core.busy and core.counts["authority_refused"] == 1
+    assert np.all(np.array(core.state.r) == 1)
