@@ -16,7 +16,7 @@ from __future__ import annotations
 import enum
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -79,9 +79,7 @@ class SimControls(Protocol):
 
     def repair(self, number: int) -> Result: ...
 
-    def set_effect(
-        self, name: str, params: dict[str, float], muscle: int | None = None
-    ) -> Result: ...
+    def set_effect(self, name: str, params: dict[str, Any], enable: bool = True) -> Result: ...
 
 
 @dataclass

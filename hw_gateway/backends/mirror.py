@@ -9,7 +9,7 @@ at the nominal posture.
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
@@ -85,5 +85,5 @@ class MirrorPlant(Plant):
         self._offset[i] = 0.0
         return OK
 
-    def set_effect(self, name: str, params: dict[str, float], muscle: int | None = None) -> Result:
+    def set_effect(self, name: str, params: dict[str, Any], enable: bool = True) -> Result:
         return Result(Code.UNSUPPORTED, "the mirror backend has no physical effects")

@@ -28,7 +28,9 @@ class SimConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
     kind: Literal["sim"] = "sim"
     seed: int = Field(0, ge=0, description="seeds sensor noise and everything random in the twin")
-    noise: bool = Field(False, description="add the twin's sensor noise to readings")
+    noise_theta_rad: float = Field(0.0, ge=0.0, description="joint encoder noise σ [rad]")
+    noise_tension_n: float = Field(0.0, ge=0.0, description="loadcell noise σ [N]")
+    noise_length_mm: float = Field(0.0, ge=0.0, description="motor encoder noise σ [mm]")
     effects: list[EffectSetting] = Field(default_factory=list, description="effects switched on")
 
     def build(self, spec: RobotSpec) -> SimBackend:
@@ -44,10 +46,15 @@ class SimBackend(Plant):
         self.twin: Any = None
 
     def _do_configure(self) -> Result:
-        from sim_plant import SimPlant  # MuJoCo loads only when a sim backend is used
+        # MuJoCo loads only when a sim backend is used
+        from sim_plant.plant import NoiseSpec, SimPlant
 
-        self.twin = SimPlant(self.spec, seed=self.config.seed, noise=self.config.noise)
-        for eff in self.config.effects:
+        c = self.config
+        noise = NoiseSpec(
+            theta_rad=c.noise_theta_rad, tension_n=c.noise_tension_n, length_mm=c.noise_length_mm
+        )
+        self.twin = SimPlant(self.spec, noise=noise, seed=c.seed)
+        for eff in c.effects:
             self.twin.set_effect(eff.name, **eff.params)
         self.twin.reset()
         return OK
@@ -81,21 +88,29 @@ class SimBackend(Plant):
             return Result(Code.REFUSED_STATE, "the twin is not configured")
         if kind not in ("a", "b"):
             return Result(Code.INVALID, f"rupture kind {kind!r} is not 'a' or 'b'")
-        self.twin.rupture(number, kind, offset_mm=offset_mm, hold_length_mm=hold_length_mm)
+        try:
+            self.twin.rupture(number, kind, offset_mm=offset_mm, hold_length_mm=hold_length_mm)
+        except ValueError as exc:  # sim_plant's PlantError: unknown muscle, already ruptured
+            return Result(Code.INVALID, str(exc))
         return OK
 
     def repair(self, number: int) -> Result:
         if self.twin is None:
             return Result(Code.REFUSED_STATE, "the twin is not configured")
-        self.twin.repair(number)
+        try:
+            self.twin.repair(number)
+        except ValueError as exc:
+            return Result(Code.INVALID, str(exc))
         return OK
 
-    def set_effect(self, name: str, params: dict[str, float], muscle: int | None = None) -> Result:
+    def set_effect(self, name: str, params: dict[str, Any], enable: bool = True) -> Result:
         if self.twin is None:
             return Result(Code.REFUSED_STATE, "the twin is not configured")
         try:
-            extra = {} if muscle is None else {"muscle": muscle}
-            self.twin.set_effect(name, **params, **extra)
+            if enable:
+                self.twin.set_effect(name, **params)
+            else:
+                self.twin.clear_effect(name, params.get("muscle"))
         except (KeyError, ValueError, TypeError) as exc:
-            return Result(Code.INVALID, str(exc))
+            return Result(Code.INVALID, f"effect {name!r}: {exc}")
         return OK
