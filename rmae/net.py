@@ -1,0 +1,218 @@
+"""The RMAE network as plain float32 numpy: batched forward passes, analytic gradients, Adam.
+
+Units (D+2M+3, 200, 30, D+M, 30, 200, D+2M); tanh after every layer but the last. The first three
+linear layers are the encoder ((θ, f, l, mask) → z), the last three the decoder (z → (θ, f, l)).
+All arrays here are in network units (see rmae.units). The weights live in one flat float32 buffer
+so that an optimiser step is a handful of vector operations; ``W[k]`` (in, out) and ``b[k]`` are
+views into it. rmae.torch_ref holds the same function in torch; tests compare the two.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rmae.errors import RmaeInputError
+
+F32 = np.float32
+HIDDEN = (200, 30)
+# Norms carry a tiny epsilon so their gradient at exactly zero is 0 rather than NaN.
+NORM_EPS = 1e-12
+# mask order: (θ, f, l) given
+MASKS = {"i": (1.0, 1.0, 0.0), "ii": (0.0, 1.0, 1.0), "iii": (1.0, 0.0, 1.0)}
+
+
+def layer_sizes(D: int, M: int) -> tuple[int, ...]:
+    return (D + 2 * M + 3, HIDDEN[0], HIDDEN[1], D + M, HIDDEN[1], HIDDEN[0], D + 2 * M)
+
+
+class RmaeNet:
+    """Weights plus the batched computations every RMAE algorithm is made of."""
+
+    def __init__(self, D: int, M: int, flat: np.ndarray | None = None) -> None:
+        if D < 1 or M < 1:
+            raise RmaeInputError(f"D and M must be >= 1, got D={D}, M={M}")
+        self.D, self.M = int(D), int(M)
+        self.sizes = layer_sizes(self.D, self.M)
+        shapes = [(a, b) for a, b in zip(self.sizes[:-1], self.sizes[1:], strict=True)]
+        n = sum(a * b + b for a, b in shapes)
+        if flat is None:
+            flat = np.zeros(n, dtype=F32)
+        flat = np.ascontiguousarray(flat, dtype=F32)
+        if flat.shape != (n,):
+            raise RmaeInputError(f"weights: expected {n} float32 values, got {flat.shape}")
+        self.flat = flat
+        self.W: list[np.ndarray] = []
+        self.b: list[np.ndarray] = []
+        off = 0
+        for a, b in shapes:
+            self.W.append(flat[off : off + a * b].reshape(a, b))
+            off += a * b
+            self.b.append(flat[off : off + b])
+            off += b
+        self._variants: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+
+    # ----------------------------------------------------------------- construction
+    @classmethod
+    def initialised(cls, D: int, M: int, rng: np.random.Generator) -> RmaeNet:
+        """Uniform(±1/sqrt(fan_in)) weights and biases, as torch.nn.Linear does."""
+        net = cls(D, M)
+        for W, b in zip(net.W, net.b, strict=True):
+            bound = 1.0 / np.sqrt(W.shape[0])
+            W[...] = rng.uniform(-bound, bound, W.shape)
+            b[...] = rng.uniform(-bound, bound, b.shape)
+        return net
+
+    def copy(self) -> RmaeNet:
+        return RmaeNet(self.D, self.M, self.flat.copy())
+
+    def changed(self) -> None:
+        """Call after writing into ``flat``: drops the cached per-mask input layers."""
+        self._variants.clear()
+
+    @property
+    def n_in(self) -> int:
+        return self.sizes[0]
+
+    @property
+    def n_z(self) -> int:
+        return self.D + self.M
+
+    @property
+    def n_out(self) -> int:
+        return self.D + 2 * self.M
+
+    # ----------------------------------------------------------------- layout helpers
+    def split(self, out: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        D, M = self.D, self.M
+        return out[..., :D], out[..., D : D + M], out[..., D + M :]
+
+    def make_input(
+        self, theta: np.ndarray, f: np.ndarray, l: np.ndarray, mask: np.ndarray
+    ) -> np.ndarray:
+        """(B, D+2M+3) rows (θ·m_θ, f·m_f, l·m_l, mask) from (B, ·) parts and (B, 3) masks."""
+        D, M = self.D, self.M
+        x = np.empty((theta.shape[0], self.n_in), dtype=F32)
+        x[:, :D] = theta * mask[:, 0:1]
+        x[:, D : D + M] = f * mask[:, 1:2]
+        x[:, D + M : D + 2 * M] = l * mask[:, 2:3]
+        x[:, D + 2 * M :] = mask
+        return x
+
+    def _variant(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """Input layer restricted to the given parts, with the mask folded into the bias."""
+        cached = self._variants.get(name)
+        if cached is not None:
+            return cached
+        D, M = self.D, self.M
+        W0, b0 = self.W[0], self.b[0]
+        rows = {
+            "i": np.r_[0:D, D : D + M],
+            "ii": np.r_[D : D + 2 * M],
+            "iii": np.r_[0:D, D + M : D + 2 * M],
+        }[name]
+        mask = np.asarray(MASKS[name], dtype=F32)
+        entry = (np.ascontiguousarray(W0[rows]), (b0 + mask @ W0[D + 2 * M :]).astype(F32))
+        self._variants[name] = entry
+        return entry
+
+    # ----------------------------------------------------------------- forward passes
+    def encode_input(self, x: np.ndarray) -> np.ndarray:
+        W, b = self.W, self.b
+        h = np.tanh(x @ W[0] + b[0])
+        h = np.tanh(h @ W[1] + b[1])
+        z: np.ndarray = np.tanh(h @ W[2] + b[2])
+        return z
+
+    def encode_parts(self, name: str, a: np.ndarray, c: np.ndarray) -> np.ndarray:
+        """z from the two given parts of mask ``name``: i (θ, f), ii (f, l), iii (θ, l)."""
+        W0, b0 = self._variant(name)
+        na = a.shape[-1]
+        h = np.tanh(a @ W0[:na] + c @ W0[na:] + b0)
+        h = np.tanh(h @ self.W[1] + self.b[1])
+        z: np.ndarray = np.tanh(h @ self.W[2] + self.b[2])
+        return z
+
+    def decode(self, z: np.ndarray) -> np.ndarray:
+        W, b = self.W, self.b
+        h = np.tanh(z @ W[3] + b[3])
+        h = np.tanh(h @ W[4] + b[4])
+        out: np.ndarray = h @ W[5] + b[5]
+        return out
+
+    def decode_acts(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Decoder output plus the two hidden activations its gradient needs."""
+        W, b = self.W, self.b
+        h1 = np.tanh(z @ W[3] + b[3])
+        h2 = np.tanh(h1 @ W[4] + b[4])
+        return h1, h2, h2 @ W[5] + b[5]
+
+    def decode_vjp(self, h1: np.ndarray, h2: np.ndarray, g_out: np.ndarray) -> np.ndarray:
+        """∂L/∂z from ∂L/∂out through the decoder (rows independent)."""
+        W = self.W
+        g = (g_out @ W[5].T) * (1.0 - h2 * h2)
+        g = (g @ W[4].T) * (1.0 - h1 * h1)
+        g_z: np.ndarray = g @ W[3].T
+        return g_z
+
+    def forward(self, x: np.ndarray) -> np.ndarray:
+        return self.decode(self.encode_input(x))
+
+    # ----------------------------------------------------------------- training
+    def loss_and_grad(
+        self, x: np.ndarray, target: np.ndarray, w_out: np.ndarray, l_keep: np.ndarray
+    ) -> tuple[float, np.ndarray]:
+        """Mean over rows of w_θ‖Δθ‖ + w_f‖Δf‖ + w_l‖l_keep⊗Δl‖ and its gradient (flat).
+
+        ``w_out`` is (w_θ, w_f, w_l); ``l_keep`` (M,) or (B, M) zeroes the dropped l terms.
+        """
+        W, b = self.W, self.b
+        acts = [x]
+        h = x
+        for k in range(5):
+            h = np.tanh(h @ W[k] + b[k])
+            acts.append(h)
+        out = h @ W[5] + b[5]
+        D, M = self.D, self.M
+        diff = out - target
+        diff[:, D + M :] *= l_keep
+        g_out = np.empty_like(diff)
+        total = 0.0
+        inv_b = 1.0 / x.shape[0]
+        for (lo, hi), w in zip(((0, D), (D, D + M), (D + M, D + 2 * M)), w_out, strict=True):
+            part = diff[:, lo:hi]
+            norm = np.sqrt((part * part).sum(axis=1, keepdims=True) + NORM_EPS)
+            total += float(w * norm.sum() * inv_b)
+            g_out[:, lo:hi] = part * (w * inv_b / norm)
+        g_out[:, D + M :] *= l_keep
+        grad = np.empty_like(self.flat)
+        view = RmaeNet(D, M, grad)  # W/b views into ``grad``
+        g = g_out
+        for k in range(5, -1, -1):
+            view.W[k][...] = acts[k].T @ g
+            view.b[k][...] = g.sum(axis=0)
+            if k:
+                g = (g @ W[k].T) * (1.0 - acts[k] * acts[k])
+        return total, grad
+
+
+class Adam:
+    """Adam on a flat float32 buffer, step for step the same update as torch.optim.Adam."""
+
+    def __init__(
+        self, n: int, lr: float = 1e-3, betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8
+    ) -> None:
+        self.lr, self.b1, self.b2, self.eps = lr, betas[0], betas[1], eps
+        self.m = np.zeros(n, dtype=F32)
+        self.v = np.zeros(n, dtype=F32)
+        self.t = 0
+
+    def step(self, params: np.ndarray, grad: np.ndarray) -> None:
+        self.t += 1
+        self.m *= F32(self.b1)
+        self.m += F32(1.0 - self.b1) * grad
+        self.v *= F32(self.b2)
+        self.v += F32(1.0 - self.b2) * grad * grad
+        bc1 = 1.0 - self.b1**self.t
+        bc2_sqrt = np.sqrt(1.0 - self.b2**self.t)
+        denom = np.sqrt(self.v) / F32(bc2_sqrt) + F32(self.eps)
+        params -= F32(self.lr / bc1) * self.m / denom

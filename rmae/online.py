@@ -1,0 +1,174 @@
+"""Online learning of RMAE from the robot's own sensor frames (fast numpy path, analytic grads).
+
+A frame becomes a training sample when the robot is stationary (θ and l steady over the last
+``still_frames`` frames) and θ or f moved farther than a threshold from the previous sample. Once
+more than N_thre samples are held, every new sample triggers one update: N_data random earlier
+samples + the latest + one (0, 0, 0) sample, each with all three masks, 3 × (N_data + 2) rows,
+N_epoch epochs of minibatches of N_batch rows (N_online_batch read as the minibatch size, as for
+the initial training), Adam, loss L_online = L_initial. With rupture r: f_i = 0, l_i replaced by
+h_dec,l(h_enc,i(θ, f))_i and the l_i term dropped (L'_online).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from rmae import units, validate
+from rmae.errors import RmaeInputError
+from rmae.model import RmaeModel
+from rmae.net import F32, Adam
+from rmae.params import OnlineParams
+from rmae.training import MASK_TABLE
+
+_ONLINEPARAMS = OnlineParams()
+
+
+@dataclass
+class ObserveResult:
+    taken: bool = False
+    updated: bool = False
+    loss: float | None = None
+
+
+class OnlineLearner:
+    """Owns the sample store and updates ``model`` in place (``model.version`` counts updates)."""
+
+    def __init__(
+        self,
+        model: RmaeModel,
+        params: OnlineParams = _ONLINEPARAMS,
+        r: object = None,
+        seed: int = 0,
+    ) -> None:
+        self.model, self.params = model, params
+        self.r = validate.rupture(r, model.M)
+        self.rng = np.random.default_rng(seed)
+        self.adam = Adam(model.net.flat.size, lr=params.lr)
+        self.paused = False
+        self._data: list[np.ndarray] = []  # rows (θ, f, l) in network units
+        self._window: deque[np.ndarray] = deque(maxlen=params.still_frames)
+        self._w = np.array([params.weights.w_theta, params.weights.w_f, params.weights.w_l], F32)
+
+    # ----------------------------------------------------------------- state
+    @property
+    def n_samples(self) -> int:
+        return len(self._data)
+
+    def samples(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The accumulated samples in physical units (θ [rad], f [N], l [mm])."""
+        D, M = self.model.D, self.model.M
+        a = np.asarray(self._data, dtype=F32).reshape(-1, D + 2 * M)
+        return units.state_from_net(a[:, :D], a[:, D : D + M], a[:, D + M :])
+
+    def set_rupture(self, r: object) -> None:
+        self.r = validate.rupture(r, self.model.M)
+
+    def set_model(self, model: RmaeModel) -> None:
+        """Switch to another model (e.g. a restored snapshot); the optimiser starts afresh."""
+        if (model.D, model.M) != (self.model.D, self.model.M):
+            raise RmaeInputError("set_model: D or M differ from the current model")
+        self.model = model
+        self.adam = Adam(model.net.flat.size, lr=self.params.lr)
+
+    def reset(self) -> None:
+        """Drops every accumulated sample (rupture protocol); the model is kept."""
+        self._data.clear()
+        self._window.clear()
+
+    def pause(self) -> None:
+        self.paused = True
+
+    def resume(self) -> None:
+        self.paused = False
+
+    # ----------------------------------------------------------------- frames
+    def observe(self, theta_rad: object, f_n: object, l_mm: object) -> ObserveResult:
+        """Feed one sensor frame; takes a sample and updates when the rule says so."""
+        row = self._row(theta_rad, f_n, l_mm)
+        self._window.append(row)
+        if self.paused or not self._stationary() or not self._far(row):
+            return ObserveResult()
+        return self._take(row)
+
+    def add_sample(self, theta_rad: object, f_n: object, l_mm: object) -> ObserveResult:
+        """Add a sample bypassing the stationary/distance rule (then update as usual)."""
+        row = self._row(theta_rad, f_n, l_mm)
+        if self.paused:
+            return ObserveResult()
+        return self._take(row)
+
+    def _row(self, theta_rad: object, f_n: object, l_mm: object) -> np.ndarray:
+        D, M = self.model.D, self.model.M
+        th = units.theta_to_net(validate.vector("theta_rad", theta_rad, D))
+        f = units.f_to_net(validate.vector("f_n", f_n, M))
+        l = units.l_to_net(validate.vector("l_mm", l_mm, M))
+        return np.concatenate((th, f, l))
+
+    def _stationary(self) -> bool:
+        p, D, M = self.params, self.model.D, self.model.M
+        if len(self._window) < p.still_frames:
+            return False
+        w = np.asarray(self._window)
+        dth = np.ptp(w[:, :D], axis=0).max() / units.THETA_NET_PER_RAD
+        dl = np.ptp(w[:, D + M :], axis=0).max() / units.L_NET_PER_MM
+        return bool(dth < p.still_theta_rad and dl < p.still_l_mm)
+
+    def _far(self, row: np.ndarray) -> bool:
+        if not self._data:
+            return True
+        p, D, M = self.params, self.model.D, self.model.M
+        last = self._data[-1]
+        dth = np.abs(row[:D] - last[:D]).max() / units.THETA_NET_PER_RAD
+        df = np.abs(row[D : D + M] - last[D : D + M]).max() / units.F_NET_PER_N
+        return bool(dth > p.theta_thre_rad or df > p.f_thre_n)
+
+    def _take(self, row: np.ndarray) -> ObserveResult:
+        self._data.append(row)
+        if len(self._data) > self.params.max_samples:
+            del self._data[0]
+        if len(self._data) <= self.params.n_thre:
+            return ObserveResult(taken=True)
+        return ObserveResult(taken=True, updated=True, loss=self.update())
+
+    # ----------------------------------------------------------------- the update
+    def batch_rows(self) -> np.ndarray:
+        """The N_data random + latest + zero rows, with L'_online's substitution applied."""
+        p, net = self.params, self.model.net
+        D, M = net.D, net.M
+        n = len(self._data)
+        pick = self.rng.choice(n - 1, size=min(p.n_data, n - 1), replace=False)
+        data = np.asarray(self._data, dtype=F32)
+        rows = np.concatenate((data[pick], data[-1:], np.zeros((1, D + 2 * M), F32)))
+        if not self.r.all():
+            rows[:, D : D + M] *= self.r
+            out = net.decode(net.encode_parts("i", rows[:, :D], rows[:, D : D + M]))
+            broken = self.r == 0
+            rows[:, D + M :][:, broken] = out[:, D + M :][:, broken]
+        return rows
+
+    def update(self) -> float:
+        """One online update on fresh rows; returns the mean loss of its last epoch."""
+        p, net = self.params, self.model.net
+        D, M = net.D, net.M
+        rows = self.batch_rows()
+        k = rows.shape[0]
+        y = np.tile(rows, (3, 1))
+        mask = np.repeat(MASK_TABLE, k, axis=0)
+        x = net.make_input(y[:, :D], y[:, D : D + M], y[:, D + M :], mask)
+        last = 0.0
+        for _ in range(p.epochs):
+            perm = self.rng.permutation(y.shape[0])
+            total = 0.0
+            for lo in range(0, y.shape[0], p.batch_size):
+                idx = perm[lo : lo + p.batch_size]
+                loss, grad = net.loss_and_grad(x[idx], y[idx], self._w, self.r)
+                self.adam.step(net.flat, grad)
+                total += loss * idx.size
+            last = total / y.shape[0]
+        net.changed()
+        self.model.version += 1
+        self.model.r = self.r.copy()
+        return last

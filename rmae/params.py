@@ -1,0 +1,123 @@
+"""The paper's constants: one frozen dataclass per algorithm, the paper's values as defaults."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from rmae.errors import RmaeInputError
+
+
+@dataclass(frozen=True)
+class PartWeights:
+    """w_θ, w_f, w_l of L_initial / L_online."""
+
+    w_theta: float = 1.0
+    w_f: float = 10.0
+    w_l: float = 100.0
+
+
+@dataclass(frozen=True)
+class InitParams:
+    """Initial training. ``batch_size`` is N_init_batch (see rmae.training for why)."""
+
+    batch_size: int = 100
+    epochs: int = 100
+    n_samples: int = 40000
+    test_fraction: float = 0.1
+    # The paper leaves the step size open ("various values were tried"); a geometric decay from
+    # lr to lr_final over the epochs gets θ to the ~0.01 target where a constant 1e-3 stalls
+    # near 0.03 rad (analytic 1-DOF stand-in: θ 0.009, f 0.003, l 0.0007 RMSE in 18 s).
+    lr: float = 3e-3
+    lr_final: float = 3e-5
+    backend: str = "numpy"
+    weights: PartWeights = PartWeights()
+
+
+@dataclass(frozen=True)
+class OnlineParams:
+    """Online learning; thresholds decide when a frame becomes a training sample."""
+
+    n_thre: int = 10
+    n_data: int = 10
+    batch_size: int = 10
+    epochs: int = 10
+    lr: float = 1e-3
+    weights: PartWeights = PartWeights()
+    # a sample is taken when θ or f moved this far (max over components) from the last sample
+    theta_thre_rad: float = 0.03
+    f_thre_n: float = 10.0
+    # "stationary": over the last ``still_frames`` frames θ and l varied less than these
+    still_frames: int = 20
+    still_theta_rad: float = 0.003
+    still_l_mm: float = 0.5
+    max_samples: int = 10000
+
+    def __post_init__(self) -> None:
+        if self.n_data > self.n_thre:
+            raise RmaeInputError("n_data must be <= n_thre (paper: N_data <= N_thre)")
+
+
+@dataclass(frozen=True)
+class ZSearchParams:
+    """The latent z-update loop shared by controller, estimator A' and the offset re-init."""
+
+    epochs: int = 10
+    n_batch: int = 10
+    gamma_max: float = 0.5
+
+
+ZSEARCH_DEFAULT = ZSearchParams()
+
+
+@dataclass(frozen=True)
+class ControlParams:
+    w1: float = 1.0
+    w2: float = 1.0
+    w3: float = 0.01
+    w4: float = 10.0
+    dtheta_rad: float = 0.01  # Δθ of the finite-difference muscle Jacobian
+    search: ZSearchParams = ZSEARCH_DEFAULT
+
+
+@dataclass(frozen=True)
+class EstimateParams:
+    w5: float = 10.0
+    w6: float = 1.0
+    w7: float = 1.0
+    search: ZSearchParams = ZSEARCH_DEFAULT
+
+
+@dataclass(frozen=True)
+class DetectParams:
+    """``sigma_floor_*`` regularise Σ_e: Σ + diag(σ_f², σ_l²) in network units (see detector)."""
+
+    n_data: int = 50
+    c_thre: float = 30.0
+    min_samples: int = 50
+    sigma_floor_f_n: float = 0.5
+    sigma_floor_l_mm: float = 0.5
+
+
+@dataclass(frozen=True)
+class VerifyParams:
+    dl_pull_mm: float = 10.0
+    df_thre_n: float = 10.0
+    dl_thre_mm: float = 30.0
+    dl_max_mm: float = 100.0
+    settle_frames: int = 100  # frames to wait for the tension rise before calling it (a)
+    w8: float = 1.0
+    w9: float = 1.0
+    w10: float = 1.0
+    search: ZSearchParams = ZSEARCH_DEFAULT
+
+    @classmethod
+    def from_control(cls, control: object, **overrides: object) -> VerifyParams:
+        """Thresholds from a schemas.robot.ControlSpec (duck-typed: rmae does not import it)."""
+        base = dict(
+            dl_pull_mm=float(control.dl_verify_pull_mm),  # type: ignore[attr-defined]
+            df_thre_n=float(control.df_verify_thre_n),  # type: ignore[attr-defined]
+            dl_thre_mm=float(control.dl_verify_thre_mm),  # type: ignore[attr-defined]
+            dl_max_mm=float(control.dl_verify_max_mm),  # type: ignore[attr-defined]
+        )
+        base.update(overrides)  # type: ignore[arg-type]
+        return cls(**base)  # type: ignore[arg-type]

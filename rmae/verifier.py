@@ -1,0 +1,148 @@
+"""Rupture verification: the pull test state machine and the length-offset re-initialisation.
+
+``PullTest`` is driven one sensor frame at a time (``step``), so an in-process experiment and a bus
+service drive it the same way; ``run_pull_test`` drives it against any ``PlantLike``.
+Pull test for muscle i: command l_ref,i = l_cur,i − Δl_pull (never below the l_ref it had before
+the test minus Δl_max: the winding safety limit). If f_i rises by more than Δf_thre within
+``settle_frames`` the muscle works: (b) when |l_cur,i − l_ref,i| > Δl_thre, l_ref,i being the
+command the muscle had before the test (the wire end fell off and the motor wound it in), else (c).
+No rise: (a), ruptured. ``reinit_length`` runs the z-update loop on
+L_verify = w8‖θ − θ_cur‖ + w9‖f − f_cur‖ + w10‖r_offset⊗(l − l_cur)‖ from z = h_enc,i(θ_cur, f_cur)
+and returns l_est = h_dec,l(z).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import StrEnum
+from typing import Protocol
+
+import numpy as np
+
+from rmae import units, validate
+from rmae.errors import RmaeInputError
+from rmae.infer import net_inputs
+from rmae.model import RmaeModel
+from rmae.params import VerifyParams
+from rmae.zsearch import NormTerm, search
+
+_VERIFYPARAMS = VerifyParams()
+
+
+class Verdict(StrEnum):
+    RUPTURED = "a"
+    OFFSET = "b"
+    FALSE_ALARM = "c"
+
+
+@dataclass
+class VerifyStep:
+    l_ref_mm: float | None  # the command to send for the muscle this frame (None: none)
+    verdict: Verdict | None  # set on the frame the test ends
+    df_n: float  # tension rise so far
+    dl_mm: float  # l_cur,i − l_ref,i(before the test)
+
+
+class PullTest:
+    """Non-blocking pull test of one muscle (index ``i``, 0-based)."""
+
+    def __init__(
+        self, i: int, l_ref_before_mm: float, params: VerifyParams = _VERIFYPARAMS
+    ) -> None:
+        self.i = validate.count("i", i, minimum=0)
+        self.l_ref_before_mm = float(validate.vector("l_ref_before_mm", [l_ref_before_mm], 1)[0])
+        self.params = params
+        self.frames = 0
+        self.f0_n: float | None = None
+        self.l_pull_mm: float | None = None
+        self.verdict: Verdict | None = None
+
+    @property
+    def done(self) -> bool:
+        return self.verdict is not None
+
+    def step(self, f_n: object, l_mm: object) -> VerifyStep:
+        """Feed one frame (f [N], l [mm], all muscles); returns the command and any verdict."""
+        f = np.asarray(f_n, dtype=np.float64)
+        l = np.asarray(l_mm, dtype=np.float64)
+        if f.ndim != 1 or f.shape != l.shape or self.i >= f.shape[0]:
+            raise RmaeInputError(f"step: f_n and l_mm must be equal (M,) vectors, muscle {self.i}")
+        if not (np.isfinite(f[self.i]) and np.isfinite(l[self.i])):
+            raise RmaeInputError(f"step: non-finite reading for muscle index {self.i}")
+        fi, li = float(f[self.i]), float(l[self.i])
+        p = self.params
+        dl = li - self.l_ref_before_mm
+        if self.done:
+            return VerifyStep(None, self.verdict, 0.0, dl)
+        if self.f0_n is None:
+            self.f0_n = fi
+            self.l_pull_mm = max(li - p.dl_pull_mm, self.l_ref_before_mm - p.dl_max_mm)
+            return VerifyStep(self.l_pull_mm, None, 0.0, dl)
+        self.frames += 1
+        df = fi - self.f0_n
+        if df > p.df_thre_n:
+            self.verdict = Verdict.OFFSET if abs(dl) > p.dl_thre_mm else Verdict.FALSE_ALARM
+        elif self.frames >= p.settle_frames:
+            self.verdict = Verdict.RUPTURED
+        return VerifyStep(self.l_pull_mm, self.verdict, df, dl)
+
+
+class PlantLike(Protocol):
+    """What the pull test needs from a plant: frames in, one muscle's l_ref out, one period on."""
+
+    def read_sensors(self) -> tuple[np.ndarray, np.ndarray]:
+        """(f [N] (M,), l [mm] (M,)) of the latest frame."""
+        ...
+
+    def send_length(self, i: int, l_ref_mm: float) -> None:
+        """Command l_ref [mm] for muscle index i (the others keep their command)."""
+        ...
+
+    def wait_period(self) -> None:
+        """Advance (or wait) one control period."""
+        ...
+
+
+def run_pull_test(
+    plant: PlantLike, i: int, l_ref_before_mm: float, params: VerifyParams = _VERIFYPARAMS
+) -> tuple[Verdict, list[VerifyStep]]:
+    """Blocking driver: steps a PullTest until it has a verdict (bounded by settle_frames)."""
+    test = PullTest(i, l_ref_before_mm, params)
+    log: list[VerifyStep] = []
+    for _ in range(params.settle_frames + 2):
+        f, l = plant.read_sensors()
+        st = test.step(f, l)
+        log.append(st)
+        if st.verdict is not None:
+            return st.verdict, log
+        if st.l_ref_mm is not None:
+            plant.send_length(i, st.l_ref_mm)
+        plant.wait_period()
+    raise RuntimeError("pull test did not finish within settle_frames")  # unreachable by design
+
+
+def reinit_length(
+    model: RmaeModel,
+    i: int,
+    theta_cur_rad: object,
+    f_cur_n: object,
+    l_cur_mm: object,
+    params: VerifyParams = _VERIFYPARAMS,
+) -> np.ndarray:
+    """l_est [mm] (M,) from L_verify; re-initialise muscle i's length origin to l_est[i]."""
+    M, D = model.M, model.D
+    validate.count("i", i, minimum=0)
+    if i >= M:
+        raise RmaeInputError(f"i: muscle index {i} out of range for M={M}")
+    th, f, _ = net_inputs(model, "i", theta_cur_rad, f_cur_n, None)
+    l = units.l_to_net(validate.vector("l_cur_mm", l_cur_mm, M))[None, :]
+    r_off = np.ones(M, dtype=np.float32)
+    r_off[i] = 0.0
+    net = model.net
+    terms = [
+        NormTerm(0, D, params.w8, target=th),
+        NormTerm(D, D + M, params.w9, target=f),
+        NormTerm(D + M, D + 2 * M, params.w10, target=l, mask=r_off),
+    ]
+    res = search(net, net.encode_parts("i", th, f), terms, params.search)
+    return units.l_from_net(res.out[0, D + M :])
