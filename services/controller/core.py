@@ -85,8 +85,8 @@ class ControllerCore:
         if key not in self.tau_cache:
             if len(self.tau_cache) > 256:
                 self.tau_cache.clear()
-            tau = self._geometric().tau_ref_nm(theta_ref)
-            self.tau_cache[key] = np.asarray(tau, dtype=float)
+            tau = self._geometric().tau_ref_nm(np.asarray(theta_ref, dtype=float)[None, :])
+            self.tau_cache[key] = np.asarray(tau, dtype=float)[0]
         return self.tau_cache[key]
 
     def _geometric(self) -> Any:

@@ -30,3 +30,12 @@ def make_plant(elbow1, backend_kind):
     yield _make
     for p in made:
         p.shutdown()
+
+
+@pytest.fixture
+def endpoint():
+    from services.runtime.router import free_tcp_endpoint, router
+
+    ep = free_tcp_endpoint()
+    with router([ep]):
+        yield ep

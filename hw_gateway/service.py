@@ -1,0 +1,172 @@
+"""The gateway process: a plant behind arbitration, on the bus.
+
+It serves the robot description latched on ``rmae/<robot>/spec``, publishes one ``SensorFrame``
+per control period on ``sensors``, applies ``command`` messages through the arbiter (authority,
+limits, watchdog) and answers requests under ``svc/gateway/``: ``authority``, ``set_offset`` and,
+for simulated backends only, ``sim_rupture``, ``sim_repair``, ``sim_effect``.
+
+Lock-step mode: after publishing frame k the plant advances only when the authority's command
+answering k has arrived, or ``step_timeout_s`` has passed. Real-time mode follows the wall clock.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from typing import Any
+
+from hw_gateway.core import GatewayCore
+from hw_gateway.safety import Arbiter
+from hw_gateway.settings import GatewaySettings
+from schemas import keys
+from schemas.messages import (
+    AuthorityRequest,
+    LatchedSpec,
+    LengthCommand,
+    Reply,
+    SensorFrame,
+    SetOffsetRequest,
+    SimEffectRequest,
+    SimRepairRequest,
+    SimRuptureRequest,
+)
+from schemas.robots import load_robot
+from services.runtime.service import ServiceBase, install_stop_signals
+
+log = logging.getLogger("hw_gateway")
+
+
+class GatewayService(ServiceBase):
+    name = "gateway"
+    spec_from_bus = False  # the gateway is where the spec comes from
+
+    def __init__(self, settings: GatewaySettings, **kw: Any) -> None:
+        super().__init__(settings, **kw)
+        self.gs = settings
+        spec = load_robot(settings.robot)
+        self.set_spec(spec)
+        plant = settings.backend.build(spec)
+        arbiter = Arbiter.for_control(spec.control, settings.watchdog_timeout_s)
+        source = "sim" if settings.backend.kind in ("sim", "mirror") else "hw"
+        self.core = GatewayCore(spec, plant, arbiter, source=source)  # type: ignore[arg-type]
+        self._answered = threading.Event()
+        self.loop_error: str | None = None
+
+    # --- setup ---------------------------------------------------------------------------------
+    def setup(self) -> None:
+        assert self.spec is not None
+        self.core.start()
+        r = self.robot
+        self.spec_out = self.latched(keys.spec(r), LatchedSpec)
+        self.spec_out.put(LatchedSpec(spec=self.spec))
+        self.frames_out = self.publisher(keys.sensors(r), SensorFrame)
+        self.subscribe(keys.command(r), LengthCommand, self.on_command)
+        self.serve("authority", AuthorityRequest, self.on_authority)
+        self.serve("set_offset", SetOffsetRequest, self.on_set_offset)
+        if self.core.sim_controls() is not None:
+            self.serve("sim_rupture", SimRuptureRequest, self.on_sim_rupture)
+            self.serve("sim_repair", SimRepairRequest, self.on_sim_repair)
+            self.serve("sim_effect", SimEffectRequest, self.on_sim_effect)
+
+    def teardown(self) -> None:
+        self.core.stop()
+
+    def status_detail(self) -> dict[str, Any]:
+        return {
+            **self.core.status(),
+            "lockstep": self.gs.lockstep,
+            "backend": self.gs.backend.kind,
+            "loop_error": self.loop_error,
+        }
+
+    # --- handlers (worker threads) -------------------------------------------------------------
+    def on_command(self, cmd: LengthCommand) -> None:
+        d = self.core.on_command(cmd)
+        if d.refused is not None:
+            n = self.counters.reject(f"command:{d.refused.value}")
+            if n <= 3 or n % 100 == 0:
+                log.warning("command from %s refused: %s (#%d)", cmd.source, d.refused.value, n)
+        elif self.core.answered():
+            self._answered.set()
+
+    def on_authority(self, req: AuthorityRequest) -> Reply:
+        ok, holder = self.core.take_authority(req.source, req.take)
+        err = None if ok else f"authority is held by {holder}"
+        return Reply(ok=ok, error=err, detail={"holder": holder})
+
+    def on_set_offset(self, req: SetOffsetRequest) -> Reply:
+        return self._reply(self.core.set_offset(req.muscle, req.l_mm))
+
+    def on_sim_rupture(self, req: SimRuptureRequest) -> Reply:
+        sim = self.core.sim_controls()
+        assert sim is not None
+        with self.core.lock:
+            res = sim.inject_rupture(req.muscle, req.kind, offset_mm=req.offset_mm)
+        log.info("sim: rupture (%s) of #%d: %s", req.kind, req.muscle, res.code.value)
+        return self._reply(res, t_s=self.core.t_s)
+
+    def on_sim_repair(self, req: SimRepairRequest) -> Reply:
+        sim = self.core.sim_controls()
+        assert sim is not None
+        with self.core.lock:
+            res = sim.repair(req.muscle)
+        return self._reply(res, t_s=self.core.t_s)
+
+    def on_sim_effect(self, req: SimEffectRequest) -> Reply:
+        sim = self.core.sim_controls()
+        assert sim is not None
+        with self.core.lock:
+            res = sim.set_effect(req.name, dict(req.params), enable=req.enable)
+        return self._reply(res)
+
+    @staticmethod
+    def _reply(res: Any, **detail: Any) -> Reply:
+        return Reply(
+            ok=res.ok, error=None if res.ok else f"{res.code.value}: {res.reason}", detail=detail
+        )
+
+    # --- the loop ------------------------------------------------------------------------------
+    def run(self) -> int:
+        install_stop_signals(self.stop_event)
+        with self:
+            try:
+                self.loop()
+            except Exception as exc:
+                self.loop_error = repr(exc)
+                log.exception("gateway loop failed")
+                return 1
+        log.info("gateway stopped")
+        return 0
+
+    def loop(self, max_frames: int | None = None) -> None:
+        """Publish, wait (answer or clock), step; until stopped or ``duration_s``/``max_frames``."""
+        period = self.core.plant.period_s
+        rate = self.gs.rate_hz or 1.0 / period
+        next_tick = time.monotonic()
+        n = 0
+        while not self.stop_event.is_set():
+            self._answered.clear()
+            self.frames_out.put(self.core.frame())
+            if self.gs.lockstep:
+                deadline = time.monotonic() + self.gs.step_timeout_s
+                while not self._answered.wait(0.005):
+                    if self.stop_event.is_set() or time.monotonic() >= deadline:
+                        break
+            else:
+                next_tick += 1.0 / rate
+                self.stop_event.wait(max(0.0, next_tick - time.monotonic()))
+            self.core.step()
+            n += 1
+            if max_frames is not None and n >= max_frames:
+                return
+            if self.gs.duration_s is not None and self.core.t_s >= self.gs.duration_s:
+                return
+
+
+def main() -> int:
+    settings = GatewaySettings.load()
+    logging.basicConfig(
+        level=settings.log_level, format="%(asctime)s %(name)s %(levelname)s %(message)s"
+    )
+    return GatewayService(settings).run()
