@@ -9,6 +9,7 @@ Ids are one counter per node starting at 0 (the node itself), as rmw_zenoh count
 
 from __future__ import annotations
 
+import json
 import logging
 import threading
 import time
@@ -167,12 +168,32 @@ class RosNode:
 
 def ros_graph(session: zenoh.Session, domain_id: int = 0, timeout_s: float = 1.0) -> list[Entity]:
     """Every rmw_zenoh entity alive in ``domain_id``, as its liveliness token describes it."""
-    out: list[Entity] = []
+    tokens: set[str] = set()
     for reply in session.liveliness().get(f"{ADMIN_SPACE}/{domain_id}/**", timeout=timeout_s):
-        if reply.ok is None:
-            continue
+        if reply.ok is not None:
+            tokens.add(str(reply.ok.key_expr))  # a session's own tokens may come twice
+    out: list[Entity] = []
+    for token in sorted(tokens):
         try:
-            out.append(parse_token(str(reply.ok.key_expr)))
+            out.append(parse_token(token))
         except RmwFormatError as exc:
             log.warning("ignoring liveliness token: %s", exc)
     return out
+
+
+def zenoh_config(
+    mode: str = "client",
+    connect: list[str] | None = None,
+    listen: list[str] | None = None,
+    connect_timeout_ms: int = 3000,
+) -> zenoh.Config:
+    """A Zenoh config for a ROS-side session: multicast scouting off, as rmw_zenoh has it."""
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps(mode))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("connect/endpoints", json.dumps(list(connect or [])))
+    conf.insert_json5("listen/endpoints", json.dumps(list(listen or [])))
+    if mode == "client":
+        # wait a while for the router instead of failing at once when it starts after us
+        conf.insert_json5("connect/timeout_ms", str(int(connect_timeout_ms)))
+    return conf
