@@ -58,15 +58,27 @@ def _bodies(spec: RobotSpec, world: ET.Element) -> dict[str, ET.Element]:
         )
         for j in (j for j in spec.joints if j.body == b.name):
             ET.SubElement(
-                e, "joint", name=j.name, type="hinge", axis=_v(j.axis), range=_v(j.range_rad),
-                limited="true", damping=f"{j.damping_nms_per_rad:.12g}",
-                frictionloss=f"{j.frictionloss_nm:.12g}", armature=f"{j.armature_kgm2:.12g}",
-            )  # fmt: skip
+                e,
+                "joint",
+                name=j.name,
+                type="hinge",
+                axis=_v(j.axis),
+                range=_v(j.range_rad),
+                limited="true",
+                damping=f"{j.damping_nms_per_rad:.12g}",
+                frictionloss=f"{j.frictionloss_nm:.12g}",
+                armature=f"{j.armature_kgm2:.12g}",
+            )
         ET.SubElement(
-            e, "geom", name=f"{b.name}_visual", type="capsule",
+            e,
+            "geom",
+            name=f"{b.name}_visual",
+            type="capsule",
             fromto=_v((0, 0, 0, *b.visual_to_m)),
-            size=f"{b.visual_radius_m:.12g}", rgba="0.75 0.7 0.6 1", group="0",
-        )  # fmt: skip
+            size=f"{b.visual_radius_m:.12g}",
+            rgba="0.75 0.7 0.6 1",
+            group="0",
+        )
         elems[b.name] = e
     return elems
 
@@ -74,37 +86,65 @@ def _bodies(spec: RobotSpec, world: ET.Element) -> dict[str, ET.Element]:
 def _sites(spec: RobotSpec, elems: dict[str, ET.Element]) -> None:
     for w in spec.wraps:
         ET.SubElement(
-            elems[w.body], "geom", name=w.name, type="cylinder", pos=_v(w.pos_m),
-            zaxis=_v(w.axis), size=f"{w.radius_m:.12g} {w.half_length_m:.12g}",
-            rgba="0.4 0.4 0.8 0.4", mass="1e-6", group="1",
-        )  # fmt: skip
+            elems[w.body],
+            "geom",
+            name=w.name,
+            type="cylinder",
+            pos=_v(w.pos_m),
+            zaxis=_v(w.axis),
+            size=f"{w.radius_m:.12g} {w.half_length_m:.12g}",
+            rgba="0.4 0.4 0.8 0.4",
+            mass="1e-6",
+            group="1",
+        )
     wrap_body = {w.name: w.body for w in spec.wraps}
     for m in spec.muscles:
         for k, p in enumerate(m.points):
-            ET.SubElement(elems[p.body], "site", name=f"m{m.number}_p{k}", pos=_v(p.pos_m),
-                          size="0.006", rgba="0.9 0.2 0.2 1")  # fmt: skip
+            ET.SubElement(
+                elems[p.body],
+                "site",
+                name=f"m{m.number}_p{k}",
+                pos=_v(p.pos_m),
+                size="0.006",
+                rgba="0.9 0.2 0.2 1",
+            )
         for u in m.wraps:
-            ET.SubElement(elems[wrap_body[u.wrap]], "site", name=f"m{m.number}_side{u.after_point}",
-                          pos=_v(u.sidesite_m), size="0.002", group="3")  # fmt: skip
+            ET.SubElement(
+                elems[wrap_body[u.wrap]],
+                "site",
+                name=f"m{m.number}_side{u.after_point}",
+                pos=_v(u.sidesite_m),
+                size="0.002",
+                group="3",
+            )
 
 
 def _motors(spec: RobotSpec, world: ET.Element) -> None:
     for i, m in enumerate(spec.muscles):
         base = (MOTOR_BASE_M[0], MOTOR_BASE_M[1] + MOTOR_SPACING_M * i, MOTOR_BASE_M[2])
         anchor = (base[0] + MOTOR_BRANCH_M, base[1], base[2])
-        ET.SubElement(world, "site", name=f"m{m.number}_anchor", pos=_v(anchor), size="0.004",
-                      group="4")  # fmt: skip
+        ET.SubElement(
+            world, "site", name=f"m{m.number}_anchor", pos=_v(anchor), size="0.004", group="4"
+        )
         body = ET.SubElement(world, "body", name=f"m{m.number}_motor_body", pos=_v(base))
         ET.SubElement(body, "inertial", pos="0 0 0", mass="0.01", diaginertia="1e-6 1e-6 1e-6")
         lo, hi = (x / 1000.0 for x in m.motor.travel_mm)
         ET.SubElement(
-            body, "joint", name=motor_joint(m.number), type="slide", axis="1 0 0",
-            range=_v((lo, hi)), limited="true", armature=f"{m.motor.armature_kg:.12g}",
+            body,
+            "joint",
+            name=motor_joint(m.number),
+            type="slide",
+            axis="1 0 0",
+            range=_v((lo, hi)),
+            limited="true",
+            armature=f"{m.motor.armature_kg:.12g}",
             damping=f"{m.motor.damping_ns_per_m:.12g}",
-            frictionloss=f"{m.motor.frictionloss_n:.12g}", solreflimit="0.005 1",
-        )  # fmt: skip
-        ET.SubElement(body, "site", name=f"m{m.number}_slider", pos="0 0 0", size="0.004",
-                      group="4")  # fmt: skip
+            frictionloss=f"{m.motor.frictionloss_n:.12g}",
+            solreflimit="0.005 1",
+        )
+        ET.SubElement(
+            body, "site", name=f"m{m.number}_slider", pos="0 0 0", size="0.004", group="4"
+        )
 
 
 def _tendons(spec: RobotSpec, root: ET.Element) -> None:
@@ -113,19 +153,28 @@ def _tendons(spec: RobotSpec, root: ET.Element) -> None:
         rest_m = m.length_origin_mm / 1000.0 + MOTOR_BRANCH_M
         e = m.elastic
         t = ET.SubElement(
-            tendon, "spatial", name=muscle_tendon(m.number),
+            tendon,
+            "spatial",
+            name=muscle_tendon(m.number),
             stiffness=f"{e.k1_n_per_m:.12g} {e.k2_n_per_m2:.12g} 0",
-            springlength=f"0 {rest_m:.12g}", width="0.003", rgba="0.8 0.1 0.1 1",
-        )  # fmt: skip
+            springlength=f"0 {rest_m:.12g}",
+            width="0.003",
+            rgba="0.8 0.1 0.1 1",
+        )
         _route_path(t, m)
         ET.SubElement(t, "pulley", divisor="1")
         ET.SubElement(t, "site", site=f"m{m.number}_anchor")
         ET.SubElement(t, "site", site=f"m{m.number}_slider")
     for m in spec.muscles:
         r = ET.SubElement(
-            tendon, "spatial", name=route_tendon(m.number),
-            frictionloss=f"{m.routing_friction_n:.12g}", width="0.001", rgba="0 0 0 0", group="5",
-        )  # fmt: skip
+            tendon,
+            "spatial",
+            name=route_tendon(m.number),
+            frictionloss=f"{m.routing_friction_n:.12g}",
+            width="0.001",
+            rgba="0 0 0 0",
+            group="5",
+        )
         _route_path(r, m)
 
 
@@ -133,10 +182,18 @@ def _actuators_and_sensors(spec: RobotSpec, root: ET.Element) -> None:
     act = ET.SubElement(root, "actuator")
     for m in spec.muscles:
         ET.SubElement(
-            act, "general", name=f"m{m.number}_drive", joint=motor_joint(m.number), gear="-1",
-            gaintype="fixed", gainprm="0", biastype="affine", biasprm="0 0 0",
-            forcelimited="true", forcerange=f"0 {spec.control.tension_max_n:.12g}",
-        )  # fmt: skip
+            act,
+            "general",
+            name=f"m{m.number}_drive",
+            joint=motor_joint(m.number),
+            gear="-1",
+            gaintype="fixed",
+            gainprm="0",
+            biastype="affine",
+            biasprm="0 0 0",
+            forcelimited="true",
+            forcerange=f"0 {spec.control.tension_max_n:.12g}",
+        )
     sens = ET.SubElement(root, "sensor")
     for j in spec.joints:
         ET.SubElement(sens, "jointpos", name=f"{j.name}_pos", joint=j.name)
@@ -147,9 +204,12 @@ def build_mjcf(spec: RobotSpec) -> str:
     root = ET.Element("mujoco", model=spec.name)
     ET.SubElement(root, "compiler", angle="radian", inertiafromgeom="false", autolimits="true")
     ET.SubElement(
-        root, "option", timestep=f"{spec.control.timestep_s:.12g}", integrator="implicitfast",
+        root,
+        "option",
+        timestep=f"{spec.control.timestep_s:.12g}",
+        integrator="implicitfast",
         gravity=_v(spec.gravity_m_per_s2),
-    )  # fmt: skip
+    )
     default = ET.SubElement(ET.SubElement(root, "default"), "geom")
     default.set("contype", "0")
     default.set("conaffinity", "0")

@@ -19,13 +19,20 @@ def _t(x: float, y: float, z: float) -> tuple[str, tuple[float, float, float]]:
 
 
 def _hinge(name: str, b: str, axis: Any, lo: float, hi: float) -> dict[str, Any]:
-    return {"name": name, "body": b, "axis": axis, "range_rad": (lo, hi),
-            "damping_nms_per_rad": 0.3, "armature_kgm2": 0.005}  # fmt: skip
+    return {
+        "name": name,
+        "body": b,
+        "axis": axis,
+        "range_rad": (lo, hi),
+        "damping_nms_per_rad": 0.3,
+        "armature_kgm2": 0.005,
+    }
 
 
 def arm5() -> dict[str, Any]:
     ua, fa = "upperarm", "forearm"
     front, back = (0.05, -TORSO_Y, 0.0), (-0.045, -TORSO_Y, 0.03)
+    roll = (0.04, 0.0, -0.07)  # forearm front: #7, #8, #9 wrap the forearm's long axis there
     return {
         "name": "arm5",
         "description": (
@@ -33,7 +40,8 @@ def arm5() -> dict[str, Any]:
             "polyarticular (shoulder + elbow, over the humeral head). #8 and #9 are elbow-flexing "
             "synergists with similar moment arms; #2, #8 and #9 may rupture and every joint "
             "direction keeps a muscle pulling it without any one of them (S-p-: #6, E-p+: #7, "
-            "E-y-: the other synergist). #2 and #7 wrap the humeral head, #10 (triceps) the elbow."
+            "E-y-: the other synergist). #2 and #7 wrap the humeral head, #10 (triceps) the elbow, "
+            "#7, #8 and #9 the forearm (turning it: E-y+ by #7, E-y- by #8 and #9)."
         ),
         "bodies": [
             body("torso", "world", (0, TORSO_Y, 0), 8.0, (0, 0, -0.2), (0, 0, -0.4), 0.08),
@@ -59,13 +67,27 @@ def arm5() -> dict[str, Any]:
                 "radius_m": 0.035,
             },
             {
+                "name": "humerus_roll",
+                "body": ua,
+                "pos_m": (0, 0, -0.07),
+                "axis": (0, 0, 1),
+                "radius_m": 0.02,
+            },
+            {
+                "name": "forearm_roll",
+                "body": fa,
+                "pos_m": (0, 0, -0.07),
+                "axis": (0, 0, 1),
+                "radius_m": 0.025,
+            },
+            {
                 "name": "elbow_wrap",
                 "body": ua,
                 "pos_m": (0, 0, -0.28),
                 "axis": (0, 1, 0),
                 "radius_m": 0.025,
             },
-        ],  # fmt: skip
+        ],
         "muscles": [
             muscle(1, "anterior_deltoid", [_t(0.06, 0.03, 0.05), (ua, (0.035, 0.015, -0.12))]),
             muscle(
@@ -74,35 +96,47 @@ def arm5() -> dict[str, Any]:
                 [_t(-0.06, 0.03, 0.05), (ua, (-0.035, 0.015, -0.12))],
                 [("humeral_head", 0, back)],
                 rupturable=True,
-            ),  # fmt: skip
+            ),
             muscle(3, "lateral_deltoid", [_t(0.0, 0.08, 0.05), (ua, (0.0, 0.035, -0.12))]),
-            muscle(4, "pectoralis", [_t(0.07, -0.10, -0.05), (ua, (0.03, -0.01, -0.08))]),
-            muscle(5, "infraspinatus", [_t(-0.08, -0.05, 0.0), (ua, (-0.03, 0.01, -0.05))]),
+            muscle(
+                4,
+                "pectoralis",
+                [_t(0.07, -0.10, -0.05), (ua, (0.0, 0.025, -0.08))],
+                [("humerus_roll", 0, (0.03, 0.0, -0.08))],
+            ),
+            muscle(
+                5,
+                "infraspinatus",
+                [_t(-0.08, -0.05, 0.0), (ua, (0.0, 0.025, -0.06))],
+                [("humerus_roll", 0, (-0.03, 0.0, -0.06))],
+            ),
             muscle(6, "latissimus", [_t(-0.05, -0.10, -0.25), (ua, (0.01, -0.02, -0.10))]),
             muscle(
                 7,
                 "biceps",
-                [_t(0.04, 0.0, 0.05), (ua, (0.03, 0.03, -0.20)), (fa, (0.035, 0.0, -0.06))],
-                [("humeral_head", 0, front)],
-            ),  # fmt: skip
+                [_t(0.04, 0.0, 0.05), (ua, (0.03, 0.04, -0.20)), (fa, (0.0, -0.03, -0.07))],
+                [("humeral_head", 0, front), ("forearm_roll", 1, roll)],
+            ),
             muscle(
                 8,
                 "brachialis",
-                [(ua, (0.015, -0.04, -0.18)), (fa, (0.035, 0.0, -0.08))],
+                [(ua, (0.015, -0.04, -0.18)), (fa, (0.0, 0.03, -0.08))],
+                [("forearm_roll", 0, roll)],
                 rupturable=True,
-            ),  # fmt: skip
+            ),
             muscle(
                 9,
                 "brachioradialis",
-                [(ua, (0.02, -0.035, -0.2)), (fa, (0.033, 0.005, -0.09))],
+                [(ua, (0.02, -0.045, -0.2)), (fa, (0.0, 0.03, -0.10))],
+                [("forearm_roll", 0, roll)],
                 rupturable=True,
-            ),  # fmt: skip
+            ),
             muscle(
                 10,
                 "triceps",
                 [(ua, (-0.03, 0.0, -0.10)), (fa, (-0.027, 0.0, -0.02))],
                 [("elbow_wrap", 0, (-0.04, 0.0, -0.28))],
-            ),  # fmt: skip
+            ),
         ],
         "control": CONTROL,
         "nominal_theta_rad": [0.3, 0.3, 0.0, 1.0, 0.0],

@@ -47,19 +47,36 @@ def body(
     # slender-rod inertia about the CoM, for a link of length |to|
     length = math.dist((0, 0, 0), to)
     i_t = mass * length**2 / 12.0 + 1e-4
-    return {"name": name, "parent": parent, "pos_m": pos, "mass_kg": mass, "com_m": com,
-            "inertia_kgm2": (i_t, i_t, 1e-4 + mass * r * r / 2), "visual_to_m": to,
-            "visual_radius_m": r}  # fmt: skip
-
-
-def muscle(number: int, name: str, points: list[tuple[str, Any]], wraps: Any = (),
-           rupturable: bool = False, friction_n: float = 1.0) -> dict[str, Any]:  # fmt: skip
     return {
-        "number": number, "name": name, "rupturable": rupturable, "routing_friction_n": friction_n,
+        "name": name,
+        "parent": parent,
+        "pos_m": pos,
+        "mass_kg": mass,
+        "com_m": com,
+        "inertia_kgm2": (i_t, i_t, 1e-4 + mass * r * r / 2),
+        "visual_to_m": to,
+        "visual_radius_m": r,
+    }
+
+
+def muscle(
+    number: int,
+    name: str,
+    points: list[tuple[str, Any]],
+    wraps: Any = (),
+    rupturable: bool = False,
+    friction_n: float = 1.0,
+) -> dict[str, Any]:
+    return {
+        "number": number,
+        "name": name,
+        "rupturable": rupturable,
+        "routing_friction_n": friction_n,
         "points": [{"body": b, "pos_m": p} for b, p in points],
         "wraps": [{"wrap": w, "after_point": k, "sidesite_m": s} for w, k, s in wraps],
-        "elastic": ELASTIC, "length_origin_mm": 0.0,
-    }  # fmt: skip
+        "elastic": ELASTIC,
+        "length_origin_mm": 0.0,
+    }
 
 
 def elbow1() -> dict[str, Any]:
@@ -86,7 +103,7 @@ def elbow1() -> dict[str, Any]:
                 "range_rad": (0.0, 2.4),
                 "damping_nms_per_rad": 0.1,
             }
-        ],  # fmt: skip
+        ],
         "wraps": [
             {
                 "name": "elbow_wrap",
@@ -95,27 +112,27 @@ def elbow1() -> dict[str, Any]:
                 "axis": (0, 1, 0),
                 "radius_m": 0.03,
             }
-        ],  # fmt: skip
+        ],
         "muscles": [
             muscle(
                 1,
                 "flexor_1",
                 [("upper", (0.032, 0, 0.20)), ("forearm", (0.034, 0, -0.08))],
                 [("elbow_wrap", 0, flex)],
-            ),  # fmt: skip
+            ),
             muscle(
                 2,
                 "flexor_2",
                 [("upper", (0.036, 0, 0.15)), ("forearm", (0.032, 0, -0.12))],
                 [("elbow_wrap", 0, flex)],
                 rupturable=True,
-            ),  # fmt: skip
+            ),
             muscle(
                 3,
                 "extensor",
                 [("upper", (-0.032, 0, 0.20)), ("forearm", (-0.032, 0, -0.02))],
                 [("elbow_wrap", 0, ext)],
-            ),  # fmt: skip
+            ),
         ],
         "control": CONTROL,
         "nominal_theta_rad": [1.2],
