@@ -2,8 +2,9 @@
 
 This is the model-based way to drive a twin without RMAE: find tensions f >= f_bias that balance
 gravity through the wrapped-route muscle Jacobian (G^T f / 1000 = gravity torque, least tension
-above a floor of f_bias + a little co-contraction), add each elastic element's stretch, and subtract the stiffness loop's compensation
-l_comp(f) = -(f - f_bias)/K so the motor driver sends exactly f at rest.
+above a floor of f_bias plus a little co-contraction), add each elastic element's stretch, and
+subtract the stiffness loop's compensation l_comp(f) = -(f - f_bias)/K so the motor driver sends
+exactly f at rest.
 
 The co-contraction floor matters: a muscle commanded at exactly f_bias sits on the kink of
 max(0, K (l - l_ref)) and resists only lengthening, so postures held at minimal tension are only
