@@ -260,10 +260,30 @@ ALL_MESSAGES: tuple[type[BusMessage], ...] = (
 )
 BY_SCHEMA: dict[str, type[BusMessage]] = {c.SCHEMA: c for c in ALL_MESSAGES}
 
-__all__ = [c.__name__ for c in ALL_MESSAGES] + [
+__all__ = [
     "ALL_MESSAGES",
+    "AnomalyReport",
+    "AuthorityRequest",
     "BY_SCHEMA",
     "BusMessage",
+    "Estimate",
+    "JointTarget",
+    "LatchedSpec",
+    "LengthCommand",
     "MessageCheckError",
+    "ModelUpdate",
     "MuscleState",
+    "Reply",
+    "RestoreRequest",
+    "RuptureState",
+    "SensorFrame",
+    "SetOffsetRequest",
+    "SimEffectRequest",
+    "SimRepairRequest",
+    "SimRuptureRequest",
+    "SnapshotInfo",
+    "SnapshotList",
+    "SnapshotRequest",
+    "Status",
+    "VerifyRequest",
 ]

@@ -1,0 +1,248 @@
+"""Typed bus endpoints over one zenoh session: checked subscriptions, publishers, latched values.
+
+- ``Inbox``: a subscriber that decodes with the codec in the zenoh callback, counts and logs
+  rejects (the log line names key, schema and field) and hands good messages to a ``Worker``;
+  the handler never sees bad data.
+- ``Outbox``: a publisher tagging payloads with the schema's encoding.
+- ``Latched``: a publisher that also answers gets on its key with the current value, so a process
+  that starts late (or restarts) fetches it at once; ``LatchedInbox`` subscribes and then asks
+  for the current value, repeating the ask until one arrives.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections.abc import Callable
+from typing import Any, Generic, TypeVar
+
+import zenoh
+
+from schemas._base import BusMessage
+from schemas.codec import BusDecodeError, decode, encode, encoding_for
+from schemas.messages import LatchedSpec
+from schemas.robot import RobotSpec
+from services.runtime.worker import Counters, Worker
+
+log = logging.getLogger("rmae.runtime")
+M = TypeVar("M", bound=BusMessage)
+SpecGetter = Callable[[], RobotSpec | None]
+
+
+def needs_spec(cls: type[BusMessage]) -> bool:
+    """Whether ``cls`` has robot-bound checks (then it is refused until the spec is known).
+
+    The spec message itself is how the spec becomes known, so it never waits for one."""
+    return cls is not LatchedSpec and cls.check is not BusMessage.check
+
+
+def sample_parts(sample: zenoh.Sample) -> tuple[str, bytes, str]:
+    return str(sample.key_expr), sample.payload.to_bytes(), str(sample.encoding)
+
+
+def log_reject(err: BusDecodeError, count: int) -> None:
+    # the first few of a kind in full, then one line per 100 so a flood cannot fill the log
+    if count <= 5 or count % 100 == 0:
+        log.warning("%s (reject #%d of this kind)", err, count)
+
+
+class Checked(Generic[M]):
+    """Decodes payloads of one class for one service, counting and logging rejects."""
+
+    def __init__(self, cls: type[M], counters: Counters, spec: SpecGetter) -> None:
+        self.cls = cls
+        self._counters = counters
+        self.spec = spec
+        self.needs_spec = needs_spec(cls)
+
+    def __call__(self, key: str, payload: bytes, encoding: str | None) -> M | None:
+        self._counters.count_in()
+        spec = self.spec()
+        topic = key.rsplit("/", 1)[-1]
+        if spec is None and self.needs_spec:
+            err = BusDecodeError(
+                key, self.cls.SCHEMA, "<spec>", "no_spec: robot spec not known yet"
+            )
+            log_reject(err, self._counters.reject(f"{topic}:no_spec"))
+            return None
+        try:
+            return decode(payload, self.cls, key=key, spec=spec, encoding=encoding)
+        except BusDecodeError as err:
+            log_reject(err, self._counters.reject(f"{topic}:{err.kind}"))
+            return None
+
+
+class Inbox(Generic[M]):
+    """A checked subscription; ``handler(msg)`` runs on this inbox's worker thread."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        key: str,
+        cls: type[M],
+        handler: Callable[[M], None],
+        counters: Counters,
+        spec: SpecGetter,
+        capacity: int = 256,
+    ) -> None:
+        self.key = key
+        self._check = Checked(cls, counters, spec)
+        self.worker = Worker(key, handler, counters, capacity)
+        self._sub = session.declare_subscriber(key, self._on_sample)
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        if sample.kind != zenoh.SampleKind.PUT:
+            return
+        msg = self._check(*sample_parts(sample))
+        if msg is not None:
+            self.worker.put(msg)
+
+    def close(self) -> None:
+        self._sub.undeclare()
+        self.worker.stop()
+
+
+class Outbox(Generic[M]):
+    """A publisher of one message class on one key."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        key: str,
+        cls: type[M],
+        counters: Counters,
+        congestion: zenoh.CongestionControl = zenoh.CongestionControl.BLOCK,
+    ) -> None:
+        self.key = key
+        self.cls = cls
+        self.encoding = encoding_for(cls)
+        self._counters = counters
+        self._pub = session.declare_publisher(
+            key, encoding=zenoh.Encoding(self.encoding), congestion_control=congestion
+        )
+
+    def put(self, msg: M) -> None:
+        if not isinstance(msg, self.cls):
+            raise TypeError(f"{self.key} carries {self.cls.__name__}, not {type(msg).__name__}")
+        self._pub.put(encode(msg))
+        self._counters.count_out()
+
+    def matching(self) -> bool:
+        return bool(self._pub.matching_status.matching)
+
+    def close(self) -> None:
+        self._pub.undeclare()
+
+
+class Latched(Outbox[M]):
+    """A publisher whose current value also answers gets on its key (late joiners)."""
+
+    def __init__(self, session: zenoh.Session, key: str, cls: type[M], counters: Counters) -> None:
+        super().__init__(session, key, cls, counters)
+        self._lock = threading.Lock()
+        self._payload: bytes | None = None
+        self.value: M | None = None
+        self._queryable = session.declare_queryable(key, self._on_query, complete=True)
+
+    def put(self, msg: M) -> None:
+        payload = encode(msg)
+        with self._lock:
+            self._payload, self.value = payload, msg
+        super().put(msg)
+
+    def _on_query(self, query: zenoh.Query) -> None:
+        with query:
+            with self._lock:
+                payload = self._payload
+            if payload is not None:
+                query.reply(self.key, payload, encoding=zenoh.Encoding(self.encoding))
+
+    def close(self) -> None:
+        self._queryable.undeclare()
+        super().close()
+
+
+def _version(msg: BusMessage) -> int | None:
+    v = getattr(msg, "version", None)
+    return v if isinstance(v, int) else None
+
+
+class LatchedInbox(Inbox[M]):
+    """Subscribes to a latched key, then asks for its current value until one arrives.
+
+    Older versions (a ``version`` field not above the last delivered one) are skipped, so a
+    get reply racing a newer put cannot roll a value back; unversioned repeats are skipped too.
+    """
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        key: str,
+        cls: type[M],
+        handler: Callable[[M], None],
+        counters: Counters,
+        spec: SpecGetter,
+        retry_s: float = 0.3,
+        get_timeout_s: float = 1.0,
+    ) -> None:
+        self._last_version: int | None = None
+        self._last: M | None = None
+        self._have = threading.Event()
+        self._closed = threading.Event()
+        self._vlock = threading.Lock()
+        self._user = handler
+        super().__init__(session, key, cls, self._deliver, counters, spec, capacity=16)
+        self._session = session
+        self._retry_s, self._get_timeout_s = retry_s, get_timeout_s
+        self._fetcher = threading.Thread(target=self._fetch, name=f"rmae-get-{key}", daemon=True)
+        self._fetcher.start()
+
+    def _deliver(self, msg: M) -> None:
+        v = _version(msg)
+        with self._vlock:
+            if v is not None and self._last_version is not None and v <= self._last_version:
+                return
+            if v is None and msg == self._last:  # unversioned: skip exact repeats only
+                return
+            self._last_version, self._last = v, msg
+        self._have.set()
+        self._user(msg)
+
+    def _fetch(self) -> None:
+        # a robot-bound value would only be refused before the spec is known: wait for it
+        while self._check.needs_spec and self._check.spec() is None:
+            if self._closed.wait(0.02):
+                return
+        while not self._have.is_set() and not self._closed.is_set():
+            try:
+                replies = self._session.get(self.key, timeout=self._get_timeout_s)
+                for reply in replies:
+                    if reply.ok is not None:
+                        msg = self._check(*sample_parts(reply.ok))
+                        if msg is not None:
+                            self.worker.put(msg)
+            except Exception as exc:  # the session closing under us ends the loop
+                if self._closed.is_set():
+                    return
+                log.debug("get %s failed: %r", self.key, exc)
+            if self._have.wait(self._retry_s):
+                return
+
+    def wait(self, timeout_s: float) -> bool:
+        """Block until a value has been delivered."""
+        return self._have.wait(timeout_s)
+
+    def close(self) -> None:
+        self._closed.set()
+        super().close()
+
+
+def reply_with(query: zenoh.Query, key: str, msg: BusMessage) -> None:
+    query.reply(key, encode(msg), encoding=zenoh.Encoding(encoding_for(type(msg))))
+
+
+def first_ok(replies: Any) -> zenoh.Sample | None:
+    for reply in replies:
+        if reply.ok is not None:
+            return reply.ok
+    return None

@@ -1,0 +1,63 @@
+"""A zenoh router in a Python process: what the launcher and tests use in place of zenohd.
+
+    python -m services.runtime.router --listen tcp/127.0.0.1:7447
+
+It routes like zenohd (the wheel has no REST plugin and no storages). Multicast scouting is off
+and ``scouting.delay`` is 0. It prints ``ready <endpoints>`` once listening and exits cleanly on
+SIGTERM/SIGINT.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import logging
+import socket
+import sys
+import threading
+from collections.abc import Iterator, Sequence
+
+import zenoh
+
+from services.runtime.service import install_stop_signals
+from services.runtime.zconfig import router_config
+
+DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
+
+
+def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
+    """A ``tcp/<host>:<port>`` endpoint on a port that was free a moment ago."""
+    with socket.socket() as s:
+        s.bind((host, 0))
+        return f"tcp/{host}:{s.getsockname()[1]}"
+
+
+@contextlib.contextmanager
+def router(listen: Sequence[str], config_file: str | None = None) -> Iterator[zenoh.Session]:
+    """An in-process router session listening on ``listen`` (for tests)."""
+    with zenoh.open(router_config(list(listen), config_file)) as session:
+        yield session
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m services.runtime.router", description=__doc__)
+    parser.add_argument("--listen", action="append", help=f"endpoint (default {DEFAULT_LISTEN})")
+    parser.add_argument("--config", help="a zenoh JSON5 config file (mode is forced to router)")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s router %(message)s")
+    listen = args.listen or [DEFAULT_LISTEN]
+    stop = threading.Event()
+    install_stop_signals(stop)
+    try:
+        with router(listen, args.config) as session:
+            print(f"ready {' '.join(listen)} zid={session.zid()}", flush=True)
+            while not stop.wait(0.5):
+                pass
+    except Exception as exc:
+        print(f"router failed on {listen}: {exc}", file=sys.stderr, flush=True)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,307 @@
+"""The skeleton every bus process shares: session, liveliness, status, checked I/O, shutdown.
+
+    class Controller(ServiceBase):
+        name = "controller"
+
+        def setup(self) -> None:
+            self.out = self.publisher(keys.command(self.robot), LengthCommand)
+            self.subscribe(keys.sensors(self.robot), SensorFrame, self.on_frame)
+
+    def main() -> int:
+        return Controller(ControllerSettings.load()).run()   # SIGTERM/SIGINT stop it cleanly
+
+``open()`` opens the session, declares ``rmae/<robot>/alive/<service>`` and the status queryable
+``rmae/<robot>/svc/<service>/status``, follows the latched robot spec (``spec_from_bus``), then
+calls ``setup()``. Handlers run on worker threads, never in zenoh callbacks.
+"""
+
+from __future__ import annotations
+
+import logging
+import signal
+import threading
+from collections.abc import Callable
+from types import FrameType
+from typing import Any, ClassVar, TypeVar
+
+import zenoh
+
+from schemas import keys
+from schemas._base import BusMessage
+from schemas.codec import BusDecodeError, decode, encode, encoding_for
+from schemas.messages import LatchedSpec, ModelUpdate, Reply, RuptureState, SensorFrame, Status
+from schemas.robot import RobotSpec
+from services.runtime.bus import (
+    Checked,
+    Inbox,
+    Latched,
+    LatchedInbox,
+    Outbox,
+    first_ok,
+    reply_with,
+    sample_parts,
+)
+from services.runtime.settings import ServiceSettings
+from services.runtime.worker import Counters, Worker
+from services.runtime.zconfig import config_from_settings
+
+log = logging.getLogger("rmae.runtime")
+M = TypeVar("M", bound=BusMessage)
+R = TypeVar("R", bound=BusMessage)
+
+
+class RequestError(RuntimeError):
+    """A request got no (valid) reply in time."""
+
+
+class ServiceBase:
+    """Base of a bus process. Override ``setup``/``teardown``/``status_detail``."""
+
+    name: ClassVar[str] = "service"
+    spec_from_bus: ClassVar[bool] = True
+
+    def __init__(self, settings: ServiceSettings, *, zenoh_overrides: dict[str, Any] | None = None):
+        self.settings = settings
+        self.robot = keys.check_chunk(settings.robot, "robot")
+        keys.check_chunk(self.name, "service")
+        self.counters = Counters()
+        self.stop_event = threading.Event()
+        self.spec: RobotSpec | None = None
+        self.model_version: int | None = None
+        self.rupture_version: int | None = None
+        self.session: zenoh.Session | None = None
+        self._zenoh_overrides = zenoh_overrides or {}
+        self._closables: list[Any] = []
+        self._spec_inbox: LatchedInbox[LatchedSpec] | None = None
+
+    # ------------------------------------------------------------------ lifecycle
+    def setup(self) -> None:
+        """Declare subscriptions, publishers and services (session is open)."""
+
+    def teardown(self) -> None:
+        """Release what ``setup`` acquired beyond bus endpoints (those close by themselves)."""
+
+    def status_detail(self) -> dict[str, Any]:
+        """Service-specific fields of the status reply (progress, mode, ...)."""
+        return {}
+
+    def open(self) -> ServiceBase:
+        conf = config_from_settings(self.settings, self._zenoh_overrides)
+        self.session = zenoh.open(conf)
+        try:
+            self._track(self.session.liveliness().declare_token(keys.alive(self.robot, self.name)))
+            self._track(
+                self.session.declare_queryable(
+                    keys.status(self.robot, self.name), self._on_status, complete=True
+                )
+            )
+            if self.spec_from_bus:
+                self._spec_inbox = self.subscribe_latched(
+                    keys.spec(self.robot), LatchedSpec, self._on_spec
+                )
+            self.setup()
+        except BaseException:
+            self.close()
+            raise
+        log.info("%s up on robot %s", self.name, self.robot)
+        return self
+
+    def close(self) -> None:
+        """Undeclare everything and close the session. Idempotent."""
+        try:
+            self.teardown()
+        except Exception:
+            log.exception("%s teardown failed", self.name)
+        while self._closables:
+            item = self._closables.pop()
+            try:
+                (item.close if hasattr(item, "close") else item.undeclare)()
+            except Exception as exc:
+                log.debug("closing %r: %r", item, exc)
+        if self.session is not None:
+            self.session.close()
+            self.session = None
+
+    def __enter__(self) -> ServiceBase:
+        return self.open()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def stop(self) -> None:
+        self.stop_event.set()
+
+    def run(self) -> int:
+        """Open, serve until SIGTERM/SIGINT or ``stop()``, close. Returns the exit code."""
+        install_stop_signals(self.stop_event)
+        with self:
+            while not self.stop_event.wait(0.5):
+                pass
+        log.info("%s stopped", self.name)
+        return 0
+
+    # ------------------------------------------------------------------ bus helpers
+    @property
+    def _session(self) -> zenoh.Session:
+        if self.session is None:
+            raise RuntimeError(f"{self.name}: session is not open")
+        return self.session
+
+    def _track(self, item: Any) -> Any:
+        self._closables.append(item)
+        return item
+
+    def _get_spec(self) -> RobotSpec | None:
+        return self.spec
+
+    def _on_spec(self, msg: LatchedSpec) -> None:
+        if self.spec is None or self.spec != msg.spec:
+            log.info(
+                "%s: robot spec %s (D=%d, M=%d)", self.name, msg.spec.name, msg.spec.D, msg.spec.M
+            )
+        self.spec = msg.spec
+
+    def set_spec(self, spec: RobotSpec) -> None:
+        """Use a locally known spec (the gateway, tests)."""
+        self.spec = spec
+
+    def wait_for_spec(self, timeout_s: float = 5.0) -> RobotSpec:
+        if self.spec is None and self._spec_inbox is not None:
+            self._spec_inbox.wait(timeout_s)
+        if self.spec is None:
+            raise RequestError(f"{self.name}: no robot spec on {keys.spec(self.robot)}")
+        return self.spec
+
+    def _wrap(self, handler: Callable[[M], None]) -> Callable[[M], None]:
+        def run(msg: M) -> None:
+            handler(msg)
+            if isinstance(msg, SensorFrame):
+                self.counters.last_seq = msg.seq
+            elif isinstance(msg, RuptureState):
+                self.rupture_version = msg.version
+            elif isinstance(msg, ModelUpdate):
+                self.model_version = msg.version
+
+        return run
+
+    def subscribe(
+        self, key: str, cls: type[M], handler: Callable[[M], None], capacity: int = 256
+    ) -> Inbox[M]:
+        """Checked subscription; ``handler`` gets only valid messages, on a worker thread."""
+        inbox = Inbox(
+            self._session, key, cls, self._wrap(handler), self.counters, self._get_spec, capacity
+        )
+        return self._track(inbox)  # type: ignore[no-any-return]
+
+    def subscribe_latched(
+        self, key: str, cls: type[M], handler: Callable[[M], None]
+    ) -> LatchedInbox[M]:
+        """Like ``subscribe``, and fetches the current value of a latched key at once."""
+        inbox = LatchedInbox(
+            self._session, key, cls, self._wrap(handler), self.counters, self._get_spec
+        )
+        return self._track(inbox)  # type: ignore[no-any-return]
+
+    def publisher(self, key: str, cls: type[M]) -> Outbox[M]:
+        return self._track(Outbox(self._session, key, cls, self.counters))  # type: ignore[no-any-return]
+
+    def latched(self, key: str, cls: type[M]) -> Latched[M]:
+        """A latched publisher: late joiners get its current value."""
+        return self._track(Latched(self._session, key, cls, self.counters))  # type: ignore[no-any-return]
+
+    # ------------------------------------------------------------------ request / reply
+    def _on_status(self, query: zenoh.Query) -> None:
+        with query:
+            reply_with(query, keys.status(self.robot, self.name), self.status())
+
+    def status(self) -> Status:
+        c = self.counters.snapshot()
+        detail = {"errors": c["errors"], "dropped": c["dropped"], **self.status_detail()}
+        return Status(
+            service=self.name,
+            msgs_in=c["msgs_in"],
+            msgs_out=c["msgs_out"],
+            rejects=c["rejects"],
+            last_seq=c["last_seq"],
+            model_version=self.model_version,
+            rupture_version=self.rupture_version,
+            detail=detail,
+        )
+
+    def serve(
+        self, op: str, cls: type[M], handler: Callable[[M], BusMessage], capacity: int = 16
+    ) -> None:
+        """Answer requests on ``svc/<service>/<op>``: ``handler(request) -> reply``, on a worker.
+
+        A malformed request is counted, logged and answered ``Reply(ok=False, error=...)``; an
+        exception in the handler is answered the same way.
+        """
+        key = keys.svc(self.robot, self.name, op)
+        check = Checked(cls, self.counters, self._get_spec)
+
+        def work(query: zenoh.Query) -> None:
+            with query:
+                payload = query.payload.to_bytes() if query.payload is not None else b"\x80"
+                encoding = str(query.encoding) if query.encoding is not None else None
+                request = check(key, payload, encoding)
+                if request is None:
+                    reply_with(query, key, Reply(ok=False, error=f"malformed {cls.SCHEMA} request"))
+                    return
+                try:
+                    reply_with(query, key, handler(request))
+                except Exception as exc:
+                    self.counters.error(op)
+                    log.exception("%s: %s failed", self.name, op)
+                    reply_with(query, key, Reply(ok=False, error=f"{type(exc).__name__}: {exc}"))
+
+        worker = self._track(Worker(f"{self.name}/{op}", work, self.counters, capacity))
+        self._track(self._session.declare_queryable(key, worker.put, complete=True))
+
+    def request(
+        self,
+        service: str,
+        op: str,
+        msg: BusMessage | None,
+        reply_cls: type[R],
+        timeout_s: float = 2.0,
+    ) -> R:
+        """Send a request to ``svc/<service>/<op>`` and decode the first reply."""
+        return request(self._session, keys.svc(self.robot, service, op), msg, reply_cls, timeout_s)
+
+
+def request(
+    session: zenoh.Session,
+    key: str,
+    msg: BusMessage | None,
+    reply_cls: type[R],
+    timeout_s: float = 2.0,
+    spec: RobotSpec | None = None,
+) -> R:
+    """One get on ``key`` with ``msg`` as payload; raises ``RequestError`` without a valid reply."""
+    kwargs: dict[str, Any] = {"timeout": timeout_s}
+    if msg is not None:
+        kwargs["payload"] = encode(msg)
+        kwargs["encoding"] = zenoh.Encoding(encoding_for(type(msg)))
+    sample = first_ok(session.get(key, **kwargs))
+    if sample is None:
+        raise RequestError(f"no reply on {key} within {timeout_s} s")
+    k, payload, encoding = sample_parts(sample)
+    try:
+        if reply_cls is not Reply and encoding == encoding_for(Reply):
+            raise RequestError(f"{key}: {decode(payload, Reply, key=k, encoding=encoding).error}")
+        return decode(payload, reply_cls, key=k, spec=spec, encoding=encoding)
+    except BusDecodeError as err:
+        raise RequestError(str(err)) from err
+
+
+def install_stop_signals(event: threading.Event) -> None:
+    """SIGTERM and SIGINT set ``event`` (a process that is PID 1 needs this to stop at all)."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        log.info("signal %d: stopping", signum)
+        event.set()
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)

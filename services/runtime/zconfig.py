@@ -1,0 +1,95 @@
+"""The one place that builds zenoh configurations: file → settings/env → explicit overrides.
+
+Without a file, the project defaults apply: client mode towards the router, multicast scouting
+off, retry forever to connect (a client may start before its router), shared memory off (it does
+not cross containers). A router gets ``scouting.delay: 0`` so it opens without a 500 ms pause.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from services.runtime.settings import ServiceSettings
+
+CLIENT_DEFAULTS: dict[str, Any] = {
+    "scouting/multicast/enabled": False,
+    "scouting/gossip/enabled": False,
+    "connect/timeout_ms": -1,
+    "connect/exit_on_failure": False,
+    "connect/retry": {"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 2},
+    "transport/shared_memory/enabled": False,
+    "transport/link/tx/lease": 2000,
+}
+ROUTER_DEFAULTS: dict[str, Any] = {
+    "mode": "router",
+    "scouting/multicast/enabled": False,
+    "scouting/delay": 0,
+    "transport/shared_memory/enabled": False,
+    "transport/link/tx/lease": 2000,
+}
+
+
+class ZenohConfigError(ValueError):
+    """A zenoh config file or value that zenoh refused."""
+
+
+def _insert(conf: zenoh.Config, path: str, value: Any) -> None:
+    try:
+        conf.insert_json5(path, json.dumps(value))
+    except Exception as exc:  # zenoh raises ZError for unknown paths or bad values
+        raise ZenohConfigError(f"zenoh config {path} = {value!r}: {exc}") from exc
+
+
+def build_config(
+    *,
+    mode: str = "client",
+    connect: Sequence[str] = (),
+    listen: Sequence[str] = (),
+    config_file: str | Path | None = None,
+    overrides: Mapping[str, Any] | None = None,
+) -> zenoh.Config:
+    """A zenoh config: the file if given (else project defaults for ``mode``), then endpoints,
+    then ``overrides`` (json5 paths such as ``"transport/link/tx/lease"``)."""
+    if config_file is not None:
+        try:
+            conf = zenoh.Config.from_file(str(config_file))
+        except Exception as exc:
+            raise ZenohConfigError(f"zenoh config file {config_file}: {exc}") from exc
+    else:
+        conf = zenoh.Config()
+        defaults = ROUTER_DEFAULTS if mode == "router" else {"mode": mode, **CLIENT_DEFAULTS}
+        for path, value in defaults.items():
+            _insert(conf, path, value)
+    if connect:
+        _insert(conf, "connect/endpoints", list(connect))
+    if listen:
+        _insert(conf, "listen/endpoints", list(listen))
+    for path, value in (overrides or {}).items():
+        _insert(conf, path, value)
+    return conf
+
+
+def config_from_settings(
+    settings: ServiceSettings, overrides: Mapping[str, Any] | None = None
+) -> zenoh.Config:
+    """The config of a service process (``RMAE_ZENOH_*`` settings)."""
+    extra = dict(overrides or {})
+    if settings.zenoh_config is not None:
+        extra.setdefault("mode", settings.zenoh_mode)
+    return build_config(
+        mode=settings.zenoh_mode,
+        connect=settings.zenoh_connect,
+        listen=settings.zenoh_listen,
+        config_file=settings.zenoh_config,
+        overrides=extra,
+    )
+
+
+def router_config(listen: Sequence[str], config_file: str | Path | None = None) -> zenoh.Config:
+    """The config of a Python router listening on ``listen``."""
+    return build_config(mode="router", listen=listen, config_file=config_file)

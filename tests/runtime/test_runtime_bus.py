@@ -1,0 +1,229 @@
+"""The service skeleton over real loopback zenoh sessions (Python router, multicast off)."""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+import time
+
+import msgpack
+import zenoh
+
+from schemas import codec, keys
+from schemas import messages as m
+from services.runtime import RequestError, ServiceBase, build_config, request
+
+
+class Probe(ServiceBase):
+    name = "probe"
+    spec_from_bus = False
+
+    def setup(self) -> None:
+        self.got: list[m.SensorFrame] = []
+        self.inbox = self.subscribe(keys.sensors(self.robot), m.SensorFrame, self.got.append)
+        self.serve("verify", m.VerifyRequest, self.on_verify)
+
+    def on_verify(self, req: m.VerifyRequest) -> m.Reply:
+        if req.muscles == [3]:
+            raise RuntimeError("pull test failed")
+        return m.Reply(ok=True, detail={"muscles": req.muscles})
+
+    def status_detail(self) -> dict:
+        return {"phase": "probing"}
+
+
+def _client(endpoint: str) -> zenoh.Session:
+    return zenoh.open(build_config(connect=[endpoint]))
+
+
+def _frame(seq: int, **change: object) -> dict:
+    base = m.SensorFrame(
+        robot="toy",
+        seq=seq,
+        t_ns=seq,
+        theta_rad=[0.1],
+        tension_n=[1.0] * 3,
+        length_mm=[5.0] * 3,
+        source="sim",
+    ).model_dump()
+    return {**base, **change}
+
+
+def _wait(pred, timeout_s: float = 3.0) -> bool:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(0.01)
+    return False
+
+
+def _rupture(version: int) -> m.RuptureState:
+    return m.RuptureState(
+        version=version,
+        t_ns=version,
+        r=[1, 0, 1],
+        states=["intact", "a", "intact"],
+        offsets_mm=[0.0] * 3,
+    )
+
+
+def test_malformed_payloads_are_counted_and_never_delivered(make_settings, endpoint, spec) -> None:
+    probe = Probe(make_settings())
+    with probe, _client(endpoint) as pub_session:
+        probe.set_spec(spec)
+        key = keys.sensors("toy")
+        enc = zenoh.Encoding(codec.encoding_for(m.SensorFrame))
+        pub = pub_session.declare_publisher(key, encoding=enc)
+        assert _wait(lambda: pub.matching_status.matching)
+        bad = [
+            b"\xc1garbage",
+            msgpack.packb(_frame(1, tension_n=[1.0, math.nan, 1.0])),
+            msgpack.packb(_frame(2, theta_rad=[0.1, 0.2])),  # D is 1
+            msgpack.packb({**_frame(3), "seq": "x"}),
+            msgpack.packb(_frame(4, tension_n=[1e9, 0.0, 0.0])),
+        ]
+        for payload in bad:
+            pub.put(payload)
+        pub_session.put(
+            key,
+            msgpack.packb(_frame(5)),
+            encoding=zenoh.Encoding(codec.encoding_for(m.LengthCommand)),
+        )
+        pub.put(msgpack.packb(_frame(6)))
+        assert _wait(lambda: len(probe.got) == 1 and probe.counters.rejected_total == 6)
+        assert [f.seq for f in probe.got] == [6]
+        status = request(pub_session, keys.status("toy", "probe"), None, m.Status)
+        assert status.rejects == {
+            "sensors:msgpack": 1,
+            "sensors:finite_number": 1,
+            "sensors:shape": 2,
+            "sensors:int_type": 1,
+            "sensors:encoding": 1,
+        }
+        assert status.msgs_in == 7 and status.last_seq == 6
+
+
+def test_frames_before_the_spec_is_known_are_refused(make_settings, endpoint, spec) -> None:
+    with Probe(make_settings()) as probe, _client(endpoint) as s:
+        enc = zenoh.Encoding(codec.encoding_for(m.SensorFrame))
+        pub = s.declare_publisher(keys.sensors("toy"), encoding=enc)
+        assert _wait(lambda: pub.matching_status.matching)
+        pub.put(msgpack.packb(_frame(1)))
+        assert _wait(lambda: probe.counters.rejects.get("sensors:no_spec") == 1)
+        probe.set_spec(spec)
+        pub.put(msgpack.packb(_frame(2)))
+        assert _wait(lambda: [f.seq for f in probe.got] == [2])
+
+
+def test_status_queryable_answers(make_settings, endpoint) -> None:
+    with Probe(make_settings()), _client(endpoint) as s:
+        status = request(s, keys.status("toy", "probe"), None, m.Status, timeout_s=2.0)
+        assert status.service == "probe" and status.detail["phase"] == "probing"
+        assert status.rupture_version is None and status.msgs_in == 0
+
+
+def test_requests_are_served_and_bad_ones_answered(make_settings, endpoint, spec) -> None:
+    with Probe(make_settings()) as probe, _client(endpoint) as s:
+        probe.set_spec(spec)
+        key = keys.svc("toy", "probe", "verify")
+        ok = request(s, key, m.VerifyRequest(muscles=[1, 2]), m.Reply)
+        assert ok.ok and ok.detail == {"muscles": [1, 2]}
+        failed = request(s, key, m.VerifyRequest(muscles=[3]), m.Reply)
+        assert not failed.ok and "pull test failed" in (failed.error or "")
+        unknown_muscle = request(s, key, m.VerifyRequest(muscles=[7]), m.Reply)
+        assert not unknown_muscle.ok and "malformed" in (unknown_muscle.error or "")
+        assert probe.counters.rejects == {"verify:shape": 1}
+        try:
+            request(s, key, m.VerifyRequest(muscles=[7]), m.Status)
+        except RequestError as exc:
+            assert "malformed" in str(exc)
+        else:
+            raise AssertionError("a Reply(ok=False) must raise for a typed request")
+        try:
+            request(s, keys.svc("toy", "nobody", "x"), None, m.Reply, timeout_s=0.3)
+        except RequestError as exc:
+            assert "no reply" in str(exc)
+        else:
+            raise AssertionError("a request nobody serves must raise")
+
+
+class Holder(ServiceBase):
+    name = "holder"
+    spec_from_bus = False
+
+    def setup(self) -> None:
+        self.rupture = self.latched(keys.rupture(self.robot), m.RuptureState)
+
+
+class Follower(ServiceBase):
+    name = "follower"
+
+    def setup(self) -> None:
+        self.seen: list[int] = []
+        self.arrived = threading.Event()
+        self.subscribe_latched(keys.rupture(self.robot), m.RuptureState, self.on_rupture)
+
+    def on_rupture(self, msg: m.RuptureState) -> None:
+        self.seen.append(msg.version)
+        self.arrived.set()
+
+
+def test_latched_value_reaches_a_late_joiner_within_1s(make_settings, spec) -> None:
+    with Holder(make_settings()) as holder:
+        holder.set_spec(spec)
+        spec_pub = holder.latched(keys.spec("toy"), m.LatchedSpec)
+        spec_pub.put(m.LatchedSpec(spec=spec))
+        holder.rupture.put(_rupture(3))
+        t0 = time.monotonic()
+        with Follower(make_settings()) as late:
+            assert late.arrived.wait(1.0), "late joiner did not get the latched value in 1 s"
+            elapsed = time.monotonic() - t0
+            assert late.spec == spec  # the robot spec came latched too
+            holder.rupture.put(_rupture(4))
+            assert _wait(lambda: late.seen == [3, 4])
+            assert late.rupture_version == 4
+            assert late.status().rupture_version == 4
+        assert elapsed < 1.0
+
+
+def test_latched_subscriber_started_before_the_publisher(make_settings, spec) -> None:
+    with Follower(make_settings()) as early:
+        early.set_spec(spec)
+        time.sleep(0.2)
+        with Holder(make_settings()) as holder:
+            holder.rupture.put(_rupture(1))
+            assert early.arrived.wait(2.0)
+            assert early.seen == [1]
+
+
+def test_liveliness_token_appears_and_disappears(make_settings, endpoint) -> None:
+    events: list[tuple[str, str]] = []
+    with _client(endpoint) as s:
+        s.liveliness().declare_subscriber(
+            keys.alive_all("toy"), lambda smp: events.append((str(smp.key_expr), _kind(smp)))
+        )
+        time.sleep(0.1)
+        with Probe(make_settings()):
+            assert _wait(lambda: ("rmae/toy/alive/probe", "PUT") in events)
+            # a get right after the token's PUT event can still come back empty: retry briefly
+            assert _wait(lambda: _alive(s) == ["rmae/toy/alive/probe"])
+        assert _wait(lambda: ("rmae/toy/alive/probe", "DELETE") in events)
+
+
+def test_zenoh_config_defaults() -> None:
+    conf = build_config(connect=["tcp/127.0.0.1:1"])
+    assert json.loads(conf.get_json("mode")) == "client"
+    assert json.loads(conf.get_json("scouting/multicast/enabled")) is False
+    assert json.loads(conf.get_json("connect/timeout_ms")) == -1
+    assert json.loads(conf.get_json("transport/shared_memory/enabled")) is False
+
+
+def _kind(sample: zenoh.Sample) -> str:
+    return "PUT" if sample.kind == zenoh.SampleKind.PUT else "DELETE"
+
+
+def _alive(session: zenoh.Session) -> list[str]:
+    replies = session.liveliness().get(keys.alive_all("toy"), timeout=1.0)
+    return [str(r.ok.key_expr) for r in replies if r.ok is not None]

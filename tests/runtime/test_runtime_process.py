@@ -1,0 +1,81 @@
+"""Real entry points as processes: the Python router and a service stop cleanly on SIGTERM."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import zenoh
+
+from schemas import keys
+from schemas import messages as m
+from services.runtime import build_config, request
+from services.runtime.router import free_tcp_endpoint
+
+REPO = Path(__file__).resolve().parents[2]
+ENV = {**os.environ, "PYTHONPATH": str(REPO)}
+
+SERVICE = textwrap.dedent("""
+    import sys
+    from services.runtime import ServiceBase, ServiceSettings
+    class Echo(ServiceBase):
+        name = "echo"
+        spec_from_bus = False
+    sys.exit(Echo(ServiceSettings.load()).run())
+""")
+
+
+def _wait_line(proc: subprocess.Popen, prefix: str, timeout_s: float = 10.0) -> str:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        line = proc.stdout.readline()  # type: ignore[union-attr]
+        if line.startswith(prefix):
+            return line
+    raise AssertionError(f"no line starting {prefix!r}")
+
+
+def test_router_and_service_processes_stop_on_sigterm() -> None:
+    ep = free_tcp_endpoint()
+    router = subprocess.Popen(
+        [sys.executable, "-m", "services.runtime.router", "--listen", ep],
+        env=ENV,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    service = None
+    try:
+        assert ep in _wait_line(router, "ready")
+        env = {**ENV, "RMAE_ROBOT": "toy", "RMAE_ZENOH_CONNECT": ep}
+        service = subprocess.Popen([sys.executable, "-c", SERVICE], env=env)
+        with zenoh.open(build_config(connect=[ep])) as s:
+            status = None
+            end = time.monotonic() + 15
+            while status is None and time.monotonic() < end:
+                try:
+                    status = request(s, keys.status("toy", "echo"), None, m.Status, 0.5)
+                except Exception:
+                    time.sleep(0.1)
+            assert status is not None and status.service == "echo"
+            service.send_signal(signal.SIGTERM)
+            assert service.wait(10) == 0
+            end = time.monotonic() + 3.0
+            while _tokens(s) and time.monotonic() < end:
+                time.sleep(0.05)
+            assert _tokens(s) == []
+        router.send_signal(signal.SIGINT)
+        assert router.wait(10) == 0
+    finally:
+        for p in (service, router):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.wait(5)
+
+
+def _tokens(session: zenoh.Session) -> list[str]:
+    replies = session.liveliness().get(keys.alive_all("toy"), timeout=0.5)
+    return [str(r.ok.key_expr) for r in replies if r.ok is not None]
