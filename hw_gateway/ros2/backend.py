@@ -287,9 +287,10 @@ class Ros2Plant(Plant):
 
     def _newer(self, sample: RosSample) -> bool:
         try:
-            return decode_joint_state(sample.payload).stamp_ns > self._last_stamp_ns
+            # a stamp that went back is new too: read() refuses it by name
+            return decode_joint_state(sample.payload).stamp_ns != self._last_stamp_ns
         except CdrDecodeError:
-            return True  # let read() report it
+            return True
 
     def _do_set_length_offset(self, number: int, length_mm: float) -> None:
         """Re-initialise a length origin on the gateway side: the robot keeps its own frame."""

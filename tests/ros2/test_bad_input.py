@@ -1,0 +1,108 @@
+"""Bad data from the robot side is refused with a named error, never acted on; the gateway holds."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+import zenoh
+
+from hw_gateway.contract import Code
+from hw_gateway.core import GatewayCore
+from hw_gateway.ros2.cdr import encode_float64_array
+from hw_gateway.ros2.node import RosNode, zenoh_config
+from hw_gateway.safety import Arbiter
+
+FAULT_AT_S = 0.03  # three lock-step periods after the start: the robot is active by then
+
+
+def _active_then_fault(plant, periods: int = 6):
+    """Activate, then step the robot past the fault time; returns the read results after it."""
+    assert plant.configure().ok
+    assert plant.activate().ok
+    first = plant.read()
+    assert first.result.ok
+    l0 = first.reading.length_mm
+    results = []
+    for _ in range(periods):
+        plant.write(l0)
+        plant.advance()
+        results.append(plant.read())
+    return first, results
+
+
+@pytest.mark.parametrize(
+    ("fault", "error"),
+    [
+        ("nan", "NonFiniteError"),
+        ("unknown_name", "UnknownNamesError"),
+        ("wrong_length", "WrongLengthError"),
+        ("backwards", "StaleDataError"),
+        ("garbage", "UndecodableError"),
+    ],
+)
+def test_bad_frames_are_refused_by_name(start_robot, make_gateway, fault, error):
+    start_robot(faults=[{"kind": fault, "at_s": FAULT_AT_S}])
+    plant = make_gateway()
+    _, results = _active_then_fault(plant)
+    bad = [r for r in results if not r.result.ok]
+    assert bad, f"fault {fault} was never refused"
+    assert all(r.reading is None for r in bad), "a refused frame still produced a reading"
+    assert all(error in r.result.reason for r in bad)
+    assert plant.refusals[error] >= len(bad)
+    assert results[0].result.ok, "frames before the fault are good"
+
+
+def test_silence_is_stale_data(start_robot, make_gateway):
+    start_robot(faults=[{"kind": "silence", "at_s": FAULT_AT_S}])
+    plant = make_gateway(stale_after_s=0.05, advance_timeout_s=0.1)
+    _, results = _active_then_fault(plant)
+    assert not results[-1].result.ok and "StaleDataError" in results[-1].result.reason
+    assert plant.refusals["StaleDataError"] >= 1
+
+
+def test_gateway_core_holds_its_last_good_reading(start_robot, make_gateway, elbow1):
+    # a real-time robot: its clock runs without commands, the NaN starts 0.3 s after its start
+    emu = start_robot(lockstep=False, faults=[{"kind": "nan", "at_s": 0.3}])
+    plant = make_gateway()
+    core = GatewayCore(elbow1, plant, Arbiter.for_control(elbow1.control, 0.5), source="hw")
+    core.start()
+    start_ns = emu._t0_ns
+    for _ in range(80):
+        core.step()
+        if core.errors["read:error"] >= 3:
+            break
+    assert core.errors["read:error"] >= 3, dict(core.errors)
+    assert np.all(np.isfinite(core.reading.tension_n)), "a NaN reading got through"
+    assert core.reading.t_ns - start_ns < 0.3e9, "the held reading is the last one before the fault"
+    assert "NonFiniteError" in plant.refusals
+
+
+def test_the_robot_ignores_bad_targets(start_robot, router, elbow1):
+    emu = start_robot()
+    before = emu.twin.read().reading.length_mm.copy()
+    with zenoh.open(zenoh_config("client", router)) as s:
+        node = RosNode(s, "rogue", "/elbow1")
+        pub = node.publisher("muscle_length_targets", "std_msgs/msg/Float64MultiArray")
+        for payload in (
+            encode_float64_array(np.ones(elbow1.M + 1)),
+            encode_float64_array(np.array([np.nan] * elbow1.M)),
+            b"\x00\x01\x00\x00\xff",
+        ):
+            pub.publish(payload)
+        deadline = time.monotonic() + 2.0
+        while sum(emu.ignored.values()) < 3 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        node.close()
+    assert emu.ignored == {"WrongLengthError": 1, "NonFiniteError": 1, "CdrDecodeError": 1}
+    np.testing.assert_array_equal(emu.twin.read().reading.length_mm, before)
+
+
+def test_commands_are_refused_while_inactive(start_robot, make_gateway, elbow1):
+    emu = start_robot()
+    plant = make_gateway()
+    assert plant.configure().ok
+    frames = emu.frames
+    assert plant.write(np.zeros(elbow1.M)).code is Code.REFUSED_STATE
+    assert emu.frames == frames
