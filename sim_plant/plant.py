@@ -138,20 +138,21 @@ class SimPlant:
         c, m, ids = self.spec.control, self.model, self.ids
         K = c.k_stiff_n_per_mm
         a = self._offset_mm()
-        for i in range(self.spec.M):
-            act, jnt = ids.actuator[i], ids.motor_joint[i]
-            r = self._ruptures.get(i)
-            if r is not None and r.hold_length_mm is not None:  # locked motor: no drive at all
-                m.actuator_gainprm[act, 0] = 0.0
-                m.actuator_biasprm[act, :3] = 0.0
-                m.actuator_forcerange[act] = (0.0, 0.0)
-                continue
-            m.actuator_gainprm[act, 0] = -K
-            m.actuator_biasprm[act, :3] = (c.f_bias_n + K * a[i], -1000.0 * K, 0.0)
-            m.actuator_forcerange[act] = (c.f_bias_n, c.tension_max_n)
-            lo = (self._l_ref_mm[i] - c.dl_verify_max_mm - a[i]) / 1000.0
-            m.jnt_range[jnt, 0] = max(self._compiled["jnt_range"][jnt, 0], lo)
-        self.data.ctrl[ids.actuator] = self._l_ref_mm
+        act, jnt = ids.actuator, ids.motor_joint
+        m.actuator_gainprm[act, 0] = -K
+        m.actuator_biasprm[act, 0] = c.f_bias_n + K * a
+        m.actuator_biasprm[act, 1] = -1000.0 * K
+        m.actuator_biasprm[act, 2] = 0.0
+        m.actuator_forcerange[act] = (c.f_bias_n, c.tension_max_n)
+        travel = self._compiled["jnt_range"][jnt]
+        lo = (self._l_ref_mm - c.dl_verify_max_mm - a) / 1000.0
+        m.jnt_range[jnt, 0] = np.clip(lo, travel[:, 0], travel[:, 1] - 1e-3)
+        for i, r in self._ruptures.items():
+            if r.hold_length_mm is not None:  # locked motor: no drive at all
+                m.actuator_gainprm[act[i], 0] = 0.0
+                m.actuator_biasprm[act[i], :3] = 0.0
+                m.actuator_forcerange[act[i]] = (0.0, 0.0)
+        self.data.ctrl[act] = self._l_ref_mm
 
     def _refresh(self) -> None:
         """Recompute the current instant after a state or parameter change (no time passes)."""
@@ -221,8 +222,9 @@ class SimPlant:
         """Hold l_ref [mm] (M,) until changed; clipped to the commandable length range."""
         v = self._vector(l_ref_mm, self.spec.M, "l_ref_mm")
         self._l_ref_mm = np.clip(v, *self.spec.control.length_range_mm)
+        # no refresh: readings do not depend on the command; the moved over-wind stop is
+        # picked up by the next step's position stage
         self._apply_drives()
-        self._refresh()
 
     @property
     def l_ref_mm(self) -> np.ndarray:

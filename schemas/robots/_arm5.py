@@ -44,7 +44,7 @@ def arm5() -> dict[str, Any]:
             "#7, #8 and #9 the forearm (turning it: E-y+ by #7, E-y- by #8 and #9)."
         ),
         "bodies": [
-            body("torso", "world", (0, TORSO_Y, 0), 8.0, (0, 0, -0.2), (0, 0, -0.4), 0.08),
+            body("torso", "world", (0, TORSO_Y, 0), 8.0, (0, 0, -0.2), (0, 0, -0.4), 0.05),
             body("shoulder_p", "world", (0, 0, 0), 0.1, (0, 0, 0), (0, 0.02, 0), 0.03),
             body("shoulder_r", "shoulder_p", (0, 0, 0), 0.1, (0, 0, 0), (0, 0, -0.02), 0.03),
             body(ua, "shoulder_r", (0, 0, 0), 1.0, (0, 0, -0.14), (0, 0, -0.28), 0.025),
