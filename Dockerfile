@@ -1,0 +1,30 @@
+# One image for every RMAE service (compose.yaml picks the command per container).
+FROM python:3.11-slim
+
+ENV PYTHONDONTWRITEBYTECODE=1 \
+    PYTHONUNBUFFERED=1 \
+    PIP_NO_CACHE_DIR=1 \
+    PIP_DISABLE_PIP_VERSION_CHECK=1
+
+WORKDIR /app
+
+# torch first, CPU-only, from the PyTorch index (the default index would pull CUDA wheels)
+RUN pip install --index-url https://download.pytorch.org/whl/cpu torch==2.13.0
+
+COPY pyproject.toml README.md ./
+COPY schemas/ schemas/
+COPY rmae/ rmae/
+COPY sim_plant/ sim_plant/
+COPY hw_gateway/ hw_gateway/
+COPY services/ services/
+COPY experiments/ experiments/
+COPY launcher/ launcher/
+COPY cli/ cli/
+RUN pip install . && python -c "import schemas, services.runtime, hw_gateway"
+
+# run as a plain user; /data is the model-store's volume
+RUN useradd --create-home --uid 1000 rmae && mkdir -p /data && chown rmae:rmae /data
+USER rmae
+WORKDIR /home/rmae
+
+CMD ["python", "-m", "services.runtime.router", "--listen", "tcp/0.0.0.0:7447"]

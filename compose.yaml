@@ -1,0 +1,105 @@
+# The RMAE bus as containers: one zenohd router and one container per service, all from one
+# image (Dockerfile). Choose the gateway with a profile:
+#   docker compose --profile sim up --build      # the MuJoCo twin
+#   docker compose --profile hw up --build       # a ROS 2 robot over rmw_zenoh
+# `rmae up --profile sim` runs the same services as local processes (a Python router in place of
+# zenohd). All configuration is environment: RMAE_* for every service, RMAE_<SERVICE>_* for one.
+name: rmae
+
+x-env: &env
+  RMAE_ROBOT: ${RMAE_ROBOT:-elbow1}
+  RMAE_ZENOH_MODE: client
+  RMAE_ZENOH_CONNECT: tcp/zenohd:7447
+  RMAE_LOCKSTEP: ${RMAE_LOCKSTEP:-false}
+  RMAE_LOG_LEVEL: ${RMAE_LOG_LEVEL:-INFO}
+
+x-service: &service
+  image: rmae-bus:0.1.0
+  build:
+    context: .
+    dockerfile: Dockerfile
+  init: true
+  restart: unless-stopped
+  stop_grace_period: 10s
+  depends_on:
+    zenohd:
+      condition: service_healthy
+
+services:
+  zenohd:
+    image: eclipse/zenoh:1.10.2
+    init: true
+    restart: unless-stopped
+    command: ["-c", "/etc/zenoh/zenohd.json5"]
+    volumes:
+      - ./deploy/zenohd.json5:/etc/zenoh/zenohd.json5:ro
+    ports:
+      - "7447:7447"
+      - "8000:8000"
+    environment:
+      RUST_LOG: ${RUST_LOG:-info}
+    healthcheck:
+      test: ["CMD", "wget", "-q", "-O", "/dev/null", "http://127.0.0.1:8000/@/*/router"]
+      interval: 5s
+      timeout: 3s
+      retries: 10
+      start_period: 2s
+
+  gateway-sim:
+    <<: *service
+    profiles: ["sim"]
+    command: ["python", "-m", "hw_gateway"]
+    environment:
+      <<: *env
+      RMAE_GATEWAY_BACKEND: '{"kind": "sim"}'
+
+  gateway-hw:
+    <<: *service
+    profiles: ["hw"]
+    command: ["python", "-m", "hw_gateway"]
+    environment:
+      <<: *env
+      RMAE_GATEWAY_BACKEND: '{"kind": "ros2"}'
+
+  model-store:
+    <<: *service
+    command: ["python", "-m", "services.model_store"]
+    environment:
+      <<: *env
+      RMAE_MODEL_STORE_ROOT: /data/models
+    volumes:
+      - model-store-data:/data
+
+  learner:
+    <<: *service
+    command: ["python", "-m", "services.learner"]
+    environment:
+      <<: *env
+
+  controller:
+    <<: *service
+    command: ["python", "-m", "services.controller"]
+    environment:
+      <<: *env
+
+  estimator:
+    <<: *service
+    command: ["python", "-m", "services.estimator"]
+    environment:
+      <<: *env
+      RMAE_ESTIMATOR_METHOD: ${RMAE_ESTIMATOR_METHOD:-A_prime}
+
+  detector:
+    <<: *service
+    command: ["python", "-m", "services.detector"]
+    environment:
+      <<: *env
+
+  verifier:
+    <<: *service
+    command: ["python", "-m", "services.verifier"]
+    environment:
+      <<: *env
+
+volumes:
+  model-store-data: {}

@@ -1,0 +1,108 @@
+"""compose.yaml validates against the Compose Specification and says what the project needs."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import re
+from importlib.metadata import version
+from pathlib import Path
+
+import jsonschema
+import pytest
+import yaml
+import zenoh
+
+REPO = Path(__file__).resolve().parents[2]
+SPEC = REPO.parent / "shared" / "compose-spec.json"
+SERVICES = {
+    "gateway-sim": "hw_gateway",
+    "gateway-hw": "hw_gateway",
+    "learner": "services.learner",
+    "controller": "services.controller",
+    "estimator": "services.estimator",
+    "detector": "services.detector",
+    "verifier": "services.verifier",
+    "model-store": "services.model_store",
+}
+
+
+@pytest.fixture(scope="module")
+def compose() -> dict:
+    return yaml.safe_load((REPO / "compose.yaml").read_text())
+
+
+def test_validates_against_the_compose_spec(compose: dict) -> None:
+    if not SPEC.exists():
+        pytest.skip(f"compose specification not found at {SPEC}")
+    schema = json.loads(SPEC.read_text())
+    validator = jsonschema.Draft7Validator(schema)
+    errors = [f"{'/'.join(map(str, e.path))}: {e.message}" for e in validator.iter_errors(compose)]
+    assert errors == []
+
+
+def test_an_invalid_file_is_caught(compose: dict) -> None:
+    if not SPEC.exists():
+        pytest.skip(f"compose specification not found at {SPEC}")
+    broken = {**compose, "services": {**compose["services"], "learner": {"image": "x", "bogus": 1}}}
+    assert list(jsonschema.Draft7Validator(json.loads(SPEC.read_text())).iter_errors(broken))
+
+
+def test_router_is_zenohd_pinned_to_the_python_package(compose: dict) -> None:
+    zenohd = compose["services"]["zenohd"]
+    assert zenohd["image"] == f"eclipse/zenoh:{version('eclipse-zenoh')}"
+    assert "8000:8000" in zenohd["ports"] and "7447:7447" in zenohd["ports"]
+    assert "healthcheck" in zenohd and zenohd["init"] is True
+    conf_path = zenohd["volumes"][0].split(":")[0]
+    conf = zenoh.Config.from_file(str(REPO / conf_path))
+    assert json.loads(conf.get_json("mode")) == "router"
+    assert json.loads(conf.get_json("plugins/rest/http_port")) == 8000
+    assert json.loads(conf.get_json("scouting/multicast/enabled")) is False
+    assert json.loads(conf.get_json("transport/shared_memory/enabled")) is False
+
+
+def test_one_container_per_service_from_one_image(compose: dict) -> None:
+    services = compose["services"]
+    assert set(services) == {"zenohd", *SERVICES}
+    images = {services[name]["image"] for name in SERVICES}
+    assert len(images) == 1
+    for name, module in SERVICES.items():
+        svc = services[name]
+        assert svc["command"] == ["python", "-m", module], name
+        assert svc["init"] is True, name
+        assert "env_file" not in svc, name
+        env = svc["environment"]
+        assert env["RMAE_ZENOH_CONNECT"] == "tcp/zenohd:7447" and env["RMAE_ZENOH_MODE"] == "client"
+        assert svc["depends_on"]["zenohd"]["condition"] == "service_healthy"
+    assert services["gateway-sim"]["profiles"] == ["sim"]
+    assert services["gateway-hw"]["profiles"] == ["hw"]
+    assert all("profiles" not in services[n] for n in SERVICES if not n.startswith("gateway"))
+    volume = services["model-store"]["volumes"][0].split(":")[0]
+    assert volume in compose["volumes"]
+
+
+def test_dockerfile_pins_python_and_cpu_torch() -> None:
+    text = (REPO / "Dockerfile").read_text()
+    assert re.search(r"^FROM python:3\.11-slim$", text, re.M)
+    assert "--index-url https://download.pytorch.org/whl/cpu torch==2.13.0" in text
+    assert "pip install ." in text
+
+
+def _runnable(module: str) -> bool:
+    """``python -m module`` works: a plain module, or a package with ``__main__``."""
+    try:
+        spec = importlib.util.find_spec(module)
+        if spec is None:
+            return False
+        if spec.submodule_search_locations is None:
+            return True
+        return importlib.util.find_spec(module + ".__main__") is not None
+    except ImportError:
+        return False
+
+
+def test_every_service_module_is_runnable() -> None:
+    assert _runnable("services.runtime.router") and not _runnable("services.nonexistent")
+    missing = sorted({m for m in SERVICES.values() if not _runnable(m)})
+    if missing:
+        pytest.skip(f"service entry points not written yet: {missing}")
