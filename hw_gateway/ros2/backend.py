@@ -109,7 +109,8 @@ class Ros2Plant(Plant):
         self._muscles, self._joints = _Latest(), _Latest()
         self._offset_mm = np.zeros(spec.M)
         self._raw_length_mm: np.ndarray | None = None
-        self._last_stamp_ns = -1
+        self._last_stamp_ns = -1  # of the last good frame: ordering
+        self._seen_stamp_ns = -1  # of the last frame read, good or not: what advance waits past
         self._read_count = 0
         self._last_cmd: bytes | None = None
         self._sent_since_advance = False
@@ -236,9 +237,10 @@ class Ros2Plant(Plant):
     def _checked_reading(self) -> Reading:
         c = self.config
         topic = self._topic(c.muscle_state_topic)
-        latest, count = self._muscles.snapshot()
+        latest, self._read_count = self._muscles.snapshot()
         sample = self._fresh(latest, topic)
         msg = self._decode(sample, topic)
+        self._seen_stamp_ns = msg.stamp_ns
         state = mp.muscle_state_from_ros(topic, msg, self.spec)
         if msg.stamp_ns < self._last_stamp_ns:
             raise mp.StaleDataError(
@@ -247,9 +249,11 @@ class Ros2Plant(Plant):
         theta = None
         if c.joint_state_topic is not None:
             jt = self._topic(c.joint_state_topic)
+            # the angles of the same period come on their own topic: give them one period
+            self._joints.wait_until(lambda smp: _stamp(smp) >= msg.stamp_ns, self.period_s)
             jmsg = self._decode(self._fresh(self._joints.sample, jt), jt)
             theta = mp.joint_angles_from_ros(jt, jmsg, self.spec)
-        self._last_stamp_ns, self._read_count = msg.stamp_ns, count
+        self._last_stamp_ns = msg.stamp_ns
         self._raw_length_mm = state.length_mm
         return Reading(msg.stamp_ns, theta, state.tension_n, state.length_mm + self._offset_mm)
 
@@ -278,7 +282,11 @@ class Ros2Plant(Plant):
         if self._last_cmd is None:
             fresh = self._muscles.wait_beyond(self._read_count, self.config.advance_timeout_s)
         else:
-            fresh = self._muscles.wait_until(self._newer, self.config.advance_timeout_s)
+            seen = self._read_count
+            fresh = self._muscles.wait_until(
+                lambda smp: self._muscles.count > seen and self._newer(smp),
+                self.config.advance_timeout_s,
+            )
         if fresh:
             return OK
         self.refusals["StaleDataError"] += 1
@@ -288,7 +296,7 @@ class Ros2Plant(Plant):
     def _newer(self, sample: RosSample) -> bool:
         try:
             # a stamp that went back is new too: read() refuses it by name
-            return decode_joint_state(sample.payload).stamp_ns != self._last_stamp_ns
+            return decode_joint_state(sample.payload).stamp_ns != self._seen_stamp_ns
         except CdrDecodeError:
             return True
 
@@ -298,3 +306,10 @@ class Ros2Plant(Plant):
             raise mp.StaleDataError(self.config.muscle_state_topic, "no reading to offset yet")
         i = self.spec.muscle_index(number)
         self._offset_mm[i] = length_mm - self._raw_length_mm[i]
+
+
+def _stamp(sample: RosSample) -> int:
+    try:
+        return decode_joint_state(sample.payload).stamp_ns
+    except CdrDecodeError:
+        return 1 << 62  # undecodable: stop waiting, read() names it

@@ -106,3 +106,15 @@ def test_commands_are_refused_while_inactive(start_robot, make_gateway, elbow1):
     frames = emu.frames
     assert plant.write(np.zeros(elbow1.M)).code is Code.REFUSED_STATE
     assert emu.frames == frames
+
+
+def test_advance_still_paces_the_loop_while_frames_are_refused(start_robot, make_gateway, elbow1):
+    start_robot(lockstep=False, faults=[{"kind": "nan", "at_s": 0.0}])
+    plant = make_gateway()
+    assert plant.configure().ok and plant.activate().ok
+    assert not plant.read().result.ok
+    t0 = time.monotonic()
+    for _ in range(10):
+        assert plant.advance().ok
+        assert "NonFiniteError" in plant.read().result.reason
+    assert time.monotonic() - t0 > 8 * elbow1.control.period_s, "advance spun without waiting"

@@ -1,9 +1,9 @@
 """The gateway's conformance suite, run unchanged against the ros2 backend and an emulated robot.
 
-Each plant the suite makes gets its own emulated robot (mirror twin, lock-step) in its own
-namespace, so two plants alive at once never hear each other's robot. The suite's sim-controls
-test does not apply: a hardware backend offers no sim controls (ruptures are injected inside the
-emulator instead, see test_emulator_process).
+Each plant the suite makes gets its own emulated robot (lock-step; the mirror twin, then the
+MuJoCo twin) in its own namespace, so two plants alive at once never hear each other's robot. The
+suite's sim-controls test does not apply: a hardware backend offers no sim controls (ruptures are
+injected inside the emulator instead, see test_emulator_process).
 """
 
 from __future__ import annotations
@@ -26,11 +26,13 @@ NOT_FOR_HARDWARE = {"test_sim_controls_rupture_a_drops_tension"}
 _names = itertools.count()
 
 
-@pytest.fixture
-def make_plant(start_robot, make_gateway):
+@pytest.fixture(params=["mirror", "sim"])
+def make_plant(request, start_robot, make_gateway):
+    """A ros2 plant talking to its own emulated robot, whose twin is the mirror or MuJoCo."""
+
     def _make(**overrides):
         ns = f"/elbow1_c{next(_names)}"
-        start_robot(namespace=ns)
+        start_robot(namespace=ns, twin=request.param)
         return make_gateway(namespace=ns, **overrides)
 
     return _make
