@@ -10,13 +10,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cache
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
 
-JOINT_STATE = "sensor_msgs/msg/JointState"
-FLOAT64_MULTI_ARRAY = "std_msgs/msg/Float64MultiArray"
+JOINT_STATE: Final = "sensor_msgs/msg/JointState"
+FLOAT64_MULTI_ARRAY: Final = "std_msgs/msg/Float64MultiArray"
 CDR_LE_HEADER = b"\x00\x01\x00\x00"
 
 

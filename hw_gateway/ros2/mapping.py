@@ -96,7 +96,8 @@ def muscle_state_from_ros(topic: str, msg: JointStateData, spec: RobotSpec) -> M
 def joint_angles_from_ros(topic: str, msg: JointStateData, spec: RobotSpec) -> np.ndarray:
     """JointState over joints (position = angle [rad]) -> rad, in RobotSpec order."""
     idx = _order(topic, msg.name, spec.joint_names)
-    return _field(topic, msg, "position", len(msg.name))[idx]
+    angles: np.ndarray = _field(topic, msg, "position", len(msg.name))[idx]
+    return angles
 
 
 def length_targets_to_ros(l_ref_mm: np.ndarray) -> np.ndarray:

@@ -61,7 +61,8 @@ class RosPublisher:
 
     @property
     def matched(self) -> bool:
-        return bool(self._pub.matching_status.matching)
+        status = self._pub.matching_status  # an object whose truth is not the answer
+        return bool(getattr(status, "matching", False))
 
     def close(self) -> None:
         self._pub.undeclare()
