@@ -100,6 +100,8 @@ class SimPlant:
         self.data = mujoco.MjData(self.model)
         self.ids: PlantIds = plant_ids(self.model, spec)
         self._compiled = {f: getattr(self.model, f).copy() for f in TUNABLE}
+        travel = self._compiled["jnt_range"][self.ids.motor_joint]
+        self._travel_lo_m, self._travel_hi_m = travel[:, 0].copy(), travel[:, 1] - 1e-3
         self._probe = RouteProbe(spec, self.model)
         self._statics = StaticsCommander(spec, self._probe)
         self.dt_s = float(self.model.opt.timestep)
@@ -138,21 +140,25 @@ class SimPlant:
         c, m, ids = self.spec.control, self.model, self.ids
         K = c.k_stiff_n_per_mm
         a = self._offset_mm()
-        act, jnt = ids.actuator, ids.motor_joint
+        act = ids.actuator
         m.actuator_gainprm[act, 0] = -K
         m.actuator_biasprm[act, 0] = c.f_bias_n + K * a
         m.actuator_biasprm[act, 1] = -1000.0 * K
         m.actuator_biasprm[act, 2] = 0.0
         m.actuator_forcerange[act] = (c.f_bias_n, c.tension_max_n)
-        travel = self._compiled["jnt_range"][jnt]
-        lo = (self._l_ref_mm - c.dl_verify_max_mm - a) / 1000.0
-        m.jnt_range[jnt, 0] = np.clip(lo, travel[:, 0], travel[:, 1] - 1e-3)
         for i, r in self._ruptures.items():
             if r.hold_length_mm is not None:  # locked motor: no drive at all
                 m.actuator_gainprm[act[i], 0] = 0.0
                 m.actuator_biasprm[act[i], :3] = 0.0
                 m.actuator_forcerange[act[i]] = (0.0, 0.0)
-        self.data.ctrl[act] = self._l_ref_mm
+        self._apply_command()
+
+    def _apply_command(self) -> None:
+        """ctrl = l_ref and the over-wind stop that goes with it (the per-period fast path)."""
+        c, jnt = self.spec.control, self.ids.motor_joint
+        lo = (self._l_ref_mm - c.dl_verify_max_mm - self._offset_mm()) / 1000.0
+        self.model.jnt_range[jnt, 0] = np.clip(lo, self._travel_lo_m, self._travel_hi_m)
+        self.data.ctrl[self.ids.actuator] = self._l_ref_mm
 
     def _refresh(self) -> None:
         """Recompute the current instant after a state or parameter change (no time passes)."""
@@ -224,7 +230,7 @@ class SimPlant:
         self._l_ref_mm = np.clip(v, *self.spec.control.length_range_mm)
         # no refresh: readings do not depend on the command; the moved over-wind stop is
         # picked up by the next step's position stage
-        self._apply_drives()
+        self._apply_command()
 
     @property
     def l_ref_mm(self) -> np.ndarray:
@@ -233,7 +239,7 @@ class SimPlant:
     def step(self, n: int = 1) -> None:
         """Advance n physics steps."""
         m, d = self.model, self.data
-        stepping = [e for e in self._effects.values() if e.steps()]
+        stepping = [e for e in self._effects.values() if e.steps()] if self._effects else []
         if not stepping and not self._extra_used:
             mujoco.mj_step2(m, d)
             if n > 1:

@@ -6,10 +6,9 @@ above a floor of f_bias plus a little co-contraction), add each elastic element'
 subtract the stiffness loop's compensation l_comp(f) = -(f - f_bias)/K so the motor driver sends
 exactly f at rest.
 
-The co-contraction floor matters: a muscle commanded at exactly f_bias sits on the kink of
-max(0, K (l - l_ref)) and resists only lengthening, so postures held at minimal tension are only
-neutrally stable and route friction parks the arm degrees away. 10 N above f_bias took arm5 from
-7 of 12 random targets within 3 degrees to 11 of 12.
+A co-contraction floor (``cocontraction_n`` above f_bias) is available but off by default: on
+arm5 10 N more everywhere made S-y drift by 5-12 degrees at 5 of 12 random targets, while the
+least-tension solution reached 11 of 12 within 1.5 degrees.
 """
 
 from __future__ import annotations
@@ -37,7 +36,7 @@ class StaticsCommander:
     """l_ref [mm] (and the tensions it implies) that hold a posture on the nominal twin."""
 
     def __init__(
-        self, spec: RobotSpec, probe: RouteProbe | None = None, cocontraction_n: float = 10.0
+        self, spec: RobotSpec, probe: RouteProbe | None = None, cocontraction_n: float = 0.0
     ) -> None:
         self.spec = spec
         self.cocontraction_n = cocontraction_n
