@@ -296,6 +296,28 @@ def parse_args(argv: list[str] | None = None) -> EmulatorSettings:
     )  # fmt: skip
 
 
+def emulator_argv(
+    robot: str,
+    connect: list[str],
+    *,
+    twin: str = "sim",
+    lockstep: bool = False,
+    ruptures: list[str] | None = None,
+    effects: list[str] | None = None,
+    faults: list[str] | None = None,
+) -> list[str]:
+    """The command line that starts the emulator as a process (for launchers and demos)."""
+    import sys
+
+    argv = [sys.executable, "-m", "hw_gateway.ros2.emulator", "--robot", robot, "--twin", twin]
+    argv += ["--lockstep"] if lockstep else []
+    for flag, items in (("--connect", connect), ("--rupture", ruptures), ("--effect", effects),
+                        ("--fault", faults)):  # fmt: skip
+        for item in items or []:
+            argv += [flag, item]
+    return argv
+
+
 if __name__ == "__main__":
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
     raise SystemExit(main(parse_args()))

@@ -141,3 +141,10 @@ def test_no_robot_means_no_configure(make_gateway):
     res = plant.configure()
     assert res.code is Code.ERROR and "StaleDataError" in res.reason
     assert plant.state is Lifecycle.UNCONFIGURED
+
+
+def test_domains_are_kept_apart(start_robot, make_gateway):
+    start_robot(domain_id=7)
+    res = make_gateway(activate_timeout_s=0.3).configure()
+    assert res.code is Code.ERROR and "StaleDataError" in res.reason
+    assert make_gateway(domain_id=7).configure().ok

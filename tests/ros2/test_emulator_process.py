@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import zenoh
 
-from hw_gateway.ros2.emulator import parse_args
+from hw_gateway.ros2.emulator import emulator_argv, parse_args
 from hw_gateway.ros2.node import ros_graph, zenoh_config
 
 ROOT = Path(__file__).parents[2]
@@ -32,12 +32,26 @@ def test_options_parse_into_settings():
         parse_args(["--fault", "explode@1"])
 
 
+def test_argv_builder_round_trips_through_the_parser():
+    argv = emulator_argv(
+        "elbow1",
+        ["tcp/127.0.0.1:9"],
+        lockstep=True,
+        ruptures=["2:b@1:5"],
+        effects=["joint_friction:friction_nm=0.5"],
+        faults=["silence@2"],
+    )
+    assert argv[:3] == [sys.executable, "-m", "hw_gateway.ros2.emulator"]
+    s = parse_args(argv[3:])
+    assert s.lockstep and s.zenoh_connect == ["tcp/127.0.0.1:9"] and s.faults[0].kind == "silence"
+    assert (s.ruptures[0].kind, s.ruptures[0].offset_mm) == ("b", 5.0)
+
+
 @pytest.fixture
 def emulator_process(router):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    cmd = [sys.executable, "-m", "hw_gateway.ros2.emulator", "--robot", "elbow1", "--lockstep",
-           "--effect", "joint_friction:friction_nm=0.5", "--rupture", "2:a@0.5",
-           "--connect", router[0]]  # fmt: skip
+    cmd = emulator_argv("elbow1", router, lockstep=True, ruptures=["2:a@0.5"],
+                        effects=["joint_friction:friction_nm=0.5"])  # fmt: skip
     proc = subprocess.Popen(
         cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT
     )
