@@ -15,6 +15,7 @@ app = typer.Typer(
 # (module, attribute, group name or None to merge commands at the top level)
 _GROUPS: list[tuple[str, str, str | None]] = [
     ("cli.sim", "app", "sim"),
+    ("cli.up", "app", None),
 ]
 
 for _module, _attr, _name in _GROUPS:

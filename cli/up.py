@@ -1,0 +1,87 @@
+"""``rmae up``: run compose.yaml's services as local processes around a Python zenoh router."""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+app = typer.Typer(no_args_is_help=False)
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _parse_env(items: list[str]) -> dict[str, str]:
+    env = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise typer.BadParameter(f"{item!r} is not KEY=VALUE", param_hint="--env")
+        env[key] = value
+    return env
+
+
+@app.command()
+def up(
+    profile: Annotated[str, typer.Option(help="compose profile: sim or hw gateway")] = "sim",
+    lockstep: Annotated[bool, typer.Option(help="lock-step plant time (sim)")] = False,
+    robot: Annotated[str | None, typer.Option(help="robot name (RMAE_ROBOT)")] = None,
+    compose_file: Annotated[Path, typer.Option("--compose-file", "-f")] = REPO / "compose.yaml",
+    service: Annotated[list[str] | None, typer.Option("--service", "-s", help="only these")] = None,
+    env: Annotated[list[str] | None, typer.Option("--env", "-e", help="KEY=VALUE for all")] = None,
+    state_dir: Annotated[Path | None, typer.Option(help="where named volumes live")] = None,
+    duration_s: Annotated[
+        float | None, typer.Option("--duration", help="stop after, seconds")
+    ] = None,
+    stop_timeout_s: Annotated[
+        float, typer.Option("--stop-timeout", help="SIGTERM grace, seconds")
+    ] = 5.0,
+    no_color: Annotated[bool, typer.Option("--no-color")] = False,
+) -> None:
+    """Start the router and every service of the profile; Ctrl-C stops them all."""
+    from launcher import ComposeError, Launcher
+    from services.runtime.service import install_stop_signals
+
+    try:
+        launcher = Launcher(
+            compose_file,
+            profile=profile,
+            lockstep=lockstep,
+            robot=robot,
+            services=service or None,
+            env=_parse_env(env or []),
+            state_dir=state_dir,
+            stop_timeout_s=stop_timeout_s,
+            color=False if no_color else None,
+        )
+    except ComposeError as exc:
+        typer.echo(f"rmae up: {exc}", err=True)
+        raise typer.Exit(2) from None
+    if not launcher.services:
+        typer.echo(f"rmae up: profile {profile!r} selects no services", err=True)
+        raise typer.Exit(2)
+    stop = threading.Event()
+    install_stop_signals(stop)
+    deadline = None if duration_s is None else time.monotonic() + duration_s
+    try:
+        with launcher:
+            typer.echo(f"rmae up: router on {launcher.endpoint}; Ctrl-C stops", err=True)
+            while not stop.is_set() and not launcher.failed.is_set():
+                if deadline is not None and time.monotonic() >= deadline:
+                    break
+                stop.wait(0.2)
+    except Exception as exc:  # a process that could not start at all
+        typer.echo(f"rmae up: {exc}", err=True)
+        raise typer.Exit(1) from None
+    if launcher.failed.is_set():
+        typer.echo("rmae up: stopped because a service died (see above)", err=True)
+        raise typer.Exit(1)
+    typer.echo("rmae up: all stopped", err=True)
+
+
+if __name__ == "__main__":
+    sys.exit(app())

@@ -1,0 +1,187 @@
+"""Reads compose.yaml the way ``docker compose`` does, as far as running local processes needs.
+
+It resolves variable interpolation (``${VAR}``, ``${VAR:-default}``, ``${VAR-default}``,
+``${VAR:?message}``, ``$$``), YAML merge keys, both environment forms (mapping or ``KEY=VALUE``
+list), string or list commands, profiles and ``depends_on`` order. The router service (image
+``eclipse/zenoh``) is reported separately: the launcher replaces it with a Python router.
+"""
+
+from __future__ import annotations
+
+import re
+import shlex
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+ROUTER_IMAGE = "eclipse/zenoh"
+_VAR = re.compile(r"\$(?:\$|\{(?P<braced>[^}]*)\}|(?P<plain>[A-Za-z_][A-Za-z0-9_]*))")
+
+
+class ComposeError(ValueError):
+    """compose.yaml cannot be run as declared (missing variable, unknown service, cycle, ...)."""
+
+
+@dataclass(frozen=True)
+class ServiceDef:
+    """One service of compose.yaml, resolved."""
+
+    name: str
+    command: list[str]
+    environment: dict[str, str]
+    profiles: list[str] = field(default_factory=list)
+    depends_on: list[str] = field(default_factory=list)
+    image: str = ""
+    volumes: dict[str, str] = field(default_factory=dict, repr=False)  # target -> named volume
+
+    @property
+    def is_router(self) -> bool:
+        return self.image.split(":", 1)[0] == ROUTER_IMAGE
+
+    def active(self, profiles: set[str]) -> bool:
+        """Compose semantics: no profiles means always; else one of them must be enabled."""
+        return not self.profiles or bool(profiles & set(self.profiles))
+
+
+def interpolate(text: str, env: Mapping[str, str], where: str = "") -> str:
+    """Substitute ``$VAR`` / ``${VAR...}`` in ``text`` from ``env``."""
+
+    def sub(match: re.Match[str]) -> str:
+        if match.group(0) == "$$":
+            return "$"
+        expr = match.group("braced") if match.group("braced") is not None else match.group("plain")
+        for op in (":-", ":?", "-", "?", ":+", "+"):
+            name, sep, arg = expr.partition(op)
+            if sep and re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name):
+                value = env.get(name)
+                if op == ":-":
+                    return value if value else arg
+                if op == "-":
+                    return value if value is not None else arg
+                if op in (":?", "?") and (value is None or (op == ":?" and not value)):
+                    raise ComposeError(f"{where}: variable {name} is required: {arg}")
+                if op == ":+":
+                    return arg if value else ""
+                if op == "+":
+                    return arg if value is not None else ""
+                return value or ""
+        if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", expr):
+            raise ComposeError(f"{where}: invalid interpolation ${{{expr}}}")
+        return env.get(expr, "")
+
+    return _VAR.sub(sub, text)
+
+
+def _resolve(value: Any, env: Mapping[str, str], where: str) -> Any:
+    if isinstance(value, str):
+        return interpolate(value, env, where)
+    if isinstance(value, list):
+        return [_resolve(v, env, where) for v in value]
+    if isinstance(value, dict):
+        return {k: _resolve(v, env, f"{where}.{k}") for k, v in value.items()}
+    return value
+
+
+def _environment(raw: Any, where: str) -> dict[str, str]:
+    if raw is None:
+        return {}
+    if isinstance(raw, dict):
+        return {str(k): "" if v is None else _scalar(v) for k, v in raw.items()}
+    if isinstance(raw, list):
+        out: dict[str, str] = {}
+        for item in raw:
+            key, _, value = str(item).partition("=")
+            out[key] = value
+        return out
+    raise ComposeError(f"{where}: environment must be a mapping or a list")
+
+
+def _scalar(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    return str(v)
+
+
+def _command(raw: Any, where: str) -> list[str]:
+    if raw is None:
+        return []
+    if isinstance(raw, str):
+        return shlex.split(raw)
+    if isinstance(raw, list):
+        return [str(c) for c in raw]
+    raise ComposeError(f"{where}: command must be a string or a list")
+
+
+def _depends(raw: Any) -> list[str]:
+    if raw is None:
+        return []
+    return list(raw) if isinstance(raw, list | dict) else [str(raw)]
+
+
+def _named_volumes(raw: Any) -> dict[str, str]:
+    """Mount target → volume name, for named volumes only (bind mounts stay container-side)."""
+    out: dict[str, str] = {}
+    for item in raw or []:
+        if isinstance(item, dict):
+            source, target = item.get("source"), item.get("target")
+            if item.get("type", "volume") != "volume" or not source or not target:
+                continue
+        else:
+            source, _, rest = str(item).partition(":")
+            target = rest.split(":", 1)[0]
+        if source and target and not source.startswith((".", "/", "~")):
+            out[str(target).rstrip("/")] = str(source)
+    return out
+
+
+def load(path: str | Path, env: Mapping[str, str]) -> list[ServiceDef]:
+    """Every service of ``path`` in declaration order, interpolated with ``env``."""
+    path = Path(path)
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ComposeError(f"{path}: {exc}") from exc
+    if not isinstance(doc, dict) or not isinstance(doc.get("services"), dict):
+        raise ComposeError(f"{path}: no services")
+    out = []
+    for name, raw in doc["services"].items():
+        where = f"{path.name}: services.{name}"
+        svc = _resolve(raw or {}, env, where)
+        out.append(
+            ServiceDef(
+                name=name,
+                command=_command(svc.get("command"), where),
+                environment=_environment(svc.get("environment"), where),
+                profiles=[str(p) for p in svc.get("profiles", [])],
+                depends_on=_depends(svc.get("depends_on")),
+                image=str(svc.get("image", "")),
+                volumes=_named_volumes(svc.get("volumes")),
+            )
+        )
+    return out
+
+
+def start_order(services: list[ServiceDef]) -> list[ServiceDef]:
+    """Dependencies first, otherwise declaration order; dependencies outside the set are
+    ignored (the router is started separately)."""
+    by_name = {s.name: s for s in services}
+    done: list[ServiceDef] = []
+    seen: set[str] = set()
+
+    def visit(s: ServiceDef, stack: tuple[str, ...]) -> None:
+        if s.name in seen:
+            return
+        if s.name in stack:
+            raise ComposeError(f"dependency cycle: {' -> '.join((*stack, s.name))}")
+        for dep in s.depends_on:
+            if dep in by_name:
+                visit(by_name[dep], (*stack, s.name))
+        seen.add(s.name)
+        done.append(s)
+
+    for s in services:
+        visit(s, ())
+    return done
