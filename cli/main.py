@@ -16,6 +16,7 @@ app = typer.Typer(
 _GROUPS: list[tuple[str, str, str | None]] = [
     ("cli.sim", "app", "sim"),
     ("cli.up", "app", None),
+    ("cli.record", "app", None),
 ]
 
 for _module, _attr, _name in _GROUPS:
