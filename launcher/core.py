@@ -288,6 +288,33 @@ class Launcher:
             raise RuntimeError(f"{name} is still running")
         self._spawn(name, self.command_of(service), self.environment_of(service))
 
+    def wait_alive(
+        self, services: Sequence[str], robot: str | None = None, timeout_s: float = 30.0
+    ) -> set[str]:
+        """Wait until these bus services (``ServiceBase.name``) hold their liveliness tokens;
+        returns the ones still missing at the deadline (raises if a process died meanwhile)."""
+        from schemas import keys
+
+        robot = robot or self._robot()
+        missing = set(services)
+        deadline = time.monotonic() + timeout_s
+        with self.session() as session:
+            while missing and time.monotonic() < deadline:
+                self.check()
+                replies = session.liveliness().get(keys.alive_all(robot), timeout=1.0)
+                alive = {str(r.ok.key_expr).rsplit("/", 1)[-1] for r in replies if r.ok}
+                missing -= alive
+                if missing:
+                    time.sleep(0.1)
+        return missing
+
+    def _robot(self) -> str:
+        for service in self.services:
+            robot = self.environment_of(service).get("RMAE_ROBOT")
+            if robot:
+                return robot
+        return self._base_env.get("RMAE_ROBOT", "elbow1")
+
     def session(self, **overrides: Any) -> Any:
         """A zenoh client session on the local router (the caller closes it)."""
         import zenoh

@@ -133,6 +133,10 @@ class ServiceBase:
 
     def run(self) -> int:
         """Open, serve until SIGTERM/SIGINT or ``stop()``, close. Returns the exit code."""
+        logging.basicConfig(
+            level=self.settings.log_level.upper(),
+            format=f"%(asctime)s %(levelname)s {self.name}: %(message)s",
+        )
         install_stop_signals(self.stop_event)
         with self:
             while not self.stop_event.wait(0.5):
@@ -234,7 +238,9 @@ class ServiceBase:
         """Answer requests on ``svc/<service>/<op>``: ``handler(request) -> reply``, on a worker.
 
         A malformed request is counted, logged and answered ``Reply(ok=False, error=...)``; an
-        exception in the handler is answered the same way.
+        exception in the handler is answered the same way. Only a get on exactly this key acts:
+        a wildcard get (``rmae/**`` from an inspection tool) is dropped unanswered, so looking at
+        the bus can never trigger a snapshot, restore or rupture.
         """
         key = keys.svc(self.robot, self.name, op)
         check = Checked(cls, self.counters, self._get_spec)
@@ -255,7 +261,14 @@ class ServiceBase:
                     reply_with(query, key, Reply(ok=False, error=f"{type(exc).__name__}: {exc}"))
 
         worker = self._track(Worker(f"{self.name}/{op}", work, self.counters, capacity))
-        self._track(self._session.declare_queryable(key, worker.put, complete=True))
+
+        def on_query(query: zenoh.Query) -> None:
+            if str(query.key_expr) == key:
+                worker.put(query)
+            else:
+                query.drop()
+
+        self._track(self._session.declare_queryable(key, on_query, complete=True))
 
     def request(
         self,

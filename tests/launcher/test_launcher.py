@@ -51,6 +51,8 @@ def test_runs_the_profile_with_rewritten_environment(project: Path) -> None:
     )
     assert [s.name for s in launcher.services] == ["beta", "alpha"]  # depends_on first
     with launcher as up, up.session() as session:
+        assert up.wait_alive(["alpha", "beta"], timeout_s=20) == set()
+        assert up.wait_alive(["nobody"], timeout_s=0.3) == {"nobody"}
         alpha, beta = _status(session, "alpha"), _status(session, "beta")
         assert alpha.detail["RMAE_ZENOH_CONNECT"] == up.endpoint  # not tcp/zenohd:7447
         assert alpha.detail["RMAE_LOCKSTEP"] == "true" and beta.detail["RMAE_LOCKSTEP"] == "true"

@@ -135,6 +135,10 @@ def test_requests_are_served_and_bad_ones_answered(make_settings, endpoint, spec
         unknown_muscle = request(s, key, m.VerifyRequest(muscles=[7]), m.Reply)
         assert not unknown_muscle.ok and "malformed" in (unknown_muscle.error or "")
         assert probe.counters.rejects == {"verify:shape": 1}
+        served = probe.counters.msgs_in
+        wild = [r for r in s.get("rmae/toy/**", timeout=1.0) if r.ok is not None]
+        assert {str(r.ok.key_expr) for r in wild} == {"rmae/toy/svc/probe/status"}
+        assert probe.counters.msgs_in == served  # the wildcard get never reached verify
         try:
             request(s, key, m.VerifyRequest(muscles=[7]), m.Status)
         except RequestError as exc:
