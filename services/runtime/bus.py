@@ -98,7 +98,7 @@ class Inbox(Generic[M]):
             self.worker.put(msg)
 
     def close(self) -> None:
-        self._sub.undeclare()
+        self._sub.undeclare()  # type: ignore[no-untyped-call]
         self.worker.stop()
 
 
@@ -128,10 +128,11 @@ class Outbox(Generic[M]):
         self._counters.count_out()
 
     def matching(self) -> bool:
-        return bool(self._pub.matching_status.matching)
+        # the stub says bool; at run time it is an object whose .matching is the bool
+        return bool(self._pub.matching_status.matching)  # type: ignore[attr-defined]
 
     def close(self) -> None:
-        self._pub.undeclare()
+        self._pub.undeclare()  # type: ignore[no-untyped-call]
 
 
 class Latched(Outbox[M]):
@@ -158,7 +159,7 @@ class Latched(Outbox[M]):
                 query.reply(self.key, payload, encoding=zenoh.Encoding(self.encoding))
 
     def close(self) -> None:
-        self._queryable.undeclare()
+        self._queryable.undeclare()  # type: ignore[no-untyped-call]
         super().close()
 
 
@@ -243,6 +244,7 @@ def reply_with(query: zenoh.Query, key: str, msg: BusMessage) -> None:
 
 def first_ok(replies: Any) -> zenoh.Sample | None:
     for reply in replies:
-        if reply.ok is not None:
-            return reply.ok
+        sample: zenoh.Sample | None = reply.ok
+        if sample is not None:
+            return sample
     return None

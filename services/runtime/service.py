@@ -115,11 +115,12 @@ class ServiceBase:
         while self._closables:
             item = self._closables.pop()
             try:
-                (item.close if hasattr(item, "close") else item.undeclare)()
+                closer = item.close if hasattr(item, "close") else item.undeclare
+                closer()
             except Exception as exc:
                 log.debug("closing %r: %r", item, exc)
         if self.session is not None:
-            self.session.close()
+            self.session.close()  # type: ignore[no-untyped-call]
             self.session = None
 
     def __enter__(self) -> ServiceBase:
@@ -266,7 +267,7 @@ class ServiceBase:
             if str(query.key_expr) == key:
                 worker.put(query)
             else:
-                query.drop()
+                query.drop()  # type: ignore[no-untyped-call]
 
         self._track(self._session.declare_queryable(key, on_query, complete=True))
 

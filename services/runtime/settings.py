@@ -41,9 +41,11 @@ class SettingsError(ValueError):
 def service_config(service: str, **extra: Any) -> SettingsConfigDict:
     """The ``model_config`` of a service's settings: env prefix ``RMAE_<SERVICE>_``."""
     prefix = "RMAE_" + service.upper().replace("-", "_") + "_"
-    return SettingsConfigDict(
-        env_prefix=prefix, extra="forbid", populate_by_name=True, frozen=True, **extra
+    config = SettingsConfigDict(
+        env_prefix=prefix, extra="forbid", populate_by_name=True, frozen=True
     )
+    config.update(extra)  # type: ignore[typeddict-item]
+    return config
 
 
 def _common(env: str, **kwargs: Any) -> Any:

@@ -63,6 +63,6 @@ class BusTap:
 
     def close(self) -> None:
         for sub in self._subs:
-            sub.undeclare()
+            sub.undeclare()  # type: ignore[no-untyped-call]
         self.drain()
         self._worker.stop()
