@@ -1,8 +1,12 @@
 """The controller's core: the latest model, r and target in; one length command per sensor frame.
 
-Targets carry the plant time from which they hold (``t_ns``), so a target published ahead of time
-takes effect on the same frame however late it travels: with lock-step plants the run stays
-reproducible. Without a target the controller holds the robot's nominal posture.
+As in the paper, the controller solves once per target (z from h_enc,i(θ_ref, f_cur) at the frame
+the target takes effect, then the z-update loop) and sends the resulting l_ref over ``move_s``,
+interpolating from the command it sent before; then it holds. Re-solving every frame would feed
+f_cur back into the solve and make the muscles chatter, so the robot would never be at rest. A new
+rupture vector re-solves at once. Targets carry the plant time from which they hold (``t_ns``), so
+one published ahead of time takes effect on the same frame however late it travels: lock-step runs
+stay reproducible. Without a target the controller holds the robot's nominal posture.
 """
 
 from __future__ import annotations
@@ -36,8 +40,13 @@ class ControllerCore:
     rupture_version: int | None = None
     targets: list[tuple[int, int, np.ndarray, np.ndarray | None]] = field(default_factory=list)
     tau_cache: dict[tuple[float, ...], np.ndarray] = field(default_factory=dict)
+    move_s: float = 2.0
     seq_out: int = 0
     geo: Any = None
+    solved_for: tuple[int, int] | None = None  # (t_ns, seq) of the target the plan is for
+    plan: tuple[np.ndarray, np.ndarray, int] | None = None  # l_from, l_to, t_start_ns
+    last_cmd_mm: np.ndarray | None = None
+    solves: int = 0
     ignored: Counter[str] = field(default_factory=Counter)
 
     def on_model(self, model: RmaeModel) -> bool:
@@ -57,9 +66,13 @@ class ControllerCore:
         if self.rupture_version is not None and state.version <= self.rupture_version:
             return False
         self.rupture_version = state.version
-        self.r = np.asarray(state.r if self.use_rupture else [1] * self.spec.M, dtype=np.float32)
+        r = np.asarray(state.r if self.use_rupture else [1] * self.spec.M, dtype=np.float32)
+        changed = self.r is None or not np.array_equal(r, self.r)
+        self.r = r
         if self.controller is not None:
             self.controller.set_rupture(self.r)
+        if changed:
+            self.solved_for = None  # re-solve with the new r on the next frame
         return True
 
     def on_target(self, target: JointTarget) -> None:
@@ -68,15 +81,15 @@ class ControllerCore:
         bisect.insort(self.targets, entry, key=lambda e: (e[0], e[1]))
         del self.targets[:-64]  # only the recent past and near future matter
 
-    def target_at(self, t_ns: int) -> tuple[np.ndarray, np.ndarray | None]:
+    def target_at(self, t_ns: int) -> tuple[tuple[int, int], np.ndarray, np.ndarray | None]:
         current = None
         for entry in self.targets:
             if entry[0] > t_ns:
                 break
             current = entry
         if current is None:
-            return _nominal(self.spec), None
-        return current[2], current[3]
+            return (-1, -1), _nominal(self.spec), None
+        return (current[0], current[1]), current[2], current[3]
 
     def tau_ref(self, theta_ref: np.ndarray, given: np.ndarray | None) -> np.ndarray:
         if given is not None:
@@ -100,15 +113,26 @@ class ControllerCore:
         if self.controller is None:
             self.ignored["no_model"] += 1
             return None
-        theta_ref, tau_given = self.target_at(frame.t_ns)
-        res = self.controller.solve(
-            theta_ref, np.asarray(frame.tension_n), self.tau_ref(theta_ref, tau_given)
-        )
+        key, theta_ref, tau_given = self.target_at(frame.t_ns)
+        if key != self.solved_for or self.plan is None:
+            res = self.controller.solve(
+                theta_ref, np.asarray(frame.tension_n), self.tau_ref(theta_ref, tau_given)
+            )
+            start = self.last_cmd_mm
+            if start is None:
+                start = np.asarray(frame.length_mm, dtype=float)
+            self.plan = (start, np.asarray(res.l_ref_mm, dtype=float), frame.t_ns)
+            self.solved_for = key
+            self.solves += 1
+        l_from, l_to, t0 = self.plan
+        a = min(1.0, max(0.0, (frame.t_ns - t0) * 1e-9 / self.move_s)) if self.move_s > 0 else 1.0
+        l_ref = l_from + a * (l_to - l_from)
+        self.last_cmd_mm = l_ref
         self.seq_out += 1
         return LengthCommand(
             seq=self.seq_out,
             answers_seq=frame.seq,
             t_ns=frame.t_ns,
-            l_ref_mm=[float(x) for x in res.l_ref_mm],
+            l_ref_mm=[float(x) for x in l_ref],
             source="controller",
         )

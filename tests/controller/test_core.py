@@ -76,5 +76,23 @@ def test_targets_take_effect_at_their_plant_time(spec):
     core = ControllerCore(spec)
     core.on_target(JointTarget(seq=1, t_ns=1_000, theta_ref_rad=[1.0]))
     core.on_target(JointTarget(seq=0, t_ns=0, theta_ref_rad=[0.2]))
-    assert core.target_at(500)[0][0] == pytest.approx(0.2)
-    assert core.target_at(1_000)[0][0] == pytest.approx(1.0)
+    assert core.target_at(500)[1][0] == pytest.approx(0.2)
+    assert core.target_at(1_000)[1][0] == pytest.approx(1.0)
+
+
+def test_one_solve_per_target_sent_over_move_s(spec):
+    core = ControllerCore(spec, move_s=1.0)
+    core.on_model(_model(spec, 1))
+    core.on_target(JointTarget(seq=0, t_ns=0, theta_ref_rad=[0.8], tau_ref_nm=[1.0]))
+    period = 10_000_000
+    cmds = [np.array(core.on_frame(_frame(spec, k, k * period)).l_ref_mm) for k in range(150)]
+    assert core.solves == 1
+    np.testing.assert_allclose(cmds[0], [0.0] * spec.M)  # starts from the measured lengths
+    np.testing.assert_allclose(cmds[50], 0.5 * cmds[100])
+    np.testing.assert_array_equal(cmds[100], cmds[149])  # then holds
+    st = RuptureState(
+        version=1, t_ns=0, r=[1, 0, 1], states=["intact", "a", "intact"], offsets_mm=[0.0] * 3
+    )
+    core.on_rupture(st)
+    core.on_frame(_frame(spec, 150, 150 * period))
+    assert core.solves == 2, "a new r re-solves at once"

@@ -1,0 +1,130 @@
+"""The detector's core: the anomaly model from online-learning samples, d_j per sensor frame.
+
+Samples are chosen by the online learner's own rule (stationary, far enough from the previous
+sample), run here on the same frames, so detector and learner see the same samples without a
+side channel. On a flag the model stops updating until a new rupture state arrives (or, so a lost
+verdict cannot blind it forever, ``verify_timeout_s`` of plant time passes). A new (a) or (b)
+drops every sample; the model is rebuilt from new ones.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import Counter
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from rmae.detector import AnomalyDetector
+from rmae.model import RmaeModel
+from rmae.online import OnlineLearner
+from rmae.params import DetectParams, OnlineParams
+from schemas.messages import AnomalyReport, RuptureState, SensorFrame
+from schemas.robot import RobotSpec
+
+log = logging.getLogger("services.detector")
+
+
+def sample_rule(model: RmaeModel, params: OnlineParams) -> OnlineLearner:
+    """An online learner that only selects samples: its threshold is never reached."""
+    never = replace(params, n_thre=2**62, max_samples=max(params.n_data + 2, 64))
+    return OnlineLearner(model.copy(), never)
+
+
+def new_breaks(old: RuptureState | None, new: RuptureState) -> list[int]:
+    """Indices whose state became (a) or (b) from ``old`` to ``new``."""
+    before = old.states if old is not None else ["intact"] * len(new.states)
+    return [
+        i
+        for i, (a, b) in enumerate(zip(before, new.states, strict=True))
+        if b in ("a", "b") and a != b
+    ]
+
+
+@dataclass
+class DetectorCore:
+    spec: RobotSpec
+    params: DetectParams = field(default_factory=DetectParams)
+    online: OnlineParams = field(default_factory=OnlineParams)
+    verify_timeout_s: float = 15.0
+    detector: AnomalyDetector | None = None
+    rule: OnlineLearner | None = None
+    model_version: int | None = None
+    state: RuptureState | None = None
+    flagged_at_s: float | None = None
+    counts: Counter[str] = field(default_factory=Counter)
+
+    def on_model(self, model: RmaeModel) -> bool:
+        if self.model_version is not None and model.version <= self.model_version:
+            return False
+        r = None if self.state is None else self.state.r
+        if self.detector is None:
+            self.detector = AnomalyDetector(model, self.params, r=r)
+            self.rule = sample_rule(model, self.online)
+        else:
+            self.detector.set_model(model)
+        self.model_version = model.version
+        return True
+
+    def on_rupture(self, state: RuptureState) -> bool:
+        if self.state is not None and state.version <= self.state.version:
+            return False
+        broke = new_breaks(self.state, state)
+        self.state = state
+        if self.detector is not None:
+            if broke:
+                self.detector.reset()
+                assert self.rule is not None
+                self.rule.reset()
+                self.counts["resets"] += 1
+            self.detector.set_rupture(np.asarray(state.r, dtype=np.float32))
+            self._resume()
+        self.flagged_at_s = None
+        return True
+
+    def _resume(self) -> None:
+        assert self.detector is not None and self.rule is not None
+        self.detector.resume()
+        self.rule.resume()
+        self.flagged_at_s = None
+
+    def on_frame(self, frame: SensorFrame) -> AnomalyReport | None:
+        det = self.detector
+        if det is None or self.rule is None:
+            self.counts["no_model"] += 1
+            return None
+        t_s = frame.t_ns * 1e-9
+        f, l = np.asarray(frame.tension_n), np.asarray(frame.length_mm)
+        late = self.flagged_at_s is not None and t_s - self.flagged_at_s > self.verify_timeout_s
+        if det.paused and late:
+            log.warning("no verdict %.1f s after the flag: resuming", self.verify_timeout_s)
+            self.counts["verify_timeouts"] += 1
+            self._resume()
+        # the rule is paused with the detector, as the learner's is, so both pick the same samples
+        taken = frame.theta_rad is not None and self.rule.observe(frame.theta_rad, f, l).taken
+        if taken and det.add_sample(f, l):
+            self.counts["samples"] += 1
+        check = det.check(f, l)
+        flagged = [self.spec.muscles[i].number for i in np.flatnonzero(check.flagged)]
+        if flagged:
+            det.pause()
+            self.rule.pause()
+            self.flagged_at_s = t_s
+            self.counts["flags"] += 1
+            log.info("anomaly on %s at t=%.3f s (d=%s)", flagged, t_s, np.round(check.d, 1))
+        return AnomalyReport(
+            answers_seq=frame.seq,
+            t_ns=frame.t_ns,
+            d=[float(x) for x in check.d],
+            flagged=flagged,
+            threshold=self.params.c_thre,
+        )
+
+    def detail(self) -> dict[str, object]:
+        det = self.detector
+        return {
+            "ready": bool(det is not None and det.ready),
+            "paused": bool(det is not None and det.paused),
+            "n_samples": 0 if det is None else det.n_samples,
+            **dict(self.counts),
+        }
