@@ -22,7 +22,7 @@ import signal
 import threading
 from collections.abc import Callable
 from types import FrameType
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar, Self, TypeVar
 
 import zenoh
 
@@ -85,7 +85,7 @@ class ServiceBase:
         """Service-specific fields of the status reply (progress, mode, ...)."""
         return {}
 
-    def open(self) -> ServiceBase:
+    def open(self) -> Self:
         conf = config_from_settings(self.settings, self._zenoh_overrides)
         self.session = zenoh.open(conf)
         try:
@@ -123,7 +123,7 @@ class ServiceBase:
             self.session.close()  # type: ignore[no-untyped-call]
             self.session = None
 
-    def __enter__(self) -> ServiceBase:
+    def __enter__(self) -> Self:
         return self.open()
 
     def __exit__(self, *exc: object) -> None:
