@@ -18,6 +18,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -112,6 +113,9 @@ class Ping(ServiceBase):
         self.out = self.publisher(keys.sensors(self.robot), SensorFrame)
         self.subscribe(keys.command(self.robot), LengthCommand, self.on_command)
 
+    def answered(self, seq: int) -> Callable[[], bool]:
+        return lambda: seq in self.answers
+
     def on_command(self, cmd: LengthCommand) -> None:
         with self.got:
             self.answers[cmd.answers_seq] = time.perf_counter()
@@ -130,7 +134,7 @@ def round_trips(spec: RobotSpec, endpoint: str, n: int) -> list[float]:
             t0 = time.perf_counter()
             ping.out.put(_frame(spec, seq))
             with ping.got:
-                ping.got.wait_for(lambda s=seq: s in ping.answers, timeout=1.0)
+                ping.got.wait_for(ping.answered(seq), timeout=1.0)
             if seq in ping.answers and seq >= 50:  # the first 50 warm up
                 out.append((ping.answers[seq] - t0) * 1e3)
     return out
