@@ -114,10 +114,12 @@ class Ros2Plant(Plant):
         self._read_count = 0
         self._last_cmd: bytes | None = None
         self._sent_since_advance = False
+        self._robot_gids: dict[str, bytes] = {}
 
     # --- lifecycle ---------------------------------------------------------------------------
     def _do_configure(self) -> Result:
         c = self.config
+        self._muscles, self._joints = _Latest(), _Latest()
         conf = zenoh_config(c.zenoh_mode, c.zenoh_connect)
         try:
             self._session = zenoh.open(conf)
@@ -129,9 +131,15 @@ class Ros2Plant(Plant):
         if c.joint_state_topic is not None:
             self._node.subscription(c.joint_state_topic, JOINT_STATE, self._joints.put)
         self._cmd = self._node.publisher(c.command_topic, c.command_type)
-        return self._named(self._await_frames)
+        res = self._named(self._await_frames)
+        if not res.ok:
+            self._do_shutdown()  # a later configure starts from scratch
+        return res
 
     def _do_activate(self) -> Result:
+        # a robot that restarted must be checked again: forget its clock and its identity
+        self._last_stamp_ns = self._seen_stamp_ns = -1
+        self._robot_gids = {}
         return self._named(self._check_graph, self._check_description, self._await_command_match)
 
     def _named(self, *steps: Callable[[], None]) -> Result:
@@ -185,6 +193,9 @@ class Ros2Plant(Plant):
     def _check_description(self) -> None:
         c = self.config
         topic = self._topic(c.muscle_state_topic)
+        self._remember_source(self._muscles, topic)
+        if c.joint_state_topic is not None:
+            self._remember_source(self._joints, self._topic(c.joint_state_topic))
         names, expected = (
             list(self._decode(self._muscles.sample, topic).name),
             self.spec.muscle_names,
@@ -201,6 +212,20 @@ class Ros2Plant(Plant):
                 raise mp.DescriptionMismatchError(
                     jt, f"robot joints {jnames}, RobotSpec has {self.spec.joint_names}"
                 )
+
+    def _remember_source(self, latest: _Latest, topic: str) -> None:
+        """From now on only the publisher that was checked may feed this topic."""
+        if latest.sample is not None:
+            self._robot_gids[topic] = latest.sample.attachment.source_gid
+
+    def _own(self, sample: RosSample, topic: str) -> RosSample:
+        gid = self._robot_gids.get(topic)
+        if gid is not None and sample.attachment.source_gid != gid:
+            raise mp.ForeignSourceError(
+                topic, f"frame from publisher {sample.attachment.source_gid.hex()}, "
+                f"the robot activated is {gid.hex()}"
+            )  # fmt: skip
+        return sample
 
     def _await_command_match(self) -> None:
         deadline = time.monotonic() + self.config.activate_timeout_s
@@ -238,7 +263,7 @@ class Ros2Plant(Plant):
         c = self.config
         topic = self._topic(c.muscle_state_topic)
         latest, self._read_count = self._muscles.snapshot()
-        sample = self._fresh(latest, topic)
+        sample = self._own(self._fresh(latest, topic), topic)
         msg = self._decode(sample, topic)
         self._seen_stamp_ns = msg.stamp_ns
         state = mp.muscle_state_from_ros(topic, msg, self.spec)
@@ -251,7 +276,7 @@ class Ros2Plant(Plant):
             jt = self._topic(c.joint_state_topic)
             # the angles of the same period come on their own topic: give them one period
             self._joints.wait_until(lambda smp: _stamp(smp) >= msg.stamp_ns, self.period_s)
-            jmsg = self._decode(self._fresh(self._joints.sample, jt), jt)
+            jmsg = self._decode(self._own(self._fresh(self._joints.sample, jt), jt), jt)
             theta = mp.joint_angles_from_ros(jt, jmsg, self.spec)
         self._last_stamp_ns = msg.stamp_ns
         self._raw_length_mm = state.length_mm

@@ -136,11 +136,15 @@ class RobotEmulator:
         return self
 
     def stop(self) -> None:
+        """Stop the loop, withdraw the node from the graph, shut the twin down (idempotent)."""
+        if self._stop.is_set() and not self._thread.is_alive() and self.node.closed:
+            return
         self._stop.set()
         if self._thread.is_alive():
             self._thread.join(timeout=2.0)
         self.node.close()
-        self.twin.shutdown()
+        if self.twin.state.value != "finalized":
+            self.twin.shutdown()
 
     @property
     def running(self) -> bool:

@@ -51,6 +51,10 @@ class DescriptionMismatchError(RobotInputError):
     """The robot's description (muscle names, count, message type) differs from the RobotSpec."""
 
 
+class ForeignSourceError(RobotInputError):
+    """A frame from a publisher other than the robot that was checked at activation."""
+
+
 class UndecodableError(RobotInputError):
     """The payload is not a CDR message of the configured type."""
 

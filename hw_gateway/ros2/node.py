@@ -121,6 +121,7 @@ class RosNode:
         self.entity = Entity(domain_id, self.zid, 0, 0, EntityKind.NODE, name, namespace)
         self._token = session.liveliness().declare_token(self.entity.token())
         self._children: list[RosPublisher | RosSubscription] = []
+        self._closed = False
 
     def _endpoint(
         self, kind: EntityKind, topic: str, ros_type: str, qos: Qos
@@ -160,7 +161,15 @@ class RosNode:
         self._children.append(sub)
         return sub
 
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
     def close(self) -> None:
+        """Undeclare everything, the node's token last; a second close does nothing."""
+        if self._closed:
+            return
+        self._closed = True
         for child in reversed(self._children):
             child.close()
         self._children.clear()

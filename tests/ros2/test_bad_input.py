@@ -118,3 +118,46 @@ def test_advance_still_paces_the_loop_while_frames_are_refused(start_robot, make
         assert plant.advance().ok
         assert "NonFiniteError" in plant.read().result.reason
     assert time.monotonic() - t0 > 8 * elbow1.control.period_s, "advance spun without waiting"
+
+
+def test_frames_from_another_publisher_are_refused(start_robot, make_gateway, router, elbow1):
+    from hw_gateway.ros2.cdr import JointStateData, encode_joint_state
+
+    start_robot(lockstep=False)
+    plant = make_gateway()
+    assert plant.configure().ok and plant.activate().ok
+    with zenoh.open(zenoh_config("client", router)) as s:
+        node = RosNode(s, "impostor", "/elbow1")
+        pub = node.publisher("muscle_states", "sensor_msgs/msg/JointState")
+        fake = JointStateData(time.time_ns(), tuple(elbow1.muscle_names), np.zeros(elbow1.M),
+                              np.zeros(0), np.full(elbow1.M, 99.0))  # fmt: skip
+        refused = 0
+        for _ in range(30):
+            pub.publish(encode_joint_state(fake))
+            rr = plant.read()
+            refused += "ForeignSourceError" in rr.result.reason
+            assert rr.reading is None or np.all(rr.reading.tension_n != 99.0)
+            time.sleep(0.002)
+        node.close()
+    assert refused >= 1 and plant.refusals["ForeignSourceError"] == refused
+
+
+def test_a_failed_configure_can_be_retried(start_robot, make_gateway):
+    plant = make_gateway(activate_timeout_s=0.2)
+    assert not plant.configure().ok
+    start_robot()
+    assert plant.configure().ok and plant.activate().ok
+
+
+def test_a_restarted_robot_needs_a_new_activation(start_robot, make_gateway):
+    first = start_robot(lockstep=False)
+    plant = make_gateway()
+    assert plant.configure().ok and plant.activate().ok and plant.read().result.ok
+    first.stop()
+    start_robot(lockstep=False)  # a new process: new zenoh id, new GID, new clock
+    deadline = time.monotonic() + 2.0
+    while "ForeignSourceError" not in plant.read().result.reason:
+        assert time.monotonic() < deadline, "frames of the restarted robot were taken unchecked"
+        time.sleep(0.01)
+    assert plant.deactivate().ok and plant.activate().ok
+    assert plant.advance().ok and plant.read().result.ok
