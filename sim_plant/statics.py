@@ -2,13 +2,15 @@
 
 This is the model-based way to drive a twin without RMAE: find tensions f >= f_bias that balance
 gravity through the wrapped-route muscle Jacobian (G^T f / 1000 = gravity torque, least tension
-above a floor of f_bias plus a little co-contraction), add each elastic element's stretch, and
+above f_bias plus a co-contraction floor), add each elastic element's stretch, and
 subtract the stiffness loop's compensation l_comp(f) = -(f - f_bias)/K so the motor driver sends
 exactly f at rest.
 
-A co-contraction floor (``cocontraction_n`` above f_bias) is available but off by default: on
-arm5 10 N more everywhere made S-y drift by 5-12 degrees at 5 of 12 random targets, while the
-least-tension solution reached 11 of 12 within 1.5 degrees.
+The co-contraction floor (``cocontraction_n`` above f_bias, 10 N by default) keeps every wire
+off the kink of max(0, K (l - l_ref)), where a muscle resists only being stretched and a posture
+held at least tension is only neutrally stable. On arm5 (12 random targets, ramped commands)
+0 N and 10 N reached all within 1 degree, 20 N drifted 11 degrees once (S-y: much tension over
+the rotator wraps destabilises it), so the floor stays small.
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ class StaticsCommander:
     """l_ref [mm] (and the tensions it implies) that hold a posture on the nominal twin."""
 
     def __init__(
-        self, spec: RobotSpec, probe: RouteProbe | None = None, cocontraction_n: float = 0.0
+        self, spec: RobotSpec, probe: RouteProbe | None = None, cocontraction_n: float = 10.0
     ) -> None:
         self.spec = spec
         self.cocontraction_n = cocontraction_n

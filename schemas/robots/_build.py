@@ -12,6 +12,9 @@ Control constants, shared by both robots and chosen for the paper's network unit
   band never opens in motion) while staying small against the 200 N scale.
 - tension_max = 300 N: head-room above the working range; the elastic element is ~24 mm
   stretched there.
+- dl_verify_pull = 20 mm (the paper: 10 mm): the pull must first take up the loop's own
+  compliance (1/K = 0.2 mm/N) and the joint's give (the other muscles' loops); 20 mm raises an
+  intact muscle's tension by ~15-50 N on these twins, a ruptured one's by 0.
 - lengths within +-150 mm of 0 over the joint ranges (unit mm/100); l_ref accepted in +-200 mm.
 """
 
@@ -32,7 +35,7 @@ CONTROL: dict[str, Any] = {
     "length_range_mm": (-200.0, 200.0),
     "length_rate_max_mm_per_s": 400.0,
     "dl_verify_max_mm": 100.0,
-    "dl_verify_pull_mm": 10.0,
+    "dl_verify_pull_mm": 20.0,
     "df_verify_thre_n": 10.0,
     "dl_verify_thre_mm": 30.0,
     "period_s": 0.01,
@@ -117,13 +120,13 @@ def elbow1() -> dict[str, Any]:
             muscle(
                 1,
                 "flexor_1",
-                [("upper", (0.032, 0, 0.20)), ("forearm", (0.034, 0, -0.08))],
+                [("upper", (0.032, 0, 0.20)), ("forearm", (0.034, 0, -0.07))],
                 [("elbow_wrap", 0, flex)],
             ),
             muscle(
                 2,
                 "flexor_2",
-                [("upper", (0.036, 0, 0.15)), ("forearm", (0.032, 0, -0.12))],
+                [("upper", (0.036, 0, 0.15)), ("forearm", (0.033, 0, -0.065))],
                 [("elbow_wrap", 0, flex)],
                 rupturable=True,
             ),
