@@ -104,30 +104,27 @@ class SensorDelay(Effect):
         r = plant.raw_reading()
         self._buf.append((plant.time_s, np.concatenate([r.theta_rad, r.tension_n, r.length_mm])))
 
-    def _at(self, t_s: float) -> np.ndarray | None:
-        if not self._buf:
-            return None
-        times = [b[0] for b in self._buf]
+    def _at(self, t_s: float, t_now_s: float, now: np.ndarray) -> np.ndarray:
+        """The raw channels at ``t_s``, interpolated over the buffer and the present reading."""
+        points = [*self._buf, (t_now_s, now)]
+        times = [p[0] for p in points]
         if t_s <= times[0]:
-            return self._buf[0][1]
+            return points[0][1]
         k = int(np.searchsorted(times, t_s))
         if k >= len(times):
-            return self._buf[-1][1]
-        (t0, y0), (t1, y1) = self._buf[k - 1], self._buf[k]
+            return now
+        (t0, y0), (t1, y1) = points[k - 1], points[k]
         w = (t_s - t0) / (t1 - t0) if t1 > t0 else 1.0
         return (1.0 - w) * y0 + w * y1
 
     def on_reading(self, reading: Reading, plant: SimPlant) -> Reading:
-        now = plant.raw_reading()
-        past = self._at(plant.time_s - float(self.params.delay_ms) * 1e-3)  # type: ignore[attr-defined]
-        if past is None:
-            return reading
-        D, M = len(now.theta_rad), len(now.tension_n)
+        raw = plant.raw_reading()
+        now = np.concatenate([raw.theta_rad, raw.tension_n, raw.length_mm])
+        tau_s = float(self.params.delay_ms) * 1e-3  # type: ignore[attr-defined]
+        past = self._at(plant.time_s - tau_s, plant.time_s, now)
+        D, M = len(raw.theta_rad), len(raw.tension_n)
         # keep what earlier effects changed on top of the raw reading
-        shift = np.concatenate([reading.theta_rad - now.theta_rad,
-                                reading.tension_n - now.tension_n,
-                                reading.length_mm - now.length_mm])  # fmt: skip
-        y = past + shift
+        y = past + np.concatenate([reading.theta_rad, reading.tension_n, reading.length_mm]) - now
         return reading.replace(
             theta_rad=y[:D].copy(), tension_n=y[D : D + M].copy(), length_mm=y[D + M :].copy()
         )

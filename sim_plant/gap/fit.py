@@ -7,6 +7,7 @@ of 1e-8 N on a friction simulated by a constraint solver measures nothing but ro
 
 from __future__ import annotations
 
+import io
 import logging
 import math
 from collections.abc import Callable, Sequence
@@ -54,16 +55,34 @@ def _pdict(free: Sequence[FreeParam], x0: np.ndarray) -> sysid.ParameterDict:
     return pd
 
 
-def _vectorised(free: Sequence[FreeParam], residual: Residual) -> Callable[..., tuple]:
-    scale = np.array([p.scale for p in free])
+class _OutOfBudgetError(Exception):
+    pass
 
-    def fn(x: np.ndarray, _params: sysid.ParameterDict) -> tuple[list[np.ndarray], None, None]:
+
+class _Tracked:
+    """The residual as the optimiser sees it: counts evaluations, remembers the best point."""
+
+    def __init__(self, free: Sequence[FreeParam], residual: Residual, budget: int) -> None:
+        self.scale = np.array([p.scale for p in free])
+        self.residual, self.budget, self.used = residual, budget, 0
+        self.best_x: np.ndarray | None = None
+        self.best_cost = math.inf
+
+    def one(self, x_norm: np.ndarray) -> np.ndarray:
+        if self.used >= self.budget:
+            raise _OutOfBudgetError
+        self.used += 1
+        x = x_norm * self.scale
+        r = self.residual(x)
+        cost = float(r @ r)
+        if cost < self.best_cost:
+            self.best_x, self.best_cost = x.copy(), cost
+        return r
+
+    def __call__(self, x: np.ndarray, _params: sysid.ParameterDict) -> tuple:
         if x.ndim == 1:
-            return [residual(x * scale)], None, None
-        cols = [residual(x[:, i] * scale) for i in range(x.shape[1])]
-        return [np.stack(cols, axis=1)], None, None
-
-    return fn
+            return [self.one(x)], None, None
+        return [np.stack([self.one(x[:, i]) for i in range(x.shape[1])], axis=1)], None, None
 
 
 def _jacobian(
@@ -87,6 +106,7 @@ def fit(
     starts: Sequence[np.ndarray],
     max_iters: int = 12,
     rel_step: float = 0.02,
+    budget_per_start: int = 40,
     bound_tol: float = 0.01,
 ) -> FitOutput:
     """Fit from every start with sysid.optimize (mujoco backend), keep the lowest cost.
@@ -97,30 +117,37 @@ def fit(
     if not free:
         r = residual(np.zeros(0))
         return FitOutput(np.zeros(0), float(r @ r), np.zeros(0), [], r.size, 0)
-    fn = _vectorised(free, residual)
     lo = np.array([p.lo for p in free])
     hi = np.array([p.hi for p in free])
-    best_x, best_cost = None, math.inf
+    scale = np.array([p.scale for p in free])
+    best_x, best_cost, best_jac = None, math.inf, None
     for x0 in starts:
         x0 = np.clip(np.asarray(x0, dtype=float), lo + 0.02 * (hi - lo), hi - 0.02 * (hi - lo))
-        pd = _pdict(free, x0)
-        opt, _res = sysid.optimize(
-            pd,
-            fn,
-            optimizer="mujoco",
-            verbose=False,
-            max_iters=max_iters,
-            eps=rel_step,
-            xtol=1e-4,
-        )
-        x = opt.as_vector() * np.array([p.scale for p in free])
+        tracked = _Tracked(free, residual, budget_per_start)
+        jac = None
+        try:
+            # a coarse regulariser ladder: fine 10^0.1 steps each cost a rollout, and a simulated
+            # friction makes the cost surface rough at small scales
+            opt, res = sysid.optimize(
+                _pdict(free, x0), tracked, optimizer="mujoco", verbose=False,
+                max_iters=max_iters, eps=rel_step, xtol=1e-3, mu_min=1e-3, mu_factor=10.0,
+                mu_max=1e3, output=io.StringIO(),
+            )  # fmt: skip
+            x = opt.as_vector() * scale
+            jac = np.asarray(res.jac)  # at the end point, normalised units
+        except _OutOfBudgetError:
+            x = tracked.best_x if tracked.best_x is not None else x0
         r = residual(x)
         cost = float(r @ r)
+        if tracked.best_x is not None and tracked.best_cost < cost:
+            x, cost, jac = tracked.best_x, tracked.best_cost, None
         if cost < best_cost:
-            best_x, best_cost = x, cost
+            best_x, best_cost, best_jac = x, cost, jac
     assert best_x is not None
     r0 = residual(best_x)
-    J = _jacobian(free, residual, best_x, r0, rel_step)
+    if best_jac is None or best_jac.shape != (r0.size, len(free)):
+        best_jac = _jacobian(free, residual, best_x, r0, rel_step) * scale
+    J = best_jac / scale
     _cov, ci = sysid.calculate_intervals([r0], J)
     span = hi - lo
     at_bound = [

@@ -1,0 +1,129 @@
+"""``rmae gap find``: where the nominal twin and measured data disagree, which effect closes the
+gap, and the corrected model. It is told nothing about how the data was made."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from schemas.robot import RobotSpec
+from sim_plant.gap import report as rep
+from sim_plant.gap.data import Measured
+from sim_plant.gap.engine import EngineConfig, TwinEngine
+from sim_plant.gap.library import library
+from sim_plant.gap.select import Rules, Selection, greedy
+from sim_plant.gap.stats import (
+    GapDataError,
+    chi2n,
+    localise,
+    rest_mask,
+    rmse,
+    sigma_at_rest,
+)
+
+
+def split(n_traj: int) -> tuple[list[int], list[int]]:
+    """Whole trajectories: every third one is held out (at least one of each)."""
+    if n_traj < 2:
+        raise GapDataError(f"need at least 2 trajectories for a held-out split, got {n_traj}")
+    held = [k for k in range(n_traj) if k % 3 == 2] or [n_traj - 1]
+    return [k for k in range(n_traj) if k not in held], held
+
+
+def _stack(engine: TwinEngine, pred: dict[int, np.ndarray], trajs: list[int]) -> tuple:
+    """Scored frames of ``trajs``: raw residual, measured values (both (N, C))."""
+    res, meas = [], []
+    for k in trajs:
+        s, _ = engine.m.bounds()[k]
+        sl = engine.scored(k)
+        res.append(pred[k][sl.start - s :] - engine.Y[sl])
+        meas.append(engine.Y[sl])
+    return np.vstack(res), np.vstack(meas)
+
+
+def find(
+    spec: RobotSpec,
+    m: Measured,
+    out_dir: str | Path | None = None,
+    rules: Rules | None = None,
+    config: EngineConfig | None = None,
+    exclude: tuple[str, ...] = (),
+) -> dict[str, Any]:
+    """Run the whole workflow; write report.json, model.json and report.md into ``out_dir``."""
+    t0 = time.perf_counter()
+    if m.l_ref_mm.shape[1] != spec.M or m.theta_rad.shape[1] != spec.D:
+        raise GapDataError(f"measured data shapes do not match robot {spec.name}")
+    sigma = sigma_at_rest(m.values(), rest_mask(m.l_ref_mm))
+    train, held = split(len(m.starts))
+    engine = TwinEngine(spec, m, sigma, train, held, config)
+    sel = greedy(engine, library(spec, exclude), rules)
+    everything = train + held
+    nominal_pred = engine.predict((), {}, everything)
+    final_pred = engine.predict(sel.final.candidates, sel.final.params, everything)
+    r0, meas = _stack(engine, nominal_pred, everything)
+    r1, _ = _stack(engine, final_pred, everything)
+    channels = m.channels(spec)
+    effects = rep.effect_entries(sel.final.candidates, sel.final.params, sel.final.ci)
+    elapsed = time.perf_counter() - t0
+    doc: dict[str, Any] = {
+        "robot": spec.name,
+        "verdict": sel.verdict,
+        "effects": effects,
+        "gap_before": dict(zip(channels, map(float, chi2n(r0, sigma)), strict=True)),
+        "gap_after": dict(zip(channels, map(float, chi2n(r1, sigma)), strict=True)),
+        "held_out_gap_before": sel.baseline.held_chi2n,
+        "held_out_gap_after": sel.final.held_chi2n,
+        "rmse_before": dict(zip(channels, map(float, rmse(r0)), strict=True)),
+        "rmse_after": dict(zip(channels, map(float, rmse(r1)), strict=True)),
+        "sigma": dict(zip(channels, map(float, sigma), strict=True)),
+        "localisation": localise(
+            r0, sigma, channels, meas[:, : spec.D], meas[:, spec.D : spec.D + spec.M]
+        ),  # fmt: skip
+        "not_separable": {k: v for k, v in sel.ties.items() if v},
+        "trials": _trials(sel),
+        "split": {"train": train, "held_out": held},
+        "evaluations": engine.evaluations,
+        "fit_log": [{"fit": a, "evaluations": b, "seconds": c} for a, b, c in engine.log],
+        "seconds": elapsed,
+    }
+    if out_dir is not None:
+        _write(Path(out_dir), spec, doc, sel, channels, engine, nominal_pred, final_pred)
+    return doc
+
+
+def _trials(sel: Selection) -> list[dict[str, Any]]:
+    return [
+        {"round": t.round, "candidate": t.candidate.key, "screen_chi2": t.screen_chi2,
+         "held_out_chi2n": t.fit.held_chi2n, "bic": t.fit.bic,
+         "params": t.fit.params.get(t.candidate.key, {}), "rejected_because": t.reasons}
+        for t in sel.trials
+    ]  # fmt: skip
+
+
+def _write(out: Path, spec: RobotSpec, doc: dict[str, Any], sel: Selection, channels: list[str],
+           engine: TwinEngine, nominal_pred: dict, final_pred: dict) -> None:  # fmt: skip
+    out.mkdir(parents=True, exist_ok=True)
+    rep.write_json(out / "report.json", doc)
+    rep.write_json(out / "model.json", rep.model_document(spec, doc["effects"]))
+    plots = ["gap_per_channel.png"]
+    rep._bar_plot(out / plots[0], channels, doc["gap_before"], doc["gap_after"])
+    k = engine.held[0]
+    s, e = engine.m.bounds()[k]
+    Y = engine.Y[s:e]
+    D, M = spec.D, spec.M
+    for c in sel.final.candidates:
+        if c.muscle is not None:
+            i = spec.muscle_index(c.muscle)
+            x, col, xl = Y[:, D + M + i], D + i, f"l_{c.muscle} [mm]"
+        else:
+            worst = max(range(len(channels)), key=lambda j: doc["gap_before"][channels[j]])
+            x, col, xl = Y[:, 0], worst, f"theta_{spec.joint_names[0]} [rad]"
+        name = f"signature_{c.key.replace('#', '_m')}.png"
+        title = f"{c.key} on held-out trajectory {k}"
+        rep.signature_plot(out / name, title, x, Y[:, col], nominal_pred[k][:, col],
+                           final_pred[k][:, col], xl, channels[col])  # fmt: skip
+        plots.append(name)
+    (out / "report.md").write_text(rep.markdown(doc, sel, channels, plots, doc["seconds"]))

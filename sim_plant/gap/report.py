@@ -1,0 +1,146 @@
+"""What ``rmae gap find`` writes: report.json, model.json and report.md with its plots."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from schemas.robot import RobotSpec
+from sim_plant.gap.select import Candidate, Selection
+
+MODEL_KIND = "rmae.twin_model"
+
+
+def effect_entries(
+    cands: tuple[Candidate, ...],
+    params: dict[str, dict[str, float]],
+    ci: dict[str, dict[str, float]] | None = None,
+) -> list[dict[str, Any]]:
+    out = []
+    for c in cands:
+        e: dict[str, Any] = {"name": c.effect, "params": dict(params[c.key])}
+        if c.muscle is not None:
+            e["muscle"] = c.muscle
+        if ci is not None:
+            e["ci"] = {k: _finite(v) for k, v in ci[c.key].items()}
+        out.append(e)
+    return out
+
+
+def _finite(v: float) -> float | None:
+    return float(v) if np.isfinite(v) else None
+
+
+def model_document(spec: RobotSpec, effects: list[dict[str, Any]]) -> dict[str, Any]:
+    """The nominal robot plus identified effects (``sim_plant.gap.model_file.load_model``)."""
+    return {
+        "kind": MODEL_KIND,
+        "robot": json.loads(spec.model_dump_json()),
+        "effects": [{"name": e["name"], "muscle": e.get("muscle"), "params": e["params"]}
+                    for e in effects],
+    }  # fmt: skip
+
+
+def write_json(path: Path, doc: dict[str, Any]) -> None:
+    path.write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n")
+
+
+def _bar_plot(
+    path: Path, channels: list[str], before: dict[str, float], after: dict[str, float]
+) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    x = np.arange(len(channels))
+    fig, ax = plt.subplots(figsize=(max(5, 0.6 * len(channels)), 3.2))
+    ax.bar(x - 0.2, [before[c] for c in channels], 0.4, label="nominal twin")
+    ax.bar(x + 0.2, [after[c] for c in channels], 0.4, label="corrected twin")
+    ax.axhline(1.0, color="k", lw=0.8, ls="--", label="noise floor")
+    ax.set_yscale("log")
+    ax.set_xticks(x, channels, rotation=45, ha="right")
+    ax.set_ylabel("chi2/N (held-out + training)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def signature_plot(
+    path: Path,
+    title: str,
+    x: np.ndarray,
+    y_meas: np.ndarray,
+    y_nom: np.ndarray,
+    y_fix: np.ndarray,
+    xlabel: str,
+    ylabel: str,
+) -> None:
+    """Measured vs nominal vs corrected: residual against the effect's signature variable."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
+    axes[0].plot(x, y_meas, ".", ms=1.5, color="0.5", label="measured")
+    axes[0].plot(x, y_nom, ".", ms=1.0, color="C0", label="nominal")
+    axes[0].plot(x, y_fix, ".", ms=1.0, color="C1", label="corrected")
+    axes[0].set_xlabel(xlabel)
+    axes[0].set_ylabel(ylabel)
+    axes[0].legend(fontsize=7, markerscale=6)
+    axes[1].plot(x, y_meas - y_nom, ".", ms=1.5, color="C0", label="measured - nominal")
+    axes[1].plot(x, y_meas - y_fix, ".", ms=1.5, color="C1", label="measured - corrected")
+    axes[1].set_xlabel(xlabel)
+    axes[1].set_ylabel(f"residual of {ylabel}")
+    axes[1].legend(fontsize=7, markerscale=6)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def markdown(
+    doc: dict[str, Any], sel: Selection, channels: list[str], plots: list[str], timing_s: float
+) -> str:
+    lines = [f"# Gap report: {doc['robot']}", "", f"Verdict: **{doc['verdict']}**", ""]
+    if doc["effects"]:
+        lines += ["| effect | muscle | parameter | value | 95 % CI (±) |", "|---|---|---|---|---|"]
+        for e in doc["effects"]:
+            for k, v in e["params"].items():
+                ci = e["ci"].get(k)
+                ci_s = "inf" if ci is None else f"{ci:.3g}"
+                lines.append(f"| {e['name']} | {e.get('muscle', '')} | {k} | {v:.4g} | {ci_s} |")
+        lines.append("")
+    lines += [
+        f"Held-out chi2/N: {doc['held_out_gap_before']:.3g} (nominal) -> "
+        f"{doc['held_out_gap_after']:.3g} (corrected); noise floor 1.",
+        "",
+        "| channel | chi2/N before | chi2/N after | RMSE before | RMSE after |",
+        "|---|---|---|---|---|",
+    ]
+    for c in channels:
+        lines.append(
+            f"| {c} | {doc['gap_before'][c]:.3g} | {doc['gap_after'][c]:.3g} | "
+            f"{doc['rmse_before'][c]:.3g} | {doc['rmse_after'][c]:.3g} |"
+        )
+    lines += ["", "## Candidates tried", "", "| round | candidate | screen chi2 | held-out chi2/N "
+              "| BIC | result |", "|---|---|---|---|---|---|"]  # fmt: skip
+    for t in sel.trials:
+        res = (
+            "accepted"
+            if t.candidate in sel.final.candidates and t.passed
+            else ("; ".join(t.reasons) or "passed, not best")
+        )
+        lines.append(f"| {t.round} | {t.candidate.key} | {t.screen_chi2:.4g} | "
+                     f"{t.fit.held_chi2n:.4g} | {t.fit.bic:.5g} | {res} |")  # fmt: skip
+    if any(sel.ties.values()):
+        lines += ["", "Not separable from this data (held-out within 1 %): "]
+        lines += [f"- {k}: {', '.join(v)}" for k, v in sel.ties.items() if v]
+    lines += ["", f"Run time: {timing_s:.1f} s", ""]
+    lines += [f"![{p}]({p})" for p in plots]
+    return "\n".join(lines) + "\n"
