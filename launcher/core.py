@@ -17,6 +17,7 @@ process group (services first, in reverse start order, then the router), waits
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import os
 import signal
 import subprocess
@@ -153,6 +154,7 @@ class Launcher:
                 text=True,
                 bufsize=1,
                 start_new_session=True,  # our own signals decide the order of shutdown
+                preexec_fn=_die_with_parent() if _on_main_thread() else None,
             )
         except OSError as exc:
             raise ComposeError(f"cannot start {name}: {' '.join(cmd)}: {exc}") from exc
@@ -322,6 +324,24 @@ class Launcher:
         from services.runtime.zconfig import build_config
 
         return zenoh.open(build_config(connect=[self.endpoint], overrides=overrides or None))
+
+
+def _on_main_thread() -> bool:
+    return threading.current_thread() is threading.main_thread()
+
+
+def _die_with_parent() -> Any:
+    """Linux: the child gets SIGTERM when the launching thread dies (a killed launcher leaves
+    no orphans). Only used from the main thread, whose death is the process's."""
+    try:
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+    except OSError:
+        return None
+
+    def arm() -> None:
+        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+
+    return arm
 
 
 def _signal_group(popen: subprocess.Popen[str], sig: int) -> None:

@@ -170,3 +170,41 @@ def test_rmae_up_stops_cleanly_on_sigint(project: Path) -> None:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def test_a_killed_launcher_leaves_no_orphans(project: Path) -> None:
+    script = (
+        "import sys, time\n"
+        "from launcher import Launcher\n"
+        f"up = Launcher({str(write_compose(project))!r}, services=['beta'],\n"
+        f"              env={_env(project)!r}, state_dir={str(project / 'st')!r}).start()\n"
+        "print('pids', up.pid('router'), up.pid('beta'), flush=True)\n"
+        "time.sleep(60)\n"
+    )
+    env = {**os.environ, **_env(project)}
+    proc = subprocess.Popen(
+        [sys.executable, "-c", script], env=env, stdout=subprocess.PIPE, text=True
+    )
+    try:
+        line = ""
+        end = time.monotonic() + 20
+        while not line.startswith("pids") and time.monotonic() < end:
+            line = proc.stdout.readline()  # type: ignore[union-attr]
+        pids = [int(p) for p in line.split()[1:]]
+        assert len(pids) == 2
+        proc.kill()  # no chance to clean up
+        proc.wait(5)
+        end = time.monotonic() + 10
+        while time.monotonic() < end and any(_alive(p) for p in pids):
+            time.sleep(0.1)
+        assert not any(_alive(p) for p in pids)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return psutil.Process(pid).status() != psutil.STATUS_ZOMBIE
+    except psutil.NoSuchProcess:
+        return False
