@@ -116,3 +116,31 @@ def test_deep_nesting_and_huge_containers() -> None:
         node["x"] = {}
         node = node["x"]
     _decode_all_ways(msgpack.packb(deep_dict), m.Status)
+
+
+encodings = st.one_of(
+    st.text(max_size=60),
+    st.sampled_from([codec.encoding_for(c) for c in m.ALL_MESSAGES]),
+    st.builds(
+        lambda s, v: f"application/msgpack;schema={s};v={v}",
+        st.sampled_from([*m.BY_SCHEMA, "rmae.Nope", ""]),
+        st.text(max_size=12),
+    ),
+)
+
+
+@FUZZ
+@given(st.sampled_from(range(len(EXAMPLES))), encodings, st.booleans())
+def test_decode_any_with_random_encodings(index: int, encoding: str, corrupt: bool) -> None:
+    payload = codec.encode(EXAMPLES[index])
+    if corrupt:
+        payload = payload[: len(payload) // 2]
+    for spec in (None, SPEC):
+        try:
+            msg = codec.decode_any(payload, encoding, key="rmae/toy/x", spec=spec)
+        except codec.BusDecodeError:
+            continue
+        media, schema, version = codec.parse_encoding(encoding)
+        assert (media, schema, version) == ("application/msgpack", msg.SCHEMA, msg.VERSION)
+        if type(msg) is type(EXAMPLES[index]):
+            assert msg == EXAMPLES[index]
