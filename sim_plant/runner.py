@@ -46,10 +46,25 @@ class RunSummary:
     final_theta_error_rad: list[float] = field(default_factory=list)
 
 
-def random_targets(spec: RobotSpec, n: int, rng: np.random.Generator) -> np.ndarray:
-    """n postures uniform in the inner 80 % of every joint range."""
+def random_targets(
+    spec: RobotSpec, n: int, rng: np.random.Generator, commander: StaticsCommander | None = None
+) -> np.ndarray:
+    """n postures uniform in the inner 80 % of every joint range that the twin can hold.
+
+    Holdable: the statics need no tension above 80 % of tension_max (on arm5 a few percent of
+    the range, the arm raised forward and sideways and turned out, would need more).
+    """
+    commander = commander or StaticsCommander(spec)
     lo, hi = np.array(spec.joint_ranges_rad()).T
-    return rng.uniform(lo + 0.1 * (hi - lo), hi - 0.1 * (hi - lo), size=(n, spec.D))
+    f_max = 0.8 * spec.control.tension_max_n
+    out: list[np.ndarray] = []
+    for _ in range(50 * n):
+        theta = rng.uniform(lo + 0.1 * (hi - lo), hi - 0.1 * (hi - lo))
+        if commander.tensions_n(theta).max() <= f_max:
+            out.append(theta)
+            if len(out) == n:
+                return np.array(out)
+    raise ValueError(f"{spec.name}: found only {len(out)} holdable postures of {n}")
 
 
 def _metadata(plant: SimPlant, events: list[RuptureEvent], seed: int) -> dict[str, str]:

@@ -33,6 +33,7 @@ def hold(plant: SimPlant, seconds: float) -> None:
 
 
 def inner_targets(spec: RobotSpec, n: int, seed: int) -> np.ndarray:
-    lo, hi = np.array(spec.joint_ranges_rad()).T
-    rng = np.random.default_rng(seed)
-    return rng.uniform(lo + 0.1 * (hi - lo), hi - 0.1 * (hi - lo), size=(n, spec.D))
+    """n holdable postures in the inner 80 % of the joint ranges (the runner's random targets)."""
+    from sim_plant.runner import random_targets
+
+    return random_targets(spec, n, np.random.default_rng(seed))

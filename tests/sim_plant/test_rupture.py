@@ -83,4 +83,6 @@ def test_reinit_length_origin(plant: SimPlant, spec: RobotSpec) -> None:
     assert after[0] == pytest.approx(12.5, abs=1e-9)
     np.testing.assert_array_equal(after[1:], before[1:])
     hold(plant, 0.2)
-    assert abs(plant.muscle_lengths()[0] - (plant.true_muscle_lengths()[0] + 12.5 - before[0])) < 1e-6
+    assert (
+        abs(plant.muscle_lengths()[0] - (plant.true_muscle_lengths()[0] + 12.5 - before[0])) < 1e-6
+    )
