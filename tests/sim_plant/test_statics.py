@@ -1,4 +1,4 @@
-"""Commands from the wrapped route with stretch and statics reach postures; the straight line misses."""
+"""Wrapped-route statics with stretch reach postures; straight-line commands miss them."""
 
 from __future__ import annotations
 
