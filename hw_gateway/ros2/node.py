@@ -32,6 +32,8 @@ from hw_gateway.ros2.rmw import (
 )
 
 log = logging.getLogger("hw_gateway.ros2.node")
+# what ``create_publisher(topic, 10)`` gives an rclcpp node: reliable, volatile, keep last 10
+DEPTH_10 = Qos(depth=10)
 
 
 @dataclass(frozen=True)
@@ -107,7 +109,12 @@ class RosNode:
     """A named node in a namespace of one ROS domain, on an open Zenoh session."""
 
     def __init__(
-        self, session: zenoh.Session, name: str, namespace: str = "/", domain_id: int = 0
+        self,
+        session: zenoh.Session,
+        name: str,
+        namespace: str = "/",
+        domain_id: int = 0,
+        default_qos: Qos = DEPTH_10,
     ) -> None:
         self.session, self.name, self.namespace, self.domain_id = (
             session,
@@ -116,6 +123,7 @@ class RosNode:
             domain_id,
         )
         self.zid = str(session.info.zid())
+        self.default_qos = default_qos
         self._ids = iter(range(1, 1 << 31))
         self._lock = threading.Lock()
         self.entity = Entity(domain_id, self.zid, 0, 0, EntityKind.NODE, name, namespace)
@@ -144,7 +152,7 @@ class RosNode:
         return ent, topic_key(self.domain_id, fq, ros_type)
 
     def publisher(self, topic: str, ros_type: str, qos: Qos | None = None) -> RosPublisher:
-        ent, key = self._endpoint(EntityKind.PUBLISHER, topic, ros_type, qos or Qos())
+        ent, key = self._endpoint(EntityKind.PUBLISHER, topic, ros_type, qos or self.default_qos)
         pub = RosPublisher(self.session, ent, key)
         self._children.append(pub)
         return pub
@@ -156,7 +164,7 @@ class RosNode:
         callback: Callable[[RosSample], None],
         qos: Qos | None = None,
     ) -> RosSubscription:
-        ent, key = self._endpoint(EntityKind.SUBSCRIPTION, topic, ros_type, qos or Qos())
+        ent, key = self._endpoint(EntityKind.SUBSCRIPTION, topic, ros_type, qos or self.default_qos)
         sub = RosSubscription(self.session, ent, key, callback)
         self._children.append(sub)
         return sub

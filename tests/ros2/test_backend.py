@@ -33,7 +33,7 @@ def test_driver_tokens_keys_and_attachments_on_the_wire(start_robot, router):
             str(r.ok.key_expr) for r in s.liveliness().get("@ros2_lv/0/**", timeout=1.0) if r.ok
         }
         pub = (f"@ros2_lv/0/{zid}/0/1/MP/%/%elbow1/muscle_driver/%elbow1%muscle_states/{JS_DDS}/"
-               f"{type_hash(JOINT_STATE)}/::,:,:,:,,")  # fmt: skip
+               f"{type_hash(JOINT_STATE)}/::,10:,:,:,,")  # fmt: skip
         assert f"@ros2_lv/0/{zid}/0/0/NN/%/%elbow1/muscle_driver" in tokens
         assert pub in tokens
         key = f"0/elbow1/muscle_states/{JS_DDS}/{type_hash(JOINT_STATE)}"
