@@ -85,9 +85,41 @@ class ServiceBase:
         """Service-specific fields of the status reply (progress, mode, ...)."""
         return {}
 
-    def open(self) -> Self:
+    def _open_session(self) -> zenoh.Session | None:
+        """zenoh.open blocks until a router answers; wait for it in a helper thread so that a
+        stop request (SIGTERM) still ends a process whose router never came. None if stopped."""
         conf = config_from_settings(self.settings, self._zenoh_overrides)
-        self.session = zenoh.open(conf)
+        box: dict[str, Any] = {}
+        done = threading.Event()
+
+        def target() -> None:
+            try:
+                box["session"] = zenoh.open(conf)
+            except BaseException as exc:
+                box["error"] = exc
+            done.set()
+
+        threading.Thread(target=target, name="rmae-open", daemon=True).start()
+        waited = 0.0
+        while not done.wait(0.1):
+            waited += 0.1
+            if self.stop_event.is_set():
+                return None
+            if abs(waited - 2.0) < 0.05:
+                log.warning(
+                    "%s: waiting for a router at %s", self.name, self.settings.zenoh_connect
+                )
+        if "error" in box:
+            raise box["error"]
+        session: zenoh.Session = box["session"]
+        return session
+
+    def open(self) -> Self:
+        """Open the session and declare everything; returns with ``session`` None only if
+        ``stop()`` came while waiting for the router."""
+        self.session = self._open_session()
+        if self.session is None:
+            return self
         try:
             self._track(self.session.liveliness().declare_token(keys.alive(self.robot, self.name)))
             self._track(
@@ -140,7 +172,7 @@ class ServiceBase:
         )
         install_stop_signals(self.stop_event)
         with self:
-            while not self.stop_event.wait(0.5):
+            while self.session is not None and not self.stop_event.wait(0.5):
                 pass
         log.info("%s stopped", self.name)
         return 0

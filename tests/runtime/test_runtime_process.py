@@ -79,3 +79,41 @@ def test_router_and_service_processes_stop_on_sigterm() -> None:
 def _tokens(session: zenoh.Session) -> list[str]:
     replies = session.liveliness().get(keys.alive_all("toy"), timeout=0.5)
     return [str(r.ok.key_expr) for r in replies if r.ok is not None]
+
+
+def test_a_service_waits_for_its_router_and_still_stops_on_sigterm() -> None:
+    ep = free_tcp_endpoint()
+    env = {**ENV, "RMAE_ROBOT": "toy", "RMAE_ZENOH_CONNECT": ep}
+    early = subprocess.Popen([sys.executable, "-c", SERVICE], env=env)
+    waiting = subprocess.Popen([sys.executable, "-c", SERVICE], env=env)
+    try:
+        time.sleep(1.5)  # both are blocked on a router that does not exist
+        waiting.send_signal(signal.SIGTERM)
+        assert waiting.wait(10) == 0
+        router = subprocess.Popen(
+            [sys.executable, "-m", "services.runtime.router", "--listen", ep],
+            env=ENV,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        try:
+            _wait_line(router, "ready")
+            with zenoh.open(build_config(connect=[ep])) as s:
+                status = None
+                end = time.monotonic() + 15
+                while status is None and time.monotonic() < end:
+                    try:
+                        status = request(s, keys.status("toy", "echo"), None, m.Status, 0.5)
+                    except Exception:
+                        time.sleep(0.1)
+                assert status is not None  # the early service connected once the router came
+            early.send_signal(signal.SIGTERM)
+            assert early.wait(10) == 0
+        finally:
+            router.send_signal(signal.SIGTERM)
+            router.wait(10)
+    finally:
+        for p in (early, waiting):
+            if p.poll() is None:
+                p.kill()
+                p.wait(5)
