@@ -13,6 +13,12 @@ x-env: &env
   RMAE_LOCKSTEP: ${RMAE_LOCKSTEP:-false}
   RMAE_LOG_LEVEL: ${RMAE_LOG_LEVEL:-INFO}
 
+x-health: &health
+  interval: 10s
+  timeout: 5s
+  retries: 3
+  start_period: 60s  # the learner may train its initial model first
+
 x-service: &service
   image: rmae-bus:0.1.0
   build:
@@ -49,6 +55,9 @@ services:
     <<: *service
     profiles: ["sim"]
     command: ["python", "-m", "hw_gateway"]
+    healthcheck:
+      <<: *health
+      test: ["CMD", "python", "-m", "services.runtime.health", "gateway"]
     environment:
       <<: *env
       RMAE_GATEWAY_BACKEND: '{"kind": "sim"}'
@@ -57,6 +66,9 @@ services:
     <<: *service
     profiles: ["hw"]
     command: ["python", "-m", "hw_gateway"]
+    healthcheck:
+      <<: *health
+      test: ["CMD", "python", "-m", "services.runtime.health", "gateway"]
     environment:
       <<: *env
       RMAE_GATEWAY_BACKEND: '{"kind": "ros2"}'
@@ -64,6 +76,9 @@ services:
   model-store:
     <<: *service
     command: ["python", "-m", "services.model_store"]
+    healthcheck:
+      <<: *health
+      test: ["CMD", "python", "-m", "services.runtime.health", "model_store"]
     environment:
       <<: *env
       RMAE_MODEL_STORE_ROOT: /data/models
@@ -73,18 +88,27 @@ services:
   learner:
     <<: *service
     command: ["python", "-m", "services.learner"]
+    healthcheck:
+      <<: *health
+      test: ["CMD", "python", "-m", "services.runtime.health", "learner"]
     environment:
       <<: *env
 
   controller:
     <<: *service
     command: ["python", "-m", "services.controller"]
+    healthcheck:
+      <<: *health
+      test: ["CMD", "python", "-m", "services.runtime.health", "controller"]
     environment:
       <<: *env
 
   estimator:
     <<: *service
     command: ["python", "-m", "services.estimator"]
+    healthcheck:
+      <<: *health
+      test: ["CMD", "python", "-m", "services.runtime.health", "estimator"]
     environment:
       <<: *env
       RMAE_ESTIMATOR_METHOD: ${RMAE_ESTIMATOR_METHOD:-A_prime}
@@ -92,12 +116,18 @@ services:
   detector:
     <<: *service
     command: ["python", "-m", "services.detector"]
+    healthcheck:
+      <<: *health
+      test: ["CMD", "python", "-m", "services.runtime.health", "detector"]
     environment:
       <<: *env
 
   verifier:
     <<: *service
     command: ["python", "-m", "services.verifier"]
+    healthcheck:
+      <<: *health
+      test: ["CMD", "python", "-m", "services.runtime.health", "verifier"]
     environment:
       <<: *env
 

@@ -103,12 +103,12 @@ class Launcher:
     def _select(self, names: Sequence[str] | None) -> list[ServiceDef]:
         declared = load(self.compose_file, self._base_env)
         runnable = [s for s in declared if not s.is_router and s.active(self.profiles)]
-        if names is not None:
+        if names is not None:  # as with compose, naming a service runs it whatever its profile
             known = {s.name for s in declared}
             unknown = sorted(set(names) - known)
             if unknown:
                 raise ComposeError(f"unknown services {unknown}; compose declares {sorted(known)}")
-            runnable = [s for s in runnable if s.name in set(names)]
+            runnable = [s for s in declared if s.name in set(names) and not s.is_router]
         for s in runnable:
             if not s.command:
                 raise ComposeError(f"service {s.name} has no command to run locally")

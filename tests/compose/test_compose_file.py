@@ -106,3 +106,27 @@ def test_every_service_module_is_runnable() -> None:
     missing = sorted({m for m in SERVICES.values() if not _runnable(m)})
     if missing:
         pytest.skip(f"service entry points not written yet: {missing}")
+
+
+def _service_class_name(module: str) -> str | None:
+    """``ServiceBase.name`` of the service class in ``<module>.service``, if it exists yet."""
+    if importlib.util.find_spec(module + ".service") is None:
+        return None
+    from services.runtime import ServiceBase
+
+    mod = importlib.import_module(module + ".service")
+    names = {
+        obj.name
+        for obj in vars(mod).values()
+        if isinstance(obj, type) and issubclass(obj, ServiceBase) and obj is not ServiceBase
+    }
+    return names.pop() if len(names) == 1 else None
+
+
+def test_healthchecks_ask_each_service_by_its_bus_name(compose: dict) -> None:
+    for name, module in SERVICES.items():
+        test = compose["services"][name]["healthcheck"]["test"]
+        assert test[:4] == ["CMD", "python", "-m", "services.runtime.health"], name
+        bus_name = _service_class_name(module)
+        if bus_name is not None:
+            assert test[4] == bus_name, f"{name}: healthcheck asks {test[4]}, service is {bus_name}"

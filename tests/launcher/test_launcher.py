@@ -136,6 +136,7 @@ def test_plan_errors_are_named(project: Path) -> None:
     with pytest.raises(ComposeError, match="unknown services"):
         Launcher(path, services=["nope"])
     assert [s.name for s in Launcher(path, profile="hw").services] == ["beta", "alpha", "hw-only"]
+    assert [s.name for s in Launcher(path, services=["hw-only"]).services] == ["hw-only"]
     assert interpolate("${A:-x}/${B-y}/$$/${C}", {"A": "", "B": ""}) == "x//$/"
     with pytest.raises(ComposeError, match="required"):
         interpolate("${NEEDED:?set it}", {})
