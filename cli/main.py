@@ -17,6 +17,9 @@ _GROUPS: list[tuple[str, str, str | None]] = [
     ("cli.sim", "app", "sim"),
     ("cli.up", "app", None),
     ("cli.record", "app", None),
+    ("cli.serve", "app", None),
+    ("cli.demo", "app", None),
+    ("cli.scenario", "app", "scenario"),
 ]
 
 for _module, _attr, _name in _GROUPS:

@@ -6,12 +6,17 @@ for another robot (name, D, M) or with a bad checksum with ``ModelRejectedError`
 
 from __future__ import annotations
 
-from typing import Literal
+import logging
+from collections.abc import Callable
+from typing import Any, Literal
 
 from rmae.errors import RmaeError
 from rmae.model import RmaeModel
-from schemas.messages import ModelUpdate
+from schemas import keys
+from schemas.messages import ModelUpdate, RuptureState
 from schemas.robot import RobotSpec
+
+log = logging.getLogger("services.models")
 
 
 class ModelRejectedError(ValueError):
@@ -44,3 +49,31 @@ def decode_model(update: ModelUpdate, spec: RobotSpec) -> RmaeModel:
         raise ModelRejectedError(f"model v{update.version}: {exc}") from None
     model.version = update.version  # the bus version is authoritative
     return model
+
+
+def follow(
+    service: Any,
+    on_model: Callable[[RmaeModel], None] | None,
+    on_rupture: Callable[[RuptureState], None] | None,
+) -> None:
+    """Subscribe ``service`` (a ServiceBase) to the latched model and rupture keys.
+
+    Models for another robot are counted as rejects (``model:mismatch``) and never used.
+    """
+    robot = service.robot
+
+    def model_in(update: ModelUpdate) -> None:
+        spec = service.wait_for_spec(5.0)
+        try:
+            model = decode_model(update, spec)
+        except ModelRejectedError as exc:
+            service.counters.reject("model:mismatch")
+            log.warning("%s: %s", service.name, exc)
+            return
+        assert on_model is not None
+        on_model(model)
+
+    if on_model is not None:
+        service.subscribe_latched(keys.model(robot), ModelUpdate, model_in)
+    if on_rupture is not None:
+        service.subscribe_latched(keys.rupture(robot), RuptureState, on_rupture)

@@ -28,7 +28,7 @@ class SnapshotNotFoundError(KeyError):
     """No snapshot with that id (or none at all)."""
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
+def atomic_write(path: Path, data: bytes) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
@@ -63,9 +63,9 @@ class ModelStore:
     def _write_pair(self, stem: Path, update: ModelUpdate, meta: dict[str, object]) -> None:
         data = encode(update)
         meta = {**meta, "file_sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data)}
-        _atomic_write(stem.with_suffix(".bin"), data)
+        atomic_write(stem.with_suffix(".bin"), data)
         # the metadata goes last: a pair without its .json is never read as valid
-        _atomic_write(stem.with_suffix(".json"), json.dumps(meta, sort_keys=True).encode())
+        atomic_write(stem.with_suffix(".json"), json.dumps(meta, sort_keys=True).encode())
 
     def save_latest(self, update: ModelUpdate) -> None:
         meta = {"model_version": update.version, "t_ns": update.t_ns, "r": list(update.r)}

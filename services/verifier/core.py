@@ -167,6 +167,24 @@ class VerifierCore:
         )
         return float(l_est[i])
 
+    def repaired(self, muscles: list[int], t_ns: int) -> RuptureState | None:
+        """The muscles listed are intact again (after repair or replacement): a new version."""
+        if self.busy:
+            return None
+        states, offsets = list(self.state.states), list(self.state.offsets_mm)
+        for number in muscles:
+            i = self.spec.muscle_index(number)
+            states[i], offsets[i] = "intact", 0.0
+        self.state = RuptureState(
+            version=self.state.version + 1,
+            t_ns=t_ns,
+            r=[0 if s == "a" else 1 for s in states],
+            states=states,
+            offsets_mm=offsets,
+            reason=f"repaired {muscles}",
+        )
+        return self.state
+
     def _new_state(self, t_ns: int) -> RuptureState:
         states = list(self.state.states)
         offsets = list(self.state.offsets_mm)

@@ -1,0 +1,84 @@
+"""The controller process: ``target`` + ``sensors`` + model + r → one ``command`` per frame."""
+
+from __future__ import annotations
+
+import logging
+import threading
+from typing import Any
+
+from pydantic import Field
+
+from rmae.model import RmaeModel
+from schemas import keys
+from schemas.messages import JointTarget, LengthCommand, RuptureState, SensorFrame
+from services.controller.core import ControllerCore
+from services.model_store.models import follow
+from services.runtime import ServiceBase, ServiceSettings, service_config
+
+log = logging.getLogger("services.controller")
+
+
+class ControllerSettings(ServiceSettings):
+    model_config = service_config("controller")
+    move_s: float = Field(2.0, ge=0.0, description="a new target's l_ref is sent over this [s]")
+    use_rupture: bool = Field(True, description="False: the paper's controller w/o r")
+
+
+class ControllerService(ServiceBase):
+    name = "controller"
+
+    def __init__(self, settings: ControllerSettings, **kw: Any) -> None:
+        super().__init__(settings, **kw)
+        self.cs = settings
+        self.lock = threading.Lock()
+        self.core: ControllerCore | None = None
+
+    def setup(self) -> None:
+        spec = self.wait_for_spec(10.0)
+        self.core = ControllerCore(spec, use_rupture=self.cs.use_rupture, move_s=self.cs.move_s)
+        r = self.robot
+        self.out = self.publisher(keys.command(r), LengthCommand)
+        follow(self, self.on_model, self.on_rupture)
+        self.subscribe(keys.target(r), JointTarget, self.on_target)
+        self.subscribe(keys.sensors(r), SensorFrame, self.on_frame, capacity=8)
+
+    def on_model(self, model: RmaeModel) -> None:
+        with self.lock:
+            assert self.core is not None
+            self.core.on_model(model)
+
+    def on_rupture(self, state: RuptureState) -> None:
+        with self.lock:
+            assert self.core is not None
+            if self.core.on_rupture(state):
+                log.info("rupture state v%d: r=%s", state.version, state.r)
+
+    def on_target(self, target: JointTarget) -> None:
+        with self.lock:
+            assert self.core is not None
+            self.core.on_target(target)
+
+    def on_frame(self, frame: SensorFrame) -> None:
+        with self.lock:
+            assert self.core is not None
+            cmd = self.core.on_frame(frame)
+        if cmd is not None:
+            self.out.put(cmd)
+
+    def status_detail(self) -> dict[str, Any]:
+        c = self.core
+        if c is None:
+            return {}
+        return {
+            "solves": c.solves,
+            "use_rupture": c.use_rupture,
+            **dict(c.ignored),
+            "core_model_version": c.model_version,
+            "core_rupture_version": c.rupture_version,
+        }
+
+
+def main() -> int:
+    settings = ControllerSettings.load()
+    logging.basicConfig(level=settings.log_level, format="%(asctime)s %(name)s %(message)s")
+    return ControllerService(settings).run()

@@ -1,0 +1,66 @@
+"""The estimator process: ``sensors`` + model + r → one ``estimate`` per frame."""
+
+from __future__ import annotations
+
+import logging
+import threading
+from typing import Any, Literal
+
+from pydantic import Field
+
+from rmae.model import RmaeModel
+from schemas import keys
+from schemas.messages import Estimate, RuptureState, SensorFrame
+from services.estimator.core import EstimatorCore
+from services.model_store.models import follow
+from services.runtime import ServiceBase, ServiceSettings, service_config
+
+log = logging.getLogger("services.estimator")
+
+
+class EstimatorSettings(ServiceSettings):
+    model_config = service_config("estimator")
+    method: Literal["plain", "A", "A_prime"] = Field("A_prime", description="paper's method")
+
+
+class EstimatorService(ServiceBase):
+    name = "estimator"
+
+    def __init__(self, settings: EstimatorSettings, **kw: Any) -> None:
+        super().__init__(settings, **kw)
+        self.es = settings
+        self.lock = threading.Lock()
+        self.core: EstimatorCore | None = None
+
+    def setup(self) -> None:
+        self.core = EstimatorCore(self.wait_for_spec(10.0), method=self.es.method)
+        self.out = self.publisher(keys.estimate(self.robot), Estimate)
+        follow(self, self.on_model, self.on_rupture)
+        self.subscribe(keys.sensors(self.robot), SensorFrame, self.on_frame, capacity=8)
+
+    def on_model(self, model: RmaeModel) -> None:
+        with self.lock:
+            assert self.core is not None
+            self.core.on_model(model)
+
+    def on_rupture(self, state: RuptureState) -> None:
+        with self.lock:
+            assert self.core is not None
+            self.core.on_rupture(state)
+
+    def on_frame(self, frame: SensorFrame) -> None:
+        with self.lock:
+            assert self.core is not None
+            est = self.core.on_frame(frame)
+        if est is not None:
+            self.out.put(est)
+
+    def status_detail(self) -> dict[str, Any]:
+        c = self.core
+        return {} if c is None else {"method": c.method, **dict(c.ignored)}
+
+
+def main() -> int:
+    settings = EstimatorSettings.load()
+    logging.basicConfig(level=settings.log_level, format="%(asctime)s %(name)s %(message)s")
+    return EstimatorService(settings).run()

@@ -1,0 +1,7 @@
+"""``python -m services.learner``."""
+
+import sys
+
+from services.learner.service import main
+
+sys.exit(main())

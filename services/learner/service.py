@@ -1,0 +1,185 @@
+"""The learner process: the single writer of the latched ``model`` key.
+
+At start it asks the model-store for the latest model; if there is none it trains the initial
+model from the geometric model (progress on its status) and publishes it as version 1. Then it
+learns online from sensor frames and publishes every update with the next version. It pauses on
+an anomaly and, on a new rupture state, drops its data and switches to L'_online.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import replace
+from typing import Any, Literal
+
+from pydantic import Field
+
+from rmae.model import RmaeModel
+from rmae.params import InitParams, OnlineParams
+from rmae.training import train_initial
+from schemas import keys
+from schemas.messages import (
+    AnomalyReport,
+    ModelUpdate,
+    Reply,
+    RuptureState,
+    SensorFrame,
+    SnapshotRequest,
+)
+from services.learner.core import LearnerCore
+from services.model_store.models import ModelRejectedError, decode_model, encode_model, follow
+from services.runtime import RequestError, ServiceBase, ServiceSettings, service_config
+
+log = logging.getLogger("services.learner")
+
+
+class LearnerSettings(ServiceSettings):
+    model_config = service_config("learner")
+    init_epochs: int = Field(100, ge=1, description="N_init_epoch")
+    init_samples: int = Field(20000, ge=100, description="geometric-model samples")
+    seed: int = Field(0, ge=0)
+    store_wait_s: float = Field(3.0, ge=0.0, description="how long to ask the model-store [s]")
+    online_n_thre: int = Field(10, ge=1, description="N_online_thre")
+    verify_timeout_s: float = Field(15.0, gt=0.0, description="resume without a verdict [s]")
+
+
+class LearnerService(ServiceBase):
+    name = "learner"
+
+    def __init__(self, settings: LearnerSettings, **kw: Any) -> None:
+        super().__init__(settings, **kw)
+        self.ls = settings
+        self.lock = threading.Lock()
+        self.core: LearnerCore | None = None
+        self.phase: Literal["starting", "training", "online"] = "starting"
+        self.progress: dict[str, Any] = {}
+        self._boot: threading.Thread | None = None
+
+    def setup(self) -> None:
+        spec = self.wait_for_spec(10.0)
+        params = replace(
+            OnlineParams(),
+            n_thre=self.ls.online_n_thre,
+            n_data=min(OnlineParams().n_data, self.ls.online_n_thre),
+        )
+        self.core = LearnerCore(spec, params, verify_timeout_s=self.ls.verify_timeout_s)
+        r = self.robot
+        self.out = self.latched(keys.model(r), ModelUpdate)
+        follow(self, None, self.on_rupture)
+        self.subscribe(keys.anomaly(r), AnomalyReport, self.on_anomaly, capacity=64)
+        self.subscribe(keys.sensors(r), SensorFrame, self.on_frame, capacity=64)
+        self.serve("load_model", ModelUpdate, self.on_load_model)
+        self._boot = threading.Thread(target=self._start_model, name="learner-boot", daemon=True)
+        self._boot.start()
+
+    # --- the first model -----------------------------------------------------------------------
+    def _start_model(self) -> None:
+        spec = self.wait_for_spec(10.0)
+        update = self._from_store()
+        if update is not None:
+            try:
+                model = decode_model(update, spec)
+                self._install(model, "online", update.t_ns)
+                log.info("model v%d from the model-store", model.version)
+                return
+            except ModelRejectedError as exc:
+                log.warning("the model-store's model is unusable (%s): training anew", exc)
+        self.phase = "training"
+        params = replace(InitParams(), epochs=self.ls.init_epochs, n_samples=self.ls.init_samples)
+        from sim_plant.geometry import GeometricModel  # the initial model's teacher
+
+        geo = GeometricModel(spec)
+        t0 = time.monotonic()
+
+        def progress(epoch: int, epochs: int, train: float, test: float) -> None:
+            self.progress = {
+                "epoch": epoch,
+                "epochs": epochs,
+                "train_loss": train,
+                "test_loss": test,
+                "elapsed_s": round(time.monotonic() - t0, 2),
+            }
+
+        model, report = train_initial(
+            spec.name,
+            spec.D,
+            spec.M,
+            geo.sample,
+            params,
+            seed=self.ls.seed,
+            progress=progress,
+            show_bar=False,
+        )
+        model.version = 1
+        self.progress["errors"] = report.errors
+        log.info("initial model trained in %.1f s: %s", time.monotonic() - t0, report.errors)
+        self._install(model, "initial", 0)
+
+    def _from_store(self) -> ModelUpdate | None:
+        end = time.monotonic() + self.ls.store_wait_s
+        while not self.stop_event.is_set():
+            try:
+                return self.request(
+                    "model_store",
+                    "latest",
+                    SnapshotRequest(reason="latest"),
+                    ModelUpdate,
+                    timeout_s=1.0,
+                )
+            except RequestError as exc:
+                if "no model" in str(exc) or time.monotonic() >= end:
+                    return None
+            time.sleep(0.2)
+        return None
+
+    def _install(
+        self, model: RmaeModel, origin: Literal["initial", "online", "restored"], t_ns: int
+    ) -> None:
+        with self.lock:
+            assert self.core is not None
+            self.core.set_model(model)
+            self.phase = "online"
+            self.out.put(encode_model(model, t_ns, origin))
+        self.model_version = model.version
+
+    # --- handlers ------------------------------------------------------------------------------
+    def on_load_model(self, update: ModelUpdate) -> Reply:
+        """A restored snapshot: it becomes the current model under the next version."""
+        model = decode_model(update, self.wait_for_spec(5.0))
+        with self.lock:
+            assert self.core is not None
+            current = self.core.model.version if self.core.model is not None else 0
+            model.version = max(current, update.version) + 1
+        self._install(model, "restored", update.t_ns)
+        return Reply(ok=True, detail={"model_version": model.version})
+
+    def on_anomaly(self, report: AnomalyReport) -> None:
+        with self.lock:
+            assert self.core is not None
+            self.core.on_anomaly(report)
+
+    def on_rupture(self, state: RuptureState) -> None:
+        with self.lock:
+            assert self.core is not None
+            self.core.on_rupture(state)
+
+    def on_frame(self, frame: SensorFrame) -> None:
+        with self.lock:
+            assert self.core is not None
+            if self.core.on_frame(frame):
+                model = self.core.model
+                assert model is not None
+                self.out.put(encode_model(model, frame.t_ns, "online"))
+                self.model_version = model.version
+
+    def status_detail(self) -> dict[str, Any]:
+        core = {} if self.core is None else self.core.detail()
+        return {"phase": self.phase, "progress": self.progress, **core}
+
+
+def main() -> int:
+    settings = LearnerSettings.load()
+    logging.basicConfig(level=settings.log_level, format="%(asctime)s %(name)s %(message)s")
+    return LearnerService(settings).run()

@@ -1,0 +1,186 @@
+"""What a scenario run leaves behind: DIR/summary.json, DIR/report.md and its plots.
+
+summary.json has exactly the structure the project documents for ``rmae demo``::
+
+    {"robot", "rupture": {"muscle", "injected", "verdict", "detected_at_s", "verified_at_s"},
+     "timeline": [{"t_s", "service", "event", "detail"}], "rupture_state_version_seen",
+     "rmse_control_rad": {"before_rupture", "after_rupture", "after_relearning"},
+     "rmse_est_rad": {same keys}, "false_alarms_before_rupture"}
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from schemas.messages import SnapshotList, Status
+from services.scenario.plan import EVAL_PHASES
+
+KEYS = EVAL_PHASES
+
+
+def build_summary(
+    runner: Any, statuses: dict[str, Status | None], snapshots: SnapshotList | None
+) -> dict[str, Any]:
+    rup = runner.plan.rupture
+    events = [e.as_dict() for e in runner.timeline.sorted()]
+    if snapshots is not None:
+        for s in snapshots.snapshots:
+            events.append(
+                {
+                    "t_s": round(runner.t_s(s.t_ns), 4),
+                    "service": "model_store",
+                    "event": "snapshot",
+                    "detail": {
+                        "snapshot_id": s.snapshot_id,
+                        "model_version": s.model_version,
+                        "reason": s.reason,
+                        "r": s.r,
+                    },
+                }
+            )
+        events.sort(key=lambda e: e["t_s"])
+    seen = {name: (st.rupture_version if st is not None else None) for name, st in statuses.items()}
+    return {
+        "robot": runner.robot,
+        "rupture": {
+            "muscle": None if rup is None else rup.muscle,
+            "injected": None if rup is None else rup.kind,
+            "verdict": runner.verdict,
+            "detected_at_s": _round(runner.detected_at_s),
+            "verified_at_s": _round(runner.verified_at_s),
+        },
+        "timeline": events,
+        "rupture_state_version_seen": seen,
+        "rmse_control_rad": _rounded(runner.book.rmse("control", KEYS)),
+        "rmse_est_rad": _rounded(runner.book.rmse("est", KEYS)),
+        "false_alarms_before_rupture": runner.false_alarms,
+    }
+
+
+def _round(x: float | None, nd: int = 4) -> float | None:
+    return None if x is None else round(float(x), nd)
+
+
+def _rounded(d: dict[str, float | None]) -> dict[str, float | None]:
+    return {k: _round(v, 5) for k, v in d.items()}
+
+
+def timeline_text(summary: dict[str, Any]) -> str:
+    lines = ["  t [s]  service      event"]
+    for e in summary["timeline"]:
+        detail = ", ".join(f"{k}={v}" for k, v in e["detail"].items() if k not in ("d", "r"))
+        lines.append(f"{e['t_s']:7.2f}  {e['service']:<12} {e['event']:<18} {detail}"[:160])
+    return "\n".join(lines)
+
+
+def metrics_text(summary: dict[str, Any]) -> str:
+    rows = ["                  " + "".join(f"{k:>18}" for k in KEYS)]
+    for name in ("rmse_control_rad", "rmse_est_rad"):
+        vals = summary[name]
+        rows.append(
+            f"{name:<18}"
+            + "".join(f"{'-' if vals[k] is None else f'{vals[k]:.4f}':>18}" for k in KEYS)
+        )
+    r = summary["rupture"]
+    rows.append(
+        f"rupture #{r['muscle']} injected ({r['injected']}): verdict {r['verdict']}, "
+        f"detected at {r['detected_at_s']} s, verified at {r['verified_at_s']} s; "
+        f"false alarms before it: {summary['false_alarms_before_rupture']}"
+    )
+    rows.append(
+        "rupture-state version seen: "
+        + ", ".join(f"{k}={v}" for k, v in summary["rupture_state_version_seen"].items())
+    )
+    return "\n".join(rows)
+
+
+def write_outputs(out: Path, summary: dict[str, Any], series: Any, extra: dict[str, Any]) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    plots = _plots(out, summary, series)
+    md = [
+        "# RMAE bus run",
+        "",
+        f"Robot `{summary['robot']}`.",
+        "",
+        "## Errors",
+        "",
+        "```",
+        metrics_text(summary),
+        "```",
+        "",
+        "## Timeline",
+        "",
+        "```",
+        timeline_text(summary),
+        "```",
+        "",
+        "## Run",
+        "",
+        "```",
+        json.dumps(extra, indent=2),
+        "```",
+        "",
+    ]
+    md += [f"![{p.stem}]({p.name})" for p in plots]
+    (out / "report.md").write_text("\n".join(md) + "\n")
+
+
+def _plots(out: Path, summary: dict[str, Any], s: Any) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    paths = []
+    marks = [
+        (e["t_s"], e["event"])
+        for e in summary["timeline"]
+        if e["event"] in ("rupture_injected", "anomaly", "rupture_state")
+        or e["event"].startswith("phase_")
+    ]
+    if s.t_s:
+        fig, ax = plt.subplots(figsize=(11, 4))
+        th, ref = np.asarray(s.theta), np.asarray(s.theta_ref)
+        for j in range(th.shape[1]):
+            ax.plot(s.t_s, th[:, j], lw=0.8, label=f"θ{j} measured")
+            ax.plot(s.t_s, ref[:, j], lw=0.8, ls="--", label=f"θ{j} target")
+        if s.est_t_s:
+            est = np.asarray(s.est)
+            ax.plot(s.est_t_s, est[:, 0], lw=0.6, alpha=0.7, label="θ0 estimated")
+        _marks(ax, marks)
+        ax.set_xlabel("plant time [s]")
+        ax.set_ylabel("joint angle [rad]")
+        ax.legend(fontsize=7, ncol=3)
+        paths.append(_save(fig, out / "joints.png"))
+    if s.d_t_s:
+        fig, ax = plt.subplots(figsize=(11, 3))
+        d = np.asarray(s.d)
+        for j in range(d.shape[1]):
+            ax.plot(s.d_t_s, d[:, j], lw=0.8, label=f"d #{j + 1}")
+        ax.axhline(30.0, color="k", lw=0.6, ls=":")
+        ax.set_yscale("symlog", linthresh=10.0)
+        _marks(ax, marks)
+        ax.set_xlabel("plant time [s]")
+        ax.set_ylabel("anomaly score d_j")
+        ax.legend(fontsize=7, ncol=5)
+        paths.append(_save(fig, out / "anomaly.png"))
+    return paths
+
+
+def _marks(ax: Any, marks: list[tuple[float, str]]) -> None:
+    for t, name in marks:
+        ax.axvline(t, color="grey", lw=0.5, alpha=0.6)
+        ax.text(t, ax.get_ylim()[1], name, rotation=90, fontsize=6, va="top", alpha=0.8)
+
+
+def _save(fig: Any, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    return path

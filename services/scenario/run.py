@@ -1,0 +1,114 @@
+"""Running a scenario against a live bus, and the demo: the whole system through the launcher.
+
+``run_scenario`` needs a running system (``rmae up`` or compose); ``run_demo`` starts one with the
+launcher in a fresh state folder under DIR, runs the scenario, writes DIR's outputs and stops it.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+from typing import Any
+
+from schemas.robots import load_robot
+from services.scenario.plan import RuptureSpec, ScenarioPlan, build_plan
+from services.scenario.report import build_summary, metrics_text, timeline_text, write_outputs
+from services.scenario.runner import SERVICES, ScenarioRunner, ScenarioSettings
+
+log = logging.getLogger("services.scenario")
+
+
+class ScenarioFailedError(RuntimeError):
+    """The scenario could not finish (system not ready, timeout, a service died)."""
+
+
+def run_scenario(
+    settings: ScenarioSettings,
+    plan: ScenarioPlan,
+    out: Path | None = None,
+    ready_timeout_s: float = 180.0,
+    run_timeout_s: float = 900.0,
+    alive_check: Any = None,
+    echo: Any = print,
+) -> dict[str, Any]:
+    """Drive ``plan`` on the bus of ``settings``; returns the summary (and writes ``out``)."""
+    wall0 = time.monotonic()
+    with ScenarioRunner(settings, plan) as runner:
+        waited = runner.wait_ready(ready_timeout_s)
+        echo(f"system ready after {waited:.1f} s (model v{runner.model_versions[-1][1]})")
+        runner.start_driving()
+        t_run = time.monotonic()
+        while not runner.done.wait(0.5):
+            if alive_check is not None:
+                alive_check()
+            if time.monotonic() - t_run > run_timeout_s:
+                raise ScenarioFailedError(f"the scenario did not finish in {run_timeout_s:.0f} s")
+        if runner.error is not None:
+            raise ScenarioFailedError(runner.error)
+        wall = time.monotonic() - t_run
+        plant_s = runner.t_s(runner.last_frame.t_ns) if runner.last_frame is not None else 0.0
+        time.sleep(0.3)  # let the last rupture state settle in every status
+        statuses = runner.statuses()
+        summary = build_summary(runner, statuses, runner.snapshots())
+        extra = {
+            "wall_s_total": round(time.monotonic() - wall0, 2),
+            "wall_s_scenario": round(wall, 2),
+            "plant_s": round(plant_s, 2),
+            "real_time_factor": round(plant_s / wall, 2) if wall > 0 else None,
+            "statuses": {
+                k: (v.model_dump() if v is not None else None) for k, v in statuses.items()
+            },
+            "model_versions_published": len(runner.model_versions),
+        }
+        summary_extra = {k: extra[k] for k in ("wall_s_total", "plant_s", "real_time_factor")}
+        echo(timeline_text(summary))
+        echo(metrics_text(summary))
+        echo(f"plant {plant_s:.1f} s in {wall:.1f} s wall ({extra['real_time_factor']}x)")
+        if out is not None:
+            write_outputs(out, summary, runner.series, extra)
+            echo(f"wrote {out / 'summary.json'} and {out / 'report.md'}")
+        summary["_run"] = summary_extra
+        return summary
+
+
+def run_demo(
+    robot: str,
+    rupture: str | None,
+    lockstep: bool,
+    out: Path,
+    seed: int = 0,
+    env: dict[str, str] | None = None,
+    plan_kw: dict[str, Any] | None = None,
+    echo: Any = print,
+) -> dict[str, Any]:
+    """The whole system through the launcher on ``robot`` with ``rupture`` (``MUSCLE:a|b@T_S``)."""
+    from launcher.core import Launcher
+
+    spec = load_robot(robot)
+    rup = RuptureSpec.parse(rupture, spec) if rupture else None
+    plan = build_plan(spec, rup, seed=seed, **(plan_kw or {}))
+    out.mkdir(parents=True, exist_ok=True)
+    state = out / "state"
+    with (out / "services.log").open("w") as log_file:
+        launcher = Launcher(
+            profile="sim",
+            lockstep=lockstep,
+            robot=robot,
+            env=env or {},
+            state_dir=state,
+            log=log_file,
+            color=False,
+        )
+        echo(
+            f"starting the system on {robot} ({'lock-step' if lockstep else 'real time'}); "
+            f"service logs in {out / 'services.log'}"
+        )
+        with launcher:
+            missing = launcher.wait_alive(list(SERVICES), robot=robot, timeout_s=60.0)
+            if missing:
+                raise ScenarioFailedError(f"services not alive after 60 s: {sorted(missing)}")
+            settings = ScenarioSettings(robot=robot, zenoh_connect=[launcher.endpoint])
+            summary = run_scenario(settings, plan, out, alive_check=launcher.check, echo=echo)
+    (out / "summary.json").touch()
+    return summary

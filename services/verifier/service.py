@@ -1,0 +1,184 @@
+"""The verifier process: on an anomaly, the pull test under command authority → ``rupture``.
+
+It is the single writer of the latched ``rupture`` key. At start it adopts the state the
+model-store kept (so a restart does not forget a rupture), else all intact (version 0).
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from typing import Any
+
+from rmae.model import RmaeModel
+from schemas import keys
+from schemas.messages import (
+    AnomalyReport,
+    AuthorityRequest,
+    LengthCommand,
+    Reply,
+    RestoreRequest,
+    RuptureState,
+    SensorFrame,
+    SetOffsetRequest,
+    SnapshotRequest,
+    VerifyRequest,
+)
+from services.model_store.models import follow
+from services.runtime import RequestError, ServiceBase, ServiceSettings, service_config
+from services.verifier.core import Action, VerifierCore
+
+log = logging.getLogger("services.verifier")
+
+
+class VerifierSettings(ServiceSettings):
+    model_config = service_config("verifier")
+    store_wait_s: float = 2.0
+
+
+class VerifierService(ServiceBase):
+    name = "verifier"
+
+    def __init__(self, settings: VerifierSettings, **kw: Any) -> None:
+        super().__init__(settings, **kw)
+        self.vs = settings
+        self.lock = threading.Lock()
+        self.core: VerifierCore | None = None
+
+    def setup(self) -> None:
+        self.core = VerifierCore.for_spec(self.wait_for_spec(10.0))
+        r = self.robot
+        self.state_out = self.latched(keys.rupture(r), RuptureState)
+        self.cmd_out = self.publisher(keys.command(r), LengthCommand)
+        self._adopt_kept_state()
+        follow(self, self.on_model, None)
+        self.subscribe(keys.command(r), LengthCommand, self.on_command, capacity=8)
+        self.subscribe(keys.anomaly(r), AnomalyReport, self.on_anomaly, capacity=64)
+        self.subscribe(keys.sensors(r), SensorFrame, self.on_frame, capacity=8)
+        self.serve("verify", VerifyRequest, self.on_verify)
+        self.serve("repaired", RestoreRequest, self.on_repaired)
+
+    def _adopt_kept_state(self) -> None:
+        assert self.core is not None
+        end = time.monotonic() + self.vs.store_wait_s
+        while time.monotonic() < end and not self.stop_event.is_set():
+            try:
+                kept = self.request(
+                    "model_store",
+                    "rupture",
+                    SnapshotRequest(reason="rupture"),
+                    RuptureState,
+                    timeout_s=0.5,
+                )
+                self.core.on_rupture(kept)
+                break
+            except RequestError as exc:
+                if "no rupture state" in str(exc):
+                    break
+                time.sleep(0.1)
+        self._publish(self.core.state)
+
+    def _publish(self, state: RuptureState) -> None:
+        self.state_out.put(state)
+        self.rupture_version = state.version
+        log.info("rupture state v%d: %s (%s)", state.version, state.states, state.reason)
+
+    # --- handlers ------------------------------------------------------------------------------
+    def on_model(self, model: RmaeModel) -> None:
+        with self.lock:
+            assert self.core is not None
+            self.core.model = model
+
+    def on_command(self, cmd: LengthCommand) -> None:
+        with self.lock:
+            assert self.core is not None
+            self.core.on_command(cmd)
+
+    def on_anomaly(self, report: AnomalyReport) -> None:
+        if not report.flagged:
+            return
+        with self.lock:
+            assert self.core is not None
+            actions = self.core.on_anomaly(report, report.t_ns * 1e-9)
+        self._do(actions)
+
+    def on_verify(self, req: VerifyRequest) -> Reply:
+        with self.lock:
+            assert self.core is not None
+            actions = self.core.start(list(req.muscles), "manual request")
+        if not actions:
+            return Reply(ok=False, error="a verification is already running")
+        self._do(actions)
+        return Reply(ok=True, detail={"muscles": list(req.muscles)})
+
+    def on_repaired(self, req: RestoreRequest) -> Reply:
+        with self.lock:
+            assert self.core is not None
+            state = self.core.repaired(list(req.repaired_muscles), self._t_ns())
+        if state is None:
+            return Reply(ok=False, error="a verification is running")
+        self._publish(state)
+        return Reply(ok=True, detail={"rupture_version": state.version})
+
+    def on_frame(self, frame: SensorFrame) -> None:
+        with self.lock:
+            assert self.core is not None
+            self._last_t_ns = frame.t_ns
+            out = self.core.on_frame(frame)
+        if out.command is not None:
+            self.cmd_out.put(out.command)
+        self._do(out.actions)
+
+    def _t_ns(self) -> int:
+        return int(getattr(self, "_last_t_ns", 0))
+
+    def _do(self, actions: list[Action]) -> None:
+        for a in actions:
+            try:
+                self._do_one(a)
+            except RequestError as exc:
+                self.counters.error(f"action:{a.kind}")
+                log.error("verifier %s failed: %s", a.kind, exc)
+                if a.kind == "take":
+                    with self.lock:
+                        assert self.core is not None
+                        self.core.authority_granted(False)
+
+    def _do_one(self, a: Action) -> None:
+        if a.kind in ("take", "release"):
+            take = a.kind == "take"
+            reply = self.request(
+                "gateway", "authority", AuthorityRequest(source="verifier", take=take), Reply
+            )
+            if take:
+                with self.lock:
+                    assert self.core is not None
+                    self.core.authority_granted(reply.ok)
+        elif a.kind == "offset":
+            assert a.muscle is not None and a.l_mm is not None
+            reply = self.request(
+                "gateway", "set_offset", SetOffsetRequest(muscle=a.muscle, l_mm=a.l_mm), Reply
+            )
+            if not reply.ok:
+                log.error("offset re-initialisation of #%d refused: %s", a.muscle, reply.error)
+        elif a.kind == "publish":
+            assert a.state is not None
+            self._publish(a.state)
+
+    def status_detail(self) -> dict[str, Any]:
+        c = self.core
+        if c is None:
+            return {}
+        return {
+            "phase": c.phase,
+            "verdicts": {str(k): v for k, v in c.verdicts.items()},
+            "states": list(c.state.states),
+            **dict(c.counts),
+        }
+
+
+def main() -> int:
+    settings = VerifierSettings.load()
+    logging.basicConfig(level=settings.log_level, format="%(asctime)s %(name)s %(message)s")
+    return VerifierService(settings).run()
