@@ -67,7 +67,9 @@ def _ruptures(args: list[str], spec: Any, duration_s: float) -> list[Any]:
     for arg in args:
         m = _RUPTURE.match(arg.strip())
         if not m:
-            raise typer.BadParameter(f"{arg!r}: expected MUSCLE:a|b@T_S[:OFFSET_MM]", "--rupture")
+            raise typer.BadParameter(
+                f"{arg!r}: expected MUSCLE:a|b@T_S[:OFFSET_MM]", param_hint="--rupture"
+            )
         number, kind, t_s, off = int(m[1]), m[2], float(m[3]), m[4]
         if number not in spec.rupturable:
             msg = f"{arg!r}: muscle #{number} is not rupturable (rupturable: {spec.rupturable})"
@@ -97,10 +99,12 @@ def _targets(arg: str, spec: Any, seed: int, n: int) -> np.ndarray:
     lo, hi = np.array(spec.joint_ranges_rad()).T
     if data.ndim != 2 or data.shape[1] != spec.D or len(data) == 0:
         raise typer.BadParameter(
-            f"{arg!r}: expected a list of {spec.D}-angle postures", "--targets"
+            f"{arg!r}: expected a list of {spec.D}-angle postures", param_hint="--targets"
         )
     if not np.all(np.isfinite(data)) or np.any(data < lo) or np.any(data > hi):
-        raise typer.BadParameter(f"{arg!r}: postures must lie in the joint ranges", "--targets")
+        raise typer.BadParameter(
+            f"{arg!r}: postures must lie in the joint ranges", param_hint="--targets"
+        )
     return data
 
 
@@ -155,7 +159,9 @@ def render(
     try:
         theta = np.radians([float(x) for x in theta_deg.split(",")])
     except ValueError:
-        raise typer.BadParameter(f"{theta_deg!r}: comma-separated degrees", "--theta-deg") from None
+        raise typer.BadParameter(
+            f"{theta_deg!r}: comma-separated degrees", param_hint="--theta-deg"
+        ) from None
     lo, hi = np.array(spec.joint_ranges_rad()).T
     if theta.shape != (spec.D,) or np.any(theta < lo - 1e-9) or np.any(theta > hi + 1e-9):
         ranges = ", ".join(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import mujoco
@@ -14,6 +15,20 @@ from sim_plant.statics import StaticsCommander
 
 class RenderError(RuntimeError):
     """Offscreen rendering is unavailable or the request is invalid."""
+
+
+def _headless_context() -> None:
+    """Use EGL when there is no display, even if MuJoCo was imported before MUJOCO_GL was set."""
+    import mujoco.rendering.classic.gl_context as gl
+
+    if os.environ.get("DISPLAY") or os.environ.get("MUJOCO_GL", "egl") != "egl":
+        return
+    if gl.GLContext is not None and gl.GLContext.__module__.startswith("mujoco.egl"):
+        return
+    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+    from mujoco.egl import GLContext
+
+    gl.GLContext = GLContext
 
 
 def render_image(
@@ -43,6 +58,7 @@ def render_image(
     cam.distance = max(0.6, 2.5 * float(np.ptp(span, axis=0).max()))
     cam.azimuth, cam.elevation = azimuth_deg, elevation_deg
     try:
+        _headless_context()
         with mujoco.Renderer(model, height, width) as renderer:
             renderer.update_scene(data, camera=cam)
             return renderer.render().copy()
