@@ -14,15 +14,13 @@ emulator run in that mode.
 from __future__ import annotations
 
 import logging
-import threading
 import time
 from collections import Counter
 from collections.abc import Callable
-from typing import Literal
+from typing import Any
 
 import numpy as np
 import zenoh
-from pydantic import BaseModel, ConfigDict, Field
 
 from hw_gateway.contract import OK, Code, Plant, Reading, Result
 from hw_gateway.ros2 import mapping as mp
@@ -35,66 +33,21 @@ from hw_gateway.ros2.cdr import (
     encode_float64_array,
     encode_joint_state,
 )
-from hw_gateway.ros2.node import RosNode, RosSample, ros_graph, zenoh_config
-from hw_gateway.ros2.rmw import EntityKind, fully_qualified
+from hw_gateway.ros2.config import Ros2Config
+from hw_gateway.ros2.node import (
+    LatestSample,
+    RosNode,
+    RosSample,
+    ros_graph,
+    watch_departure,
+    zenoh_config,
+)
+from hw_gateway.ros2.rmw import Entity, EntityKind, fully_qualified
 from hw_gateway.ros2.typehash import type_hash
 from schemas.robot import RobotSpec
 
+__all__ = ["Ros2Config", "Ros2Plant"]
 log = logging.getLogger("hw_gateway.ros2")
-CommandType = Literal["std_msgs/msg/Float64MultiArray", "sensor_msgs/msg/JointState"]
-
-
-class Ros2Config(BaseModel):
-    """Where the robot is on the ROS graph and how long the gateway waits for it."""
-
-    model_config = ConfigDict(extra="forbid")
-    kind: Literal["ros2"] = "ros2"
-    domain_id: int = Field(0, ge=0, le=232, description="ROS_DOMAIN_ID of the robot")
-    namespace: str | None = Field(None, description="robot namespace; None means /<robot name>")
-    node_name: str = "rmae_gateway"
-    muscle_state_topic: str = "muscle_states"
-    joint_state_topic: str | None = Field("joint_states", description="None: angles not measured")
-    command_topic: str = "muscle_length_targets"
-    command_type: CommandType = FLOAT64_MULTI_ARRAY
-    zenoh_mode: Literal["client", "peer"] = "client"
-    zenoh_connect: list[str] = Field(default_factory=lambda: ["tcp/127.0.0.1:7447"])
-    activate_timeout_s: float = Field(3.0, gt=0.0, description="wait for the robot at activate")
-    stale_after_s: float = Field(0.25, gt=0.0, description="a reading older than this is refused")
-    advance_timeout_s: float = Field(0.5, gt=0.0, description="longest wait for the next frame")
-
-    def build(self, spec: RobotSpec) -> Ros2Plant:
-        return Ros2Plant(spec, self)
-
-    def ns(self, spec: RobotSpec) -> str:
-        return self.namespace if self.namespace is not None else f"/{spec.name}"
-
-
-class _Latest:
-    """The newest sample of one topic, and a condition to wait for the next one."""
-
-    def __init__(self) -> None:
-        self.sample: RosSample | None = None
-        self.count = 0
-        self.cond = threading.Condition()
-
-    def put(self, sample: RosSample) -> None:
-        with self.cond:
-            self.sample, self.count = sample, self.count + 1
-            self.cond.notify_all()
-
-    def snapshot(self) -> tuple[RosSample | None, int]:
-        with self.cond:
-            return self.sample, self.count
-
-    def wait_beyond(self, count: int, timeout_s: float) -> bool:
-        with self.cond:
-            return self.cond.wait_for(lambda: self.count > count, timeout=timeout_s)
-
-    def wait_until(self, accept: Callable[[RosSample], bool], timeout_s: float) -> bool:
-        with self.cond:
-            return self.cond.wait_for(
-                lambda: self.sample is not None and accept(self.sample), timeout=timeout_s
-            )
 
 
 class Ros2Plant(Plant):
@@ -106,7 +59,7 @@ class Ros2Plant(Plant):
         self.refusals: Counter[str] = Counter()
         self._session: zenoh.Session | None = None
         self._node: RosNode | None = None
-        self._muscles, self._joints = _Latest(), _Latest()
+        self._muscles, self._joints = LatestSample(), LatestSample()
         self._offset_mm = np.zeros(spec.M)
         self._raw_length_mm: np.ndarray | None = None
         self._last_stamp_ns = -1  # of the last good frame: ordering
@@ -115,11 +68,14 @@ class Ros2Plant(Plant):
         self._last_cmd: bytes | None = None
         self._sent_since_advance = False
         self._robot_gids: dict[str, bytes] = {}
+        self._graph: list[Entity] = []
+        self._watchers: list[Any] = []
+        self._gone: set[str] = set()  # tokens of checked publishers that left the graph
 
     # --- lifecycle ---------------------------------------------------------------------------
     def _do_configure(self) -> Result:
         c = self.config
-        self._muscles, self._joints = _Latest(), _Latest()
+        self._muscles, self._joints = LatestSample(), LatestSample()
         conf = zenoh_config(c.zenoh_mode, c.zenoh_connect)
         try:
             self._session = zenoh.open(conf)
@@ -140,6 +96,7 @@ class Ros2Plant(Plant):
         # a robot that restarted must be checked again: forget its clock and its identity
         self._last_stamp_ns = self._seen_stamp_ns = -1
         self._robot_gids = {}
+        self._drop_watchers()
         return self._named(self._check_graph, self._check_description, self._await_command_match)
 
     def _named(self, *steps: Callable[[], None]) -> Result:
@@ -153,7 +110,14 @@ class Ros2Plant(Plant):
             return Result(Code.ERROR, str(exc))
         return OK
 
+    def _drop_watchers(self) -> None:
+        for w in self._watchers:
+            w.undeclare()
+        self._watchers.clear()
+        self._gone.clear()
+
     def _do_shutdown(self) -> None:
+        self._drop_watchers()
         if self._node is not None:
             self._node.close()
         if self._session is not None:
@@ -169,7 +133,8 @@ class Ros2Plant(Plant):
         wanted = {self._topic(self.config.muscle_state_topic): JOINT_STATE}
         if self.config.joint_state_topic is not None:
             wanted[self._topic(self.config.joint_state_topic)] = JOINT_STATE
-        for ent in ros_graph(self._session, self.config.domain_id, timeout_s=0.5):
+        self._graph = ros_graph(self._session, self.config.domain_id, timeout_s=0.5)
+        for ent in self._graph:
             if ent.kind is not EntityKind.PUBLISHER or ent.topic not in wanted:
                 continue
             want = wanted[ent.topic]
@@ -213,12 +178,27 @@ class Ros2Plant(Plant):
                     jt, f"robot joints {jnames}, RobotSpec has {self.spec.joint_names}"
                 )
 
-    def _remember_source(self, latest: _Latest, topic: str) -> None:
-        """From now on only the publisher that was checked may feed this topic."""
-        if latest.sample is not None:
-            self._robot_gids[topic] = latest.sample.attachment.source_gid
+    def _remember_source(self, latest: LatestSample, topic: str) -> None:
+        """From now on only the publisher that was checked may feed this topic.
+
+        When the graph holds that publisher's token (its GID is the hash of the token), its
+        withdrawal is watched: a robot that leaves is refused at once, not only once stale.
+        """
+        if latest.sample is None or self._session is None:
+            return
+        gid = latest.sample.attachment.source_gid
+        self._robot_gids[topic] = gid
+        for ent in self._graph:
+            if ent.kind is EntityKind.PUBLISHER and ent.topic == topic and ent.gid() == gid:
+                self._watchers.append(watch_departure(self._session, ent.token(), self._gone.add))
+                return
+        log.warning("%s: no liveliness token matches the robot's GID %s", topic, gid.hex())
 
     def _own(self, sample: RosSample, topic: str) -> RosSample:
+        if self._gone:
+            raise mp.StaleDataError(
+                topic, f"the robot left the ROS graph ({sorted(self._gone)[0]})"
+            )
         gid = self._robot_gids.get(topic)
         if gid is not None and sample.attachment.source_gid != gid:
             raise mp.ForeignSourceError(

@@ -46,6 +46,34 @@ class RosSample:
     received_ns: int
 
 
+class LatestSample:
+    """The newest sample of one topic, and a condition to wait for the next one."""
+
+    def __init__(self) -> None:
+        self.sample: RosSample | None = None
+        self.count = 0
+        self.cond = threading.Condition()
+
+    def put(self, sample: RosSample) -> None:
+        with self.cond:
+            self.sample, self.count = sample, self.count + 1
+            self.cond.notify_all()
+
+    def snapshot(self) -> tuple[RosSample | None, int]:
+        with self.cond:
+            return self.sample, self.count
+
+    def wait_beyond(self, count: int, timeout_s: float) -> bool:
+        with self.cond:
+            return self.cond.wait_for(lambda: self.count > count, timeout=timeout_s)
+
+    def wait_until(self, accept: Callable[[RosSample], bool], timeout_s: float) -> bool:
+        with self.cond:
+            return self.cond.wait_for(
+                lambda: self.sample is not None and accept(self.sample), timeout=timeout_s
+            )
+
+
 class RosPublisher:
     def __init__(self, session: zenoh.Session, entity: Entity, key: str) -> None:
         self.entity, self.key = entity, key
@@ -215,3 +243,15 @@ def zenoh_config(
         # wait a while for the router instead of failing at once when it starts after us
         conf.insert_json5("connect/timeout_ms", str(int(connect_timeout_ms)))
     return conf
+
+
+def watch_departure(
+    session: zenoh.Session, token: str, on_gone: Callable[[str], None]
+) -> zenoh.Subscriber:
+    """Call ``on_gone(token)`` when that liveliness token is withdrawn (its owner left or died)."""
+
+    def _on(sample: zenoh.Sample) -> None:
+        if sample.kind == zenoh.SampleKind.DELETE:
+            on_gone(str(sample.key_expr))
+
+    return session.liveliness().declare_subscriber(token, _on)

@@ -155,9 +155,23 @@ def test_a_restarted_robot_needs_a_new_activation(start_robot, make_gateway):
     assert plant.configure().ok and plant.activate().ok and plant.read().result.ok
     first.stop()
     start_robot(lockstep=False)  # a new process: new zenoh id, new GID, new clock
-    deadline = time.monotonic() + 2.0
-    while "ForeignSourceError" not in plant.read().result.reason:
-        assert time.monotonic() < deadline, "frames of the restarted robot were taken unchecked"
-        time.sleep(0.01)
+    time.sleep(0.1)  # the new robot's frames are flowing
+    for _ in range(5):
+        rr = plant.read()
+        assert not rr.result.ok, "frames of the restarted robot were taken unchecked"
+        assert "left the ROS graph" in rr.result.reason
     assert plant.deactivate().ok and plant.activate().ok
     assert plant.advance().ok and plant.read().result.ok
+
+
+def test_a_robot_that_leaves_the_graph_is_refused_at_once(start_robot, make_gateway):
+    robot = start_robot(lockstep=False)
+    plant = make_gateway(stale_after_s=5.0)  # staleness alone would take 5 s
+    assert plant.configure().ok and plant.activate().ok and plant.read().result.ok
+    assert len(plant._watchers) == 2, "the robot's publisher tokens were found by their GID"
+    t0 = time.monotonic()
+    robot.stop()
+    while "left the ROS graph" not in plant.read().result.reason:
+        assert time.monotonic() - t0 < 1.0, "the departure was not noticed"
+        time.sleep(0.005)
+    assert plant.refusals["StaleDataError"] >= 1
