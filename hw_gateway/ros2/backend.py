@@ -68,6 +68,7 @@ class Ros2Plant(Plant):
         self._last_cmd: bytes | None = None
         self._sent_since_advance = False
         self._robot_gids: dict[str, bytes] = {}
+        self.time_origin_ns = 0  # robot stamp that is plant time 0
         self._graph: list[Entity] = []
         self._watchers: list[Any] = []
         self._gone: set[str] = set()  # tokens of checked publishers that left the graph
@@ -154,6 +155,9 @@ class Ros2Plant(Plant):
                 raise mp.StaleDataError(
                     self._topic(name), f"no message in {c.activate_timeout_s} s"
                 )
+        if c.time_origin == "first_frame":
+            first = self._decode(self._muscles.sample, self._topic(c.muscle_state_topic))
+            self.time_origin_ns = first.stamp_ns
 
     def _check_description(self) -> None:
         c = self.config
@@ -258,9 +262,12 @@ class Ros2Plant(Plant):
             self._joints.wait_until(lambda smp: _stamp(smp) >= msg.stamp_ns, self.period_s)
             jmsg = self._decode(self._own(self._fresh(self._joints.sample, jt), jt), jt)
             theta = mp.joint_angles_from_ros(jt, jmsg, self.spec)
+        if msg.stamp_ns < self.time_origin_ns:
+            raise mp.StaleDataError(topic, "stamp before the first frame the gateway saw")
         self._last_stamp_ns = msg.stamp_ns
         self._raw_length_mm = state.length_mm
-        return Reading(msg.stamp_ns, theta, state.tension_n, state.length_mm + self._offset_mm)
+        t_ns = msg.stamp_ns - self.time_origin_ns
+        return Reading(t_ns, theta, state.tension_n, state.length_mm + self._offset_mm)
 
     def _do_write(self, l_ref_mm: np.ndarray) -> None:
         target_m = mp.length_targets_to_ros(l_ref_mm - self._offset_mm)

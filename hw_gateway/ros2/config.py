@@ -32,6 +32,9 @@ class Ros2Config(BaseModel):
     activate_timeout_s: float = Field(3.0, gt=0.0, description="wait for the robot at activate")
     stale_after_s: float = Field(0.25, gt=0.0, description="a reading older than this is refused")
     advance_timeout_s: float = Field(0.5, gt=0.0, description="longest wait for the next frame")
+    time_origin: Literal["first_frame", "robot"] = Field(
+        "first_frame", description="plant time 0: the first frame seen, or the robot's own epoch"
+    )
 
     def build(self, spec: RobotSpec) -> Ros2Plant:
         from hw_gateway.ros2.backend import Ros2Plant

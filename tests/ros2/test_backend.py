@@ -148,3 +148,11 @@ def test_domains_are_kept_apart(start_robot, make_gateway):
     res = make_gateway(activate_timeout_s=0.3).configure()
     assert res.code is Code.ERROR and "StaleDataError" in res.reason
     assert make_gateway(domain_id=7).configure().ok
+
+
+def test_plant_time_starts_at_the_first_frame_or_keeps_the_robot_epoch(start_robot, make_gateway):
+    start_robot()
+    p = _active(make_gateway())
+    assert p.read().reading.t_ns == 0 and p.time_origin_ns > 1.6e18
+    q = _active(make_gateway(time_origin="robot"))
+    assert q.read().reading.t_ns == p.time_origin_ns + p.read().reading.t_ns

@@ -68,14 +68,15 @@ def test_gateway_core_holds_its_last_good_reading(start_robot, make_gateway, elb
     plant = make_gateway()
     core = GatewayCore(elbow1, plant, Arbiter.for_control(elbow1.control, 0.5), source="hw")
     core.start()
-    start_ns = emu._t0_ns
+    robot_t0_ns = emu._t0_ns  # the robot's stamp of its twin time 0
     for _ in range(80):
         core.step()
         if core.errors["read:error"] >= 3:
             break
     assert core.errors["read:error"] >= 3, dict(core.errors)
     assert np.all(np.isfinite(core.reading.tension_n)), "a NaN reading got through"
-    assert core.reading.t_ns - start_ns < 0.3e9, "the held reading is the last one before the fault"
+    robot_t_ns = plant.time_origin_ns + core.reading.t_ns - robot_t0_ns
+    assert robot_t_ns < 0.3e9, "the held reading is the last one before the fault"
     assert "NonFiniteError" in plant.refusals
 
 
