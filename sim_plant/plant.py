@@ -194,6 +194,8 @@ class SimPlant:
         self.data.time = 0.0
         self._steps = 0
         self._cache = None
+        for e in self._effects.values():  # again: time restarts, the settling is not history
+            e.on_reset(self)
         return self.read()
 
     def _posture(self, theta_rad: np.ndarray | None) -> np.ndarray:
