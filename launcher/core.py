@@ -243,8 +243,13 @@ class Launcher:
                 except subprocess.TimeoutExpired:
                     self._sink.error(f"{p.name} (pid {p.popen.pid}) did not die")
         for p in procs:
+            # leftovers of the service's group (helpers it forked) would hold its output open
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.killpg(p.popen.pid, signal.SIGKILL)
+        reader_deadline = time.monotonic() + 1.0
+        for p in procs:
             if p.reader is not None:
-                p.reader.join(1.0)
+                p.reader.join(max(0.0, reader_deadline - time.monotonic()))
 
     def __enter__(self) -> Launcher:
         return self.start()

@@ -1,7 +1,13 @@
 """What every bus process shares: settings, the zenoh config, the service skeleton, the router."""
 
 from services.runtime.bus import Inbox, Latched, LatchedInbox, Outbox
-from services.runtime.service import RequestError, ServiceBase, install_stop_signals, request
+from services.runtime.service import (
+    RequestError,
+    ServiceBase,
+    StopRequested,
+    install_stop_signals,
+    request,
+)
 from services.runtime.settings import ServiceSettings, SettingsError, service_config
 from services.runtime.worker import Counters, Worker
 from services.runtime.zconfig import ZenohConfigError, build_config, config_from_settings
@@ -15,6 +21,7 @@ __all__ = [
     "RequestError",
     "ServiceBase",
     "ServiceSettings",
+    "StopRequested",
     "SettingsError",
     "Worker",
     "ZenohConfigError",

@@ -206,8 +206,8 @@ class LatchedInbox(Inbox[M]):
             if v is None and msg == self._last:  # unversioned: skip exact repeats only
                 return
             self._last_version, self._last = v, msg
-        self._have.set()
         self._user(msg)
+        self._have.set()  # after the handler: a waiter then finds the value stored
 
     def _fetch(self) -> None:
         # a robot-bound value would only be refused before the spec is known: wait for it

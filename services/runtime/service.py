@@ -20,6 +20,7 @@ from __future__ import annotations
 import logging
 import signal
 import threading
+import time
 from collections.abc import Callable
 from types import FrameType
 from typing import Any, ClassVar, Self, TypeVar
@@ -52,6 +53,10 @@ R = TypeVar("R", bound=BusMessage)
 
 class RequestError(RuntimeError):
     """A request got no (valid) reply in time."""
+
+
+class StopRequested(RuntimeError):  # noqa: N818 - a signal, not a failure
+    """Raised by waits inside a service when it is being stopped; ``run()`` exits cleanly."""
 
 
 class ServiceBase:
@@ -171,9 +176,12 @@ class ServiceBase:
             format=f"%(asctime)s %(levelname)s {self.name}: %(message)s",
         )
         install_stop_signals(self.stop_event)
-        with self:
-            while self.session is not None and not self.stop_event.wait(0.5):
-                pass
+        try:
+            with self:
+                while self.session is not None and not self.stop_event.wait(0.5):
+                    pass
+        except StopRequested:
+            pass
         log.info("%s stopped", self.name)
         return 0
 
@@ -203,10 +211,18 @@ class ServiceBase:
         self.spec = spec
 
     def wait_for_spec(self, timeout_s: float = 5.0) -> RobotSpec:
-        if self.spec is None and self._spec_inbox is not None:
-            self._spec_inbox.wait(timeout_s)
-        if self.spec is None:
-            raise RequestError(f"{self.name}: no robot spec on {keys.spec(self.robot)}")
+        """The robot spec, waiting for the latched value up to ``timeout_s``.
+
+        Raises ``RequestError`` at the deadline and ``StopRequested`` as soon as the service is
+        asked to stop (so a SIGTERM during ``setup()`` is not stuck behind this wait)."""
+        deadline = time.monotonic() + timeout_s
+        while self.spec is None:
+            if self.stop_event.is_set():
+                raise StopRequested(f"{self.name}: stopping")
+            left = deadline - time.monotonic()
+            if left <= 0 or self._spec_inbox is None:
+                raise RequestError(f"{self.name}: no robot spec on {keys.spec(self.robot)}")
+            self._spec_inbox.wait(min(0.1, left))
         return self.spec
 
     def _wrap(self, handler: Callable[[M], None]) -> Callable[[M], None]:

@@ -117,3 +117,33 @@ def test_a_service_waits_for_its_router_and_still_stops_on_sigterm() -> None:
             if p.poll() is None:
                 p.kill()
                 p.wait(5)
+
+
+SPEC_WAITER = textwrap.dedent("""
+    import sys
+    from services.runtime import ServiceBase, ServiceSettings
+    class Waiter(ServiceBase):
+        name = "waiter"
+        def setup(self):
+            self.wait_for_spec(60.0)  # no gateway: this would wait a minute
+    sys.exit(Waiter(ServiceSettings.load()).run())
+""")
+
+
+def test_sigterm_ends_a_wait_for_the_spec(endpoint) -> None:
+    env = {**ENV, "RMAE_ROBOT": "toy", "RMAE_ZENOH_CONNECT": endpoint}
+    proc = subprocess.Popen([sys.executable, "-c", SPEC_WAITER], env=env)
+    try:
+        with zenoh.open(build_config(connect=[endpoint])) as s:
+            end = time.monotonic() + 15
+            while "rmae/toy/alive/waiter" not in _tokens(s) and time.monotonic() < end:
+                time.sleep(0.05)
+            assert "rmae/toy/alive/waiter" in _tokens(s)
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(10) == 0
+        assert time.monotonic() - t0 < 3.0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(5)
