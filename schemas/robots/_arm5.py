@@ -36,12 +36,15 @@ def arm5() -> dict[str, Any]:
     return {
         "name": "arm5",
         "description": (
-            "Musashi-like left arm, 5 DOF (S-p, S-r, S-y, E-p, E-y), 10 muscles. #7 (biceps) is "
-            "polyarticular (shoulder + elbow, over the humeral head). #8 and #9 are elbow-flexing "
-            "synergists with similar moment arms; #2, #8 and #9 may rupture and every joint "
-            "direction keeps a muscle pulling it without any one of them (S-p-: #6, E-p+: #7, "
-            "E-y-: the other synergist). #2 and #7 wrap the humeral head, #10 (triceps) the elbow, "
-            "#7, #8 and #9 the forearm (turning it: E-y+ by #7, E-y- by #8 and #9)."
+            "Musashi-like left arm, 5 DOF (S-p, S-r, S-y, E-p, E-y), 10 muscles, theta = 0 "
+            "hanging. #7 (biceps) is polyarticular (shoulder + elbow, over the humeral head). "
+            "#8 and #9 are elbow-flexing synergists with similar moment arms; #2, #8 and #9 may "
+            "rupture and every joint direction keeps muscles able to pull it without any one of "
+            "them (S-p-: #5, #6; E-p+: #7 and the other synergist; E-y-: the other synergist). "
+            "Wraps: #2 and #7 the humeral head, #4 and #5 the humerus (S-y rotators, R 30 mm), "
+            "#7, #8 and #9 the forearm (E-y+ by #7, E-y- by #8 and #9), #10 (triceps) the elbow "
+            "(R 30 mm). Ranges and masses keep most postures holdable below 250 N; the arm "
+            "raised forward and sideways and turned out needs more in #5."
         ),
         "bodies": [
             body("torso", "world", (0, TORSO_Y, 0), 8.0, (0, 0, -0.2), (0, 0, -0.4), 0.05),
