@@ -21,7 +21,7 @@ def _rotations(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     k = axis / np.linalg.norm(axis)
     K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
     s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
-    return np.eye(3) + s * K + (1.0 - c) * (K @ K)
+    return np.asarray(np.eye(3) + s * K + (1.0 - c) * (K @ K))
 
 
 class GeometricModel:
@@ -78,12 +78,12 @@ class GeometricModel:
         k1 = np.array([m.elastic.k1_n_per_m for m in self.spec.muscles])
         k2 = np.array([m.elastic.k2_n_per_m2 for m in self.spec.muscles])
         quad = (-k1 + np.sqrt(k1 * k1 + 4.0 * k2 * f)) / (2.0 * np.where(k2 > 0, k2, 1.0))
-        return np.where(k2 > 0, quad, f / k1) * 1000.0
+        return np.asarray(np.where(k2 > 0, quad, f / k1) * 1000.0)
 
     def lengths_mm(self, theta_rad: np.ndarray, tension_n: np.ndarray | None = None) -> np.ndarray:
         """(N, D) [, (N, M)] -> (N, M) encoder lengths [mm]; no tension = no stretch."""
         l = self.route_lengths_mm(theta_rad) - self._origin_mm
-        return l if tension_n is None else l - self.stretch_mm(tension_n)
+        return np.asarray(l if tension_n is None else l - self.stretch_mm(tension_n))
 
     def jacobian(self, theta_rad: np.ndarray, h_rad: float = 1e-6) -> np.ndarray:
         """(N, D) -> (N, M, D) muscle Jacobian G = dl/dtheta [mm/rad] (central differences)."""

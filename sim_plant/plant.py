@@ -247,16 +247,18 @@ class SimPlant:
             if n > 1:
                 mujoco.mj_step(m, d, nstep=n - 1)
             mujoco.mj_step1(m, d)
+            self._steps += n
         else:
-            for _ in range(n):
+            for _ in range(n):  # time_s, t_ns and readings advance step by step for the hooks
                 self._extra_tension_n[:] = 0.0
                 d.qfrc_applied[:] = 0.0
+                self._cache = None
                 for e in stepping:
                     e.before_step(self)
                 mujoco.mj_step2(m, d)
                 mujoco.mj_step1(m, d)
+                self._steps += 1
             self._extra_used = bool(stepping)
-        self._steps += n
         self._cache = None
 
     def advance_period(self) -> Reading:
@@ -287,15 +289,15 @@ class SimPlant:
 
     # -- readings -------------------------------------------------------------------------
     def true_joint_angles(self) -> np.ndarray:
-        return self.data.qpos[self.ids.joint_qpos].copy()
+        return np.array(self.data.qpos[self.ids.joint_qpos])
 
     def true_tensions_n(self) -> np.ndarray:
-        return self.data.qfrc_spring[self.ids.motor_dof] + self._extra_tension_n
+        return np.asarray(self.data.qfrc_spring[self.ids.motor_dof] + self._extra_tension_n)
 
     def true_muscle_lengths(self) -> np.ndarray:
         """Route - stretch - the spec's length origin [mm]: an ideal, never re-zeroed encoder."""
         shift = np.array([r.offset_mm if r.kind == "b" else 0.0 for r in self._rupture_list()])
-        return self.data.qpos[self.ids.motor_qpos] * 1000.0 + shift
+        return np.asarray(self.data.qpos[self.ids.motor_qpos] * 1000.0 + shift)
 
     def _rupture_list(self) -> list[Rupture]:
         return [self._ruptures.get(i, Rupture("b")) for i in range(self.spec.M)]

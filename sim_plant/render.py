@@ -61,7 +61,7 @@ def render_image(
         _headless_context()
         with mujoco.Renderer(model, height, width) as renderer:
             renderer.update_scene(data, camera=cam)
-            return renderer.render().copy()
+            return np.array(renderer.render())
     except Exception as exc:  # MuJoCo raises plain errors when no GL context can be made
         msg = f"offscreen rendering failed ({exc}); set MUJOCO_GL=egl or osmesa"
         raise RenderError(msg) from exc

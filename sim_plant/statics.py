@@ -31,7 +31,7 @@ def holding_tensions_n(G_mm: np.ndarray, gravity_nm: np.ndarray, f_min_n: float)
     A = G_mm.T / 1000.0
     rhs = gravity_nm - A @ np.full(M, f_min_n)
     extra, _ = nnls(np.vstack([A, _REG * np.eye(M)]), np.concatenate([rhs, np.zeros(M)]))
-    return f_min_n + extra
+    return np.asarray(f_min_n + extra)
 
 
 class StaticsCommander:

@@ -137,3 +137,24 @@ def test_spec_effects_recompile_and_reading_effects_chain(spec: RobotSpec) -> No
     plant._effects_changed(recompile=True)  # what set_effect does for spec effects
     np.testing.assert_array_equal(plant.true_joint_angles(), theta)
     assert plant.t_ns == t
+
+
+class _Clock(Effect):
+    name = "test_clock"
+
+    def on_reset(self, plant: SimPlant) -> None:
+        self.seen: list[int] = []
+
+    def before_step(self, plant: SimPlant) -> None:
+        self.seen.append(plant.t_ns)
+
+
+def test_before_step_runs_every_step_with_the_plant_clock(spec: RobotSpec) -> None:
+    clock = _Clock()
+    plant = SimPlant(spec, effects=[clock])
+    assert clock.seen == []  # the settling of reset is not history
+    plant.advance_period()
+    dt_ns = round(spec.control.timestep_s * 1e9)
+    assert clock.seen == [
+        k * dt_ns for k in range(round(spec.control.period_s / spec.control.timestep_s))
+    ]
