@@ -97,6 +97,7 @@ class Ros2Plant(Plant):
         # a robot that restarted must be checked again: forget its clock and its identity
         self._last_stamp_ns = self._seen_stamp_ns = -1
         self._robot_gids = {}
+        self._last_cmd = None  # a target from before a deactivation is never re-sent
         self._drop_watchers()
         return self._named(self._check_graph, self._check_description, self._await_command_match)
 
