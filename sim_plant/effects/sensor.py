@@ -101,8 +101,13 @@ class SensorDelay(Effect):
         self._buf.clear()
 
     def before_step(self, plant: SimPlant) -> None:
+        # the physics clock, not plant.time_s: that one moves once per step() call, which may
+        # cover many steps; a clock that went back (a reset) starts a new history
+        t = float(plant.data.time)
+        if self._buf and t <= self._buf[-1][0]:
+            self._buf.clear()
         r = plant.raw_reading()
-        self._buf.append((plant.time_s, np.concatenate([r.theta_rad, r.tension_n, r.length_mm])))
+        self._buf.append((t, np.concatenate([r.theta_rad, r.tension_n, r.length_mm])))
 
     def _at(self, t_s: float, t_now_s: float, now: np.ndarray) -> np.ndarray:
         """The raw channels at ``t_s``, interpolated over the buffer and the present reading."""
@@ -121,7 +126,8 @@ class SensorDelay(Effect):
         raw = plant.raw_reading()
         now = np.concatenate([raw.theta_rad, raw.tension_n, raw.length_mm])
         tau_s = float(self.params.delay_ms) * 1e-3  # type: ignore[attr-defined]
-        past = self._at(plant.time_s - tau_s, plant.time_s, now)
+        t = float(plant.data.time)
+        past = self._at(t - tau_s, t, now)
         D, M = len(raw.theta_rad), len(raw.tension_n)
         # keep what earlier effects changed on top of the raw reading
         y = past + np.concatenate([reading.theta_rad, reading.tension_n, reading.length_mm]) - now
