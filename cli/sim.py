@@ -108,6 +108,19 @@ def _targets(arg: str, spec: Any, seed: int, n: int) -> np.ndarray:
     return data
 
 
+def _noise(arg: str | None) -> Any:
+    from sim_plant.plant import NoiseSpec
+
+    if arg is None:
+        return None
+    try:
+        theta, tension, length = (float(x) for x in arg.split(","))
+        return NoiseSpec(theta_rad=theta, tension_n=tension, length_mm=length)
+    except ValueError:
+        msg = f"{arg!r}: expected three sigmas >= 0: THETA_RAD,TENSION_N,LENGTH_MM"
+        raise typer.BadParameter(msg, param_hint="--noise") from None
+
+
 @app.command()
 def run(
     robot: RobotOpt,
@@ -124,8 +137,16 @@ def run(
         str, typer.Option("--targets", help="'random' or a JSON file of postures [rad]")
     ] = "random",
     hold_s: Annotated[float, typer.Option("--hold-s", help="seconds per target", min=0.05)] = 2.0,
+    noise: Annotated[
+        str | None,
+        typer.Option("--noise", help="sensor noise sigmas THETA_RAD,TENSION_N,LENGTH_MM"),
+    ] = None,
 ) -> None:
-    """Run the twin through held postures and record sensors and commands to MCAP."""
+    """Run the twin through held postures and record sensors and commands to MCAP.
+
+    Length commands come from the wrapped-route statics of the nominal twin (no RMAE), ramped
+    over 0.5 s to each target; effects change only the twin.
+    """
     from sim_plant.runner import run_recording
 
     spec = _spec(robot)
@@ -133,6 +154,7 @@ def run(
     events = _ruptures(rupture or [], spec, duration)
     n_targets = max(1, int(np.ceil(duration / hold_s)))
     postures = _targets(targets, spec, seed, n_targets)
+    sigma = _noise(noise)
     summary = run_recording(
         spec,
         postures,
@@ -141,6 +163,7 @@ def run(
         hold_s=hold_s,
         effects=effs,
         ruptures=events,
+        noise=sigma,
         seed=seed,
     )
     _print_json(summary.__dict__)

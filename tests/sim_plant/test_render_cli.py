@@ -112,6 +112,8 @@ BAD = [
     ([*RUN, "--effect", "nosuch"], "--effect"),
     ([*RUN, "--effect", "joint_damping:damping_nms_per_rad=-3"], "--effect"),
     ([*RUN, "--targets", "nofile.json"], "--targets"),
+    ([*RUN, "--noise", "0.01,-1,0"], "--noise"),
+    ([*RUN, "--noise", "0.01"], "--noise"),
     (["render", "--robot", "arm5", "--theta-deg", "10,20", "--out", "x.png"], "--theta-deg"),
     (["render", "--robot", "elbow1", "--theta-deg", "500", "--out", "x.png"], "--theta-deg"),
 ]
