@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from typing import TYPE_CHECKING, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
@@ -13,6 +14,18 @@ if TYPE_CHECKING:
     from hw_gateway.ros2.backend import Ros2Plant
 
 CommandType = Literal["std_msgs/msg/Float64MultiArray", "sensor_msgs/msg/JointState"]
+LOCAL_ROUTER = "tcp/127.0.0.1:7447"
+
+
+def default_connect() -> list[str]:
+    """``RMAE_ROS2_ZENOH_CONNECT``, else the bus router (``RMAE_ZENOH_CONNECT``), comma separated.
+
+    With no variable set it is rmw_zenoh's own default, a router on this host.
+    """
+    text = os.environ.get("RMAE_ROS2_ZENOH_CONNECT") or os.environ.get("RMAE_ZENOH_CONNECT")
+    if not text:
+        return [LOCAL_ROUTER]
+    return [e.strip() for e in text.split(",") if e.strip()]
 
 
 class Ros2Config(BaseModel):
@@ -28,7 +41,10 @@ class Ros2Config(BaseModel):
     command_topic: str = "muscle_length_targets"
     command_type: CommandType = FLOAT64_MULTI_ARRAY
     zenoh_mode: Literal["client", "peer"] = "client"
-    zenoh_connect: list[str] = Field(default_factory=lambda: ["tcp/127.0.0.1:7447"])
+    zenoh_connect: list[str] = Field(
+        default_factory=lambda: default_connect(),
+        description="the router the robot uses; default RMAE_ROS2_ZENOH_CONNECT, else the bus's",
+    )
     activate_timeout_s: float = Field(3.0, gt=0.0, description="wait for the robot at activate")
     stale_after_s: float = Field(0.25, gt=0.0, description="a reading older than this is refused")
     advance_timeout_s: float = Field(0.5, gt=0.0, description="longest wait for the next frame")

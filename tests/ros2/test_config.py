@@ -55,3 +55,13 @@ def test_bench_runs_and_writes_its_table(tmp_path, capsys):
                                                           ("sim", False)]  # fmt: skip
     assert all(r["failed"] == 0 and r["median_ms"] > 0 for r in rows)
     assert "periods/s" in capsys.readouterr().out
+
+
+def test_router_defaults_to_the_ros2_variable_then_the_bus(monkeypatch):
+    monkeypatch.delenv("RMAE_ROS2_ZENOH_CONNECT", raising=False)
+    monkeypatch.delenv("RMAE_ZENOH_CONNECT", raising=False)
+    assert Ros2Config().zenoh_connect == ["tcp/127.0.0.1:7447"]
+    monkeypatch.setenv("RMAE_ZENOH_CONNECT", "tcp/zenohd:7447")
+    assert Ros2Config().zenoh_connect == ["tcp/zenohd:7447"]
+    monkeypatch.setenv("RMAE_ROS2_ZENOH_CONNECT", "tcp/robot:7447, tcp/robot2:7447")
+    assert Ros2Config().zenoh_connect == ["tcp/robot:7447", "tcp/robot2:7447"]

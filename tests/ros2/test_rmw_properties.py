@@ -39,13 +39,15 @@ def test_attachments_round_trip(seq, t_ns, gid):
 
 
 @settings(max_examples=40, deadline=None)
-@given(names=st.lists(name, max_size=6, unique=True), stamp=st.integers(0, (2**31 - 1) * 1_000_000_000),
-       frame=st.text(max_size=8).filter(lambda s: "\x00" not in s))  # fmt: skip
+@given(
+    names=st.lists(name, max_size=6, unique=True),
+    stamp=st.integers(0, (2**31 - 1) * 1_000_000_000),  # builtin_interfaces/Time.sec is int32
+    frame=st.text(max_size=8).filter(lambda s: "\x00" not in s),
+)
 def test_joint_states_round_trip(names, stamp, frame):
     n = len(names)
     vals = np.linspace(-1.0, 1.0, n)
-    d = JointStateData(stamp // 1_000_000_000 * 1_000_000_000 + stamp % 1_000_000_000,
-                       tuple(names), vals, vals * 2, vals * 3, frame)  # fmt: skip
+    d = JointStateData(stamp, tuple(names), vals, vals * 2, vals * 3, frame)
     back = decode_joint_state(encode_joint_state(d))
     assert back.name == d.name and back.stamp_ns == d.stamp_ns and back.frame_id == frame
     np.testing.assert_array_equal(back.effort, d.effort)
