@@ -38,7 +38,14 @@ class MessageCheckError(ValueError):
 class BusMessage(BaseModel):
     """Base of every bus message: frozen, no extra fields, strict types, finite floats."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid", strict=True, allow_inf_nan=False)
+    model_config = ConfigDict(
+        frozen=True,
+        extra="forbid",
+        strict=True,
+        allow_inf_nan=False,
+        ser_json_bytes="base64",  # JSON views (recordings for Foxglove) carry blobs as base64
+        val_json_bytes="base64",
+    )
     SCHEMA: ClassVar[str] = ""
     VERSION: ClassVar[int] = 1
 

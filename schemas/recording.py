@@ -3,8 +3,9 @@
 Channels: topic = the key expression, message encoding ``msgpack``, channel metadata naming the
 zenoh encoding, schema and version; the schema record carries the message's JSON Schema (encoding
 ``jsonschema``) so tools can show the fields. Foxglove opens these files and lists every topic with
-its times; its panels decode JSON/CBOR/protobuf payloads but not msgpack, so inspect values with
-``BusReader`` or ``rmae`` commands.
+its times; its panels decode JSON but not msgpack, so ``BusRecorder(path, message_encoding="json")``
+stores every rmae message as JSON (blobs base64) for plotting in Foxglove. ``BusReader`` gives
+back bus payloads (msgpack) either way.
 
 Crash safety: messages are written in small chunks, and the file is flushed at least every
 ``flush_interval_s``; if the process dies, everything up to the last written chunk can be read
@@ -56,8 +57,12 @@ class BusRecorder:
         flush_interval_s: float = 0.5,
         compression: str = "zstd",
         metadata: dict[str, str] | None = None,
+        message_encoding: str = MESSAGE_ENCODING,
     ) -> None:
+        if message_encoding not in (MESSAGE_ENCODING, "json"):
+            raise ValueError(f"message_encoding must be msgpack or json, not {message_encoding!r}")
         self.path = Path(path)
+        self._as_json = message_encoding == "json"
         self._file: IO[bytes] = open(self.path, "wb")  # noqa: SIM115 - closed in close()
         kind = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4}.get(
             compression, CompressionType.NONE
@@ -67,7 +72,7 @@ class BusRecorder:
         if metadata:
             self._writer.add_metadata("rmae", dict(metadata))
         self._schemas: dict[str, int] = {}
-        self._channels: dict[tuple[str, str], int] = {}
+        self._channels: dict[tuple[str, str, str], int] = {}
         self._lock = threading.Lock()
         self._flush_interval_s = flush_interval_s
         self._last_flush = time.monotonic()
@@ -82,16 +87,25 @@ class BusRecorder:
             self._schemas[schema] = self._writer.register_schema(schema, "jsonschema", data)
         return self._schemas[schema]
 
-    def _channel_id(self, key: str, encoding: str) -> int:
-        cid = self._channels.get((key, encoding))
+    def _channel_id(self, key: str, encoding: str, message_encoding: str) -> int:
+        cid = self._channels.get((key, encoding, message_encoding))
         if cid is None:
             _, schema, version = parse_encoding(encoding)
             meta = {"encoding": encoding, "schema": schema or "", "version": str(version or "")}
             cid = self._writer.register_channel(
-                key, MESSAGE_ENCODING, self._schema_id(schema), metadata=meta
+                key, message_encoding, self._schema_id(schema), metadata=meta
             )
-            self._channels[(key, encoding)] = cid
+            self._channels[(key, encoding, message_encoding)] = cid
         return cid
+
+    def _as_stored(self, key: str, payload: bytes, encoding: str) -> tuple[bytes, str]:
+        if self._as_json:
+            try:
+                msg = decode_any(payload, encoding, key=key)
+                return msg.model_dump_json().encode(), "json"
+            except BusDecodeError:
+                pass  # not an rmae message: kept as it came
+        return bytes(payload), MESSAGE_ENCODING
 
     def write(
         self, key: str, payload: bytes, encoding: str, t_ns: int, log_time_ns: int | None = None
@@ -100,9 +114,10 @@ class BusRecorder:
         with self._lock:
             if self._closed:
                 raise ValueError(f"recorder {self.path} is closed")
-            cid = self._channel_id(key, str(encoding))
+            data, message_encoding = self._as_stored(key, payload, str(encoding))
+            cid = self._channel_id(key, str(encoding), message_encoding)
             log = t_ns if log_time_ns is None else log_time_ns
-            self._writer.add_message(cid, log, bytes(payload), t_ns, sequence=self.count)
+            self._writer.add_message(cid, log, data, t_ns, sequence=self.count)
             self.count += 1
             if time.monotonic() - self._last_flush >= self._flush_interval_s:
                 self._flush_locked()
@@ -184,7 +199,7 @@ class BusReader:
                     ):
                         continue
                     enc = ch.metadata.get("encoding", "")
-                    yield BusRecord(ch.topic, enc, t, bytes(rec.data)), rec.log_time
+                    yield BusRecord(ch.topic, enc, t, _bus_payload(ch, rec.data)), rec.log_time
                 elif isinstance(rec, Metadata) and rec.name == "rmae":
                     self.metadata = dict(rec.metadata)
 
@@ -219,6 +234,17 @@ class BusReader:
         for rec in self.records():
             counts[rec.key] = counts.get(rec.key, 0) + 1
         return counts
+
+
+def _bus_payload(channel: Channel, data: bytes) -> bytes:
+    """JSON-stored rmae messages go back to their msgpack bus form."""
+    cls = BY_SCHEMA.get(channel.metadata.get("schema", ""))
+    if channel.message_encoding != "json" or cls is None:
+        return bytes(data)
+    try:
+        return encode(cls.model_validate_json(data))
+    except ValueError:
+        return bytes(data)
 
 
 def read_all(path: str | Path, keys: str | None = None) -> list[BusRecord]:

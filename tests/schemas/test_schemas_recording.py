@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -130,3 +131,25 @@ def test_killed_writer_leaves_a_readable_file(tmp_path: Path) -> None:
     got = [r.t_ns for r in reader]
     assert reader.truncated
     assert got == list(range(len(got))) and len(got) >= 199  # flushed after every message
+
+
+def test_json_recordings_for_foxglove_read_back_as_bus_payloads(tmp_path: Path) -> None:
+    path = tmp_path / "fox.mcap"
+    sent = examples(SPEC)
+    with BusRecorder(path, message_encoding="json") as rec:
+        for i, msg in enumerate(sent):
+            rec.write_message("rmae/toy/x", msg, t_ns=i)
+        rec.write("rmae/toy/raw", b"\xc1", "zenoh/bytes", t_ns=99)
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+        assert summary is not None
+        encodings = {c.topic: c.message_encoding for c in summary.channels.values()}
+        assert encodings == {"rmae/toy/x": "json", "rmae/toy/raw": "msgpack"}
+    with open(path, "rb") as f:  # a JSON channel holds plain JSON documents
+        first = next(iter(make_reader(f).iter_messages(topics=["rmae/toy/x"])))[2]
+        assert json.loads(first.data)["seq"] == 7
+    reader = BusReader(path)
+    assert [msg for _, msg in reader.messages("rmae/toy/x")] == sent
+    assert [r.payload for r in reader.records("rmae/toy/x")] == [codec.encode(x) for x in sent]
+    with pytest.raises(ValueError, match="msgpack or json"):
+        BusRecorder(tmp_path / "bad.mcap", message_encoding="cbor")
