@@ -18,6 +18,9 @@ def record(
     key: Annotated[list[str] | None, typer.Option("--key", "-k", help="key glob")] = None,
     connect: Annotated[str, typer.Option(help="router endpoint")] = "tcp/127.0.0.1:7447",
     duration_s: Annotated[float | None, typer.Option("--duration", help="seconds")] = None,
+    foxglove: Annotated[
+        bool, typer.Option("--foxglove", help="store rmae messages as JSON for Foxglove panels")
+    ] = False,
 ) -> None:
     """Record every sample on the given keys (default ``rmae/**``) with its encoding and times."""
     import zenoh
@@ -30,7 +33,10 @@ def record(
     stop = threading.Event()
     install_stop_signals(stop)
     deadline = None if duration_s is None else time.monotonic() + duration_s
-    with zenoh.open(build_config(connect=[connect])) as session, BusRecorder(out) as rec:
+    with (
+        zenoh.open(build_config(connect=[connect])) as session,
+        BusRecorder(out, message_encoding="json" if foxglove else "msgpack") as rec,
+    ):
         tap = BusTap(session, rec, key or ["rmae/**"])
         typer.echo(f"rmae record: {out} <- {', '.join(key or ['rmae/**'])}; Ctrl-C stops", err=True)
         while not stop.is_set() and (deadline is None or time.monotonic() < deadline):

@@ -70,7 +70,8 @@ def test_record_command(endpoint, tmp_path) -> None:
     publisher.start()
     try:
         result = CliRunner().invoke(
-            record_app, ["--out", str(path), "--connect", endpoint, "--duration", "1.5"]
+            record_app,
+            ["--out", str(path), "--connect", endpoint, "--duration", "1.5", "--foxglove"],
         )
     finally:
         stop.set()
