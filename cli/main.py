@@ -15,6 +15,7 @@ app = typer.Typer(
 # (module, attribute, group name or None to merge commands at the top level)
 _GROUPS: list[tuple[str, str, str | None]] = [
     ("cli.sim", "app", "sim"),
+    ("cli.gap", "app", "gap"),
     ("cli.up", "app", None),
     ("cli.record", "app", None),
     ("cli.serve", "app", None),

@@ -1,0 +1,61 @@
+"""``rmae gap``: record measured data with hidden effects, and find what the nominal twin misses."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from cli.sim import RobotOpt, _effects, _spec
+
+app = typer.Typer(help="Sim-vs-measured gap: record excitation data, find the missing effects.")
+
+
+@app.command()
+def record(
+    robot: RobotOpt,
+    out: Annotated[Path, typer.Option("--out", help="MCAP file to write")],
+    effect: Annotated[
+        list[str] | None,
+        typer.Option("--effect", help="hidden effect NAME[:PARAM=VALUE,...] (repeatable)"),
+    ] = None,
+    seed: Annotated[int, typer.Option("--seed", help="excitation program and noise seed")] = 0,
+) -> None:
+    """Drive the twin (with hidden effects, always with sensor noise) through the excitation
+    program and record sensor frames and commands."""
+    from sim_plant.gap.data import write_measured
+    from sim_plant.gap.record import record as run_record
+
+    spec = _spec(robot)
+    effects = _effects(effect or [], spec)
+    if seed < 0:
+        raise typer.BadParameter("seed must be >= 0", param_hint="--seed")
+    m = run_record(spec, effects, seed)
+    write_measured(out, spec, m)
+    typer.echo(json.dumps({"out": str(out), "frames": m.n_frames, "trajectories": len(m.starts)}))
+
+
+@app.command()
+def find(
+    robot: RobotOpt,
+    measured: Annotated[Path, typer.Option("--measured", help="MCAP recording to explain")],
+    out: Annotated[Path, typer.Option("--out", help="directory for report.json/model.json/.md")],
+) -> None:
+    """Replay the measured commands through the nominal twin, name the missing effects, fit them
+    and write the report and the corrected model."""
+    from sim_plant.gap.data import read_measured
+    from sim_plant.gap.find import find as run_find
+    from sim_plant.gap.stats import GapDataError
+
+    spec = _spec(robot)
+    if not measured.is_file():
+        raise typer.BadParameter(f"{measured}: no such file", param_hint="--measured")
+    try:
+        doc = run_find(spec, read_measured(measured, spec), out)
+    except GapDataError as exc:
+        raise typer.BadParameter(str(exc), param_hint="--measured") from None
+    summary = {k: doc[k] for k in ("verdict", "effects", "held_out_gap_before",
+                                   "held_out_gap_after", "seconds")}  # fmt: skip
+    typer.echo(json.dumps(summary, indent=1))
