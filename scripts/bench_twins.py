@@ -32,11 +32,12 @@ def main() -> None:
         r = bench(load_robot(robot), sim_s=args.seconds, repeats=args.repeats).as_dict()
         r.update(target_real_time_factor=target, meets_target=r["real_time_factor"] >= target)
         rows.append(r)
-    print(f"{'robot':8} {'steps/s':>10} {'x real time':>12} {'target':>7}  ok")
+    print(f"{'robot':8} {'steps/s':>10} {'x real time':>12} {'target':>7}  ok   physics only")
     for r in rows:
         print(
             f"{r['robot']:8} {r['steps_per_s']:10.0f} {r['real_time_factor']:12.1f} "
-            f"{r['target_real_time_factor']:7.0f}  {'yes' if r['meets_target'] else 'NO'}"
+            f"{r['target_real_time_factor']:7.0f}  {'yes' if r['meets_target'] else 'NO ':3}"
+            f"  {r['physics_only_steps_per_s']:10.0f}"
         )
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     doc = {

@@ -25,6 +25,7 @@ class BenchResult:
     wall_s: float
     steps_per_s: float
     real_time_factor: float
+    physics_only_steps_per_s: float  # plain step(n) at rest, no commands or reads: the ceiling
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -48,4 +49,11 @@ def bench(spec: RobotSpec, sim_s: float = 5.0, repeats: int = 3, seed: int = 0) 
         best = min(best, time.perf_counter() - t0)
     steps = periods * steps_per_period
     sim = steps * plant.dt_s
-    return BenchResult(spec.name, plant.dt_s, sim, steps, best, steps / best, sim / best)
+    raw = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        plant.step(steps)
+        raw = min(raw, time.perf_counter() - t0)
+    return BenchResult(
+        spec.name, plant.dt_s, sim, steps, best, steps / best, sim / best, steps / raw
+    )
