@@ -21,6 +21,7 @@ _GROUPS: list[tuple[str, str, str | None]] = [
     ("cli.serve", "app", None),
     ("cli.demo", "app", None),
     ("cli.scenario", "app", "scenario"),
+    ("cli.bench", "app", None),
 ]
 
 for _module, _attr, _name in _GROUPS:
