@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from schemas.robots._build import CONTROL, body, muscle
+from schemas.robots._build import CONTROL, CONTROL_WHY, body, muscle
 
 TORSO_Y = -0.17  # torso body origin in world y; torso points are written in world coordinates
 
@@ -44,7 +44,7 @@ def arm5() -> dict[str, Any]:
             "Wraps: #2 and #7 the humeral head, #4 and #5 the humerus (S-y rotators, R 30 mm), "
             "#7, #8 and #9 the forearm (E-y+ by #7, E-y- by #8 and #9), #10 (triceps) the elbow "
             "(R 30 mm). Ranges and masses keep most postures holdable below 250 N; the arm "
-            "raised forward and sideways and turned out needs more in #5."
+            "raised forward and sideways and turned out needs more in #5." + CONTROL_WHY
         ),
         "bodies": [
             body("torso", "world", (0, TORSO_Y, 0), 8.0, (0, 0, -0.2), (0, 0, -0.4), 0.05),

@@ -41,6 +41,13 @@ CONTROL: dict[str, Any] = {
     "period_s": 0.01,
     "timestep_s": 0.001,
 }
+CONTROL_WHY = (
+    " Control: K_stiff 5 N/mm, so a 30 mm length error (the straight-line model's size) is "
+    "150 N, inside the 0-200 N network scale; f_bias 15 N keeps every wire taut; f_send clipped "
+    "at 300 N; l within +-150 mm of 0 over the ranges (l = 0 at the nominal posture under "
+    "f_bias); over-wind limit 100 mm; pull test 20 mm (the paper's 10 mm hardly loads a "
+    "muscle through these loops' compliance), 10 N rise = working."
+)
 ELASTIC = {"k1_n_per_m": 2000.0, "k2_n_per_m2": 4.0e5}  # 100 N at 13.5 mm, 200 N at 20 mm
 
 
@@ -92,7 +99,7 @@ def elbow1() -> dict[str, Any]:
             "theta = 0 hanging straight down, positive = flexion. Muscles #1 and #2 are flexors "
             "over the front of a R = 30 mm cylinder at the joint, #3 the extensor over its back "
             "(it wraps over most of the range, where the straight-line model is wrong). "
-            "#2 may rupture: #1 and #3 still pull both ways."
+            "#2 may rupture: #1 and #3 still pull both ways." + CONTROL_WHY
         ),
         "bodies": [
             body("upper", "world", (0, 0, 0), 2.0, (0, 0, 0.14), (0, 0, 0.28)),
