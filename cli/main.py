@@ -22,6 +22,7 @@ _GROUPS: list[tuple[str, str, str | None]] = [
     ("cli.demo", "app", None),
     ("cli.scenario", "app", "scenario"),
     ("cli.bench", "app", None),
+    ("cli.ros2", "app", "ros2"),
 ]
 
 for _module, _attr, _name in _GROUPS:
