@@ -127,9 +127,13 @@ class ServiceBase:
             return self
         try:
             self._track(self.session.liveliness().declare_token(keys.alive(self.robot, self.name)))
+            # answered on a worker: status_detail may wait for a lock a handler holds
+            status_worker = self._track(
+                Worker(f"{self.name}/status", self._on_status, self.counters)
+            )
             self._track(
                 self.session.declare_queryable(
-                    keys.status(self.robot, self.name), self._on_status, complete=True
+                    keys.status(self.robot, self.name), status_worker.put, complete=True
                 )
             )
             if self.spec_from_bus:
@@ -268,8 +272,14 @@ class ServiceBase:
             reply_with(query, keys.status(self.robot, self.name), self.status())
 
     def status(self) -> Status:
+        """The status reply; ``status_detail()`` is made plain (numpy → lists) and cannot
+        break it: an exception there is reported in ``detail["status_error"]``."""
         c = self.counters.snapshot()
-        detail = {"errors": c["errors"], "dropped": c["dropped"], **self.status_detail()}
+        try:
+            extra = plain(self.status_detail())
+        except Exception as exc:
+            extra = {"status_error": f"{type(exc).__name__}: {exc}"}
+        detail = {"errors": c["errors"], "dropped": c["dropped"], **extra}
         return Status(
             service=self.name,
             msgs_in=c["msgs_in"],
@@ -354,6 +364,20 @@ def request(
         return decode(payload, reply_cls, key=k, spec=spec, encoding=encoding)
     except BusDecodeError as err:
         raise RequestError(str(err)) from err
+
+
+def plain(value: Any) -> Any:
+    """``value`` as msgpack-able plain data: numpy scalars/arrays, tuples, sets, paths ..."""
+    if value is None or isinstance(value, bool | int | float | str | bytes):
+        return value
+    if isinstance(value, dict):
+        return {str(k): plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple | set | frozenset):
+        return [plain(v) for v in value]
+    tolist = getattr(value, "tolist", None)  # numpy arrays and scalars
+    if callable(tolist):
+        return plain(tolist())
+    return str(value)
 
 
 def install_stop_signals(event: threading.Event) -> None:

@@ -6,8 +6,10 @@ import json
 import math
 import threading
 import time
+from pathlib import Path
 
 import msgpack
+import numpy as np
 import zenoh
 
 from schemas import codec, keys
@@ -30,7 +32,7 @@ class Probe(ServiceBase):
         return m.Reply(ok=True, detail={"muscles": req.muscles})
 
     def status_detail(self) -> dict:
-        return {"phase": "probing"}
+        return {"phase": "probing", "gain": np.float32(0.5), "d": np.arange(3), "where": Path("/x")}
 
 
 def _client(endpoint: str) -> zenoh.Session:
@@ -121,6 +123,8 @@ def test_status_queryable_answers(make_settings, endpoint) -> None:
     with Probe(make_settings()), _client(endpoint) as s:
         status = request(s, keys.status("toy", "probe"), None, m.Status, timeout_s=2.0)
         assert status.service == "probe" and status.detail["phase"] == "probing"
+        assert status.detail["gain"] == 0.5 and status.detail["d"] == [0, 1, 2]
+        assert status.detail["where"] == "/x"
         assert status.rupture_version is None and status.msgs_in == 0
 
 
@@ -231,3 +235,17 @@ def _kind(sample: zenoh.Sample) -> str:
 def _alive(session: zenoh.Session) -> list[str]:
     replies = session.liveliness().get(keys.alive_all("toy"), timeout=1.0)
     return [str(r.ok.key_expr) for r in replies if r.ok is not None]
+
+
+class Broken(ServiceBase):
+    name = "broken"
+    spec_from_bus = False
+
+    def status_detail(self) -> dict:
+        raise RuntimeError("detail failed")
+
+
+def test_a_failing_status_detail_still_answers(make_settings, endpoint) -> None:
+    with Broken(make_settings()), _client(endpoint) as s:
+        status = request(s, keys.status("toy", "broken"), None, m.Status)
+        assert status.detail["status_error"] == "RuntimeError: detail failed"
