@@ -1,15 +1,12 @@
 """SimPlant: a MuJoCo twin of a RobotSpec behind named accessors (nothing above indexes qpos).
 
-The motor driver's muscle stiffness loop f_send = f_bias + max(0, K (l - l_ref)), clipped to
-tension_max, runs natively as an affine actuator on each motor slide (its force range does the
-max and the clip). The over-wind limit (l never more than dl_verify_max below l_ref) is the motor
-joint's lower stop, moved with every command. Data is kept in the "after mj_step1" state, so
-sensors, tensions and positions always describe the same instant.
+The motor driver (``driver``) runs natively inside MuJoCo; effects plug in through the hooks of
+``effects.base``. Data is kept in the "after mj_step1" state, so sensors, tensions and positions
+always describe the same instant; commands take effect at the next step.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any, Literal
 
 import mujoco
@@ -17,26 +14,11 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from schemas.robot import RobotSpec
+from sim_plant.driver import TUNABLE, Rupture, apply_ruptures, set_command, set_drives
 from sim_plant.effects import Effect, Reading, make_effect
 from sim_plant.mjcf import MOTOR_BRANCH_M
 from sim_plant.model import PlantIds, RouteProbe, compile_model, plant_ids
 from sim_plant.statics import StaticsCommander
-
-# model fields an effect's on_model may change; restored to their compiled values before hooks run
-TUNABLE = (
-    "dof_damping",
-    "dof_frictionloss",
-    "dof_armature",
-    "tendon_stiffness",
-    "tendon_stiffnesspoly",
-    "tendon_lengthspring",
-    "tendon_frictionloss",
-    "tendon_damping",
-    "jnt_range",
-    "actuator_gainprm",
-    "actuator_biasprm",
-    "actuator_forcerange",
-)
 
 
 class PlantError(ValueError):
@@ -50,13 +32,6 @@ class NoiseSpec(BaseModel):
     theta_rad: float = Field(0.0, ge=0.0, description="joint encoder noise [rad]")
     tension_n: float = Field(0.0, ge=0.0, description="loadcell noise [N]")
     length_mm: float = Field(0.0, ge=0.0, description="motor encoder noise [mm]")
-
-
-@dataclass(frozen=True)
-class Rupture:
-    kind: Literal["a", "b"]
-    offset_mm: float = 0.0
-    hold_length_mm: float | None = None
 
 
 class SimPlant:
@@ -101,7 +76,7 @@ class SimPlant:
         self.ids: PlantIds = plant_ids(self.model, spec)
         self._compiled = {f: getattr(self.model, f).copy() for f in TUNABLE}
         travel = self._compiled["jnt_range"][self.ids.motor_joint]
-        self._travel_lo_m, self._travel_hi_m = travel[:, 0].copy(), travel[:, 1] - 1e-3
+        self._travel_m = (travel[:, 0].copy(), travel[:, 1] - 1e-3)
         self._probe = RouteProbe(spec, self.model)
         self._statics = StaticsCommander(spec, self._probe)
         self.dt_s = float(self.model.opt.timestep)
@@ -122,14 +97,7 @@ class SimPlant:
         self.encoder_offset_mm[:] = 0.0
         for e in self._effects.values():
             e.on_model(m, self)
-        for i, r in self._ruptures.items():
-            t = self.ids.tendon[i]
-            if r.kind == "a":
-                m.tendon_stiffness[t] = 0.0
-                m.tendon_stiffnesspoly[t] = 0.0
-                m.tendon_frictionloss[self.ids.route_tendon[i]] = 0.0
-            else:
-                m.tendon_lengthspring[t, 1] += r.offset_mm / 1000.0
+        apply_ruptures(m, self.ids, self._ruptures)
         self._apply_drives()
 
     def _offset_mm(self) -> np.ndarray:
@@ -137,28 +105,20 @@ class SimPlant:
         return self._origin_adjust_mm + self.encoder_offset_mm
 
     def _apply_drives(self) -> None:
-        c, m, ids = self.spec.control, self.model, self.ids
-        K = c.k_stiff_n_per_mm
-        a = self._offset_mm()
-        act = ids.actuator
-        m.actuator_gainprm[act, 0] = -K
-        m.actuator_biasprm[act, 0] = c.f_bias_n + K * a
-        m.actuator_biasprm[act, 1] = -1000.0 * K
-        m.actuator_biasprm[act, 2] = 0.0
-        m.actuator_forcerange[act] = (c.f_bias_n, c.tension_max_n)
-        for i, r in self._ruptures.items():
-            if r.hold_length_mm is not None:  # locked motor: no drive at all
-                m.actuator_gainprm[act[i], 0] = 0.0
-                m.actuator_biasprm[act[i], :3] = 0.0
-                m.actuator_forcerange[act[i]] = (0.0, 0.0)
+        locked = [i for i, r in self._ruptures.items() if r.hold_length_mm is not None]
+        set_drives(self.model, self.ids, self.spec.control, self._offset_mm(), locked)
         self._apply_command()
 
     def _apply_command(self) -> None:
-        """ctrl = l_ref and the over-wind stop that goes with it (the per-period fast path)."""
-        c, jnt = self.spec.control, self.ids.motor_joint
-        lo = (self._l_ref_mm - c.dl_verify_max_mm - self._offset_mm()) / 1000.0
-        self.model.jnt_range[jnt, 0] = np.clip(lo, self._travel_lo_m, self._travel_hi_m)
-        self.data.ctrl[self.ids.actuator] = self._l_ref_mm
+        set_command(
+            self.model,
+            self.data,
+            self.ids,
+            self.spec.control,
+            self._l_ref_mm,
+            self._offset_mm(),
+            self._travel_m,
+        )
 
     def _refresh(self) -> None:
         """Recompute the current instant after a state or parameter change (no time passes)."""
