@@ -6,7 +6,7 @@
 - ``Outbox``: a publisher tagging payloads with the schema's encoding.
 - ``Latched``: a publisher that also answers gets on its key with the current value, so a process
   that starts late (or restarts) fetches it at once; ``LatchedInbox`` subscribes and then asks
-  for the current value, repeating the ask until one arrives.
+  for the current value, repeating the ask (backing off to every 2 s) until one arrives.
 """
 
 from __future__ import annotations
@@ -214,6 +214,7 @@ class LatchedInbox(Inbox[M]):
         while self._check.needs_spec and self._check.spec() is None:
             if self._closed.wait(0.02):
                 return
+        delay = self._retry_s
         while not self._have.is_set() and not self._closed.is_set():
             try:
                 replies = self._session.get(self.key, timeout=self._get_timeout_s)
@@ -226,8 +227,11 @@ class LatchedInbox(Inbox[M]):
                 if self._closed.is_set():
                     return
                 log.debug("get %s failed: %r", self.key, exc)
-            if self._have.wait(self._retry_s):
+            if self._have.wait(delay):
                 return
+            # nobody holds a value yet: a later publisher's put reaches us directly anyway,
+            # so ask less and less often (0.3 s, 0.6 s, ... 2 s)
+            delay = min(2.0, delay * 2)
 
     def wait(self, timeout_s: float) -> bool:
         """Block until a value has been delivered."""
