@@ -9,7 +9,8 @@ muscle). The plant calls four hooks, in the order the effects were switched on:
     law). Overriding this hook makes switching the effect recompile the model.
 ``on_model(model, plant)``
     After every compile and after every change of the active effects, on a model whose tunable
-    coefficients were first restored to their compiled values: damping, frictionloss, tendon
+    coefficients (``driver.TUNABLE``) were first restored to their compiled values: damping,
+    frictionloss, tendon
     stiffness, and the plant's ``encoder_offset_mm`` array (what the motor encoder adds to the
     true length; the low-level loop sees it too, as on hardware).
 ``before_step(plant)``
