@@ -10,8 +10,8 @@ muscle). The plant calls four hooks, in the order the effects were switched on:
 ``on_model(model, plant)``
     After every compile and after every change of the active effects, on a model whose tunable
     coefficients (``driver.TUNABLE``) were first restored to their compiled values: damping,
-    frictionloss, tendon stiffness, and the plant's ``encoder_offset_mm`` array (what the motor encoder adds to the
-    true length; the low-level loop sees it too, as on hardware).
+    frictionloss, tendon stiffness, and the plant's ``encoder_offset_mm`` array (what the motor
+    encoder adds to the true length; the low-level loop sees it too, as on hardware).
 ``before_step(plant)``
     Once per physics step, with positions, velocities and sensors of the coming step consistent
     (between ``mj_step1`` and ``mj_step2``): state-dependent coefficients such as capstan friction
