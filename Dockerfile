@@ -8,6 +8,11 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
 
 WORKDIR /app
 
+# MuJoCo loads its GL backend (EGL when headless) at import: the slim image lacks the libraries
+RUN apt-get update \
+    && apt-get install -y --no-install-recommends libegl1 libgl1 libopengl0 \
+    && rm -rf /var/lib/apt/lists/*
+
 # torch first, CPU-only, from the PyTorch index (the default index would pull CUDA wheels)
 RUN pip install --index-url https://download.pytorch.org/whl/cpu torch==2.13.0
 
@@ -20,7 +25,8 @@ COPY services/ services/
 COPY experiments/ experiments/
 COPY launcher/ launcher/
 COPY cli/ cli/
-RUN pip install . && python -c "import schemas, services.runtime, hw_gateway"
+RUN pip install . \
+    && python -c "import mujoco, schemas, sim_plant, hw_gateway, services.runtime, launcher"
 
 # run as a plain user; /data is the model-store's volume
 RUN useradd --create-home --uid 1000 rmae && mkdir -p /data && chown rmae:rmae /data
