@@ -25,8 +25,10 @@ COPY services/ services/
 COPY experiments/ experiments/
 COPY launcher/ launcher/
 COPY cli/ cli/
+# check the installed package (not the sources in /app): imports and the shipped robots
 RUN pip install . \
-    && python -c "import mujoco, schemas, sim_plant, hw_gateway, services.runtime, launcher"
+    && cd / && python -c "import mujoco, sim_plant, hw_gateway, services.runtime, launcher; \
+from schemas.robots import load_robot; load_robot('elbow1'); load_robot('arm5')"
 
 # run as a plain user; /data is the model-store's volume
 RUN useradd --create-home --uid 1000 rmae && mkdir -p /data && chown rmae:rmae /data
