@@ -12,8 +12,6 @@ import typer
 
 app = typer.Typer(no_args_is_help=False)
 
-REPO = Path(__file__).resolve().parents[1]
-
 
 def _parse_env(items: list[str]) -> dict[str, str]:
     env = {}
@@ -30,7 +28,9 @@ def up(
     profile: Annotated[str, typer.Option(help="compose profile: sim or hw gateway")] = "sim",
     lockstep: Annotated[bool, typer.Option(help="lock-step plant time (sim)")] = False,
     robot: Annotated[str | None, typer.Option(help="robot name (RMAE_ROBOT)")] = None,
-    compose_file: Annotated[Path, typer.Option("--compose-file", "-f")] = REPO / "compose.yaml",
+    compose_file: Annotated[
+        Path | None, typer.Option("--compose-file", "-f", help="default: ./compose.yaml")
+    ] = None,
     service: Annotated[list[str] | None, typer.Option("--service", "-s", help="only these")] = None,
     env: Annotated[list[str] | None, typer.Option("--env", "-e", help="KEY=VALUE for all")] = None,
     state_dir: Annotated[Path | None, typer.Option(help="where named volumes live")] = None,

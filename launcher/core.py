@@ -8,10 +8,10 @@
 Each service gets the environment compose declares (interpolated from ours), with the router
 endpoint rewritten to the local router, ``RMAE_LOCKSTEP`` set by ``lockstep`` and ``python``
 replaced by this interpreter. Output lines are prefixed ``name |`` (coloured on a terminal).
-Named volumes become folders under ``state_dir/volumes/<name>``, and environment values that name
-a path inside a volume's mount point are rewritten to that folder. Stopping sends SIGTERM to every
-process group (services first, in reverse start order, then the router), waits
-``stop_timeout_s`` and kills what is left.
+Named volumes become folders under ``state_dir/volumes/<name>`` (default: ``runs/launcher`` next
+to compose.yaml), and environment values that name a path inside a volume's mount point are
+rewritten to that folder. Stopping sends SIGTERM to every process group (services first, in
+reverse start order, then the router), waits ``stop_timeout_s`` and kills what is left.
 """
 
 from __future__ import annotations
@@ -34,6 +34,14 @@ from launcher.logs import LogSink
 from services.runtime.router import free_tcp_endpoint
 
 REPO = Path(__file__).resolve().parents[1]
+
+
+def default_compose_file() -> Path:
+    """``./compose.yaml`` if there is one, else the project's own."""
+    here = Path.cwd() / "compose.yaml"
+    return here if here.exists() else REPO / "compose.yaml"
+
+
 ROUTER_NAME = "router"
 
 
@@ -62,7 +70,7 @@ class Launcher:
 
     def __init__(
         self,
-        compose_file: str | Path = REPO / "compose.yaml",
+        compose_file: str | Path | None = None,
         *,
         profile: str | Sequence[str] = "sim",
         lockstep: bool = False,
@@ -77,14 +85,15 @@ class Launcher:
         cwd: str | Path | None = None,
         state_dir: str | Path | None = None,
     ) -> None:
-        self.compose_file = Path(compose_file)
+        self.compose_file = Path(compose_file) if compose_file else default_compose_file()
         self.profiles = {profile} if isinstance(profile, str) else set(profile)
         self.lockstep = lockstep
         self.endpoint = endpoint or free_tcp_endpoint()
         self.stop_timeout_s = stop_timeout_s
         self.ready_timeout_s = ready_timeout_s
         self.cwd = Path(cwd) if cwd is not None else self.compose_file.parent
-        self.state_dir = Path(state_dir) if state_dir is not None else REPO / "runs" / "launcher"
+        default_state = self.compose_file.parent / "runs" / "launcher"
+        self.state_dir = Path(state_dir) if state_dir is not None else default_state
         self._base_env = {**os.environ, **(env or {})}
         if robot is not None:
             self._base_env["RMAE_ROBOT"] = robot
