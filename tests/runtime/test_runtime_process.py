@@ -85,9 +85,16 @@ def test_a_service_waits_for_its_router_and_still_stops_on_sigterm() -> None:
     ep = free_tcp_endpoint()
     env = {**ENV, "RMAE_ROBOT": "toy", "RMAE_ZENOH_CONNECT": ep}
     early = subprocess.Popen([sys.executable, "-c", SERVICE], env=env)
-    waiting = subprocess.Popen([sys.executable, "-c", SERVICE], env=env)
+    waiting = subprocess.Popen(
+        [sys.executable, "-c", SERVICE], env=env, stderr=subprocess.PIPE, text=True
+    )
     try:
-        time.sleep(1.5)  # both are blocked on a router that does not exist
+        # it says so after 2 s of waiting, long after its SIGTERM handler is in place
+        end = time.monotonic() + 20
+        line = ""
+        while "waiting for a router" not in line and time.monotonic() < end:
+            line = waiting.stderr.readline()  # type: ignore[union-attr]
+        assert "waiting for a router" in line
         waiting.send_signal(signal.SIGTERM)
         assert waiting.wait(10) == 0
         router = subprocess.Popen(
