@@ -50,6 +50,9 @@ class RmaeNet:
             self.b.append(flat[off : off + b])
             off += b
         self._variants: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self._gviews: tuple[np.ndarray, list[np.ndarray], list[np.ndarray]] | None = None
+        self._cuts = np.array([0, self.D, self.D + self.M])
+        self._part_sizes = np.array([self.D, self.M, self.M])
 
     # ----------------------------------------------------------------- construction
     @classmethod
@@ -159,40 +162,60 @@ class RmaeNet:
 
     # ----------------------------------------------------------------- training
     def loss_and_grad(
-        self, x: np.ndarray, target: np.ndarray, w_out: np.ndarray, l_keep: np.ndarray
+        self,
+        x: np.ndarray,
+        target: np.ndarray,
+        w_out: np.ndarray,
+        l_keep: np.ndarray,
+        out: np.ndarray | None = None,
     ) -> tuple[float, np.ndarray]:
         """Mean over rows of w_θ‖Δθ‖ + w_f‖Δf‖ + w_l‖l_keep⊗Δl‖ and its gradient (flat).
 
         ``w_out`` is (w_θ, w_f, w_l); ``l_keep`` (M,) or (B, M) zeroes the dropped l terms.
+        ``out``, a float32 buffer of the weights' size, receives the gradient (an online update
+        reuses one; each temporary is made once per call, as this runs thousands of times).
         """
         W, b = self.W, self.b
         acts = [x]
         h = x
         for k in range(5):
-            h = np.tanh(h @ W[k] + b[k])
+            h = h @ W[k]
+            h += b[k]
+            np.tanh(h, out=h)
             acts.append(h)
-        out = h @ W[5] + b[5]
+        diff = h @ W[5]
+        diff += b[5]
+        diff -= target
         D, M = self.D, self.M
-        diff = out - target
         diff[:, D + M :] *= l_keep
-        g_out = np.empty_like(diff)
-        total = 0.0
+        norm = np.add.reduceat(diff * diff, self._cuts, axis=1)  # (B, 3): ‖Δθ‖², ‖Δf‖², ‖Δl‖²
+        norm += NORM_EPS
+        np.sqrt(norm, out=norm)
         inv_b = 1.0 / x.shape[0]
-        for (lo, hi), w in zip(((0, D), (D, D + M), (D + M, D + 2 * M)), w_out, strict=True):
-            part = diff[:, lo:hi]
-            norm = np.sqrt((part * part).sum(axis=1, keepdims=True) + NORM_EPS)
-            total += float(w * norm.sum() * inv_b)
-            g_out[:, lo:hi] = part * (w * inv_b / norm)
-        g_out[:, D + M :] *= l_keep
-        grad = np.empty_like(self.flat)
-        view = RmaeNet(D, M, grad)  # W/b views into ``grad``
-        g = g_out
+        total = float(norm.sum(axis=0) @ w_out) * inv_b
+        scale = (w_out * inv_b) / norm
+        g = diff * np.repeat(scale, self._part_sizes, axis=1)
+        g[:, D + M :] *= l_keep
+        grad = np.empty_like(self.flat) if out is None else out
+        gW, gb = self._grad_views(grad)
         for k in range(5, -1, -1):
-            view.W[k][...] = acts[k].T @ g
-            view.b[k][...] = g.sum(axis=0)
+            np.matmul(acts[k].T, g, out=gW[k])
+            np.sum(g, axis=0, out=gb[k])
             if k:
-                g = (g @ W[k].T) * (1.0 - acts[k] * acts[k])
+                deriv = acts[k] * acts[k]
+                np.subtract(1.0, deriv, out=deriv)
+                g = g @ W[k].T
+                g *= deriv
         return total, grad
+
+    def _grad_views(self, buf: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """W- and b-shaped views into a gradient buffer (kept for the last buffer seen)."""
+        if self._gviews is None or self._gviews[0] is not buf:
+            view = RmaeNet(self.D, self.M, buf)
+            if view.flat is not buf:
+                raise RmaeInputError("gradient buffer: expected a contiguous float32 array")
+            self._gviews = (buf, view.W, view.b)
+        return self._gviews[1], self._gviews[2]
 
 
 class Adam:

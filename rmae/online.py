@@ -47,6 +47,7 @@ class OnlineLearner:
         self.r = validate.rupture(r, model.M)
         self.rng = np.random.default_rng(seed)
         self.adam = Adam(model.net.flat.size, lr=params.lr)
+        self._grad = np.empty(model.net.flat.size, dtype=F32)
         self.paused = False
         self._data: list[np.ndarray] = []  # rows (θ, f, l) in network units
         self._window: deque[np.ndarray] = deque(maxlen=params.still_frames)
@@ -161,12 +162,13 @@ class OnlineLearner:
         last = 0.0
         for _ in range(p.epochs):
             perm = self.rng.permutation(y.shape[0])
+            xp, yp = x[perm], y[perm]  # one gather per epoch; the minibatches are then views
             total = 0.0
             for lo in range(0, y.shape[0], p.batch_size):
-                idx = perm[lo : lo + p.batch_size]
-                loss, grad = net.loss_and_grad(x[idx], y[idx], self._w, self.r)
+                xb, yb = xp[lo : lo + p.batch_size], yp[lo : lo + p.batch_size]
+                loss, grad = net.loss_and_grad(xb, yb, self._w, self.r, self._grad)
                 self.adam.step(net.flat, grad)
-                total += loss * idx.size
+                total += loss * yb.shape[0]
             last = total / y.shape[0]
         net.changed()
         self.model.version += 1
