@@ -31,6 +31,7 @@ from rmae.params import (
     VerifyParams,
     ZSearchParams,
 )
+from rmae.threads import blas_threads, single_threaded
 from rmae.training import TrainReport, train_initial
 from rmae.verifier import PlantLike, PullTest, Verdict, VerifyStep, reinit_length, run_pull_test
 
@@ -63,6 +64,8 @@ __all__ = [
     "VerifyParams",
     "VerifyStep",
     "ZSearchParams",
+    "blas_threads",
+    "single_threaded",
     "decode",
     "encode",
     "estimate_a",

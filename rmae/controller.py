@@ -3,9 +3,9 @@
 z = h_enc,i(θ_ref, f_cur); the z-update loop (rmae.zsearch) on
 L_control = w1‖f‖ + w2‖θ − θ_ref‖ + w3‖τ_ref + Gᵀ(θ_ref, f_cur) f‖ (+ w4‖f_i‖ for ruptured i);
 then l_ref = l_pred + l_comp(f_pred) with l_comp(f) = −(f − f_bias)/K_stiff.
-All norms are plain L2 norms in network units. τ_ref [N·m] is the joint torque the muscles must
-produce (τ_ref = −Gᵀf at equilibrium, G = ∂l/∂θ); it enters the loss as τ/20, the scale at which
-Gᵀf comes out of network units (rmae.units.TORQUE_NET_PER_NM).
+All norms are plain L2 norms; θ and f in network units, the torque term in N·mm (see rmae.units
+for why). τ_ref [N·m] is the joint torque the muscles must produce: at equilibrium
+τ_ref = −Gᵀf with G = ∂l/∂θ (a tension shortening the muscle turns the joint the other way).
 """
 
 from __future__ import annotations
@@ -75,7 +75,7 @@ class Controller:
         return [
             NormTerm(*fs, p.w1),
             NormTerm(0, D, p.w2, target=theta_ref),
-            NormTerm(*fs, p.w3, target=-tau_ref, mat=G),
+            NormTerm(*fs, p.w3, target=-tau_ref, mat=G * np.float32(units.GTF_LOSS_PER_NET)),
             NormTerm(*fs, p.w4, mask=(1.0 - r).astype(np.float32)),
         ]
 
@@ -89,7 +89,8 @@ class Controller:
         validate.same_rows(theta_ref_rad=th, tau_ref_nm=tau)
         net = self.model.net
         z0 = net.encode_parts("i", th, f)
-        res = search(net, z0, self.terms(th, f, units.torque_to_net(tau), rr), self.params.search)
+        tau_loss = (tau * units.TORQUE_LOSS_PER_NM).astype(np.float32)
+        res = search(net, z0, self.terms(th, f, tau_loss, rr), self.params.search)
         th_p, f_p, l_p = units.state_from_net(*net.split(res.out))
         l_ref = l_p - (f_p - self.f_bias_n) / self.k_stiff_n_per_mm
         out = ControlResult(

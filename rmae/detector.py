@@ -8,6 +8,13 @@ d_j > C_detect_thre flags muscle j. Samples are taken at rest and often repeat, 
 nearly singular; it is regularised as Σ_j + diag(σ_f², σ_l²) with the floors of DetectParams
 (0.5 N, 0.5 mm by default), i.e. an error smaller than the sensor resolution never counts as large.
 Muscles already known ruptured (r_j = 0) are never flagged.
+
+Isolation (DetectParams.isolate, on by default; beyond the paper): with only a few muscles, one
+corrupted muscle drags the h_enc,ii reconstruction of the others along, so several d_j exceed the
+threshold together (on the 1-DOF stand-in a 60 mm error on #2 gives d ≈ (140, 120, 90)). When any
+d_j > C, the z-update loop fits the state once per candidate j with muscle j left out (all
+candidates in one batch); if leaving out j brings every other muscle under C, only j is flagged.
+If no single muscle explains the alarm, every muscle over C stays flagged, as in the paper.
 """
 
 from __future__ import annotations
@@ -22,6 +29,7 @@ from rmae.errors import RmaeInputError
 from rmae.infer import net_inputs
 from rmae.model import RmaeModel
 from rmae.params import DetectParams
+from rmae.zsearch import NormTerm, search
 
 _DETECTPARAMS = DetectParams()
 
@@ -121,14 +129,45 @@ class AnomalyDetector:
     def distances(self, f_n: object, l_mm: object) -> np.ndarray:
         """d_j (M,) for one frame, or (B, M) for a batch; zeros while not ready."""
         f, l, single = net_inputs(self.model, "ii", None, f_n, l_mm)
-        if self._mu is None or self._inv is None:
+        if self._mu is None:
             d = np.zeros(f.shape, dtype=np.float64)
         else:
-            e = self._errors(f, l) - self._mu
-            e0, e1 = e[..., 0], e[..., 1]
-            i00, i01, i11 = self._inv
-            d = np.sqrt(np.maximum(e0 * e0 * i00 + 2.0 * e0 * e1 * i01 + e1 * e1 * i11, 0.0))
+            d = self._mahalanobis(self._errors(f, l))
         return d[0] if single else d
+
+    def _mahalanobis(self, e: np.ndarray) -> np.ndarray:
+        assert self._mu is not None and self._inv is not None
+        e = e - self._mu
+        e0, e1 = e[..., 0], e[..., 1]
+        i00, i01, i11 = self._inv
+        d: np.ndarray = np.sqrt(np.maximum(e0 * e0 * i00 + 2 * e0 * e1 * i01 + e1 * e1 * i11, 0))
+        return d
+
+    def isolate(self, f_n: object, l_mm: object) -> tuple[int | None, np.ndarray]:
+        """The muscle whose exclusion explains the frame, and d of the others per candidate.
+
+        Returns (j or None, D (M, M)) with D[j, k] the distance of muscle k when j is left out.
+        """
+        f, l, _ = net_inputs(self.model, "ii", None, f_n, l_mm)
+        net, M = self.model.net, self.model.M
+        D = net.D
+        keep = (1.0 - np.eye(M, dtype=np.float32)) * self.r  # row j: all intact muscles but j
+        ff, ll = np.repeat(f, M, axis=0), np.repeat(l, M, axis=0)
+        terms = [
+            NormTerm(D, D + M, 1.0, target=ff, mask=keep),
+            NormTerm(D + M, D + 2 * M, 1.0, target=ll, mask=keep),
+        ]
+        res = search(net, net.encode_parts("ii", ff, ll), terms)
+        e = np.stack((ff - res.out[:, D : D + M], ll - res.out[:, D + M :]), axis=-1)
+        dd = self._mahalanobis(e)
+        worst = np.where(keep > 0, dd, 0.0).max(axis=1)
+        explains = (worst <= self.params.c_thre) & (self.r > 0)
+        if not explains.any():
+            return None, dd
+        # several single exclusions can fit (1 DOF, 3 muscles leaves little redundancy): take the
+        # one that needs the smallest error on the excluded muscle itself
+        own = np.where(explains, np.diag(dd), np.inf)
+        return int(own.argmin()), dd
 
     def check(self, f_n: object, l_mm: object) -> Detection:
         """Distances and flags for one frame (flags stay off while paused or not ready)."""
@@ -137,4 +176,9 @@ class AnomalyDetector:
             raise RmaeInputError("check takes one frame; use distances() for batches")
         ok = self.ready and not self.paused
         flagged = (d > self.params.c_thre) & (self.r > 0) if ok else np.zeros(d.shape, bool)
+        if self.params.isolate and flagged.sum() > 1:
+            j, _ = self.isolate(f_n, l_mm)
+            if j is not None:
+                flagged = np.zeros(d.shape, bool)
+                flagged[j] = True
         return Detection(d, flagged, self.ready)

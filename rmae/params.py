@@ -48,8 +48,8 @@ class OnlineParams:
     f_thre_n: float = 10.0
     # "stationary": over the last ``still_frames`` frames θ and l varied less than these
     still_frames: int = 20
-    still_theta_rad: float = 0.003
-    still_l_mm: float = 0.5
+    still_theta_rad: float = 0.01  # well above encoder noise (σ ~1e-3 rad gives ~4e-3 ptp)
+    still_l_mm: float = 1.0
     max_samples: int = 10000
 
     def __post_init__(self) -> None:
@@ -64,6 +64,10 @@ class ZSearchParams:
     epochs: int = 10
     n_batch: int = 10
     gamma_max: float = 0.5
+    # extra candidates along the Gauss-Newton step (see rmae.zsearch for why); off = the paper's
+    gauss_newton: bool = True
+    gn_scales: tuple[float, ...] = (1.0, 0.5, 0.25)
+    gn_damping: float = 1e-3
 
 
 ZSEARCH_DEFAULT = ZSearchParams()
@@ -96,6 +100,8 @@ class DetectParams:
     min_samples: int = 50
     sigma_floor_f_n: float = 0.5
     sigma_floor_l_mm: float = 0.5
+    # on an alarm, find the one muscle whose exclusion makes the others consistent (see detector)
+    isolate: bool = True
 
 
 @dataclass(frozen=True)

@@ -25,6 +25,7 @@ from rmae.errors import RmaeInputError
 from rmae.model import RmaeModel
 from rmae.net import MASKS, Adam, RmaeNet
 from rmae.params import InitParams
+from rmae.threads import single_threaded
 from rmae.torch_ref import TorchRmae, as_tensor, parts_loss
 
 _INITPARAMS = InitParams()
@@ -112,10 +113,8 @@ def train_initial(
     adam = Adam(model.net.flat.size, lr=params.lr)
     report = TrainReport()
     best = (np.inf, mod.to_net())
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)  # a net this small runs fastest on one thread
     decay = (params.lr_final / params.lr) ** (1.0 / max(1, params.epochs - 1))
-    try:
+    with single_threaded():  # a net this small runs fastest on one thread
         bar = tqdm(
             range(params.epochs),
             desc=f"RMAE initial training ({robot})",
@@ -141,8 +140,6 @@ def train_initial(
             bar.set_postfix(train=f"{train:.4f}", test=f"{test:.4f}")
             if progress is not None:
                 progress(epoch + 1, params.epochs, train, test)
-    finally:
-        torch.set_num_threads(threads)
     model.net = best[1]
     model.net.changed()
     model.info = {

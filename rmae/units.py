@@ -1,8 +1,12 @@
 """The one place where physical units (rad, N, mm) meet the network's units (rad, N/200, mm/100).
 
 The paper scales every input to roughly unit size: θ stays in rad, f is divided by 200 N and l by
-100 mm. Torque terms follow from that choice: with G in (mm/100)/rad and f in N/200, Gᵀf comes out
-in N·m × (1000/100)/200, i.e. network torque = τ[N·m] / 20 (see ``TORQUE_NET_PER_NM``).
+100 mm. The controller's torque term ‖τ_ref + Gᵀf‖ is evaluated in the sensors' own units, G in
+mm/rad and f in N, so Gᵀf and τ_ref are in N·mm (``TORQUE_LOSS_PER_NM`` = 1000). With the paper's
+w3 = 0.01 that makes 1 N·m of imbalance cost 10, against ~0.3 for the whole tension term: the
+torque balance acts as the near-hard constraint of the QP the paper compares with (minimise ‖f‖
+subject to τ_ref = −Gᵀf). Evaluated in network units instead (τ/20), the term would weigh ~1/500
+of that and the controller would ignore gravity.
 """
 
 from __future__ import annotations
@@ -15,6 +19,9 @@ L_NET_PER_MM = 1.0 / 100.0
 # G_net = dl_net/dθ = (1/100 per mm)·(1000 mm/m)·G_phys[m/rad] = 10·G_phys; f_net = f/200.
 # Gᵀ_net f_net = (10/200)·Gᵀ_phys f  ->  τ_net = τ[N·m]/20.
 TORQUE_NET_PER_NM = 1000.0 * L_NET_PER_MM * F_NET_PER_N
+# the torque term of L_control: τ in N·mm, and Gᵀf from network-unit G and f scaled to N·mm
+TORQUE_LOSS_PER_NM = 1000.0
+GTF_LOSS_PER_NET = 1.0 / (L_NET_PER_MM * F_NET_PER_N)
 
 _F32 = np.float32
 

@@ -6,20 +6,26 @@ import numpy as np
 import pytest
 import rmae_standin as standin
 
-from rmae import InitParams, RmaeModel, train_initial
+from rmae import InitParams, RmaeModel, TrainReport, blas_threads, train_initial
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _one_blas_thread() -> None:
+    blas_threads(1)  # tiny matrices: threads only cost time
 
 
 @pytest.fixture(scope="session")
-def trained() -> tuple[RmaeModel, object]:
+def trained() -> tuple[RmaeModel, TrainReport]:
     # fewer samples than the default: enough for the algorithm tests, a few seconds to train
-    params = InitParams(n_samples=12000, epochs=40)
+    # the default training (~15 s on an idle core); test_initial_training checks its errors
+    params = InitParams()
     return train_initial(
         "standin", standin.D, standin.M, standin.sample, params, seed=1, show_bar=False
     )
 
 
 @pytest.fixture(scope="session")
-def model(trained: tuple[RmaeModel, object]) -> RmaeModel:
+def model(trained: tuple[RmaeModel, TrainReport]) -> RmaeModel:
     return trained[0]
 
 

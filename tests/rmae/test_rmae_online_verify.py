@@ -1,0 +1,120 @@
+"""Online learning (sample rule, rows, r handling, it learns) and the pull-test state machine."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import rmae_standin as standin
+
+from rmae import (
+    OnlineLearner,
+    OnlineParams,
+    PullTest,
+    RmaeModel,
+    Verdict,
+    VerifyParams,
+    estimate_plain,
+    run_pull_test,
+)
+
+
+def _shifted_lengths(theta: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """The 'real robot': routes differ from the model by a few mm (what online learning fixes)."""
+    return standin.lengths_mm(theta, f) + np.array([4.0, -3.0, 2.0]) * (1.0 + 0.5 * theta)
+
+
+def test_sample_rule_needs_rest_and_distance(fresh: RmaeModel) -> None:
+    lrn = OnlineLearner(fresh, OnlineParams(still_frames=5))
+    th, f = np.array([0.3]), np.array([40.0, 40.0, 40.0])
+    l = standin.lengths_mm(th, f)
+    assert not any(lrn.observe(th, f, l).taken for _ in range(4))  # not yet 5 still frames
+    assert lrn.observe(th, f, l).taken
+    assert not any(lrn.observe(th, f, l).taken for _ in range(10))  # same place: too close
+    moving = [lrn.observe(th + 0.01 * k, f, l + k) for k in range(10)]
+    assert not any(r.taken for r in moving)  # moving: not stationary
+    far = th + 0.2
+    results = [lrn.observe(far, f, standin.lengths_mm(far, f)) for _ in range(6)]
+    assert sum(r.taken for r in results) == 1 and lrn.n_samples == 2
+    lrn.reset()
+    assert lrn.n_samples == 0
+
+
+def test_update_rows_and_rupture_substitution(fresh: RmaeModel, rng: np.random.Generator) -> None:
+    lrn = OnlineLearner(fresh, r=[1, 0, 1])
+    theta, f, l = standin.sample(11, rng)
+    results = [lrn.add_sample(theta[i], f[i], l[i]) for i in range(11)]
+    assert [r.updated for r in results] == [False] * 10 + [True]  # starts above N_thre = 10
+    assert fresh.version == 1
+    rows = lrn.batch_rows()
+    assert rows.shape == (12, 7)  # N_data random + latest + zero; ×3 masks inside update
+    assert np.all(rows[:, 2] == 0.0)  # f of ruptured #2 set to 0
+    assert np.all(rows[-1, [0, 1, 3, 4, 6]] == 0.0)  # the zero sample, bar the substituted l_2
+    assert not np.allclose(rows[:-1, 5], l[lrn.rng.integers(0, 1, 1), 1] / 100.0)
+
+
+def test_online_learning_lowers_estimation_error(
+    fresh: RmaeModel, rng: np.random.Generator
+) -> None:
+    theta_eval = rng.uniform(-0.4, 1.4, (100, 1))
+    f_eval = rng.uniform(10.0, 120.0, (100, 3))
+    l_eval = _shifted_lengths(theta_eval, f_eval)
+
+    def rmse() -> float:
+        return float(np.sqrt(np.mean((estimate_plain(fresh, f_eval, l_eval) - theta_eval) ** 2)))
+
+    before = rmse()
+    lrn = OnlineLearner(fresh, seed=3)
+    theta = rng.uniform(-0.4, 1.4, (150, 1))
+    f = rng.uniform(10.0, 120.0, (150, 3))
+    for i in range(150):
+        lrn.add_sample(theta[i], f[i], _shifted_lengths(theta[i], f[i]))
+    assert rmse() < 0.6 * before, (before, rmse())
+
+
+class _Muscle:
+    """One muscle under stiffness control: tension builds once the wire is taut."""
+
+    def __init__(self, works: bool, l_mm: float, slack_to_mm: float) -> None:
+        self.works, self.l_mm, self.l_ref_mm, self.slack_to_mm = works, l_mm, l_mm, slack_to_mm
+
+    def read_sensors(self) -> tuple[np.ndarray, np.ndarray]:
+        if self.works:  # the wire is taut below slack_to_mm: pulling shortens little, tension rises
+            f = 10.0 + max(0.0, 4.0 * (self.slack_to_mm - self.l_ref_mm))
+            self.l_mm = min(self.l_mm, self.slack_to_mm)
+        else:
+            f = 0.3
+        return np.array([20.0, f, 20.0]), np.array([0.0, self.l_mm, 0.0])
+
+    def send_length(self, i: int, l_ref_mm: float) -> None:
+        assert i == 1
+        self.l_ref_mm = l_ref_mm
+
+    def wait_period(self) -> None:
+        pass
+
+
+@pytest.mark.parametrize(
+    ("works", "l_now", "expected"),
+    [
+        (False, -100.0, Verdict.RUPTURED),
+        (True, -57.0, Verdict.OFFSET),
+        (True, -2.0, Verdict.FALSE_ALARM),
+    ],
+)
+def test_pull_test_classifies(works: bool, l_now: float, expected: Verdict) -> None:
+    plant = _Muscle(works, l_now, slack_to_mm=l_now)
+    verdict, log = run_pull_test(plant, 1, l_ref_before_mm=0.0, params=VerifyParams())
+    assert verdict is expected
+    assert log[0].l_ref_mm == pytest.approx(max(l_now - 10.0, -100.0))
+    if expected is Verdict.RUPTURED:
+        assert len(log) == VerifyParams().settle_frames + 1
+
+
+def test_pull_test_is_non_blocking_and_checks_input() -> None:
+    test = PullTest(1, 0.0)
+    step = test.step([20.0, 15.0, 20.0], [0.0, -1.0, 0.0])
+    assert step.l_ref_mm == pytest.approx(-11.0) and step.verdict is None
+    step = test.step([20.0, 40.0, 20.0], [0.0, -9.0, 0.0])
+    assert step.verdict is Verdict.FALSE_ALARM and test.done
+    with pytest.raises(ValueError):
+        PullTest(1, 0.0).step([1.0, np.nan, 1.0], [0.0, 0.0, 0.0])
