@@ -16,6 +16,7 @@ from schemas._base import (
     NonNegInt,
     TimeNs,
     Version,
+    need_len,
     need_muscle,
     need_muscles,
 )
@@ -69,12 +70,22 @@ class SnapshotInfo(BusMessage):
     r: list[Annotated[int, Field(ge=0, le=1)]]
     sha256: Annotated[str, Field(pattern=r"^[0-9a-f]{64}$")]
 
+    def check(self, spec: RobotSpec) -> None:
+        need_len("r", self.r, spec.M, "M")
+
 
 class SnapshotList(BusMessage):
     """The model-store's snapshots, oldest first."""
 
     SCHEMA: ClassVar[str] = "rmae.SnapshotList"
     snapshots: list[SnapshotInfo] = Field(default_factory=list)
+
+    def check(self, spec: RobotSpec) -> None:
+        for i, info in enumerate(self.snapshots):
+            try:
+                info.check(spec)
+            except MessageCheckError as exc:
+                raise MessageCheckError(f"snapshots.{i}.{exc.field}", exc.reason) from None
 
 
 class RestoreRequest(BusMessage):

@@ -67,6 +67,12 @@ def test_sensor_frame_field_rules(change) -> None:
         (20, {"muscles": [0 + 7]}, "muscles.0"),
         (21, {"muscle": 9}, "muscle"),
         (23, {"muscle": 4}, "muscle"),
+        (16, {"r": [1, 1]}, "r"),
+        (
+            17,
+            {"snapshots": [{**examples(toy_robot())[16].model_dump(), "r": [1]}]},
+            "snapshots.0.r",
+        ),
     ],
 )
 def test_spec_check_names_the_field(index, change, field) -> None:
