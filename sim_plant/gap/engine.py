@@ -59,8 +59,9 @@ def replay(
 @dataclass
 class EngineConfig:
     settle_frames: int = 100
-    max_iters: int = 8
+    max_iters: int = 6
     starts: int = 2
+    budget_per_start: int = 24
 
 
 class TwinEngine:
@@ -132,20 +133,18 @@ class TwinEngine:
         r = r0 + J @ step
         return float(r @ r)
 
-    def _starts(self, cands: tuple[Candidate, ...], warm: FitResult | None,
-                free: list[FreeParam]) -> list[np.ndarray]:  # fmt: skip
-        base = warm.params if warm else {}
+    def _starts(self, cand: Candidate, free: list[FreeParam]) -> list[np.ndarray]:
+        """Screening estimate, probe value, then further out: the cost surface is not convex."""
+        probe = lib.probe(cand)
         guesses = []
         for g in range(self.cfg.starts):
             x = []
             for p in free:
-                if p.key in base:
-                    x.append(base[p.key][p.name])
-                elif g == 0 and p.key in self._estimates:
-                    x.append(self._estimates[p.key][p.name])
+                if g == 0 and cand.key in self._estimates:
+                    x.append(self._estimates[cand.key][p.name])
                 else:
-                    pr = lib.probe(next(c for c in cands if c.key == p.key))[p.name]
-                    x.append(pr if g == 1 else p.nominal + (pr - p.nominal) * (0.5 + g))
+                    far = p.nominal + (probe[p.name] - p.nominal) * (0.5 + g)
+                    x.append(probe[p.name] if g == 1 else far)
             guesses.append(np.array(x))
         return guesses
 
@@ -157,19 +156,28 @@ class TwinEngine:
         return out
 
     def _fit(self, cands: tuple[Candidate, ...], warm: FitResult | None) -> FitResult:
+        """Multi-start on the new candidate with the accepted effects held, then a joint refit
+        of everything from the best start (single-effect estimates absorb the others)."""
         free = [p for c in cands for p in lib.free_params(c)]
+        base = warm.params if warm else {}
+        new = cands[-1]
+        new_free = lib.free_params(new)
 
-        def unpack(x: np.ndarray) -> Params:
-            out: Params = {}
-            for p, v in zip(free, x, strict=True):
+        def unpack(x: np.ndarray, which: list[FreeParam]) -> Params:
+            out: Params = {k: dict(v) for k, v in base.items() if k != new.key}
+            for p, v in zip(which, x, strict=True):
                 out.setdefault(p.key, {})[p.name] = float(v)
             return out
 
-        def residual(x: np.ndarray) -> np.ndarray:
-            return self.train_residual(cands, unpack(x))
-
-        res = fit(free, residual, self._starts(cands, warm, free), max_iters=self.cfg.max_iters)
-        params = unpack(res.values)
+        kw = {"max_iters": self.cfg.max_iters, "budget_per_start": self.cfg.budget_per_start}
+        stage = fit(new_free, lambda x: self.train_residual(cands, unpack(x, new_free)),
+                    self._starts(new, new_free), **kw)  # fmt: skip
+        res = stage
+        if len(free) > len(new_free):
+            x0 = np.array([base[p.key][p.name] if p.key in base else 0.0 for p in free])
+            x0[-len(new_free) :] = stage.values
+            res = fit(free, lambda x: self.train_residual(cands, unpack(x, free)), [x0], **kw)
+        params = unpack(res.values, free)
         ci: Params = {}
         insignificant = []
         for p, v, w in zip(free, res.values, res.ci, strict=True):

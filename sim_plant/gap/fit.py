@@ -107,7 +107,7 @@ def fit(
     max_iters: int = 12,
     rel_step: float = 0.02,
     budget_per_start: int = 40,
-    bound_tol: float = 0.01,
+    bound_tol: float = 0.02,
 ) -> FitOutput:
     """Fit from every start with sysid.optimize (mujoco backend), keep the lowest cost.
 
@@ -149,10 +149,11 @@ def fit(
         best_jac = _jacobian(free, residual, best_x, r0, rel_step) * scale
     J = best_jac / scale
     _cov, ci = sysid.calculate_intervals([r0], J)
-    span = hi - lo
+    # within a small part of the parameter's own scale (not of its range: a damping allowed up
+    # to 50 N m s/rad and fitted at 0.3 is not at the bound 0)
     at_bound = [
         p.label
-        for p, v, s in zip(free, best_x, span, strict=True)
-        if v - p.lo <= bound_tol * s or p.hi - v <= bound_tol * s
+        for p, v in zip(free, best_x, strict=True)
+        if v - p.lo <= bound_tol * p.scale or p.hi - v <= bound_tol * p.scale
     ]
     return FitOutput(best_x, best_cost, np.asarray(ci), at_bound, r0.size, len(starts))

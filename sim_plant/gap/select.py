@@ -71,7 +71,8 @@ class Rules:
 
     min_rel_drop: float = 0.03  # held-out χ²/N must fall by this fraction of its current value
     min_delta_bic: float = 10.0
-    shortlist: int = 4  # candidates fully fitted per round
+    shortlist: int = 4  # candidates fully fitted in the first round
+    shortlist_later: int = 3  # and in later rounds (each fit there refits every accepted effect)
     max_effects: int = 3
     floor_chi2n: float = 1.5  # a held-out gap at or below this is at the noise floor
     tie_rel: float = 0.01  # alternatives within this relative held-out margin are reported as ties
@@ -130,7 +131,7 @@ def _round(
     scores = {c.key: engine.screen(current, c) for c in pool}
     pool.sort(key=lambda c: scores[c.key])
     trials = []
-    for cand in pool[: rules.shortlist]:
+    for cand in pool[: rules.shortlist if k == 0 else rules.shortlist_later]:
         res = engine.fit((*current.candidates, cand), warm=current)
         trials.append(Trial(k, cand, scores[cand.key], res, judge(current, res, rules)))
     return scores, trials
