@@ -18,6 +18,7 @@ _GROUPS: list[tuple[str, str, str | None]] = [
     ("cli.gap", "app", "gap"),
     ("cli.up", "app", None),
     ("cli.record", "app", None),
+    ("cli.analyze", "app", None),
     ("cli.serve", "app", None),
     ("cli.demo", "app", None),
     ("cli.scenario", "app", "scenario"),

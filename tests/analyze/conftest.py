@@ -1,0 +1,38 @@
+"""Fixtures of the analysis tests: one recorded live run (about 10 s) shared by the tests."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from schemas import load_robot
+from schemas.robot import RobotSpec
+
+sys.path.insert(0, str(Path(__file__).parent))
+from live_run import LiveRun, run_live  # noqa: E402
+
+# the live detector's settings (not in the log: AnomalyReport carries the threshold only)
+LIVE_DETECTOR = '{"min_samples": 5, "n_data": 5, "verify_timeout_s": 1.0}'
+
+
+@pytest.fixture(scope="session")
+def elbow1() -> RobotSpec:
+    return load_robot("elbow1")
+
+
+@pytest.fixture(scope="session")
+def endpoint() -> Iterator[str]:
+    from services.runtime.router import free_tcp_endpoint, router
+
+    ep = free_tcp_endpoint()
+    with router([ep]):
+        yield ep
+
+
+@pytest.fixture(scope="session")
+def live(tmp_path_factory: pytest.TempPathFactory, endpoint: str, elbow1: RobotSpec) -> LiveRun:
+    out = tmp_path_factory.mktemp("live") / "live.mcap"
+    return run_live(out, endpoint, elbow1)
