@@ -337,8 +337,9 @@ class ServiceBase:
         reply_cls: type[R],
         timeout_s: float = 2.0,
     ) -> R:
-        """Send a request to ``svc/<service>/<op>`` and decode the first reply."""
-        return request(self._session, keys.svc(self.robot, service, op), msg, reply_cls, timeout_s)
+        """Send a request to ``svc/<service>/<op>``; the reply is checked against our spec."""
+        key = keys.svc(self.robot, service, op)
+        return request(self._session, key, msg, reply_cls, timeout_s, spec=self.spec)
 
 
 def request(
