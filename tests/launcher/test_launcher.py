@@ -12,7 +12,7 @@ from pathlib import Path
 
 import psutil
 import pytest
-from conftest import write_compose
+from launcher_dummies import write_compose
 
 from launcher import ComposeError, Launcher, ServiceDiedError
 from launcher.compose import interpolate
