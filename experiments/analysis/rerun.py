@@ -21,8 +21,6 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Literal
 
-import numpy as np
-
 from experiments.analysis.log import AnalyzeInputError, RecordedLog
 from rmae.errors import RmaeError
 from rmae.model import RmaeModel
@@ -246,6 +244,5 @@ __all__ = [
     "compare_detections",
     "load_model_file",
     "load_params_file",
-    "np",
     "rerun",
 ]
