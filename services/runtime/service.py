@@ -18,18 +18,15 @@ calls ``setup()``. Handlers run on worker threads, never in zenoh callbacks.
 from __future__ import annotations
 
 import logging
-import signal
 import threading
 import time
 from collections.abc import Callable
-from types import FrameType
 from typing import Any, ClassVar, Self, TypeVar
 
 import zenoh
 
 from schemas import keys
 from schemas._base import BusMessage
-from schemas.codec import BusDecodeError, decode, encode, encoding_for
 from schemas.messages import LatchedSpec, ModelUpdate, Reply, RuptureState, SensorFrame, Status
 from schemas.robot import RobotSpec
 from services.runtime.bus import (
@@ -38,9 +35,15 @@ from services.runtime.bus import (
     Latched,
     LatchedInbox,
     Outbox,
-    first_ok,
     reply_with,
-    sample_parts,
+)
+from services.runtime.calls import (
+    RequestError,
+    StopRequested,
+    install_stop_signals,
+    open_session,
+    plain,
+    request,
 )
 from services.runtime.settings import ServiceSettings
 from services.runtime.worker import Counters, Worker
@@ -49,14 +52,6 @@ from services.runtime.zconfig import config_from_settings
 log = logging.getLogger("rmae.runtime")
 M = TypeVar("M", bound=BusMessage)
 R = TypeVar("R", bound=BusMessage)
-
-
-class RequestError(RuntimeError):
-    """A request got no (valid) reply in time."""
-
-
-class StopRequested(RuntimeError):  # noqa: N818 - a signal, not a failure
-    """Raised by waits inside a service when it is being stopped; ``run()`` exits cleanly."""
 
 
 class ServiceBase:
@@ -91,33 +86,10 @@ class ServiceBase:
         return {}
 
     def _open_session(self) -> zenoh.Session | None:
-        """zenoh.open blocks until a router answers; wait for it in a helper thread so that a
-        stop request (SIGTERM) still ends a process whose router never came. None if stopped."""
         conf = config_from_settings(self.settings, self._zenoh_overrides)
-        box: dict[str, Any] = {}
-        done = threading.Event()
-
-        def target() -> None:
-            try:
-                box["session"] = zenoh.open(conf)
-            except BaseException as exc:
-                box["error"] = exc
-            done.set()
-
-        threading.Thread(target=target, name="rmae-open", daemon=True).start()
-        waited = 0.0
-        while not done.wait(0.1):
-            waited += 0.1
-            if self.stop_event.is_set():
-                return None
-            if abs(waited - 2.0) < 0.05:
-                log.warning(
-                    "%s: waiting for a router at %s", self.name, self.settings.zenoh_connect
-                )
-        if "error" in box:
-            raise box["error"]
-        session: zenoh.Session = box["session"]
-        return session
+        return open_session(
+            conf, self.stop_event, f"{self.name}: router at {self.settings.zenoh_connect}"
+        )
 
     def open(self) -> Self:
         """Open the session and declare everything; returns with ``session`` None only if
@@ -342,53 +314,11 @@ class ServiceBase:
         return request(self._session, key, msg, reply_cls, timeout_s, spec=self.spec)
 
 
-def request(
-    session: zenoh.Session,
-    key: str,
-    msg: BusMessage | None,
-    reply_cls: type[R],
-    timeout_s: float = 2.0,
-    spec: RobotSpec | None = None,
-) -> R:
-    """One get on ``key`` with ``msg`` as payload; raises ``RequestError`` without a valid reply."""
-    kwargs: dict[str, Any] = {"timeout": timeout_s}
-    if msg is not None:
-        kwargs["payload"] = encode(msg)
-        kwargs["encoding"] = zenoh.Encoding(encoding_for(type(msg)))
-    sample = first_ok(session.get(key, **kwargs))
-    if sample is None:
-        raise RequestError(f"no reply on {key} within {timeout_s} s")
-    k, payload, encoding = sample_parts(sample)
-    try:
-        if reply_cls is not Reply and encoding == encoding_for(Reply):
-            raise RequestError(f"{key}: {decode(payload, Reply, key=k, encoding=encoding).error}")
-        return decode(payload, reply_cls, key=k, spec=spec, encoding=encoding)
-    except BusDecodeError as err:
-        raise RequestError(str(err)) from err
-
-
-def plain(value: Any) -> Any:
-    """``value`` as msgpack-able plain data: numpy scalars/arrays, tuples, sets, paths ..."""
-    if value is None or isinstance(value, bool | int | float | str | bytes):
-        return value
-    if isinstance(value, dict):
-        return {str(k): plain(v) for k, v in value.items()}
-    if isinstance(value, list | tuple | set | frozenset):
-        return [plain(v) for v in value]
-    tolist = getattr(value, "tolist", None)  # numpy arrays and scalars
-    if callable(tolist):
-        return plain(tolist())
-    return str(value)
-
-
-def install_stop_signals(event: threading.Event) -> None:
-    """SIGTERM and SIGINT set ``event`` (a process that is PID 1 needs this to stop at all)."""
-    if threading.current_thread() is not threading.main_thread():
-        return
-
-    def on_signal(signum: int, frame: FrameType | None) -> None:
-        log.info("signal %d: stopping", signum)
-        event.set()
-
-    signal.signal(signal.SIGTERM, on_signal)
-    signal.signal(signal.SIGINT, on_signal)
+__all__ = [
+    "RequestError",
+    "ServiceBase",
+    "StopRequested",
+    "install_stop_signals",
+    "plain",
+    "request",
+]
