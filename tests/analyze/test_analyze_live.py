@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
-from conftest import LIVE_DETECTOR
+from tests.analyze.conftest import LIVE_DETECTOR
 from live_run import Plan, run_live
 from typer.testing import CliRunner
 

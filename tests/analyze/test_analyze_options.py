@@ -7,7 +7,7 @@ import json
 from dataclasses import replace
 
 import pytest
-from conftest import LIVE_DETECTOR
+from tests.analyze.conftest import LIVE_DETECTOR
 from typer.testing import CliRunner
 
 from cli.main import app
