@@ -73,7 +73,7 @@ class Measured:
 def paper_search() -> ZSearchParams:
     """The paper's z-update loop: only the N_batch candidates along −g/|g| (no extra ones)."""
     if "gauss_newton" in {f.name for f in fields(ZSearchParams)}:
-        return replace(ZSearchParams(), gauss_newton=False)  # type: ignore[call-arg]
+        return replace(ZSearchParams(), gauss_newton=False)
     return ZSearchParams()
 
 

@@ -59,7 +59,8 @@ class NaiveRmae:
         l_pred = self.mod.decode(self._enc("i", th_prev, f, self._zeros(M)))[:, D + M :]
         l = l * rr + l_pred * (1.0 - rr)
         th = self.mod.decode(self._enc("ii", self._zeros(D), f, l))[:, :D]
-        return th.detach().numpy()[0].astype(np.float64) / units.THETA_NET_PER_RAD
+        out: np.ndarray = th.detach().numpy()[0].astype(np.float64) / units.THETA_NET_PER_RAD
+        return out
 
     # ------------------------------------------------------------------ z-update loop
     def _search(
@@ -117,7 +118,8 @@ class NaiveRmae:
         o = out.detach().numpy()[0].astype(np.float64)
         f_p = o[D : D + M] / units.F_NET_PER_N
         l_p = o[D + M :] / units.L_NET_PER_MM
-        return l_p - (f_p - f_bias_n) / k_stiff_n_per_mm
+        l_ref: np.ndarray = l_p - (f_p - f_bias_n) / k_stiff_n_per_mm
+        return l_ref
 
     def estimate_a_prime(
         self, f_cur_n: np.ndarray, l_cur_mm: np.ndarray, r: np.ndarray, params: EstimateParams
@@ -190,7 +192,7 @@ class NaiveOnline:
                 idx = perm[lo : lo + p.batch_size]
                 self.opt.zero_grad()
                 loss = parts_loss(self.n.mod(x[idx]), y[idx], D, M, self.w, keep)
-                loss.backward()
+                loss.backward()  # type: ignore[no-untyped-call]
                 self.opt.step()
                 total += loss.item() * len(idx)
             last = total / y.shape[0]

@@ -112,19 +112,27 @@ def _yes(met: bool | None) -> str:
 
 def table(doc: dict[str, Any], console: Console | None = None) -> Table:
     """The printed table: every figure beside the paper's number, the baseline and the target."""
-    t = Table(title="RMAE bench (median / p99; × = speed-up)", show_lines=False)
-    for col in ("figure", "robot", "median", "p99", "naive", "× naive", "paper", "× paper"):
+    m = doc["machine"]
+    title = (
+        f"RMAE bench {m['date_utc']} on {m['cores_logical']} × {m['cpu']}, load "
+        f"{m['load_average_start']} (wall median / p99, thread-CPU median; × = speed-up)"
+    )
+    t = Table(title=title, show_lines=False)
+    cols = ("figure", "robot", "median", "p99", "cpu med", "naive", "× naive", "paper", "× paper")
+    for col in cols:
         t.add_column(col, justify="left" if col in ("figure", "robot") else "right")
     t.add_column("target")
     t.add_column("met")
     for robot, figs in doc["robots"].items():
         for name, fig in figs.items():
             c = doc["comparison"][robot][name]
+            raw = doc.get("raw", {}).get("robots", {}).get(robot, {}).get(name, {})
             t.add_row(
                 escape(REFERENCES[name].label),
                 robot,
                 _fmt(fig["median"]),
                 _fmt(fig["p99"]),
+                _fmt(raw.get("cpu_median")),
                 _fmt(fig["baseline_median"]),
                 _fmt(c["speedup_vs_baseline"]),
                 c["paper_text"],
@@ -143,6 +151,7 @@ def table(doc: dict[str, Any], console: Console | None = None) -> Table:
             "elbow1",
             _fmt(fig.get("median")),
             _fmt(fig.get("p99")),
+            "–",
             "–",
             "–",
             "–",

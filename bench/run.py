@@ -76,7 +76,7 @@ def _bus(opts: Options, doc: dict[str, Any], say: Callable[[str], None]) -> None
         from bench.bus import measure_bus
 
         say("bus: all services up")
-        result = measure_bus(opts.bus_seconds)
+        result = measure_bus(opts.bus_seconds, opts.plan.train_epochs)
     for key in ("bus_sensor_to_command_ms", "lockstep_rtf"):
         doc[key] = result[key]
         doc[key]["met"] = bus_met(key, result[key])

@@ -3,6 +3,9 @@
 A figure is measured as: ``warmup`` untimed calls, then ``repeats`` timed calls, each timed alone
 with ``perf_counter_ns`` (a call is far longer than the clock's resolution), and summarised by the
 median and the 99th percentile. The raw samples are kept so bench.json holds every number.
+Each call's thread CPU time is recorded too: on a shared, loaded machine the wall time includes
+waiting for a core, the CPU time does not, so the two together say what the code costs and what
+the machine's load added.
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from importlib import metadata
-from time import perf_counter_ns
+from time import perf_counter_ns, thread_time_ns
 from typing import Any
 
 import numpy as np
@@ -28,6 +31,7 @@ class Samples:
     """Raw per-call durations in seconds, with the summary statistics the report uses."""
 
     seconds: list[float] = field(default_factory=list)
+    cpu_seconds: list[float] = field(default_factory=list)
 
     @property
     def median_s(self) -> float:
@@ -36,6 +40,10 @@ class Samples:
     @property
     def p99_s(self) -> float:
         return float(np.percentile(self.seconds, 99))
+
+    @property
+    def cpu_median_s(self) -> float:
+        return float(np.median(self.cpu_seconds))
 
     def scaled(self, unit_per_s: float) -> list[float]:
         return [s * unit_per_s for s in self.seconds]
@@ -57,9 +65,11 @@ def time_calls(
     spent = 0
     limit_ns = None if budget_s is None else budget_s * 1e9
     for k in range(repeats):
+        c0 = thread_time_ns()
         t0 = perf_counter_ns()
         fn()
         dt = perf_counter_ns() - t0
+        out.cpu_seconds.append((thread_time_ns() - c0) * 1e-9)
         out.seconds.append(dt * 1e-9)
         spent += dt
         if limit_ns is not None and spent > limit_ns and k + 1 >= MIN_REPEATS:
@@ -86,6 +96,9 @@ def raw_entry(
         "n_fast": len(fast.seconds),
         "n_baseline": None if baseline is None else len(baseline.seconds),
         "fast": fast.scaled(unit_per_s),
+        "fast_cpu": [c * unit_per_s for c in fast.cpu_seconds],
+        "cpu_median": fast.cpu_median_s * unit_per_s,
+        "baseline_cpu_median": None if baseline is None else baseline.cpu_median_s * unit_per_s,
         "baseline": None if baseline is None else baseline.scaled(unit_per_s),
         "baseline_p99": None if baseline is None else baseline.p99_s * unit_per_s,
     }

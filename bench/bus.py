@@ -1,0 +1,217 @@
+"""The bus figures: the whole system through the launcher, measured from a bus client.
+
+- ``bus_sensor_to_command_ms``: every service up, the sim gateway in real time at 100 Hz; for
+  each sensor frame, the time from its arrival at this client to the arrival of the controller's
+  command that answers it (``answers_seq``). Both arrive through the same router, so the figure is
+  the controller's receive → solve → publish path plus one router hop.
+- ``lockstep_rtf``: the same services with the gateway in lock-step; plant seconds per wall second
+  in one-plant-second windows (median, and the slowest 1 % as p99).
+- ``memory``: RSS of every launched process (router included) at the end of the real-time run.
+
+The model store is seeded with a model trained briefly from the geometric model (the documented
+start of a learner without a model); targets are random postures held for 2 s of plant time.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import psutil
+import zenoh
+
+from bench.core import make_setup
+from schemas import codec, keys
+from schemas.messages import JointTarget, LengthCommand, SensorFrame
+from schemas.robot import RobotSpec
+
+ROBOT = "elbow1"
+HOLD_S = 2.0
+WARMUP_S = 2.0
+
+
+class Probe:
+    """Subscribes to sensors and commands, answers frames with targets, keeps the timings."""
+
+    def __init__(self, session: zenoh.Session, spec: RobotSpec, seed: int = 0) -> None:
+        self.spec = spec
+        self.lock = threading.Lock()
+        self.arrived_ns: dict[int, int] = {}
+        self.latency_ms: list[float] = []
+        # the controller solves once per target, then interpolates: the first command after a
+        # new target carries the solve, so its latency is kept apart as well
+        self.solve_latency_ms: list[float] = []
+        self._solve_after: int | None = None
+        self.frames: list[tuple[int, int]] = []  # (wall ns, plant ns)
+        self.measuring = False
+        self.next_target_ns = 0
+        self.target_seq = 0
+        lo, hi = np.array(spec.joint_ranges_rad()).T
+        self._rng, self._lo, self._hi = np.random.default_rng(seed), lo, hi
+        enc = codec.encoding_for(JointTarget)
+        self._target = session.declare_publisher(
+            keys.target(spec.name), encoding=zenoh.Encoding(enc)
+        )
+        self._subs = [
+            session.declare_subscriber(keys.sensors(spec.name), self._on_sensor),
+            session.declare_subscriber(keys.command(spec.name), self._on_command),
+        ]
+
+    def _on_sensor(self, sample: zenoh.Sample) -> None:
+        now = time.perf_counter_ns()
+        frame = codec.decode(
+            sample.payload.to_bytes(), SensorFrame, key=str(sample.key_expr), spec=self.spec
+        )
+        with self.lock:
+            self.arrived_ns[frame.seq] = now
+            if len(self.arrived_ns) > 4096:
+                self.arrived_ns.pop(next(iter(self.arrived_ns)))
+            if self.measuring:
+                self.frames.append((now, frame.t_ns))
+        if frame.t_ns >= self.next_target_ns:
+            self.next_target_ns = frame.t_ns + int(HOLD_S * 1e9)
+            self._send_target(frame.t_ns)
+            self._solve_after = frame.seq
+
+    def _send_target(self, t_ns: int) -> None:
+        # inner 80 % of each joint's range, as the twin's own benchmark does
+        theta = self._rng.uniform(self._lo, self._hi) * 0.8 + 0.1 * (self._lo + self._hi)
+        self.target_seq += 1
+        msg = JointTarget(seq=self.target_seq, t_ns=t_ns, theta_ref_rad=theta.tolist())
+        self._target.put(codec.encode(msg))
+
+    def _on_command(self, sample: zenoh.Sample) -> None:
+        now = time.perf_counter_ns()
+        cmd = codec.decode(
+            sample.payload.to_bytes(), LengthCommand, key=str(sample.key_expr), spec=self.spec
+        )
+        if cmd.source != "controller":
+            return
+        with self.lock:
+            t0 = self.arrived_ns.get(cmd.answers_seq)
+            if not self.measuring or t0 is None:
+                return
+            self.latency_ms.append((now - t0) * 1e-6)
+            if self._solve_after is not None and cmd.answers_seq > self._solve_after:
+                self.solve_latency_ms.append((now - t0) * 1e-6)
+                self._solve_after = None
+
+    def close(self) -> None:
+        for s in self._subs:
+            s.undeclare()  # type: ignore[no-untyped-call]
+        self._target.undeclare()  # type: ignore[no-untyped-call]
+
+
+def _windows_rtf(frames: list[tuple[int, int]], window_s: float = 1.0) -> list[float]:
+    """Plant seconds per wall second over consecutive windows of ``window_s`` plant seconds."""
+    out, start = [], 0
+    for k in range(1, len(frames)):
+        if (frames[k][1] - frames[start][1]) * 1e-9 >= window_s:
+            wall = (frames[k][0] - frames[start][0]) * 1e-9
+            out.append((frames[k][1] - frames[start][1]) * 1e-9 / wall)
+            start = k
+    return out
+
+
+def _null(reason: str) -> dict[str, Any]:
+    return {"median": None, "p99": None, "reason": reason}
+
+
+def _rss_mib(up: Any) -> dict[str, float]:
+    out = {}
+    for name, alive in up.running().items():
+        if alive:
+            with contextlib.suppress(psutil.Error):
+                out[name] = psutil.Process(up.pid(name)).memory_info().rss / 2**20
+    return out
+
+
+def _run(up: Any, spec: RobotSpec, seconds: float) -> tuple[Probe, dict[str, float]]:
+    from services.scenario.runner import SERVICES
+
+    missing = up.wait_alive(list(SERVICES), robot=spec.name, timeout_s=120.0)
+    if missing:
+        raise RuntimeError(f"services not alive after 120 s: {sorted(missing)}")
+    with up.session() as session:
+        probe = Probe(session, spec)
+        try:
+            time.sleep(WARMUP_S)
+            probe.measuring = True
+            end = time.monotonic() + seconds
+            while time.monotonic() < end:
+                up.check()
+                time.sleep(0.1)
+            probe.measuring = False
+            rss = _rss_mib(up)
+        finally:
+            probe.close()
+    return probe, rss
+
+
+def _launcher(state: Path, lockstep: bool, log: Any) -> Any:
+    from launcher.core import Launcher
+
+    return Launcher(
+        profile="sim", lockstep=lockstep, robot=ROBOT, state_dir=state, log=log, color=False
+    )
+
+
+def _seed_store(up: Any, state_model: Any) -> None:
+    from services.model_store.models import encode_model
+    from services.model_store.store import ModelStore
+
+    state_model.version = 1
+    ModelStore(up.volume_dir("model-store-data") / "models", ROBOT).save_latest(
+        encode_model(state_model, 0, "initial")
+    )
+
+
+def measure_bus(seconds: float, train_epochs: int = 5) -> dict[str, Any]:
+    """Both bus figures and the RSS per service; null figures with a reason on failure."""
+    setup = make_setup(ROBOT, train_epochs=train_epochs)
+    result: dict[str, Any] = {"memory": {}, "raw": {}}
+    with tempfile.TemporaryDirectory(prefix="rmae-bench-") as tmp:
+        for lockstep in (False, True):
+            key = "lockstep_rtf" if lockstep else "bus_sensor_to_command_ms"
+            state = Path(tmp) / ("lockstep" if lockstep else "realtime")
+            log_path = Path(tmp) / f"{state.name}.log"
+            try:
+                with log_path.open("w") as log:
+                    up = _launcher(state, lockstep, log)
+                    _seed_store(up, setup.model.copy())  # before the learner starts
+                    with up:
+                        probe, rss = _run(up, setup.spec, seconds)
+            except Exception as exc:  # a figure that cannot be had is reported, not raised
+                tail = log_path.read_text().splitlines()[-5:] if log_path.exists() else []
+                result[key] = _null(f"{type(exc).__name__}: {exc}; log tail: {tail}")
+                if not lockstep:
+                    result["memory"] = {"services_rss_mib": None, "reason": result[key]["reason"]}
+                continue
+            if lockstep:
+                rtf = _windows_rtf(probe.frames)
+                result[key] = _summary(rtf, slow_tail_low=True, what="lock-step windows")
+                result["raw"][key] = rtf
+                result["raw"]["lockstep_rss_mib"] = rss
+            else:
+                result[key] = _summary(probe.latency_ms, slow_tail_low=False, what="commands")
+                result["raw"][key] = probe.latency_ms
+                result["raw"]["first_command_after_target_ms"] = probe.solve_latency_ms
+                result["raw"]["frames_seen"] = len(probe.arrived_ns)
+                result["memory"] = {"services_rss_mib": rss}
+    return result
+
+
+def _summary(values: list[float], slow_tail_low: bool, what: str) -> dict[str, Any]:
+    if not values:
+        return _null(f"no {what} were observed")
+    q = 1 if slow_tail_low else 99
+    return {
+        "median": float(np.median(values)),
+        "p99": float(np.percentile(values, q)),
+        "n": len(values),
+    }
