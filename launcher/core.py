@@ -16,21 +16,19 @@ reverse start order, then the router), waits ``stop_timeout_s`` and kills what i
 
 from __future__ import annotations
 
-import contextlib
-import ctypes
 import os
 import signal
 import subprocess
 import sys
 import threading
 import time
-from collections import deque
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import IO, Any
 
 from launcher.compose import ComposeError, ServiceDef, load, start_order
 from launcher.logs import LogSink
+from launcher.procs import Proc, signal_group, spawn, terminate
 from services.runtime.router import free_tcp_endpoint
 
 REPO = Path(__file__).resolve().parents[1]
@@ -54,15 +52,6 @@ class ServiceDiedError(RuntimeError):
         self.name = name
         self.returncode = returncode
         self.tail = list(tail)
-
-
-class _Proc:
-    def __init__(self, name: str, popen: subprocess.Popen[str], tail: int = 40) -> None:
-        self.name = name
-        self.popen = popen
-        self.lines: deque[str] = deque(maxlen=tail)
-        self.expected_exit = False
-        self.reader: threading.Thread | None = None
 
 
 class Launcher:
@@ -101,7 +90,7 @@ class Launcher:
             self._base_env["RMAE_LOCKSTEP"] = "true"
         self.services = self._select(services)
         self._sink = LogSink(log or sys.stdout, color)
-        self._procs: dict[str, _Proc] = {}
+        self._procs: dict[str, Proc] = {}
         self._lock = threading.Lock()
         self._failure: ServiceDiedError | None = None
         self.failed = threading.Event()
@@ -151,35 +140,14 @@ class Launcher:
         return cmd
 
     # ------------------------------------------------------------------ lifecycle
-    def _spawn(self, name: str, cmd: list[str], env: dict[str, str]) -> _Proc:
+    def _spawn(self, name: str, cmd: list[str], env: dict[str, str]) -> Proc:
         try:
-            popen = subprocess.Popen(
-                cmd,
-                env=env,
-                cwd=self.cwd,
-                stdout=subprocess.PIPE,
-                stderr=subprocess.STDOUT,
-                stdin=subprocess.DEVNULL,
-                text=True,
-                bufsize=1,
-                start_new_session=True,  # our own signals decide the order of shutdown
-                preexec_fn=_die_with_parent() if _on_main_thread() else None,
-            )
+            proc = spawn(name, cmd, env, self.cwd, self._sink.write)
         except OSError as exc:
             raise ComposeError(f"cannot start {name}: {' '.join(cmd)}: {exc}") from exc
-        proc = _Proc(name, popen)
-        proc.reader = threading.Thread(target=self._pump, args=(proc,), daemon=True)
-        proc.reader.start()
         with self._lock:
             self._procs[name] = proc
         return proc
-
-    def _pump(self, proc: _Proc) -> None:
-        assert proc.popen.stdout is not None
-        for line in proc.popen.stdout:
-            line = line.rstrip("\n")
-            proc.lines.append(line)
-            self._sink.write(proc.name, line)
 
     def _start_router(self) -> None:
         cmd = [sys.executable, "-m", "services.runtime.router", "--listen", self.endpoint]
@@ -236,29 +204,8 @@ class Launcher:
             self._monitor.join(1.0)
         return {name: p.popen.poll() for name, p in self._procs.items()}
 
-    def _terminate(self, procs: list[_Proc]) -> None:
-        for p in procs:
-            p.expected_exit = True
-            _signal_group(p.popen, signal.SIGTERM)
-        deadline = time.monotonic() + self.stop_timeout_s
-        for p in procs:
-            try:
-                p.popen.wait(max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                self._sink.error(f"{p.name} ignored SIGTERM for {self.stop_timeout_s:g} s: killing")
-                _signal_group(p.popen, signal.SIGKILL)
-                try:
-                    p.popen.wait(2.0)
-                except subprocess.TimeoutExpired:
-                    self._sink.error(f"{p.name} (pid {p.popen.pid}) did not die")
-        for p in procs:
-            # leftovers of the service's group (helpers it forked) would hold its output open
-            with contextlib.suppress(ProcessLookupError, PermissionError):
-                os.killpg(p.popen.pid, signal.SIGKILL)
-        reader_deadline = time.monotonic() + 1.0
-        for p in procs:
-            if p.reader is not None:
-                p.reader.join(max(0.0, reader_deadline - time.monotonic()))
+    def _terminate(self, procs: list[Proc]) -> None:
+        terminate(procs, self.stop_timeout_s, self._sink.error)
 
     def __enter__(self) -> Launcher:
         return self.start()
@@ -290,7 +237,7 @@ class Launcher:
         """Deliberately stop one service (not reported as a failure)."""
         proc = self._procs[name]
         proc.expected_exit = True
-        _signal_group(proc.popen, sig)
+        signal_group(proc.popen, sig)
         try:
             return proc.popen.wait(timeout_s)
         except subprocess.TimeoutExpired:
@@ -338,28 +285,3 @@ class Launcher:
         from services.runtime.zconfig import build_config
 
         return zenoh.open(build_config(connect=[self.endpoint], overrides=overrides or None))
-
-
-def _on_main_thread() -> bool:
-    return threading.current_thread() is threading.main_thread()
-
-
-def _die_with_parent() -> Any:
-    """Linux: the child gets SIGTERM when the launching thread dies (a killed launcher leaves
-    no orphans). Only used from the main thread, whose death is the process's."""
-    try:
-        libc = ctypes.CDLL("libc.so.6", use_errno=True)
-    except OSError:
-        return None
-
-    def arm() -> None:
-        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-
-    return arm
-
-
-def _signal_group(popen: subprocess.Popen[str], sig: int) -> None:
-    if popen.poll() is not None:
-        return
-    with contextlib.suppress(ProcessLookupError, PermissionError):
-        os.killpg(popen.pid, sig)

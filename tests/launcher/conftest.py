@@ -5,7 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from launcher_dummies import CRASH, ECHO, STUBBORN
+
+from .launcher_dummies import CRASH, ECHO, STUBBORN
 
 
 @pytest.fixture

@@ -12,13 +12,14 @@ from pathlib import Path
 
 import psutil
 import pytest
-from launcher_dummies import write_compose
 
 from launcher import ComposeError, Launcher, ServiceDiedError
 from launcher.compose import interpolate
 from schemas import keys
 from schemas import messages as m
 from services.runtime import request
+
+from .launcher_dummies import write_compose
 
 REPO = Path(__file__).resolve().parents[2]
 

@@ -6,11 +6,12 @@ import math
 
 import msgpack
 import pytest
-from schemas_examples import examples
 
 from schemas import codec, keys
 from schemas import messages as m
 from schemas.testing import toy_robot
+
+from .schemas_examples import examples
 
 KEY = "rmae/toy/sensors"
 

@@ -5,11 +5,12 @@ from __future__ import annotations
 import msgpack
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from schemas_examples import examples
 
 from schemas import codec
 from schemas import messages as m
 from schemas.testing import toy_robot
+
+from .schemas_examples import examples
 
 SPEC = toy_robot(2, 4)
 EXAMPLES = examples(SPEC)

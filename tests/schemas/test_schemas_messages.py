@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import pytest
 from pydantic import ValidationError
-from schemas_examples import examples
 
 from schemas import messages as m
 from schemas.testing import toy_robot
+
+from .schemas_examples import examples
 
 
 def test_every_message_has_an_example_and_unique_schema() -> None:

@@ -11,12 +11,13 @@ from pathlib import Path
 
 import pytest
 from mcap.reader import make_reader
-from schemas_examples import examples
 
 from schemas import codec, keys
 from schemas import messages as m
 from schemas.recording import BusReader, BusRecord, BusRecorder, read_all
 from schemas.testing import toy_robot
+
+from .schemas_examples import examples
 
 SPEC = toy_robot(2, 4)
 
