@@ -42,6 +42,10 @@ def find(
     robot: RobotOpt,
     measured: Annotated[Path, typer.Option("--measured", help="MCAP recording to explain")],
     out: Annotated[Path, typer.Option("--out", help="directory for report.json/model.json/.md")],
+    candidates: Annotated[
+        str | None,
+        typer.Option("--candidates", help="comma-separated effect names to try (default: all)"),
+    ] = None,
 ) -> None:
     """Replay the measured commands through the nominal twin, name the missing effects, fit them
     and write the report and the corrected model."""
@@ -49,11 +53,20 @@ def find(
     from sim_plant.gap.find import find as run_find
     from sim_plant.gap.stats import GapDataError
 
+    from sim_plant.effects import REGISTRY
+
     spec = _spec(robot)
+    only = None
+    if candidates is not None:
+        only = tuple(n.strip() for n in candidates.split(",") if n.strip())
+        unknown = [n for n in only if n not in REGISTRY]
+        if unknown or not only:
+            msg = f"unknown effects {unknown}; known: {sorted(REGISTRY)}"
+            raise typer.BadParameter(msg, param_hint="--candidates")
     if not measured.is_file():
         raise typer.BadParameter(f"{measured}: no such file", param_hint="--measured")
     try:
-        doc = run_find(spec, read_measured(measured, spec), out)
+        doc = run_find(spec, read_measured(measured, spec), out, only=only)
     except GapDataError as exc:
         raise typer.BadParameter(str(exc), param_hint="--measured") from None
     summary = {k: doc[k] for k in ("verdict", "effects", "held_out_gap_before",

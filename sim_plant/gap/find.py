@@ -51,15 +51,22 @@ def find(
     rules: Rules | None = None,
     config: EngineConfig | None = None,
     exclude: tuple[str, ...] = (),
+    only: tuple[str, ...] | None = None,
 ) -> dict[str, Any]:
-    """Run the whole workflow; write report.json, model.json and report.md into ``out_dir``."""
-    t0 = time.perf_counter()
+    """Run the whole workflow; write report.json, model.json and report.md into ``out_dir``.
+
+    ``only``/``exclude`` narrow the candidate library by effect name (default: all of it).
+    """
+    t0, c0 = time.perf_counter(), time.process_time()
     if m.l_ref_mm.shape[1] != spec.M or m.theta_rad.shape[1] != spec.D:
         raise GapDataError(f"measured data shapes do not match robot {spec.name}")
     sigma = sigma_at_rest(m.values(), rest_mask(m.l_ref_mm))
     train, held = split(len(m.starts))
     engine = TwinEngine(spec, m, sigma, train, held, config)
-    sel = greedy(engine, library(spec, exclude), rules)
+    cands = [c for c in library(spec, exclude) if only is None or c.effect in only]
+    if not cands:
+        raise GapDataError(f"no candidate effects left (only={only}, exclude={exclude})")
+    sel = greedy(engine, cands, rules)
     everything = train + held
     nominal_pred = engine.predict((), {}, everything)
     final_pred = engine.predict(sel.final.candidates, sel.final.params, everything)
@@ -88,6 +95,7 @@ def find(
         "evaluations": engine.evaluations,
         "fit_log": [{"fit": a, "evaluations": b, "seconds": c} for a, b, c in engine.log],
         "seconds": elapsed,
+        "cpu_seconds": time.process_time() - c0,
     }
     if out_dir is not None:
         _write(Path(out_dir), spec, doc, sel, channels, engine, nominal_pred, final_pred)
