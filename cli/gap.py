@@ -49,11 +49,10 @@ def find(
 ) -> None:
     """Replay the measured commands through the nominal twin, name the missing effects, fit them
     and write the report and the corrected model."""
+    from sim_plant.effects import REGISTRY
     from sim_plant.gap.data import read_measured
     from sim_plant.gap.find import find as run_find
     from sim_plant.gap.stats import GapDataError
-
-    from sim_plant.effects import REGISTRY
 
     spec = _spec(robot)
     only = None

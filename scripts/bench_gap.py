@@ -132,9 +132,10 @@ def main() -> None:
     with Pool(args.jobs) as pool:
         for r in pool.imap_unordered(run_case, todo):
             results.append(r)
+            ok = "OK " if r["identified"] else "BAD"
             print(f"{'+'.join(r['hidden']) or 'none':42s} seed {r['seed']}  {r['verdict']:11s} "
-                  f"{'OK ' if r['identified'] else 'BAD'} held {r['held_before']:8.2f} -> "
-                  f"{r['held_after']:5.2f}  find {r['find_s']:6.1f} s  {r['note']}", flush=True)  # fmt: skip
+                  f"{ok} held {r['held_before']:8.2f} -> {r['held_after']:5.2f}  "
+                  f"find {r['find_s']:6.1f} s  {r['note']}", flush=True)  # fmt: skip
             with open(args.out, "w") as f:
                 json.dump({"robot": args.robot, "results": results}, f, indent=1)
     n_ok = sum(r["identified"] for r in results)
