@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager, nullcontext
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -14,12 +16,15 @@ DEFAULT_OUT = Path("runs/demo")
 @app.command("demo")
 def demo(
     robot: Annotated[str, typer.Option(help="elbow1 or arm5")] = "elbow1",
-    rupture: Annotated[str, typer.Option(help="MUSCLE:a|b[@T_S][:OFFSET_MM], T_S plant s")] = "2:a",
+    rupture: Annotated[str, typer.Option(help="MUSCLE:a|b\\[@T_S]\\[:OFFSET_MM], T_S plant s")] = "2:a",
     lockstep: Annotated[bool, typer.Option("--lockstep/--realtime", help="lock-step time")] = True,
     out: Annotated[Path, typer.Option("--out", help="output folder")] = DEFAULT_OUT,
     seed: Annotated[int, typer.Option(help="seeds the targets")] = 0,
     learn_s: Annotated[float, typer.Option(help="least plant time of learning motion")] = 40.0,
     relearn_s: Annotated[float, typer.Option(help="plant time of relearning")] = 30.0,
+    gateway: Annotated[
+        str, typer.Option(help="sim: the MuJoCo twin; ros2: an emulated ROS 2 robot (rmw_zenoh)")
+    ] = "sim",
 ) -> None:
     """Initial training, online learning, a rupture, detection, verification, relearning."""
     from schemas.robots import load_robot
@@ -30,15 +35,52 @@ def demo(
         RuptureSpec.parse(rupture, load_robot(robot))
     except (RuptureSpecError, KeyError) as exc:
         raise typer.BadParameter(str(exc)) from None
+    if gateway not in ("sim", "ros2"):
+        raise typer.BadParameter(f"{gateway!r} is not sim or ros2", param_hint="--gateway")
+    robot_side = _ros2_robot(robot, lockstep, seed) if gateway == "ros2" else nullcontext({})
     try:
-        run_demo(
-            robot,
-            rupture,
-            lockstep,
-            out,
-            seed=seed,
-            plan_kw={"learn_s": learn_s, "relearn_s": relearn_s},
-        )
+        with robot_side as hw:
+            run_demo(
+                robot,
+                rupture,
+                lockstep,
+                out,
+                seed=seed,
+                plan_kw={"learn_s": learn_s, "relearn_s": relearn_s},
+                **hw,
+            )
     except ScenarioFailedError as exc:
         typer.echo(f"demo failed: {exc}", err=True)
         raise typer.Exit(1) from None
+
+
+@contextmanager
+def _ros2_robot(robot: str, lockstep: bool, seed: int) -> Iterator[dict[str, Any]]:
+    """The robot of ``--gateway ros2``: a ROS 2 driver emulated over rmw_zenoh on its own router.
+
+    The system runs compose's hw profile (the ``ros2`` backend, told the robot's router through
+    RMAE_ROS2_ZENOH_CONNECT) and sees the robot only through its ROS topics; the planned rupture
+    is made inside the emulator's twin, so the system must find it in the data.
+    """
+    import zenoh
+
+    from hw_gateway.ros2.emulator import EmulatorSettings, RobotEmulator
+    from hw_gateway.ros2.node import zenoh_config
+    from schemas.messages import Reply, SimRuptureRequest
+    from schemas.robots import load_robot
+    from services.runtime.router import free_tcp_endpoint, router
+
+    endpoint = free_tcp_endpoint()
+    settings = EmulatorSettings(robot=robot, twin="sim", twin_fields={"seed": seed},
+                                lockstep=lockstep, zenoh_connect=[endpoint])  # fmt: skip
+    with router([endpoint]), zenoh.open(zenoh_config("client", [endpoint])) as session:
+        emu = RobotEmulator(settings, load_robot(robot), session).start()
+
+        def inject(req: SimRuptureRequest) -> Reply:
+            emu.inject_rupture(req.muscle, req.kind, req.offset_mm)
+            return Reply(ok=True, detail={"injected_by": "ros2 robot emulator"})
+
+        try:
+            yield {"profile": "hw", "env": {"RMAE_ROS2_ZENOH_CONNECT": endpoint}, "inject": inject}
+        finally:
+            emu.stop()

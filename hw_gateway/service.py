@@ -25,6 +25,7 @@ from schemas.messages import (
     LatchedSpec,
     LengthCommand,
     Reply,
+    RuptureState,
     SensorFrame,
     SetOffsetRequest,
     SimEffectRequest,
@@ -62,6 +63,8 @@ class GatewayService(ServiceBase):
         self.spec_out.put(LatchedSpec(spec=self.spec))
         self.frames_out = self.publisher(keys.sensors(r), SensorFrame)
         self.subscribe(keys.command(r), LengthCommand, self.on_command)
+        # followed for the status only: the gateway reports the rupture-state version it has seen
+        self.subscribe_latched(keys.rupture(r), RuptureState, lambda _state: None)
         self.serve("authority", AuthorityRequest, self.on_authority)
         self.serve("set_offset", SetOffsetRequest, self.on_set_offset)
         if self.core.sim_controls() is not None:

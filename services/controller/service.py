@@ -12,7 +12,7 @@ from rmae.model import RmaeModel
 from schemas import keys
 from schemas.messages import JointTarget, LengthCommand, RuptureState, SensorFrame
 from services.controller.core import ControllerCore
-from services.model_store.models import follow
+from services.model_store.models import SPEC_WAIT_S, follow, wait_spec
 from services.runtime import ServiceBase, ServiceSettings, service_config
 
 log = logging.getLogger("services.controller")
@@ -34,7 +34,7 @@ class ControllerService(ServiceBase):
         self.core: ControllerCore | None = None
 
     def setup(self) -> None:
-        spec = self.wait_for_spec(10.0)
+        spec = wait_spec(self, SPEC_WAIT_S)
         self.core = ControllerCore(spec, use_rupture=self.cs.use_rupture, move_s=self.cs.move_s)
         r = self.robot
         self.out = self.publisher(keys.command(r), LengthCommand)

@@ -13,7 +13,7 @@ from rmae.params import DetectParams
 from schemas import keys
 from schemas.messages import AnomalyReport, RuptureState, SensorFrame
 from services.detector.core import DetectorCore
-from services.model_store.models import follow
+from services.model_store.models import SPEC_WAIT_S, follow, wait_spec
 from services.runtime import ServiceBase, ServiceSettings, service_config
 
 log = logging.getLogger("services.detector")
@@ -40,7 +40,7 @@ class DetectorService(ServiceBase):
         s = self.ds
         params = DetectParams(n_data=s.n_data, c_thre=s.c_thre, min_samples=s.min_samples)
         self.core = DetectorCore(
-            self.wait_for_spec(10.0), params, verify_timeout_s=s.verify_timeout_s
+            wait_spec(self, SPEC_WAIT_S), params, verify_timeout_s=s.verify_timeout_s
         )
         self.out = self.publisher(keys.anomaly(self.robot), AnomalyReport)
         follow(self, self.on_model, self.on_rupture)

@@ -12,7 +12,7 @@ from rmae.model import RmaeModel
 from schemas import keys
 from schemas.messages import Estimate, RuptureState, SensorFrame
 from services.estimator.core import EstimatorCore
-from services.model_store.models import follow
+from services.model_store.models import SPEC_WAIT_S, follow, wait_spec
 from services.runtime import ServiceBase, ServiceSettings, service_config
 
 log = logging.getLogger("services.estimator")
@@ -33,7 +33,7 @@ class EstimatorService(ServiceBase):
         self.core: EstimatorCore | None = None
 
     def setup(self) -> None:
-        self.core = EstimatorCore(self.wait_for_spec(10.0), method=self.es.method)
+        self.core = EstimatorCore(wait_spec(self, SPEC_WAIT_S), method=self.es.method)
         self.out = self.publisher(keys.estimate(self.robot), Estimate)
         follow(self, self.on_model, self.on_rupture)
         self.subscribe(keys.sensors(self.robot), SensorFrame, self.on_frame, capacity=8)

@@ -29,7 +29,14 @@ from schemas.messages import (
     SnapshotRequest,
 )
 from services.learner.core import LearnerCore
-from services.model_store.models import ModelRejectedError, decode_model, encode_model, follow
+from services.model_store.models import (
+    SPEC_WAIT_S,
+    ModelRejectedError,
+    decode_model,
+    encode_model,
+    follow,
+    wait_spec,
+)
 from services.runtime import RequestError, ServiceBase, ServiceSettings, service_config
 
 log = logging.getLogger("services.learner")
@@ -58,7 +65,7 @@ class LearnerService(ServiceBase):
         self._boot: threading.Thread | None = None
 
     def setup(self) -> None:
-        spec = self.wait_for_spec(10.0)
+        spec = wait_spec(self, SPEC_WAIT_S)
         params = replace(
             OnlineParams(),
             n_thre=self.ls.online_n_thre,
@@ -76,7 +83,7 @@ class LearnerService(ServiceBase):
 
     # --- the first model -----------------------------------------------------------------------
     def _start_model(self) -> None:
-        spec = self.wait_for_spec(10.0)
+        spec = wait_spec(self, SPEC_WAIT_S)
         update = self._from_store()
         if update is not None:
             try:
@@ -147,7 +154,7 @@ class LearnerService(ServiceBase):
     # --- handlers ------------------------------------------------------------------------------
     def on_load_model(self, update: ModelUpdate) -> Reply:
         """A restored snapshot: it becomes the current model under the next version."""
-        model = decode_model(update, self.wait_for_spec(5.0))
+        model = decode_model(update, wait_spec(self, 5.0))
         with self.lock:
             assert self.core is not None
             current = self.core.model.version if self.core.model is not None else 0

@@ -7,6 +7,7 @@ for another robot (name, D, M) or with a bad checksum with ``ModelRejectedError`
 from __future__ import annotations
 
 import logging
+import time
 from collections.abc import Callable
 from typing import Any, Literal
 
@@ -15,8 +16,13 @@ from rmae.model import RmaeModel
 from schemas import keys
 from schemas.messages import ModelUpdate, RuptureState
 from schemas.robot import RobotSpec
+from services.runtime import RequestError
 
 log = logging.getLogger("services.models")
+
+# how long a service waits for the gateway's latched spec at start: processes start together and
+# the gateway (MuJoCo, torch imports) can take many seconds on a loaded machine
+SPEC_WAIT_S = 60.0
 
 
 class ModelRejectedError(ValueError):
@@ -51,6 +57,22 @@ def decode_model(update: ModelUpdate, spec: RobotSpec) -> RmaeModel:
     return model
 
 
+def wait_spec(service: Any, timeout_s: float = SPEC_WAIT_S) -> RobotSpec:
+    """``service.wait_for_spec`` retried until ``timeout_s``.
+
+    The runtime's latched inbox signals a value before its handler has stored the spec, so one
+    ``wait_for_spec`` call can return empty-handed a moment before the spec is there.
+    """
+    end = time.monotonic() + timeout_s
+    while True:
+        try:
+            return service.wait_for_spec(min(1.0, max(0.01, end - time.monotonic())))  # type: ignore[no-any-return]
+        except RequestError:
+            if time.monotonic() >= end:
+                raise
+            time.sleep(0.02)
+
+
 def follow(
     service: Any,
     on_model: Callable[[RmaeModel], None] | None,
@@ -63,7 +85,7 @@ def follow(
     robot = service.robot
 
     def model_in(update: ModelUpdate) -> None:
-        spec = service.wait_for_spec(5.0)
+        spec = wait_spec(service, 5.0)
         try:
             model = decode_model(update, spec)
         except ModelRejectedError as exc:

@@ -28,6 +28,7 @@ from schemas.messages import (
     SnapshotRequest,
 )
 from services.detector.core import new_breaks
+from services.model_store.models import SPEC_WAIT_S, wait_spec
 from services.model_store.store import (
     ModelStore,
     SnapshotNotFoundError,
@@ -57,7 +58,7 @@ class ModelStoreService(ServiceBase):
         self.corrupt = 0
 
     def setup(self) -> None:
-        self.wait_for_spec(10.0)
+        wait_spec(self, SPEC_WAIT_S)
         try:
             self.latest = self.store.latest()
         except StoreCorruptError as exc:

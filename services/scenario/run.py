@@ -14,7 +14,7 @@ from typing import Any
 from schemas.robots import load_robot
 from services.scenario.plan import RuptureSpec, ScenarioPlan, build_plan
 from services.scenario.report import build_summary, metrics_text, timeline_text, write_outputs
-from services.scenario.runner import SERVICES, ScenarioRunner, ScenarioSettings
+from services.scenario.runner import SERVICES, Injector, ScenarioRunner, ScenarioSettings
 
 log = logging.getLogger("services.scenario")
 
@@ -31,10 +31,11 @@ def run_scenario(
     run_timeout_s: float = 900.0,
     alive_check: Any = None,
     echo: Any = print,
+    inject: Injector | None = None,
 ) -> dict[str, Any]:
     """Drive ``plan`` on the bus of ``settings``; returns the summary (and writes ``out``)."""
     wall0 = time.monotonic()
-    with ScenarioRunner(settings, plan) as runner:
+    with ScenarioRunner(settings, plan, inject=inject) as runner:
         waited = runner.wait_ready(ready_timeout_s)
         echo(f"system ready after {waited:.1f} s (model v{runner.model_versions[-1][1]})")
         runner.start_driving()
@@ -61,15 +62,15 @@ def run_scenario(
             },
             "model_versions_published": len(runner.model_versions),
         }
-        summary_extra = {k: extra[k] for k in ("wall_s_total", "plant_s", "real_time_factor")}
-        echo(timeline_text(summary))
-        echo(metrics_text(summary))
-        echo(f"plant {plant_s:.1f} s in {wall:.1f} s wall ({extra['real_time_factor']}x)")
-        if out is not None:
-            write_outputs(out, summary, runner.series, extra)
-            echo(f"wrote {out / 'summary.json'} and {out / 'report.md'}")
-        summary["_run"] = summary_extra
-        return summary
+    # the runner is closed: no handler appends to its traces while they are plotted
+    echo(timeline_text(summary))
+    echo(metrics_text(summary))
+    echo(f"plant {plant_s:.1f} s in {wall:.1f} s wall ({extra['real_time_factor']}x)")
+    if out is not None:
+        write_outputs(out, summary, runner.series, extra)
+        echo(f"wrote {out / 'summary.json'} and {out / 'report.md'}")
+    summary["_run"] = {k: extra[k] for k in ("wall_s_total", "plant_s", "real_time_factor")}
+    return summary
 
 
 def run_demo(
@@ -81,6 +82,8 @@ def run_demo(
     env: dict[str, str] | None = None,
     plan_kw: dict[str, Any] | None = None,
     echo: Any = print,
+    profile: str = "sim",
+    inject: Injector | None = None,
 ) -> dict[str, Any]:
     """The whole system through the launcher on ``robot`` with ``rupture`` (``MUSCLE:a|b@T_S``)."""
     from launcher.core import Launcher
@@ -92,7 +95,7 @@ def run_demo(
     state = out / "state"
     with (out / "services.log").open("w") as log_file:
         launcher = Launcher(
-            profile="sim",
+            profile=profile,
             lockstep=lockstep,
             robot=robot,
             env=env or {},
@@ -109,6 +112,8 @@ def run_demo(
             if missing:
                 raise ScenarioFailedError(f"services not alive after 60 s: {sorted(missing)}")
             settings = ScenarioSettings(robot=robot, zenoh_connect=[launcher.endpoint])
-            summary = run_scenario(settings, plan, out, alive_check=launcher.check, echo=echo)
+            summary = run_scenario(
+                settings, plan, out, alive_check=launcher.check, echo=echo, inject=inject
+            )
     (out / "summary.json").touch()
     return summary

@@ -12,6 +12,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -31,11 +32,15 @@ from schemas.messages import (
     SnapshotRequest,
     Status,
 )
+from services.model_store.models import wait_spec
 from services.runtime import RequestError, ServiceBase, ServiceSettings, service_config
 from services.scenario.metrics import ErrorBook, Timeline
 from services.scenario.plan import EVAL_PHASES, ScenarioPlan, Target
 
 log = logging.getLogger("services.scenario")
+
+# makes the planned rupture somewhere other than the sim gateway (e.g. inside a robot emulator)
+Injector = Callable[[SimRuptureRequest], Reply]
 
 SERVICES = ("gateway", "model_store", "learner", "controller", "estimator", "detector", "verifier")
 
@@ -68,9 +73,16 @@ class Series:
 class ScenarioRunner(ServiceBase):
     name = "scenario"
 
-    def __init__(self, settings: ScenarioSettings, plan: ScenarioPlan, **kw: Any) -> None:
+    def __init__(
+        self,
+        settings: ScenarioSettings,
+        plan: ScenarioPlan,
+        inject: Injector | None = None,
+        **kw: Any,
+    ) -> None:
         super().__init__(settings, **kw)
         self.plan = plan
+        self.inject = inject  # how the rupture is made; None: the sim gateway's sim_rupture
         self.timeline = Timeline()
         self.book = ErrorBook()
         self.series = Series()
@@ -93,7 +105,7 @@ class ScenarioRunner(ServiceBase):
 
     # --- wiring --------------------------------------------------------------------------------
     def setup(self) -> None:
-        self.wait_for_spec(30.0)
+        wait_spec(self, 60.0)
         r = self.robot
         self.targets = self.publisher(keys.target(r), JointTarget)
         self.subscribe_latched(keys.model(r), ModelUpdate, self.on_model)
@@ -224,7 +236,10 @@ class ScenarioRunner(ServiceBase):
 
     def _inject(self, req: SimRuptureRequest, t: float) -> None:
         try:
-            reply = self.request("gateway", "sim_rupture", req, Reply, timeout_s=5.0)
+            if self.inject is not None:
+                reply = self.inject(req)
+            else:
+                reply = self.request("gateway", "sim_rupture", req, Reply, timeout_s=5.0)
             ok, err = reply.ok, reply.error
         except RequestError as exc:
             ok, err = False, str(exc)

@@ -82,7 +82,7 @@ class VerifierCore:
         todo = [n for n in report.flagged if r[self.spec.muscle_index(n)] == 1]
         if not todo or self.busy:
             return []
-        return self.start(todo, f"anomaly at t={t_s:.2f} s on {todo}")
+        return self.start(todo, f"anomaly on {todo}")
 
     def start(self, muscles: list[int], reason: str) -> list[Action]:
         if self.busy:

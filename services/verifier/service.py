@@ -25,7 +25,7 @@ from schemas.messages import (
     SnapshotRequest,
     VerifyRequest,
 )
-from services.model_store.models import follow
+from services.model_store.models import SPEC_WAIT_S, follow, wait_spec
 from services.runtime import RequestError, ServiceBase, ServiceSettings, service_config
 from services.verifier.core import Action, VerifierCore
 
@@ -47,7 +47,7 @@ class VerifierService(ServiceBase):
         self.core: VerifierCore | None = None
 
     def setup(self) -> None:
-        self.core = VerifierCore.for_spec(self.wait_for_spec(10.0))
+        self.core = VerifierCore.for_spec(wait_spec(self, SPEC_WAIT_S))
         r = self.robot
         self.state_out = self.latched(keys.rupture(r), RuptureState)
         self.cmd_out = self.publisher(keys.command(r), LengthCommand)

@@ -1,0 +1,102 @@
+"""The whole system through the launcher, lock-step on elbow1: the rupture protocol end to end."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from launcher.core import Launcher
+from schemas import keys
+from schemas.messages import SnapshotList, SnapshotRequest, Status
+from schemas.robots import load_robot
+from services.runtime import RequestError, request
+from services.scenario.plan import RuptureSpec, build_plan
+from services.scenario.run import run_scenario
+from services.scenario.runner import SERVICES, ScenarioSettings
+from tests.system.conftest import FAST_ENV, seed_store
+
+pytestmark = pytest.mark.slow
+
+
+def _launch(tmp_path, update):
+    state = tmp_path / "state"
+    seed_store(state, update)
+    log = (tmp_path / "services.log").open("w")
+    return Launcher(profile="sim", lockstep=True, robot="elbow1", env=FAST_ENV, state_dir=state,
+                    log=log, color=False)
+
+
+def _run(up, plan, out):
+    missing = up.wait_alive(list(SERVICES), robot="elbow1", timeout_s=60.0)
+    assert not missing, f"not alive: {missing}"
+    settings = ScenarioSettings(robot="elbow1", zenoh_connect=[up.endpoint])
+    return run_scenario(settings, plan, out, alive_check=up.check, echo=lambda *_: None)
+
+
+def _status(session, name):
+    return request(session, keys.status("elbow1", name), None, Status, timeout_s=2.0)
+
+
+def _field(session, name, get):
+    """A status field, or None while the service does not answer."""
+    try:
+        return get(_status(session, name))
+    except RequestError:
+        return None
+
+
+def _wait(pred, timeout_s):
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def test_rupture_a_detected_classified_and_relearned(tmp_path, elbow1_update):
+    spec = load_robot("elbow1")
+    plan = build_plan(spec, RuptureSpec(2, "a"), seed=1, learn_s=20.0, relearn_s=30.0)
+    with _launch(tmp_path, elbow1_update) as up:
+        s = _run(up, plan, tmp_path / "out")
+        assert s["false_alarms_before_rupture"] == 0
+        assert s["rupture"]["verdict"] == "a"
+        assert s["rupture"]["detected_at_s"] is not None
+        assert s["rupture"]["verified_at_s"] >= s["rupture"]["detected_at_s"]
+        assert set(s["rupture_state_version_seen"].values()) == {1}, s["rupture_state_version_seen"]
+        ctl = s["rmse_control_rad"]
+        assert ctl["after_rupture"] is not None, "control continues after the rupture"
+        assert ctl["after_relearning"] <= 2.0 * ctl["before_rupture"], ctl
+        with up.session() as session:
+            snaps = request(session, keys.svc("elbow1", "model_store", "list"),
+                            SnapshotRequest(reason="list"), SnapshotList)
+            assert len(snaps.snapshots) == 1 and snaps.snapshots[0].r == [1, 0, 1]
+            # the controller is killed: the gateway's watchdog holds; restarted, it resumes
+            up.kill("controller")
+            assert _wait(lambda: _status(session, "gateway").detail["watchdog_holding"], 10.0)
+            up.restart("controller")
+            assert _wait(lambda: _field(session, "controller", lambda st: st) is not None, 60.0)
+            t_up = time.monotonic()
+            # once it answers, the latched model and rupture state reach it within 1 s
+            assert _wait(lambda: _field(session, "controller", lambda st: st.rupture_version) == 1
+                         and _field(session, "controller", lambda st: st.model_version), 1.0)
+            assert time.monotonic() - t_up <= 1.0
+            assert _wait(lambda: not _status(session, "gateway").detail["watchdog_holding"], 5.0)
+    assert (tmp_path / "out" / "summary.json").exists()
+
+
+def test_rupture_b_classified_and_offset_reinitialised(tmp_path, elbow1_update):
+    spec = load_robot("elbow1")
+    plan = build_plan(spec, RuptureSpec(2, "b", offset_mm=60.0), seed=2, learn_s=20.0,
+                      relearn_s=3.0)
+    with _launch(tmp_path, elbow1_update) as up:
+        s = _run(up, plan, tmp_path / "out")
+        assert s["false_alarms_before_rupture"] == 0
+        assert s["rupture"]["verdict"] == "b"
+        with up.session() as session:
+            gw = _status(session, "gateway")
+            assert "2" in gw.detail["offsets_mm"], "the offset was re-initialised at the gateway"
+        state = [e for e in s["timeline"] if e["event"] == "rupture_state"][-1]["detail"]
+        assert state["states"][1] == "b"
+        assert abs(state["offsets_mm"][1]) > 20.0  # the correction undoes most of the 60 mm
