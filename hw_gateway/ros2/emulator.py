@@ -146,6 +146,13 @@ class RobotEmulator:
         if self.twin.state.value != "finalized":
             self.twin.shutdown()
 
+    def inject_rupture(
+        self, number: int, kind: Literal["a", "b"] = "a", offset_mm: float = 0.0
+    ) -> None:
+        """Rupture muscle ``number`` at the twin's next period, on the loop thread like the
+        scheduled ruptures (an experimenter's hand on the robot; the gateway is not told)."""
+        self._pending.insert(0, RuptureAt(number=number, kind=kind, at_s=0.0, offset_mm=offset_mm))
+
     @property
     def running(self) -> bool:
         return self._thread.is_alive()
