@@ -6,9 +6,12 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
+
+if TYPE_CHECKING:
+    from launcher import Launcher
 
 app = typer.Typer(no_args_is_help=False)
 
@@ -21,6 +24,29 @@ def _parse_env(items: list[str]) -> dict[str, str]:
             raise typer.BadParameter(f"{item!r} is not KEY=VALUE", param_hint="--env")
         env[key] = value
     return env
+
+
+def _print_statuses(launcher: Launcher) -> None:
+    """One line per live service: counters and versions, as a record of the run."""
+    from schemas import keys
+    from schemas.messages import Status
+    from services.runtime import request
+
+    robot = launcher.robot
+    with launcher.session() as session:
+        replies = session.liveliness().get(keys.alive_all(robot), timeout=1.0)
+        names = sorted(str(r.ok.key_expr).rsplit("/", 1)[-1] for r in replies if r.ok)
+        for name in names:
+            try:
+                st = request(session, keys.status(robot, name), None, Status, 1.0)
+            except Exception as exc:
+                typer.echo(f"  {name:<12} no status: {exc}", err=True)
+                continue
+            typer.echo(
+                f"  {name:<12} in {st.msgs_in:>7}  out {st.msgs_out:>7}  rejects {st.rejects}  "
+                f"model v{st.model_version}  rupture v{st.rupture_version}",
+                err=True,
+            )
 
 
 @app.command()
@@ -74,6 +100,7 @@ def up(
                 if deadline is not None and time.monotonic() >= deadline:
                     break
                 stop.wait(0.2)
+            _print_statuses(launcher)
     except Exception as exc:  # a process that could not start at all
         typer.echo(f"rmae up: {exc}", err=True)
         raise typer.Exit(1) from None

@@ -271,6 +271,11 @@ class Launcher:
                     time.sleep(0.1)
         return missing
 
+    @property
+    def robot(self) -> str:
+        """The robot the services run for (their ``RMAE_ROBOT``)."""
+        return self._robot()
+
     def _robot(self) -> str:
         for service in self.services:
             robot = self.environment_of(service).get("RMAE_ROBOT")

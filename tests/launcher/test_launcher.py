@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -161,13 +162,15 @@ def test_rmae_up_stops_cleanly_on_sigint(project: Path) -> None:
     try:
         seen: list[str] = []
         end = time.monotonic() + 20
-        while time.monotonic() < end and sum("starting" in x for x in seen) < 2:
+        while time.monotonic() < end and sum("up on robot toy" in x for x in seen) < 2:
             seen.append(proc.stdout.readline())  # type: ignore[union-attr]
-        assert sum("echo" in x and "starting" in x for x in seen) == 2
+        assert sum(f"echo {n} starting" in x for x in seen for n in ("alpha", "beta")) == 2
+        assert sum("up on robot toy" in x for x in seen) == 2
         proc.send_signal(signal.SIGINT)
         rest, _ = proc.communicate(timeout=20)
         assert proc.returncode == 0, rest
         assert "all stopped" in rest
+        assert re.search(r"alpha +in +\d+ +out +\d+ +rejects \{\}", rest), rest
     finally:
         if proc.poll() is None:
             proc.kill()
