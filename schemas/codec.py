@@ -88,9 +88,17 @@ def _unpack(key: str, schema: str, payload: bytes) -> dict[str, Any]:
 
 
 def _first_error(exc: ValidationError) -> tuple[str, str]:
-    err = exc.errors(include_url=False, include_input=False)[0]
+    err = exc.errors(include_url=False, include_input=True)[0]
     field = ".".join(str(p) for p in err["loc"]) or "<message>"
-    return field, f"{err['type']}: {err['msg']}"[:300]
+    got = ""
+    if err["type"] not in ("missing", "extra_forbidden") and not isinstance(err["input"], dict):
+        got = f" (got {_short(err['input'])})"
+    return field, f"{err['type']}: {err['msg']}{got}"[:300]
+
+
+def _short(value: object, limit: int = 40) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def decode(
