@@ -71,7 +71,9 @@ class WrapUse(_Frozen):
 
     wrap: str
     after_point: int = Field(ge=0)
-    sidesite_m: Vec3 = Field(description="side hint in the wrap's body frame [m], outside the cylinder")
+    sidesite_m: Vec3 = Field(
+        description="side hint in the wrap's body frame [m], outside the cylinder"
+    )
 
 
 class ElasticLaw(_Frozen):
@@ -96,7 +98,9 @@ class MotorSpec(_Frozen):
     armature_kg: float = Field(1.0, gt=0.0, description="effective winding inertia [kg]")
     damping_ns_per_m: float = Field(100.0, ge=0.0, description="winding damping [N s/m]")
     frictionloss_n: float = Field(0.5, ge=0.0, description="winding dry friction [N]")
-    travel_mm: tuple[float, float] = Field((-250.0, 250.0), description="hard stops of the winding [mm]")
+    travel_mm: tuple[float, float] = Field(
+        (-250.0, 250.0), description="hard stops of the winding [mm]"
+    )
 
 
 class MuscleSpec(_Frozen):
@@ -108,7 +112,9 @@ class MuscleSpec(_Frozen):
     wraps: list[WrapUse] = Field(default_factory=list)
     elastic: ElasticLaw
     rupturable: bool = Field(False, description="the robot stays controllable without this muscle")
-    routing_friction_n: float = Field(1.0, ge=0.0, description="baseline Coulomb friction along the route [N]")
+    routing_friction_n: float = Field(
+        1.0, ge=0.0, description="baseline Coulomb friction along the route [N]"
+    )
     length_origin_mm: float = Field(
         description="encoder origin: l_mm = route length [mm] − stretch [mm] − length_origin_mm"
     )
@@ -118,15 +124,25 @@ class MuscleSpec(_Frozen):
 class ControlSpec(_Frozen):
     """Low-level muscle stiffness control and the safety limits every component respects."""
 
-    k_stiff_n_per_mm: float = Field(gt=0.0, description="K_stiff of f_send = f_bias + max(0, K (l − l_ref))")
+    k_stiff_n_per_mm: float = Field(
+        gt=0.0, description="K_stiff of f_send = f_bias + max(0, K (l − l_ref))"
+    )
     f_bias_n: float = Field(ge=0.0, description="bias tension f_bias [N]")
     tension_max_n: float = Field(gt=0.0, description="f_send is clipped to this [N]")
     length_range_mm: tuple[float, float] = Field(description="commandable l_ref range [mm]")
-    length_rate_max_mm_per_s: float = Field(gt=0.0, description="largest accepted l_ref change rate")
-    dl_verify_max_mm: float = Field(100.0, gt=0.0, description="l_cur may wind at most this past l_ref")
+    length_rate_max_mm_per_s: float = Field(
+        gt=0.0, description="largest accepted l_ref change rate"
+    )
+    dl_verify_max_mm: float = Field(
+        100.0, gt=0.0, description="l_cur may wind at most this past l_ref"
+    )
     dl_verify_pull_mm: float = Field(10.0, gt=0.0, description="pull-test shortening of l_ref")
-    df_verify_thre_n: float = Field(10.0, gt=0.0, description="tension rise meaning 'the muscle works'")
-    dl_verify_thre_mm: float = Field(30.0, gt=0.0, description="|l_cur − l_ref| above this means (b)")
+    df_verify_thre_n: float = Field(
+        10.0, gt=0.0, description="tension rise meaning 'the muscle works'"
+    )
+    dl_verify_thre_mm: float = Field(
+        30.0, gt=0.0, description="|l_cur − l_ref| above this means (b)"
+    )
     period_s: float = Field(0.01, gt=0.0, description="control period: one sensor frame per period")
     timestep_s: float = Field(0.001, gt=0.0, description="physics step")
 
@@ -134,7 +150,9 @@ class ControlSpec(_Frozen):
 class RobotSpec(_Frozen):
     """A whole robot: bodies, hinge joints, wrapping geoms, muscles and control constants."""
 
-    name: str = Field(pattern=r"^[a-z][a-z0-9_]*$", description="also the bus key prefix rmae/<name>/")
+    name: str = Field(
+        pattern=r"^[a-z][a-z0-9_]*$", description="also the bus key prefix rmae/<name>/"
+    )
     version: int = Field(1, ge=1)
     description: str = ""
     gravity_m_per_s2: Vec3 = (0.0, 0.0, -9.81)

@@ -18,7 +18,7 @@ import json
 
 import numpy as np
 from tests.analyze.conftest import LIVE_DETECTOR
-from live_run import Plan, run_live
+from tests.analyze.live_run import Plan, run_live
 from typer.testing import CliRunner
 
 from cli.main import app

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import rmae_standin as standin
+from tests.rmae import rmae_standin as standin
 
 from rmae import InitParams, RmaeModel, TrainReport, blas_threads, train_initial
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-import rmae_standin as standin
+from tests.rmae import rmae_standin as standin
 
 from rmae import (
     AnomalyDetector,
