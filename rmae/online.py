@@ -142,7 +142,10 @@ class OnlineLearner:
         n = len(self._data)
         pick = self.rng.choice(n - 1, size=min(p.n_data, n - 1), replace=False)
         data = np.asarray(self._data, dtype=F32)
-        rows = np.concatenate((data[pick], data[-1:], np.zeros((1, D + 2 * M), F32)))
+        parts = [data[pick], data[-1:]]
+        if p.zero_sample:
+            parts.append(np.zeros((1, D + 2 * M), F32))
+        rows = np.concatenate(parts)
         if not self.r.all():
             rows[:, D : D + M] *= self.r
             out = net.decode(net.encode_parts("i", rows[:, :D], rows[:, D : D + M]))

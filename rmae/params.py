@@ -43,6 +43,11 @@ class OnlineParams:
     epochs: int = 10
     lr: float = 1e-3
     weights: PartWeights = PartWeights()
+    # The paper adds one (θ, f, l) = (0, 0, 0) row per update. That row is a physical state only
+    # when the length encoders read 0 at θ = 0 with slack wires (the paper's calibration); on a
+    # robot zeroed elsewhere (elbow1: l = 0 near θ = 1.2 rad, l(0, f=0) = (75, 72, −32) mm) it
+    # teaches a state tens of mm off at weight w_l = 100, so it can be switched off.
+    zero_sample: bool = True
     # a sample is taken when θ or f moved this far (max over components) from the last sample
     theta_thre_rad: float = 0.03
     f_thre_n: float = 10.0

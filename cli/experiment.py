@@ -1,0 +1,27 @@
+"""``rmae experiment``: the paper's experiments reproduced in-process on the twins."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+app = typer.Typer(help="Reproduce the paper's experiments in-process (lock-step, twins).")
+
+
+@app.command()
+def elbow1(
+    out: Annotated[Path, typer.Option("--out", help="folder for results.json, report.md, PNGs")],
+    seeds: Annotated[int, typer.Option("--seeds", min=1, help="number of seeds")] = 5,
+    quick: Annotated[bool, typer.Option("--quick", help="shorter runs (1-2 min per seed)")] = False,
+    jobs: Annotated[int, typer.Option("--jobs", min=1, help="seeds run in parallel")] = 2,
+) -> None:
+    """The 1-DOF protocol: both tables of the paper, detection and verification."""
+    from experiments.run import run_elbow1
+
+    res = run_elbow1(
+        out, seeds, quick, jobs, progress=lambda k, n: typer.echo(f"seed {k}/{n} done", err=True)
+    )
+    typer.echo((out / "report.md").read_text())
+    typer.echo(f"wrote {out / 'results.json'} in {res['elapsed_s']:.0f} s")

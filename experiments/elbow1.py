@@ -1,0 +1,301 @@
+"""The paper's 1-DOF experiments on the elbow1 twin, one seed: both tables and the detection part.
+
+Per seed: initial training from the straight-line geometric model; an evaluation before online
+learning; the online-learning run (random targets: controller 2 s, rest 0.5 s, random-tension
+command 1 s, rest 0.5 s); evaluations after it, intact and with muscle #2 ruptured (no force, its
+length reading frozen); online-learning runs with #2 ruptured without and with r, each evaluated.
+Evaluation: 5 random targets (the same for every cell of a seed), controller 2 s + rest 0.5 s, no
+learning; RMSE_control = |θ_ref − θ| at the end of each rest, RMSE_est = mean |θ_est − θ| over
+every frame of the run (estimates computed from that run's f and l). Detection: the detector built
+during the intact learning run must stay silent there; then #2 is cut (a) and, separately, its
+wire end comes off (b) in the middle of a motion; time to detection, the pull-test verdict and,
+for (b), the error of the re-initialised length.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from experiments.protocol import (
+    Frame,
+    Log,
+    Rig,
+    evaluation_run,
+    online_learning_run,
+    random_targets,
+)
+from rmae import (
+    AnomalyDetector,
+    Controller,
+    DetectParams,
+    Estimator,
+    InitParams,
+    OnlineLearner,
+    OnlineParams,
+    PullTest,
+    RmaeModel,
+    VerifyParams,
+    estimate_a_prime,
+    estimate_plain,
+    reinit_length,
+    train_initial,
+)
+from schemas.robots import load_robot
+from sim_plant.geometry import GeometricModel
+from sim_plant.plant import NoiseSpec, SimPlant
+
+CELLS = (
+    "no_rupture_before_ol",
+    "no_rupture_after_ol",
+    "rupture_before_ol",
+    "rupture_after_ol_without_r",
+    "rupture_after_ol_with_r",
+)
+
+
+@dataclass(frozen=True)
+class Config:
+    ol_duration_s: float = 240.0
+    n_targets: int = 5
+    rupture_number: int = 2
+    init: InitParams = field(default_factory=InitParams)
+    noise: NoiseSpec = field(
+        default_factory=lambda: NoiseSpec(theta_rad=0.001, tension_n=0.3, length_mm=0.05)
+    )
+    f_rand_max_n: float = 100.0
+    # the geometric model's samples include slack wires (f = 0), which a ruptured muscle reads
+    f_train_range_n: tuple[float, float] = (0.0, 200.0)
+    # elbow1's encoders read 0 near θ = 1.2 rad, not at θ = 0: the paper's (0, 0, 0) row is not
+    # a state of this robot (see rmae.params.OnlineParams.zero_sample)
+    online: OnlineParams = field(default_factory=lambda: OnlineParams(zero_sample=False))
+    detect: DetectParams = field(default_factory=DetectParams)
+    detect_offset_mm: float = 57.0  # the paper's #8 end point came off and shortened 57 mm
+
+    @classmethod
+    def quick(cls) -> Config:
+        return cls(
+            ol_duration_s=60.0,
+            n_targets=3,
+            init=InitParams(n_samples=20000, epochs=50),
+            detect=DetectParams(min_samples=20),
+        )  # a 60 s run takes ~35 samples
+
+
+class Elbow1:
+    """One seed of the experiment; ``run()`` returns its metrics."""
+
+    def __init__(self, seed: int, cfg: Config) -> None:
+        self.seed, self.cfg = seed, cfg
+        self.spec = load_robot("elbow1")
+        self.geo = GeometricModel(self.spec)
+        self.plant = SimPlant(self.spec, noise=cfg.noise, seed=seed)
+        self.rig = Rig(self.plant, self.geo)
+        self.i = self.spec.muscle_index(cfg.rupture_number)
+        self.r = np.ones(self.spec.M)
+        self.r[self.i] = 0.0
+        self.targets = random_targets(self.rig, cfg.n_targets, np.random.default_rng(seed + 1000))
+        self.out: dict[str, Any] = {"estimator": {}, "controller": {}, "curves": {}}
+
+    # ----------------------------------------------------------------- pieces
+    def _reset(self, rupture: bool) -> None:
+        self.plant.reset()
+        if rupture:
+            hold = float(self.plant.read().length_mm[self.i])
+            self.plant.rupture(self.cfg.rupture_number, "a", hold_length_mm=hold)
+        self.rig.reading = self.plant.read()
+
+    def _controller(self, model: RmaeModel, with_r: bool) -> Controller:
+        return Controller.from_spec(model, self.spec, r=self.r if with_r else None)
+
+    def evaluate(self, cell: str, model: RmaeModel, rupture: bool) -> None:
+        """Fill one column of both tables."""
+        ctl_methods = ("without_r", "with_r") if rupture else ("without_r",)
+        self.out["controller"][cell] = {}
+        for method in ctl_methods:
+            self._reset(rupture)
+            log = Log()
+            self.rig.observers = [log]
+            errs = evaluation_run(
+                self.rig, self._controller(model, method == "with_r"), self.targets
+            )
+            self.out["controller"][cell][method] = float(errs.mean())
+            self.out["controller"][cell][method + "_per_target"] = errs.tolist()
+            if method == "without_r":
+                self.out["estimator"][cell] = self._estimates(model, log, rupture)
+
+    def _estimates(self, model: RmaeModel, log: Log, rupture: bool) -> dict[str, float]:
+        f, l, th = log.array("f_n"), log.array("l_mm"), log.array("theta_true_rad")
+
+        def err(est: np.ndarray) -> float:
+            return float(np.mean(np.linalg.norm(est - th, axis=1)))
+
+        res = {"plain": err(estimate_plain(model, f, l))}
+        if rupture:
+            est = Estimator(model, "A", r=self.r)
+            res["A"] = err(np.array([est.estimate(f[k], l[k]) for k in range(len(f))]))
+            res["A_prime"] = err(estimate_a_prime(model, f, l, self.r))
+        return res
+
+    def learn(
+        self,
+        model: RmaeModel,
+        rupture: bool,
+        with_r: bool,
+        tag: str,
+        detector: AnomalyDetector | None = None,
+    ) -> RmaeModel:
+        """One online-learning run on a copy of ``model``; returns the learned copy."""
+        learned = model.copy()
+        self._reset(rupture)
+        learner = OnlineLearner(
+            learned, self.cfg.online, r=self.r if with_r else None, seed=self.seed
+        )
+        ctl = self._controller(learned, with_r)
+        times: list[float] = []
+        errs: list[float] = []
+        alarms: list[float] = []
+
+        def observe(fr: Frame) -> None:
+            res = learner.observe(fr.theta_rad, fr.f_n, fr.l_mm)
+            if detector is not None:
+                if res.taken:
+                    detector.add_sample(fr.f_n, fr.l_mm)
+                if detector.check(fr.f_n, fr.l_mm).any:
+                    alarms.append(fr.t_s)
+            if round(fr.t_s * 100) % 10 == 0:  # the learning curve, every 0.1 s
+                est = estimate_plain(learned, fr.f_n, fr.l_mm)
+                times.append(fr.t_s)
+                errs.append(float(np.linalg.norm(est - fr.theta_true_rad)))
+
+        self.rig.observers = [observe]
+        rng = np.random.default_rng(self.seed + hash(tag) % 1000)
+        online_learning_run(
+            self.rig,
+            ctl,
+            learner,
+            self.cfg.ol_duration_s,
+            rng,
+            (self.spec.control.f_bias_n, self.cfg.f_rand_max_n),
+        )
+        self.out["curves"][tag] = {
+            "t_s": times,
+            "rmse_est": errs,
+            "n_samples": learner.n_samples,
+            "updates": learned.version,
+        }
+        if detector is not None:
+            self.out.setdefault("detection", {})["alarms_during_learning"] = len(alarms)
+            self.out["detection"]["alarm_times_s"] = alarms[:20]
+            self.out["detection"]["detector_samples"] = detector.n_samples
+        return learned
+
+    # ----------------------------------------------------------------- detection
+    def detect_and_verify(self, model: RmaeModel, det: AnomalyDetector, kind: str) -> dict:
+        """A motion with #2 breaking half way; detection, pull test, (b) re-initialisation."""
+        self._reset(False)
+        ctl = self._controller(model, False)
+        vp = VerifyParams.from_control(self.spec.control)
+        t_rupture, t_detect, flagged = None, None, []
+
+        def watch(fr: Frame) -> None:
+            nonlocal t_detect, flagged
+            if t_rupture is not None and t_detect is None:
+                hit = det.check(fr.f_n, fr.l_mm)
+                if hit.any:
+                    t_detect, flagged = fr.t_s, np.flatnonzero(hit.flagged).tolist()
+
+        self.rig.observers = [watch]
+        theta0, theta1 = self.targets[0], self.targets[1 % len(self.targets)]
+        self.rig.control_to(ctl, theta0, 2.0)
+        self.rig.rest(0.5)
+        tau = self.geo.tau_ref_nm(theta1[None])[0]
+        goal = ctl.solve(theta1, self.rig.reading.tension_n, tau).l_ref_mm
+        start = self.plant.l_ref_mm
+        n = 200
+        for k in range(1, n + 1):  # the second motion; the muscle breaks at its middle
+            if k == n // 2:
+                if kind == "a":
+                    self.plant.rupture(self.cfg.rupture_number, "a")
+                else:
+                    self.plant.rupture(
+                        self.cfg.rupture_number, "b", offset_mm=self.cfg.detect_offset_mm
+                    )
+                t_rupture = self.plant.time_s
+            self.plant.set_length_command(start + (goal - start) * (k / n))
+            self.rig.frame("control")
+        for _ in range(300):  # keep holding while the detector looks
+            if t_detect is not None:
+                break
+            self.rig.frame("hold")
+        res: dict[str, Any] = {
+            "t_rupture_s": t_rupture,
+            "detected": t_detect is not None,
+            "flagged_muscles": [self.spec.muscles[j].number for j in flagged],
+        }
+        if t_detect is None or t_rupture is None:
+            return res
+        res["time_to_detect_s"] = t_detect - t_rupture
+        res["verdicts"] = {}
+        for j in flagged:
+            verdict = self._pull(j, vp)
+            res["verdicts"][str(self.spec.muscles[j].number)] = verdict
+            if verdict == "b":
+                rd = self.plant.read()
+                l_est = reinit_length(model, j, rd.theta_rad, rd.tension_n, rd.length_mm)
+                true_mm = float(self.plant.true_muscle_lengths()[j])
+                res["reinit_error_mm"] = float(l_est[j] - true_mm)
+                res["reading_error_before_mm"] = float(rd.length_mm[j] - true_mm)
+        return res
+
+    def _pull(self, j: int, vp: VerifyParams) -> str:
+        test = PullTest(j, float(self.plant.l_ref_mm[j]), vp)
+        self.rig.observers = []
+        for _ in range(vp.settle_frames + 2):
+            rd = self.plant.read()
+            st = test.step(rd.tension_n, rd.length_mm)
+            if st.verdict is not None:
+                return str(st.verdict.value)
+            if st.l_ref_mm is not None:
+                cmd = self.plant.l_ref_mm
+                cmd[j] = st.l_ref_mm
+                self.plant.set_length_command(cmd)
+            self.rig.frame("verify")
+        return "none"
+
+    # ----------------------------------------------------------------- the whole seed
+    def run(self) -> dict[str, Any]:
+        def sampler(n: int, rng: np.random.Generator) -> tuple[np.ndarray, ...]:
+            return self.geo.sample(n, rng, tension_range_n=self.cfg.f_train_range_n)
+
+        model0, report = train_initial(
+            "elbow1",
+            self.spec.D,
+            self.spec.M,
+            sampler,
+            self.cfg.init,
+            seed=self.seed,
+            show_bar=False,
+        )
+        self.out["initial_training"] = {"errors": report.errors, "best_epoch": report.best_epoch}
+        self.evaluate("no_rupture_before_ol", model0, rupture=False)
+        det = AnomalyDetector(model0, self.cfg.detect)
+        model1 = self.learn(model0, rupture=False, with_r=False, tag="ol_intact", detector=det)
+        det.set_model(model1)
+        self.evaluate("no_rupture_after_ol", model1, rupture=False)
+        self.evaluate("rupture_before_ol", model1, rupture=True)
+        model_wo = self.learn(model1, rupture=True, with_r=False, tag="ol_rupture_without_r")
+        self.evaluate("rupture_after_ol_without_r", model_wo, rupture=True)
+        model_w = self.learn(model1, rupture=True, with_r=True, tag="ol_rupture_with_r")
+        self.evaluate("rupture_after_ol_with_r", model_w, rupture=True)
+        det.resume()
+        self.out["detection"]["a"] = self.detect_and_verify(model1, det, "a")
+        self.out["detection"]["b"] = self.detect_and_verify(model1, det, "b")
+        self.out["seed"] = self.seed
+        return self.out
+
+
+def run_seed(seed: int, quick: bool = False) -> dict[str, Any]:
+    return Elbow1(seed, Config.quick() if quick else Config()).run()

@@ -1,0 +1,201 @@
+"""Aggregate per-seed results of the 1-DOF experiment into results.json, report.md and plots."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from experiments.elbow1 import CELLS
+
+PAPER_EST = {
+    "no_rupture_before_ol": {"plain": 0.056},
+    "no_rupture_after_ol": {"plain": 0.026},
+    "rupture_before_ol": {"plain": 0.40, "A": 0.13, "A_prime": 0.037},
+    "rupture_after_ol_without_r": {"plain": 0.17, "A": 0.15, "A_prime": 0.11},
+    "rupture_after_ol_with_r": {"plain": 0.73, "A": 0.097, "A_prime": 0.021},
+}
+PAPER_CTL = {
+    "no_rupture_before_ol": {"without_r": 0.070},
+    "no_rupture_after_ol": {"without_r": 0.014},
+    "rupture_before_ol": {"without_r": 0.058, "with_r": 0.025},
+    "rupture_after_ol_without_r": {"without_r": 0.081, "with_r": 0.025},
+    "rupture_after_ol_with_r": {"without_r": 0.020, "with_r": 0.0089},
+}
+EST_METHODS = ("plain", "A", "A_prime")
+CTL_METHODS = ("without_r", "with_r")
+
+
+def _stats(values: list[float]) -> dict[str, Any]:
+    a = np.asarray(values, dtype=float)
+    return {"mean": float(a.mean()), "std": float(a.std()), "per_seed": a.tolist()}
+
+
+def aggregate(seeds: list[dict[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {"estimator": {}, "controller": {}, "detection": {}}
+    for table, methods in (("estimator", EST_METHODS), ("controller", CTL_METHODS)):
+        for cell in CELLS:
+            row = {
+                m: _stats([s[table][cell][m] for s in seeds])
+                for m in methods
+                if m in seeds[0][table].get(cell, {})
+            }
+            out[table][cell] = row
+    det = [s["detection"] for s in seeds]
+    out["detection"] = {
+        "alarms_during_learning": [d.get("alarms_during_learning") for d in det],
+        "a": [d["a"] for d in det],
+        "b": [d["b"] for d in det],
+    }
+    out["orderings"] = orderings(seeds)
+    out["initial_training"] = [s["initial_training"] for s in seeds]
+    return out
+
+
+def orderings(seeds: list[dict[str, Any]]) -> dict[str, list[bool]]:
+    """The paper's ordering claims, per seed."""
+    checks: dict[str, list[bool]] = {}
+
+    def add(name: str, ok: bool) -> None:
+        checks.setdefault(name, []).append(bool(ok))
+
+    for s in seeds:
+        e, c = s["estimator"], s["controller"]
+        add(
+            "ol_lowers_rmse_est",
+            e["no_rupture_after_ol"]["plain"] < e["no_rupture_before_ol"]["plain"],
+        )
+        add(
+            "ol_lowers_rmse_control",
+            c["no_rupture_after_ol"]["without_r"] < c["no_rupture_before_ol"]["without_r"],
+        )
+        rb = e["rupture_before_ol"]
+        add("rupture_before_ol_Aprime_lt_A_lt_plain", rb["A_prime"] < rb["A"] < rb["plain"])
+        rw, ro = e["rupture_after_ol_with_r"], e["rupture_after_ol_without_r"]
+        best = min(min(e[cell][m] for m in e[cell]) for cell in CELLS[2:])
+        add("Aprime_after_ol_with_r_is_best", rw["A_prime"] <= best)
+        add(
+            "A_and_Aprime_with_r_beat_without_r",
+            rw["A"] < ro["A"] and rw["A_prime"] < ro["A_prime"],
+        )
+        add(
+            "controller_with_r_beats_without_r",
+            all(c[cell]["with_r"] < c[cell]["without_r"] for cell in CELLS[2:]),
+        )
+        add(
+            "controller_best_after_ol_with_r",
+            c["rupture_after_ol_with_r"]["with_r"] <= min(c[cell]["with_r"] for cell in CELLS[2:]),
+        )
+    return checks
+
+
+def write_report(
+    out_dir: Path, seeds: list[dict[str, Any]], elapsed_s: float, quick: bool
+) -> dict[str, Any]:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    res = aggregate(seeds)
+    res["elapsed_s"] = elapsed_s
+    res["quick"] = quick
+    (out_dir / "results.json").write_text(json.dumps(res, indent=1))
+    (out_dir / "seeds.json").write_text(json.dumps(seeds, indent=1))
+    _plots(out_dir, seeds)
+    (out_dir / "report.md").write_text(_markdown(res, len(seeds), elapsed_s, quick))
+    return res
+
+
+def _cell(res: dict[str, Any], paper: dict[str, Any], table: str, cell: str, m: str) -> str:
+    if m not in res[table].get(cell, {}):
+        return "–"
+    s = res[table][cell][m]
+    return f"{s['mean']:.4f} ± {s['std']:.4f} (paper {paper[cell][m]})"
+
+
+def _markdown(res: dict[str, Any], n: int, elapsed_s: float, quick: bool) -> str:
+    head = "| | " + " | ".join(CELLS) + " |\n|---|" + "---|" * len(CELLS) + "\n"
+    lines = [
+        f"# elbow1: the paper's 1-DOF experiments ({n} seeds{', quick' if quick else ''})",
+        "",
+        f"Wall time {elapsed_s:.0f} s. Values: mean ± std over seeds [rad], "
+        "the paper's number in brackets.",
+        "",
+        "## State estimator, RMSE_est",
+        "",
+        head,
+    ]
+    for m in EST_METHODS:
+        lines.append(
+            f"| {m} | " + " | ".join(_cell(res, PAPER_EST, "estimator", c, m) for c in CELLS) + " |"
+        )
+    lines += ["", "## Controller, RMSE_control", "", head]
+    for m in CTL_METHODS:
+        lines.append(
+            f"| {m} | "
+            + " | ".join(_cell(res, PAPER_CTL, "controller", c, m) for c in CELLS)
+            + " |"
+        )
+    lines += ["", "## Orderings (per seed)", ""]
+    for name, oks in res["orderings"].items():
+        lines.append(f"- {name}: {sum(oks)}/{len(oks)}")
+    det = res["detection"]
+    lines += [
+        "",
+        "## Detection and verification",
+        "",
+        f"- alarms during the intact learning run (frames): {det['alarms_during_learning']}",
+    ]
+    for kind in ("a", "b"):
+        for k, d in enumerate(det[kind]):
+            lines.append(
+                f"- seed {k}, rupture ({kind}): detected {d.get('detected')}, "
+                f"after {d.get('time_to_detect_s', float('nan')):.2f} s, flagged "
+                f"{d.get('flagged_muscles')}, verdicts {d.get('verdicts')}"
+                + (
+                    f", re-initialised length error {d['reinit_error_mm']:.1f} mm "
+                    f"(reading was {d['reading_error_before_mm']:.1f} mm off)"
+                    if "reinit_error_mm" in d
+                    else ""
+                )
+            )
+    lines += ["", "Plots: learning_curve.png, control_errors.png."]
+    return "\n".join(lines) + "\n"
+
+
+def _plots(out_dir: Path, seeds: list[dict[str, Any]]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for s in seeds:
+        cur = s["curves"]["ol_intact"]
+        t, e = np.asarray(cur["t_s"]), np.asarray(cur["rmse_est"])
+        win = max(1, int(20.0 / 0.1))
+        smooth = np.convolve(e, np.ones(win) / win, mode="valid")
+        ax.plot(t, e, lw=0.3, alpha=0.4)
+        ax.plot(t[win - 1 :], smooth, lw=1.5, label=f"seed {s['seed']} (20 s mean)")
+    ax.set_xlabel("plant time [s]")
+    ax.set_ylabel("RMSE_est [rad]")
+    ax.set_title("RMSE_est during online learning (intact)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out_dir / "learning_curve.png", dpi=120)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(1, len(CELLS), figsize=(16, 3.5), sharey=True)
+    for ax, cell in zip(axes, CELLS, strict=True):
+        for m, mark in (("without_r", "o"), ("with_r", "s")):
+            key = m + "_per_target"
+            if key not in seeds[0]["controller"][cell]:
+                continue
+            errs = np.array([s["controller"][cell][key] for s in seeds])
+            ax.plot(np.arange(errs.shape[1]) + 1, errs.mean(0), marker=mark, label=m)
+        ax.set_title(cell, fontsize=8)
+        ax.set_xlabel("target")
+    axes[0].set_ylabel("RMSE_control [rad]")
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out_dir / "control_errors.png", dpi=120)
+    plt.close(fig)
