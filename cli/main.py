@@ -24,6 +24,7 @@ _GROUPS: list[tuple[str, str, str | None]] = [
     ("cli.scenario", "app", "scenario"),
     ("cli.bench", "app", None),
     ("cli.ros2", "app", "ros2"),
+    ("cli.experiment", "app", "experiment"),
 ]
 
 for _module, _attr, _name in _GROUPS:
