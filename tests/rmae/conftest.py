@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from tests.rmae import rmae_standin as standin
 
 from rmae import InitParams, RmaeModel, TrainReport, blas_threads, train_initial
+from tests.rmae import rmae_standin as standin
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-from tests.rmae import rmae_standin as standin
 
 from rmae import (
     AnomalyDetector,
@@ -18,6 +17,7 @@ from rmae import (
     predict,
     reinit_length,
 )
+from tests.rmae import rmae_standin as standin
 
 
 def _ruptured_states(rng: np.random.Generator, n: int) -> tuple[np.ndarray, ...]:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from tests.rmae import rmae_standin as standin
 
 from rmae import (
     OnlineLearner,
@@ -16,6 +15,7 @@ from rmae import (
     estimate_plain,
     run_pull_test,
 )
+from tests.rmae import rmae_standin as standin
 
 
 def _shifted_lengths(theta: np.ndarray, f: np.ndarray) -> np.ndarray:
