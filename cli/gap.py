@@ -46,6 +46,9 @@ def find(
         str | None,
         typer.Option("--candidates", help="comma-separated effect names to try (default: all)"),
     ] = None,
+    rmae_check: Annotated[
+        bool, typer.Option("--rmae-check", help="also compare RMAE trained from both twins")
+    ] = False,
 ) -> None:
     """Replay the measured commands through the nominal twin, name the missing effects, fit them
     and write the report and the corrected model."""
@@ -65,9 +68,10 @@ def find(
     if not measured.is_file():
         raise typer.BadParameter(f"{measured}: no such file", param_hint="--measured")
     try:
-        doc = run_find(spec, read_measured(measured, spec), out, only=only)
+        doc = run_find(spec, read_measured(measured, spec), out, only=only, rmae_check=rmae_check)
     except GapDataError as exc:
         raise typer.BadParameter(str(exc), param_hint="--measured") from None
-    summary = {k: doc[k] for k in ("verdict", "effects", "held_out_gap_before",
-                                   "held_out_gap_after", "seconds")}  # fmt: skip
+    keys = ("verdict", "effects", "held_out_gap_before", "held_out_gap_after", "seconds",
+            "rmae_check")  # fmt: skip
+    summary = {k: doc[k] for k in keys if k in doc}
     typer.echo(json.dumps(summary, indent=1))

@@ -52,10 +52,12 @@ def find(
     config: EngineConfig | None = None,
     exclude: tuple[str, ...] = (),
     only: tuple[str, ...] | None = None,
+    rmae_check: bool = False,
 ) -> dict[str, Any]:
     """Run the whole workflow; write report.json, model.json and report.md into ``out_dir``.
 
     ``only``/``exclude`` narrow the candidate library by effect name (default: all of it).
+    ``rmae_check`` adds the RMAE comparison of ``sim_plant.gap.useful`` (a few CPU minutes).
     """
     t0, c0 = time.perf_counter(), time.process_time()
     if m.l_ref_mm.shape[1] != spec.M or m.theta_rad.shape[1] != spec.D:
@@ -97,6 +99,11 @@ def find(
         "seconds": elapsed,
         "cpu_seconds": time.process_time() - c0,
     }
+    if rmae_check and sel.final.candidates:
+        from sim_plant.gap.engine import build_effects
+        from sim_plant.gap.useful import rmae_check as check
+
+        doc["rmae_check"] = check(spec, build_effects(sel.final.candidates, sel.final.params), m)
     if out_dir is not None:
         _write(Path(out_dir), spec, doc, sel, channels, engine, nominal_pred, final_pred)
     return doc

@@ -128,6 +128,12 @@ def markdown(
             f"| {c} | {doc['gap_before'][c]:.3g} | {doc['gap_after'][c]:.3g} | "
             f"{doc['rmse_before'][c]:.3g} | {doc['rmse_after'][c]:.3g} |"
         )
+    if "rmae_check" in doc:
+        rc = doc["rmae_check"]
+        lines += ["", "RMAE initial training, then plain estimation of theta from (f, l) on the "
+                  f"measured rest frames: RMSE {rc['theta_rmse_nominal_rad']:.4f} rad from the "
+                  f"nominal twin, {rc['theta_rmse_corrected_rad']:.4f} rad from the corrected "
+                  f"twin ({rc['samples']} training frames each)."]  # fmt: skip
     lines += ["", "## Candidates tried", "", "| round | candidate | screen chi2 | held-out chi2/N "
               "| BIC | result |", "|---|---|---|---|---|---|"]  # fmt: skip
     for t in sel.trials:
