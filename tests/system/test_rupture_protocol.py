@@ -23,8 +23,15 @@ def _launch(tmp_path, update):
     state = tmp_path / "state"
     seed_store(state, update)
     log = (tmp_path / "services.log").open("w")
-    return Launcher(profile="sim", lockstep=True, robot="elbow1", env=FAST_ENV, state_dir=state,
-                    log=log, color=False)
+    return Launcher(
+        profile="sim",
+        lockstep=True,
+        robot="elbow1",
+        env=FAST_ENV,
+        state_dir=state,
+        log=log,
+        color=False,
+    )
 
 
 def _run(up, plan, out):
@@ -69,8 +76,12 @@ def test_rupture_a_detected_classified_and_relearned(tmp_path, elbow1_update):
         assert ctl["after_rupture"] is not None, "control continues after the rupture"
         assert ctl["after_relearning"] <= 2.0 * ctl["before_rupture"], ctl
         with up.session() as session:
-            snaps = request(session, keys.svc("elbow1", "model_store", "list"),
-                            SnapshotRequest(reason="list"), SnapshotList)
+            snaps = request(
+                session,
+                keys.svc("elbow1", "model_store", "list"),
+                SnapshotRequest(reason="list"),
+                SnapshotList,
+            )
             assert len(snaps.snapshots) == 1 and snaps.snapshots[0].r == [1, 0, 1]
             # the controller is killed: the gateway's watchdog holds; restarted, it resumes
             up.kill("controller")
@@ -79,8 +90,13 @@ def test_rupture_a_detected_classified_and_relearned(tmp_path, elbow1_update):
             assert _wait(lambda: _field(session, "controller", lambda st: st) is not None, 60.0)
             t_up = time.monotonic()
             # once it answers, the latched model and rupture state reach it within 1 s
-            assert _wait(lambda: _field(session, "controller", lambda st: st.rupture_version) == 1
-                         and _field(session, "controller", lambda st: st.model_version), 1.0)
+            assert _wait(
+                lambda: (
+                    _field(session, "controller", lambda st: st.rupture_version) == 1
+                    and _field(session, "controller", lambda st: st.model_version)
+                ),
+                1.0,
+            )
             assert time.monotonic() - t_up <= 1.0
             assert _wait(lambda: not _status(session, "gateway").detail["watchdog_holding"], 5.0)
     assert (tmp_path / "out" / "summary.json").exists()
@@ -88,8 +104,9 @@ def test_rupture_a_detected_classified_and_relearned(tmp_path, elbow1_update):
 
 def test_rupture_b_classified_and_offset_reinitialised(tmp_path, elbow1_update):
     spec = load_robot("elbow1")
-    plan = build_plan(spec, RuptureSpec(2, "b", offset_mm=60.0), seed=2, learn_s=20.0,
-                      relearn_s=3.0)
+    plan = build_plan(
+        spec, RuptureSpec(2, "b", offset_mm=60.0), seed=2, learn_s=20.0, relearn_s=3.0
+    )
     with _launch(tmp_path, elbow1_update) as up:
         s = _run(up, plan, tmp_path / "out")
         assert s["false_alarms_before_rupture"] == 0

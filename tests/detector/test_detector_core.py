@@ -1,0 +1,51 @@
+"""The detector core without a bus: samples, readiness, a flag pauses it, a new state resets it."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rmae.model import RmaeModel
+from rmae.params import DetectParams
+from schemas.robots import load_robot
+from services.detector.core import DetectorCore, new_breaks
+from tests.system.busutil import frame, rupture
+
+SPEC = load_robot("elbow1")
+
+
+def _core():
+    m = RmaeModel.new(SPEC.name, SPEC.D, SPEC.M)
+    m.version = 1
+    core = DetectorCore(SPEC, DetectParams(n_data=5, min_samples=5))
+    core.on_model(m)
+    return core
+
+
+def _rest(core, seq, theta, f, n=25):
+    """n frames at rest at one posture: the online rule takes one sample."""
+    for k in range(n):
+        rep = core.on_frame(frame(SPEC, seq + k, theta=theta, f=f, l=10.0 * theta))
+    return rep
+
+
+def test_ready_after_samples_then_flags_one_muscle_and_pauses():
+    core = _core()
+    rng = np.random.default_rng(0)
+    seq = 0
+    for th in np.linspace(0.3, 2.0, 6):
+        rep = _rest(core, seq, float(th), 30.0 + float(rng.uniform(0, 5)))
+        seq += 25
+    assert core.detail()["ready"] and rep.flagged == []
+    bad = frame(SPEC, seq, theta=1.0, f=30.0, l=10.0)
+    bad = bad.model_copy(update={"tension_n": [30.0, 0.0, 30.0], "length_mm": [10.0, -300.0, 10.0]})
+    rep = core.on_frame(bad)
+    assert 2 in rep.flagged and 1 not in rep.flagged and 3 not in rep.flagged
+    assert core.detail()["paused"]
+    assert core.on_frame(bad).flagged == [], "paused until a verdict"
+    assert core.on_rupture(rupture(SPEC, 1, broken=2))
+    assert not core.detail()["paused"] and core.detail()["n_samples"] == 0
+
+
+def test_new_breaks():
+    assert new_breaks(None, rupture(SPEC, 1, broken=2)) == [1]
+    assert new_breaks(rupture(SPEC, 1, broken=2), rupture(SPEC, 2, broken=2)) == []

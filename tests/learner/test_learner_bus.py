@@ -1,0 +1,64 @@
+"""The learner process: initial training without a store, the latched model, bad payloads."""
+
+from __future__ import annotations
+
+from schemas import keys
+from schemas.codec import decode
+from schemas.messages import AnomalyReport, ModelUpdate, RuptureState, SensorFrame
+from schemas.robots import load_robot
+from services.learner.service import LearnerService, LearnerSettings
+from tests.system.busutil import (
+    bad_payloads,
+    bus,
+    get_status,
+    put,
+    put_until,
+    running,
+    rupture,
+    serve_spec,
+    wait,
+)
+
+SPEC = load_robot("elbow1")
+
+
+def test_trains_when_no_store_publishes_latched_and_rejects_bad_payloads():
+    with bus() as (ep, session):
+        serve_spec(session, SPEC)
+        settings = LearnerSettings(
+            robot="elbow1", zenoh_connect=[ep], init_epochs=2, init_samples=500, store_wait_s=0.5
+        )
+        svc = LearnerService(settings)
+        with running(svc):
+            assert wait(lambda: get_status(session, "elbow1", "learner").model_version == 1, 60)
+            st = get_status(session, "elbow1", "learner")
+            assert st.detail["phase"] == "online"
+            assert st.detail["progress"]["epoch"] == st.detail["progress"]["epochs"] == 2
+            # a late joiner gets the current model at once: the key is latched
+            reply = next(iter(session.get(keys.model("elbow1"), timeout=2.0)))
+            latched = decode(reply.ok.payload.to_bytes(), ModelUpdate, key="model")
+            assert latched.version == 1 and latched.origin == "initial"
+            sent = 0
+            for topic, cls in (
+                ("sensors", SensorFrame),
+                ("anomaly", AnomalyReport),
+                ("rupture", RuptureState),
+            ):
+                for payload in bad_payloads(SPEC, cls).values():
+                    put(session, keys.topic("elbow1", topic), payload, cls)
+                    sent += 1
+            assert wait(
+                lambda: sum(get_status(session, "elbow1", "learner").rejects.values()) >= sent
+            )
+            assert svc.core.model.version == 1
+            assert put_until(
+                session,
+                keys.rupture("elbow1"),
+                rupture(SPEC, 1, broken=2),
+                lambda: svc.core.detail()["rupture_aware"],
+            )
+            anomaly = AnomalyReport(
+                answers_seq=1, t_ns=0, d=[0.0, 99.0, 0.0], flagged=[2], threshold=30.0
+            )
+            put(session, keys.anomaly("elbow1"), anomaly)
+            assert wait(lambda: get_status(session, "elbow1", "learner").detail["paused"])

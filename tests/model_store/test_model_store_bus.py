@@ -1,0 +1,55 @@
+"""The model-store process over a real loopback zenoh session: latest, snapshot on (a), restart."""
+
+from __future__ import annotations
+
+from schemas import keys
+from schemas.messages import ModelUpdate, RuptureState, SnapshotList, SnapshotRequest
+from schemas.robots import load_robot
+from services.model_store.service import ModelStoreService, ModelStoreSettings
+from services.runtime import request
+from tests.system.busutil import (
+    bad_payloads,
+    bus,
+    get_status,
+    model_update,
+    put,
+    put_until,
+    running,
+    rupture,
+    serve_spec,
+    wait,
+)
+
+SPEC = load_robot("elbow1")
+
+
+def _svc(ep, root):
+    return ModelStoreService(ModelStoreSettings(robot="elbow1", zenoh_connect=[ep], root=root))
+
+
+def test_keeps_models_snapshots_on_rupture_and_survives_a_restart(tmp_path):
+    k = lambda op: keys.svc("elbow1", "model_store", op)  # noqa: E731
+    with bus() as (ep, session):
+        serve_spec(session, SPEC)
+        with running(_svc(ep, tmp_path)) as svc:
+            assert put_until(
+                session, keys.model("elbow1"), model_update(SPEC, 2), lambda: svc.latest is not None
+            )
+            sent = 0
+            for topic, cls in (("model", ModelUpdate), ("rupture", RuptureState)):
+                for payload in bad_payloads(SPEC, cls).values():
+                    put(session, keys.topic("elbow1", topic), payload, cls)
+                    sent += 1
+            assert wait(
+                lambda: sum(get_status(session, "elbow1", "model_store").rejects.values()) >= sent
+            )
+            put(session, keys.rupture("elbow1"), rupture(SPEC, 1, broken=2))
+            assert wait(lambda: svc.snapshots_taken == 1)
+            snaps = request(session, k("list"), SnapshotRequest(reason="list"), SnapshotList)
+            assert [s.r for s in snaps.snapshots] == [[1, 0, 1]]
+            assert snaps.snapshots[0].model_version == 2
+        with running(_svc(ep, tmp_path)):
+            latest = request(session, k("latest"), SnapshotRequest(), ModelUpdate)
+            assert latest.version == 2 and latest == model_update(SPEC, 2)
+            kept = request(session, k("rupture"), SnapshotRequest(), RuptureState)
+            assert kept.version == 1 and kept.states[1] == "a"
