@@ -14,7 +14,7 @@ from sim_plant.gap import report as rep
 from sim_plant.gap.data import Measured
 from sim_plant.gap.engine import EngineConfig, TwinEngine
 from sim_plant.gap.library import library
-from sim_plant.gap.select import Rules, Selection, greedy
+from sim_plant.gap.select import Candidate, Rules, Selection, greedy
 from sim_plant.gap.stats import (
     GapDataError,
     chi2n,
@@ -118,6 +118,25 @@ def _trials(sel: Selection) -> list[dict[str, Any]]:
     ]  # fmt: skip
 
 
+_VELOCITY_EFFECTS = {"joint_damping", "joint_friction", "sensor_delay"}
+
+
+def _signature_axes(spec: RobotSpec, c: Candidate, Y: np.ndarray, period_s: float) -> tuple:
+    """What to plot an effect's residual against: a muscle's tension against its length (friction,
+    hysteresis and elastic loops, loadcell errors), its length against the joint angle (encoder),
+    the joint angle against its velocity (damping, dry friction, delay), else against posture."""
+    D, M = spec.D, spec.M
+    q_name = f"theta_{spec.joint_names[0]}"
+    if c.muscle is not None:
+        i = spec.muscle_index(c.muscle)
+        if c.effect == "encoder_offset":
+            return Y[:, 0], D + M + i, f"{q_name} [rad]"
+        return Y[:, D + M + i], D + i, f"l_{c.muscle} [mm]"
+    if c.effect in _VELOCITY_EFFECTS:
+        return np.gradient(Y[:, 0], period_s), 0, f"d{q_name}/dt [rad/s]"
+    return Y[:, 0], 0, f"{q_name} [rad]"
+
+
 def _write(out: Path, spec: RobotSpec, doc: dict[str, Any], sel: Selection, channels: list[str],
            engine: TwinEngine, nominal_pred: dict, final_pred: dict) -> None:  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
@@ -128,14 +147,8 @@ def _write(out: Path, spec: RobotSpec, doc: dict[str, Any], sel: Selection, chan
     k = engine.held[0]
     s, e = engine.m.bounds()[k]
     Y = engine.Y[s:e]
-    D, M = spec.D, spec.M
     for c in sel.final.candidates:
-        if c.muscle is not None:
-            i = spec.muscle_index(c.muscle)
-            x, col, xl = Y[:, D + M + i], D + i, f"l_{c.muscle} [mm]"
-        else:
-            worst = max(range(len(channels)), key=lambda j: doc["gap_before"][channels[j]])
-            x, col, xl = Y[:, 0], worst, f"theta_{spec.joint_names[0]} [rad]"
+        x, col, xl = _signature_axes(spec, c, Y, engine.m.period_s)
         name = f"signature_{c.key.replace('#', '_m')}.png"
         title = f"{c.key} on held-out trajectory {k}"
         rep.signature_plot(out / name, title, x, Y[:, col], nominal_pred[k][:, col],

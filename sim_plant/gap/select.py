@@ -101,6 +101,7 @@ class Selection:
     trials: list[Trial]
     screens: list[dict[str, float]]
     ties: dict[str, list[str]]
+    accepted: list[str] = field(default_factory=list)  # key taken in each round, in order
 
 
 def judge(current: FitResult, new: FitResult, rules: Rules) -> list[str]:
@@ -145,6 +146,7 @@ def greedy(engine: Engine, library: list[Candidate], rules: Rules | None = None)
     all_trials: list[Trial] = []
     screens: list[dict[str, float]] = []
     ties: dict[str, list[str]] = {}
+    accepted: list[str] = []
     for k in range(rules.max_effects):
         if current.held_chi2n <= rules.floor_chi2n and k > 0:
             break
@@ -162,10 +164,11 @@ def greedy(engine: Engine, library: list[Candidate], rules: Rules | None = None)
             if t is not best and t.fit.held_chi2n - best.fit.held_chi2n <= margin
         ]
         current = best.fit
+        accepted.append(best.candidate.key)
     if current.candidates:
         verdict = "effects"
     elif base.held_chi2n <= rules.floor_chi2n:
         verdict = "none"
     else:
         verdict = "unexplained"
-    return Selection(verdict, base, current, all_trials, screens, ties)
+    return Selection(verdict, base, current, all_trials, screens, ties, accepted)

@@ -19,7 +19,7 @@ from sim_plant.gap.model_file import load_model
 from sim_plant.gap.record import record
 
 SHORT = ExcitationConfig(trajectories=4, moves_per_trajectory=2)
-LIBRARY = ("payload_mass", "joint_damping", "wrap_radius", "loadcell_gain", "sensor_delay")
+LIBRARY = ("payload_mass", "joint_damping", "wrap_radius", "loadcell_gain", "encoder_offset")
 
 
 @pytest.fixture(scope="module")
@@ -73,7 +73,7 @@ def test_two_hidden_effects_are_both_named(elbow) -> None:
         make_effect("loadcell_bias", muscle=3, bias_n=3.0),
     ]
     m = record(elbow, hidden, seed=13, config=SHORT)
-    doc = find(elbow, m, only=("joint_damping", "loadcell_bias", "joint_friction", "sensor_delay"))
+    doc = find(elbow, m, only=("joint_damping", "loadcell_bias", "joint_friction"))
     named = {(e["name"], e.get("muscle")): e["params"] for e in doc["effects"]}
     assert set(named) == {("joint_damping", None), ("loadcell_bias", 3)}
     assert abs(named[("joint_damping", None)]["damping_nms_per_rad"] - 0.3) <= 0.03
