@@ -48,6 +48,9 @@ class Probe:
         self.solve_latency_ms: list[float] = []
         self._solve_after: int | None = None
         self.frames: list[tuple[int, int]] = []  # (wall ns, plant ns)
+        # lock-step legs: a command's arrival to the next frame's (the gateway's turn)
+        self.gateway_turn_ms: list[float] = []
+        self._last_cmd_ns: int | None = None
         self.measuring = False
         self.next_target_ns = 0
         self.target_seq = 0
@@ -73,6 +76,9 @@ class Probe:
                 self.arrived_ns.pop(next(iter(self.arrived_ns)))
             if self.measuring:
                 self.frames.append((now, frame.t_ns))
+                if self._last_cmd_ns is not None:
+                    self.gateway_turn_ms.append((now - self._last_cmd_ns) * 1e-6)
+            self._last_cmd_ns = None
         if frame.t_ns >= self.next_target_ns:
             self.next_target_ns = frame.t_ns + int(HOLD_S * 1e9)
             self._send_target(frame.t_ns)
@@ -96,6 +102,7 @@ class Probe:
             t0 = self.arrived_ns.get(cmd.answers_seq)
             if not self.measuring or t0 is None:
                 return
+            self._last_cmd_ns = now
             self.latency_ms.append((now - t0) * 1e-6)
             if self._solve_after is not None and cmd.answers_seq > self._solve_after:
                 self.solve_latency_ms.append((now - t0) * 1e-6)
@@ -118,6 +125,12 @@ def _windows_rtf(frames: list[tuple[int, int]], window_s: float = 1.0) -> list[f
     return out
 
 
+def _load() -> list[float] | None:
+    from bench.timing import load_average
+
+    return load_average()
+
+
 def _null(reason: str) -> dict[str, Any]:
     return {"median": None, "p99": None, "reason": reason}
 
@@ -131,7 +144,18 @@ def _rss_mib(up: Any) -> dict[str, float]:
     return out
 
 
-def _run(up: Any, spec: RobotSpec, seconds: float) -> tuple[Probe, dict[str, float]]:
+def _cpu_s(up: Any) -> dict[str, float]:
+    """CPU seconds (user + system) each launched process has used so far."""
+    out = {}
+    for name, alive in up.running().items():
+        if alive:
+            with contextlib.suppress(psutil.Error):
+                t = psutil.Process(up.pid(name)).cpu_times()
+                out[name] = t.user + t.system
+    return out
+
+
+def _run(up: Any, spec: RobotSpec, seconds: float) -> tuple[Probe, dict[str, Any]]:
     from services.scenario.runner import SERVICES
 
     missing = up.wait_alive(list(SERVICES), robot=spec.name, timeout_s=120.0)
@@ -141,16 +165,19 @@ def _run(up: Any, spec: RobotSpec, seconds: float) -> tuple[Probe, dict[str, flo
         probe = Probe(session, spec)
         try:
             time.sleep(WARMUP_S)
+            cpu0, t0 = _cpu_s(up), time.monotonic()
             probe.measuring = True
-            end = time.monotonic() + seconds
+            end = t0 + seconds
             while time.monotonic() < end:
                 up.check()
                 time.sleep(0.1)
             probe.measuring = False
-            rss = _rss_mib(up)
+            wall = time.monotonic() - t0
+            cpu = {k: (v - cpu0.get(k, 0.0)) / wall for k, v in _cpu_s(up).items()}
+            info = {"rss_mib": _rss_mib(up), "cpu_cores_used": cpu, "machine_load": _load()}
         finally:
             probe.close()
-    return probe, rss
+    return probe, info
 
 
 def _launcher(state: Path, lockstep: bool, log: Any) -> Any:
@@ -185,7 +212,7 @@ def measure_bus(seconds: float, train_epochs: int = 5) -> dict[str, Any]:
                     up = _launcher(state, lockstep, log)
                     _seed_store(up, setup.model.copy())  # before the learner starts
                     with up:
-                        probe, rss = _run(up, setup.spec, seconds)
+                        probe, info = _run(up, setup.spec, seconds)
             except Exception as exc:  # a figure that cannot be had is reported, not raised
                 tail = log_path.read_text().splitlines()[-5:] if log_path.exists() else []
                 result[key] = _null(f"{type(exc).__name__}: {exc}; log tail: {tail}")
@@ -196,13 +223,16 @@ def measure_bus(seconds: float, train_epochs: int = 5) -> dict[str, Any]:
                 rtf = _windows_rtf(probe.frames)
                 result[key] = _summary(rtf, slow_tail_low=True, what="lock-step windows")
                 result["raw"][key] = rtf
-                result["raw"]["lockstep_rss_mib"] = rss
+                result["raw"]["lockstep_controller_leg_ms"] = probe.latency_ms
+                result["raw"]["lockstep_gateway_leg_ms"] = probe.gateway_turn_ms
+                result["raw"]["lockstep_processes"] = info
             else:
                 result[key] = _summary(probe.latency_ms, slow_tail_low=False, what="commands")
                 result["raw"][key] = probe.latency_ms
                 result["raw"]["first_command_after_target_ms"] = probe.solve_latency_ms
                 result["raw"]["frames_seen"] = len(probe.arrived_ns)
-                result["memory"] = {"services_rss_mib": rss}
+                result["memory"] = {"services_rss_mib": info["rss_mib"]}
+                result["raw"]["realtime_processes"] = info
     return result
 
 

@@ -93,6 +93,7 @@ def raw_entry(
     return {
         "paper_variant": None if paper is None else paper.scaled(unit_per_s),
         "paper_variant_median": None if paper is None else paper.median_s * unit_per_s,
+        "paper_variant_cpu_median": None if paper is None else paper.cpu_median_s * unit_per_s,
         "n_fast": len(fast.seconds),
         "n_baseline": None if baseline is None else len(baseline.seconds),
         "fast": fast.scaled(unit_per_s),

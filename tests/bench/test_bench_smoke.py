@@ -55,4 +55,5 @@ def test_fast_paths_agree_with_the_naive_baseline(robot: str) -> None:
     s = make_setup(robot, seed=5, train_epochs=1)
     for name, (measure, _unit) in FIGURES.items():
         m = measure(s, TINY)
-        assert m.agreement is not None and m.agreement <= AGREE_TOL.get(name, 1e-3), (name, m.agreement)
+        tol = AGREE_TOL.get(name, 1e-3)
+        assert m.agreement is not None and m.agreement <= tol, (name, m.agreement)
