@@ -16,8 +16,11 @@ def analyze(
     out: Annotated[Path, typer.Option("--out", "-o", help="output folder")],
     robot: Annotated[str | None, typer.Option(help="robot (default: the log's)")] = None,
     model: Annotated[
-        Path | None, typer.Option(help="RMAE model file; default: the log's latched models")
+        Path | None, typer.Option(help="RMAE model file in use from the first frame")
     ] = None,
+    log_models: Annotated[
+        bool, typer.Option("--log-models/--no-log-models", help="apply the log's model updates")
+    ] = True,
     detector_params: Annotated[
         str | None,
         typer.Option(help="JSON object or file of DetectParams fields and verify_timeout_s"),
@@ -45,7 +48,7 @@ def analyze(
         summary = run_analysis(
             recording, out, robot=robot, model=model, detector_params=detector_params,
             frames=frames, method=method, estimate_every=estimate_every,
-            rupture_states=rupture_states, plots=plots,
+            rupture_states=rupture_states, plots=plots, log_models=log_models,
         )  # fmt: skip
     except AnalyzeInputError as exc:
         typer.echo(f"rmae analyze: {exc}", err=True)
@@ -69,7 +72,8 @@ def run_analysis(recording: Path, out: Path, **kw: Any) -> dict[str, Any]:
     method = kw.get("method") or log.live_method or params.method
     params = replace(params, method=method, estimate_every=kw.get("estimate_every", 1))
     fixed = load_model_file(kw["model"], log) if kw.get("model") else None
-    a = rerun(log, params, fixed, kw.get("frames", "auto"), kw.get("rupture_states", True))
+    a = rerun(log, params, fixed, kw.get("frames", "auto"), kw.get("rupture_states", True),
+              kw.get("log_models", True))  # fmt: skip
     live = compare_detections(a, log.live_anomaly, log.spec.control.period_s)
     summary = {
         "recording": str(recording),
@@ -81,6 +85,8 @@ def run_analysis(recording: Path, out: Path, **kw: Any) -> dict[str, Any]:
         "method": method,
         "params": params.as_dict(),
         "model": str(kw["model"]) if kw.get("model") else "log",
+        "log_models": kw.get("log_models", True),
+        "warnings": a.warnings(),
         "models_used": a.models_used,
         "rupture_states": a.rupture_states,
         "detections": a.detections(),
@@ -107,6 +113,8 @@ def _echo(s: dict[str, Any]) -> None:
             f"  live: {lv['live_detections']} flags; offline {lv['offline_detections']}; "
             f"max {lv['max_frames_apart']} frames apart"
         )
+    for w in s["warnings"]:
+        typer.echo(f"  warning: {w}")
     typer.echo(f"wrote {len(s['files'])} files")
 
 

@@ -2,11 +2,11 @@
 
 ``rerun`` feeds the log's events in order to ``services.detector.core.DetectorCore`` and
 ``services.estimator.core.EstimatorCore`` (the code the live services run): models from the
-log's latched ``model`` messages (or one fixed model), rupture states as recorded, and sensor
-frames. Which frames: ``"answered"`` takes exactly the frames the live detector answered (its
-``anomaly`` reports name them), so a detector that dropped frames under load is reproduced as it
-ran; ``"all"`` takes every recorded frame (what a detector that never drops would see);
-``"auto"`` is ``answered`` when the log has anomaly reports.
+log's latched ``model`` messages (a model file can be the one to start from, or the only one),
+rupture states as recorded, and sensor frames. Which frames: ``"answered"`` takes exactly the
+frames the live detector answered (its ``anomaly`` reports name them), so a detector that dropped
+frames under load is reproduced as it ran; ``"all"`` takes every recorded frame (what a detector
+that never drops would see); ``"auto"`` is ``answered`` when the log has anomaly reports.
 
 Detector parameters default to the live service's (threshold from the log's reports); a JSON file
 of ``DetectParams`` fields plus ``verify_timeout_s`` overrides them, so a detector tuned on one
@@ -96,6 +96,18 @@ class Analysis:
     def t_s(self, t_ns: int) -> float:
         return (t_ns - self.t0_ns) * 1e-9
 
+    def warnings(self) -> list[str]:
+        out = []
+        if self.skipped.get("no_model"):
+            first = self.models_used[0] if self.models_used else None
+            out.append(
+                f"{self.skipped['no_model']} frames came before any model "
+                + (f"(the first is v{first['version']}, {first['origin']}, at {first['t_s']} s)"
+                   if first else "(the log has none)")
+                + ": a recording started after the model was latched misses it; pass --model"
+            )  # fmt: skip
+        return out
+
     def detections(self) -> list[dict[str, Any]]:
         return [
             {"t_s": round(self.t_s(t), 6), "t_ns": t, "seq": s, "flagged": f, "d": d}
@@ -118,8 +130,14 @@ def rerun(
     model: RmaeModel | None = None,
     frames: FrameChoice = "auto",
     use_rupture_states: bool = True,
+    log_models: bool = True,
 ) -> Analysis:
-    """Re-run estimator and detector on ``log``; ``model`` fixes the model (log models ignored)."""
+    """Re-run estimator and detector on ``log``.
+
+    ``model`` is used from the first frame: the model the services had when the recording began
+    (a recorder started late misses the latched model), or, with ``log_models=False``, the only
+    model (the log's updates ignored).
+    """
     p = params or AnalysisParams()
     spec = log.spec
     take, choice = _frames_to_run(log, frames)
@@ -133,7 +151,7 @@ def rerun(
     for ev in log.events:
         msg = ev.msg
         if isinstance(msg, ModelUpdate):
-            if model is None:
+            if log_models:
                 _apply_update(det, est, msg, out, skipped)
         elif isinstance(msg, RuptureState):
             if use_rupture_states:

@@ -2,17 +2,13 @@
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Iterator
-from pathlib import Path
 
 import pytest
 
 from schemas import load_robot
 from schemas.robot import RobotSpec
-
-sys.path.insert(0, str(Path(__file__).parent))
-from tests.analyze.live_run import LiveRun, run_live  # noqa: E402
+from tests.analyze.live_run import LiveRun, run_live
 
 # the live detector's settings (not in the log: AnomalyReport carries the threshold only)
 LIVE_DETECTOR = '{"min_samples": 5, "n_data": 5, "verify_timeout_s": 1.0}'

@@ -17,13 +17,13 @@ from __future__ import annotations
 import json
 
 import numpy as np
-from tests.analyze.conftest import LIVE_DETECTOR
-from tests.analyze.live_run import Plan, run_live
 from typer.testing import CliRunner
 
 from cli.main import app
 from schemas import keys
 from schemas.recording import BusReader
+from tests.analyze.conftest import LIVE_DETECTOR
+from tests.analyze.live_run import Plan, run_live
 
 
 def _analyze(recording, out):

@@ -7,7 +7,6 @@ import json
 from dataclasses import replace
 
 import pytest
-from tests.analyze.conftest import LIVE_DETECTOR
 from typer.testing import CliRunner
 
 from cli.main import app
@@ -15,6 +14,7 @@ from experiments.analysis import AnalyzeInputError, RecordedLog, read_log, rerun
 from experiments.analysis.rerun import AnalysisParams, load_params_file
 from rmae.model import RmaeModel
 from services.model_store.models import decode_model
+from tests.analyze.conftest import LIVE_DETECTOR
 
 
 def _run(*args):
@@ -37,16 +37,34 @@ def test_params_tuned_on_one_run_are_checked_on_another(live, tmp_path):
     assert summary["detections"] == [] and not summary["live"]["within_one_frame"]
 
 
-def test_a_model_file_replaces_the_logs_models(live, tmp_path):
+def _summary(out):
+    return json.loads((out / "analysis.json").read_text())
+
+
+def test_a_model_file_starts_or_replaces_the_logs_models(live, tmp_path):
     log = read_log(live.recording)
     first = decode_model(log.models[0], log.spec)
     path = first.save(tmp_path / "m.rmae")
-    res = _run(live.recording, "--out", tmp_path / "o", "--model", path, "--no-plots",
-               "--detector-params", LIVE_DETECTOR)  # fmt: skip
-    assert res.exit_code == 0, res.output
-    summary = json.loads((tmp_path / "o" / "analysis.json").read_text())
-    assert [m["origin"] for m in summary["models_used"]] == ["file"]
     assert RmaeModel.load(path).version == first.version
+    common = ["--model", path, "--no-plots", "--detector-params", LIVE_DETECTOR]
+    res = _run(live.recording, "--out", tmp_path / "o", *common, "--no-log-models")
+    assert res.exit_code == 0, res.output
+    assert [m["origin"] for m in _summary(tmp_path / "o")["models_used"]] == ["file"]
+    res = _run(live.recording, "--out", tmp_path / "p", *common)
+    assert res.exit_code == 0, res.output
+    used = _summary(tmp_path / "p")["models_used"]
+    assert used[0]["origin"] == "file" and len(used) == len(log.models), "v1 is not applied twice"
+    assert _summary(tmp_path / "p")["live"]["within_one_frame"]
+
+
+def test_a_log_without_its_first_model_is_named(live, tmp_path):
+    log = read_log(live.recording)
+    late = RecordedLog(log.path, log.spec, [e for e in log.events if e.msg is not log.models[0]],
+                       log.live_anomaly)  # fmt: skip
+    params = AnalysisParams().with_overrides(load_params_file(LIVE_DETECTOR))
+    a = rerun(late, replace(params, method="plain", estimate_every=50))
+    (warning,) = a.warnings()
+    assert "before any model" in warning and "--model" in warning
 
 
 def test_all_frames_or_the_answered_ones(live):
