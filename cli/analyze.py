@@ -70,7 +70,7 @@ def run_analysis(recording: Path, out: Path, **kw: Any) -> dict[str, Any]:
     if kw.get("detector_params"):
         params = params.with_overrides(load_params_file(kw["detector_params"]))
     method = kw.get("method") or log.live_method or params.method
-    params = replace(params, method=method, estimate_every=kw.get("estimate_every", 1))
+    params = replace(params, method=method, estimate_every=kw.get("estimate_every", 1))  # type: ignore[arg-type]
     fixed = load_model_file(kw["model"], log) if kw.get("model") else None
     a = rerun(log, params, fixed, kw.get("frames", "auto"), kw.get("rupture_states", True),
               kw.get("log_models", True))  # fmt: skip

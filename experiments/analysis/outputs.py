@@ -34,8 +34,9 @@ def write_csv(path: Path, a: Analysis, spec: RobotSpec) -> None:
         w = csv.writer(fh)
         w.writerow(["t_s", "seq", *d_cols, "flagged", *est_cols, *th_cols])
         for k in range(len(a.seq)):
-            est = a.theta_est_rad[k] or [None] * spec.D
-            th = a.theta_rad[k] or [None] * spec.D
+            none: list[float | None] = [None] * spec.D
+            est = a.theta_est_rad[k] or none
+            th = a.theta_rad[k] or none
             w.writerow(
                 [f"{a.t_s(a.t_ns[k]):.6f}", a.seq[k], *(_fmt(x) for x in a.d[k]),
                  ";".join(str(n) for n in a.flagged[k]), *(_fmt(x) for x in est),

@@ -231,21 +231,23 @@ def compare_detections(
 ) -> dict[str, Any]:
     """Each live flag against the nearest offline flag of the same muscles, in frames."""
     offline = [(t, set(f)) for t, f in zip(analysis.t_ns, analysis.flagged, strict=True) if f]
-    rows = []
+    rows: list[dict[str, Any]] = []
+    aparts: list[float | None] = []
     for rep in (r for r in live if r.flagged):
         same = [t for t, f in offline if f == set(rep.flagged)]
         near = min(same, key=lambda t: abs(t - rep.t_ns)) if same else None
-        apart = None if near is None else abs(near - rep.t_ns) * 1e-9 / period_s
+        apart = None if near is None else round(abs(near - rep.t_ns) * 1e-9 / period_s, 3)
+        aparts.append(apart)
         rows.append(
             {
                 "live_t_s": round(analysis.t_s(rep.t_ns), 6),
                 "offline_t_s": None if near is None else round(analysis.t_s(near), 6),
                 "flagged": list(rep.flagged),
-                "frames_apart": None if apart is None else round(apart, 3),
+                "frames_apart": apart,
             }
         )
-    apart_all = [r["frames_apart"] for r in rows]
-    worst = None if not rows or None in apart_all else max(apart_all)
+    known = [x for x in aparts if x is not None]
+    worst = max(known) if rows and len(known) == len(aparts) else None
     return {
         "live_detections": len(rows),
         "offline_detections": len(offline),
