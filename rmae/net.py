@@ -194,13 +194,13 @@ class RmaeNet:
         inv_b = 1.0 / x.shape[0]
         total = float(norm.sum(axis=0) @ w_out) * inv_b
         scale = (w_out * inv_b) / norm
-        g = diff * np.repeat(scale, self._part_sizes, axis=1)
+        g = diff * scale.repeat(self._part_sizes, axis=1)
         g[:, D + M :] *= l_keep
         grad = np.empty_like(self.flat) if out is None else out
         gW, gb = self._grad_views(grad)
         for k in range(5, -1, -1):
             np.matmul(acts[k].T, g, out=gW[k])
-            np.sum(g, axis=0, out=gb[k])
+            g.sum(axis=0, out=gb[k])
             if k:
                 deriv = acts[k] * acts[k]
                 np.subtract(1.0, deriv, out=deriv)
