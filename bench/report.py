@@ -170,3 +170,51 @@ def bus_met(key: str, fig: dict[str, Any]) -> bool | None:
     if key == "lockstep_rtf":
         return bool(fig["median"] >= t_med)
     return bool(fig["median"] <= t_med and (t_p99 is None or fig["p99"] <= t_p99))
+
+
+def markdown(doc: dict[str, Any]) -> str:
+    """The table as Markdown (for the README): wall median / p99, CPU median, baseline, paper."""
+    m = doc["machine"]
+    lines = [
+        f"Measured {m['date_utc']} on {m['cores_logical']} × {m['cpu']} ({m['platform']}), "
+        f"load average {m['load_average_start']} at the start, {m.get('load_average_end')} at "
+        f"the end; torch {m['versions']['torch']}, numpy {m['versions']['numpy']}, "
+        f"MuJoCo {m['versions']['mujoco']}, zenoh {m['versions']['eclipse-zenoh']}.",
+        "",
+        "| figure | robot | median | p99 | CPU median | naive | × naive | paper | × paper "
+        "| target | met |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for robot, figs in doc["robots"].items():
+        for name, fig in figs.items():
+            c = doc["comparison"][robot][name]
+            raw = doc.get("raw", {}).get("robots", {}).get(robot, {}).get(name, {})
+            cells = [
+                REFERENCES[name].label,
+                robot,
+                _fmt(fig["median"]),
+                _fmt(fig["p99"]),
+                _fmt(raw.get("cpu_median")),
+                _fmt(fig["baseline_median"]),
+                _fmt(c["speedup_vs_baseline"]),
+                c["paper_text"],
+                _fmt(c["speedup_vs_paper"]),
+                c["target_text"],
+                _yes(c["met"]),
+            ]
+            lines.append("| " + " | ".join(cells) + " |")
+    for key, (label, t_med, t_p99) in BUS_TARGETS.items():
+        fig = doc.get(key) or {}
+        target = f"≥ {t_med}×" if key == "lockstep_rtf" else f"≤ {t_med} / p99 ≤ {t_p99}"
+        met = _yes(fig.get("met")) if fig.get("median") is not None else "not measured"
+        cells = [label, "elbow1", _fmt(fig.get("median")), _fmt(fig.get("p99"))]
+        lines.append("| " + " | ".join([*cells, "–", "–", "–", "–", "–", target, met]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    import json
+    import sys
+    from pathlib import Path
+
+    print(markdown(json.loads(Path(sys.argv[1]).read_text(encoding="utf-8"))), end="")
