@@ -40,7 +40,8 @@ def build_summary(
                     },
                 }
             )
-        events.sort(key=lambda e: e["t_s"])
+    events += _learning_events(runner)
+    events.sort(key=lambda e: e["t_s"])
     seen = {name: (st.rupture_version if st is not None else None) for name, st in statuses.items()}
     return {
         "robot": runner.robot,
@@ -57,6 +58,32 @@ def build_summary(
         "rmse_est_rad": _rounded(runner.book.rmse("est", KEYS)),
         "false_alarms_before_rupture": runner.false_alarms,
     }
+
+
+def _learning_events(runner: Any) -> list[dict[str, Any]]:
+    """One line per stretch of online learning: before the rupture and after the verdict."""
+    cut = runner.verified_at_s if runner.verified_at_s is not None else float("inf")
+    online = [(t, v) for t, v, origin in runner.model_versions if origin == "online" and v > 1]
+    out = []
+    for name, part in (
+        ("online_learning", [x for x in online if x[0] < cut]),
+        ("relearning", [x for x in online if x[0] >= cut]),
+    ):
+        if part:
+            out.append(
+                {
+                    "t_s": round(part[-1][0], 4),
+                    "service": "learner",
+                    "event": name,
+                    "detail": {
+                        "updates": len(part),
+                        "from_version": part[0][1],
+                        "to_version": part[-1][1],
+                        "since_s": round(part[0][0], 2),
+                    },
+                }
+            )
+    return out
 
 
 def _round(x: float | None, nd: int = 4) -> float | None:

@@ -1,0 +1,95 @@
+"""The scenario's pure parts: the --rupture argument, the plan, the metrics, summary.json."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from schemas.robots import load_robot
+from services.scenario.metrics import ErrorBook, Timeline
+from services.scenario.plan import RuptureSpec, RuptureSpecError, build_plan
+from services.scenario.report import build_summary, write_outputs
+from services.scenario.runner import Series
+
+SPEC = load_robot("elbow1")
+
+
+def test_rupture_argument():
+    assert RuptureSpec.parse("2:a", SPEC) == RuptureSpec(2, "a", None, 60.0)
+    assert RuptureSpec.parse("2:b@30.5:40", SPEC) == RuptureSpec(2, "b", 30.5, 40.0)
+    for bad in ("2", "2:z", "x:a", "1:a", "2:a@soon"):
+        with pytest.raises(RuptureSpecError):
+            RuptureSpec.parse(bad, SPEC)
+    assert RuptureSpec.parse("9:a", load_robot("arm5")).muscle == 9
+
+
+def test_plan_phases_and_shared_evaluation_targets():
+    plan = build_plan(SPEC, RuptureSpec(2, "a"), seed=3)
+    names = [p.name for p in plan.phases]
+    assert names == [
+        "learn",
+        "before_rupture",
+        "rupture",
+        "after_rupture",
+        "relearn",
+        "after_relearning",
+    ]
+    evals = [p.targets for p in plan.phases if p.name in ("before_rupture", "after_rupture")]
+    assert evals[0] == evals[1] and len(evals[0]) == 5
+    lo, hi = SPEC.joint_ranges_rad()[0]
+    assert all(lo < t.theta_ref_rad[0] < hi for p in plan.phases for t in p.targets)
+    timed = build_plan(SPEC, RuptureSpec(2, "a", at_s=30.0), seed=3)
+    # learning fills the time before T_S less the evaluation (5 targets of 2.5 s; 3 s per target)
+    assert len(timed.phases[0].targets) == round((30.0 - 5 * 2.5) / 3.0)
+    assert [p.name for p in build_plan(SPEC, None).phases] == ["learn", "before_rupture"]
+
+
+def test_error_book():
+    book = ErrorBook()
+    book.frame(1, np.array([1.0]), "before_rupture")
+    book.estimate(1, 0.01, np.array([1.1]))
+    book.estimate(99, 0.02, np.array([5.0]))  # no such frame: ignored
+    book.target_reached("before_rupture", np.array([1.0]), np.array([1.2]))
+    assert book.rmse("est", ("before_rupture",))["before_rupture"] == pytest.approx(0.1)
+    assert book.rmse("control", ("before_rupture", "after_rupture")) == {
+        "before_rupture": pytest.approx(0.2),
+        "after_rupture": None,
+    }
+
+
+class _Runner:
+    robot = "elbow1"
+    plan = build_plan(SPEC, RuptureSpec(2, "a"))
+    verdict, detected_at_s, verified_at_s, false_alarms = "a", 50.0, 51.0, 0
+    model_versions = [(0.0, 1, "initial"), (10.0, 2, "online"), (60.0, 3, "online")]
+
+    def __init__(self):
+        self.timeline = Timeline()
+        self.timeline.add(1.0, "scenario", "start")
+        self.book = ErrorBook()
+
+    def t_s(self, t_ns):
+        return t_ns * 1e-9
+
+
+def test_summary_has_exactly_the_documented_structure(tmp_path):
+    s = build_summary(_Runner(), {"verifier": None}, None)
+    assert set(s) == {
+        "robot",
+        "rupture",
+        "timeline",
+        "rupture_state_version_seen",
+        "rmse_control_rad",
+        "rmse_est_rad",
+        "false_alarms_before_rupture",
+    }
+    assert set(s["rupture"]) == {"muscle", "injected", "verdict", "detected_at_s", "verified_at_s"}
+    keys = {"before_rupture", "after_rupture", "after_relearning"}
+    assert set(s["rmse_control_rad"]) == keys and set(s["rmse_est_rad"]) == keys
+    assert all(set(e) == {"t_s", "service", "event", "detail"} for e in s["timeline"])
+    assert [e["event"] for e in s["timeline"]] == ["start", "online_learning", "relearning"]
+    write_outputs(tmp_path, s, Series(), {})
+    assert json.loads((tmp_path / "summary.json").read_text()) == s
+    assert (tmp_path / "report.md").exists()
