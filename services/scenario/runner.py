@@ -98,7 +98,6 @@ class ScenarioRunner(ServiceBase):
         self.verified_at_s: float | None = None
         self.verdict: str | None = None
         self.false_alarms = 0
-        self.rupture_version = 0
         self.model_versions: list[tuple[float, int, str]] = []
         self.error: str | None = None
         self.max_extra_learn = 60
@@ -132,7 +131,6 @@ class ScenarioRunner(ServiceBase):
 
     def on_rupture(self, state: RuptureState) -> None:
         with self.lock:
-            self.rupture_version = max(self.rupture_version, state.version)
             if state.version == 0:
                 return
             t = self.t_s(state.t_ns)

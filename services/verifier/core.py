@@ -11,7 +11,7 @@ from __future__ import annotations
 import logging
 from collections import Counter
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -171,7 +171,8 @@ class VerifierCore:
         """The muscles listed are intact again (after repair or replacement): a new version."""
         if self.busy:
             return None
-        states, offsets = list(self.state.states), list(self.state.offsets_mm)
+        states: list[Any] = list(self.state.states)
+        offsets = list(self.state.offsets_mm)
         for number in muscles:
             i = self.spec.muscle_index(number)
             states[i], offsets[i] = "intact", 0.0
@@ -186,7 +187,7 @@ class VerifierCore:
         return self.state
 
     def _new_state(self, t_ns: int) -> RuptureState:
-        states = list(self.state.states)
+        states: list[Any] = list(self.state.states)
         offsets = list(self.state.offsets_mm)
         for number, v in self.verdicts.items():
             i = self.spec.muscle_index(number)
