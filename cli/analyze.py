@@ -60,7 +60,13 @@ def run_analysis(recording: Path, out: Path, **kw: Any) -> dict[str, Any]:
     """Everything ``rmae analyze`` does; returns the summary written to DIR/analysis.json."""
     from dataclasses import replace
 
-    from experiments.analysis import compare_detections, read_log, rerun, write_outputs
+    from experiments.analysis import (
+        AnalyzeInputError,
+        compare_detections,
+        read_log,
+        rerun,
+        write_outputs,
+    )
     from experiments.analysis.rerun import AnalysisParams, load_model_file, load_params_file
 
     log = read_log(recording, kw.get("robot"))
@@ -74,6 +80,8 @@ def run_analysis(recording: Path, out: Path, **kw: Any) -> dict[str, Any]:
     fixed = load_model_file(kw["model"], log) if kw.get("model") else None
     a = rerun(log, params, fixed, kw.get("frames", "auto"), kw.get("rupture_states", True),
               kw.get("log_models", True))  # fmt: skip
+    if not a.seq:
+        raise AnalyzeInputError(f"nothing analysed: {'; '.join(a.warnings()) or 'no frames'}")
     live = compare_detections(a, log.live_anomaly, log.spec.control.period_s)
     summary = {
         "recording": str(recording),

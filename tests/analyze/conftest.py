@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 
@@ -32,3 +33,16 @@ def endpoint() -> Iterator[str]:
 def live(tmp_path_factory: pytest.TempPathFactory, endpoint: str, elbow1: RobotSpec) -> LiveRun:
     out = tmp_path_factory.mktemp("live") / "live.mcap"
     return run_live(out, endpoint, elbow1)
+
+
+@pytest.fixture(scope="session")
+def recording_without_models(tmp_path_factory: pytest.TempPathFactory, live: LiveRun) -> Path:
+    """The live run's sensor frames alone, as ``rmae sim run`` or a bare recorder leaves them."""
+    from schemas import keys
+    from schemas.recording import BusReader, BusRecorder
+
+    out = tmp_path_factory.mktemp("bare") / "frames.mcap"
+    with BusRecorder(out) as rec:
+        for r in BusReader(live.recording).records(keys.sensors("elbow1")):
+            rec.write(r.key, r.payload, r.encoding, r.t_ns)
+    return out

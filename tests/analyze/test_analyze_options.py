@@ -67,6 +67,11 @@ def test_a_log_without_its_first_model_is_named(live, tmp_path):
     assert "before any model" in warning and "--model" in warning
 
 
+def test_a_log_without_models_needs_a_model_file(tmp_path, recording_without_models):
+    res = _run(recording_without_models, "--out", tmp_path / "x")
+    assert res.exit_code == 2 and "nothing analysed" in res.output and "--model" in res.output
+
+
 def test_all_frames_or_the_answered_ones(live):
     log = read_log(live.recording)
     params = AnalysisParams().with_overrides(load_params_file(LIVE_DETECTOR))
