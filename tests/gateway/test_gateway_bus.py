@@ -20,6 +20,8 @@ from schemas.messages import (
     Reply,
     SensorFrame,
     SetOffsetRequest,
+    SimEffectRequest,
+    SimRepairRequest,
     SimRuptureRequest,
     Status,
 )
@@ -169,3 +171,9 @@ def test_authority_offset_and_sim_requests(gateway, client):
     r = request(client, k("sim_rupture"), SimRuptureRequest(muscle=2, kind="a"), Reply)
     assert r.ok
     assert _wait(lambda: gateway.core.reading.tension_n[1] == 0.0)
+    r = request(client, k("sim_rupture"), SimRuptureRequest(muscle=99, kind="a"), Reply)
+    assert not r.ok, "a request for a muscle the robot lacks is answered with an error"
+    assert request(client, k("sim_repair"), SimRepairRequest(muscle=2), Reply).ok
+    assert _wait(lambda: gateway.core.reading.tension_n[1] > 0.0)
+    r = request(client, k("sim_effect"), SimEffectRequest(name="joint_damping"), Reply)
+    assert not r.ok and "unsupported" in r.error  # the mirror has no physics to change

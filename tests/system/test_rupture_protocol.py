@@ -8,7 +8,14 @@ import pytest
 
 from launcher.core import Launcher
 from schemas import keys
-from schemas.messages import SnapshotList, SnapshotRequest, Status
+from schemas.messages import (
+    Reply,
+    RestoreRequest,
+    SimRepairRequest,
+    SnapshotList,
+    SnapshotRequest,
+    Status,
+)
 from schemas.robots import load_robot
 from services.runtime import RequestError, request
 from services.scenario.plan import RuptureSpec, build_plan
@@ -99,6 +106,25 @@ def test_rupture_a_detected_classified_and_relearned(tmp_path, elbow1_update):
             )
             assert time.monotonic() - t_up <= 1.0
             assert _wait(lambda: not _status(session, "gateway").detail["watchdog_holding"], 5.0)
+            # after repair the snapshot comes back and the muscle is intact again
+            k = lambda svc, op: keys.svc("elbow1", svc, op)  # noqa: E731
+            assert request(
+                session, k("gateway", "sim_repair"), SimRepairRequest(muscle=2), Reply
+            ).ok
+            before = _status(session, "learner").model_version
+            restored = request(
+                session,
+                k("model_store", "restore"),
+                RestoreRequest(repaired_muscles=[2]),
+                Reply,
+                timeout_s=10.0,
+            )
+            assert restored.ok, restored.error
+            assert restored.detail["model_version"] > before
+            assert _wait(
+                lambda: _field(session, "controller", lambda st: st.rupture_version) == 2, 5.0
+            )
+            assert _status(session, "verifier").detail["states"] == ["intact"] * 3
     assert (tmp_path / "out" / "summary.json").exists()
 
 
