@@ -21,11 +21,17 @@ real-time mode also paces itself at ``rate_hz`` (one period by default): for a f
 At the end of the recording the plant holds its last frame and ``advance`` answers
 ``Code.ERROR`` ("end of recording"), unless ``loop`` starts it over (plant time then keeps
 running, shifted by the recording's length, so it never goes back).
+
+Running services on a log: start the gateway with this backend and the services beside it, e.g.
+``RMAE_GATEWAY_BACKEND='{"kind": "replay", "path": "run.mcap", "rate_factor": null}'
+RMAE_LOCKSTEP=true python -m hw_gateway``. With no controller answering, a lock-step gateway
+waits ``step_timeout_s`` per frame; real time with a ``rate_factor`` needs no answers.
 """
 
 from __future__ import annotations
 
 import time
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -41,6 +47,7 @@ from schemas.recording import BusReader
 from schemas.robot import RobotSpec
 
 END_OF_RECORDING = "end of recording"
+KEPT_COMMANDS = 100_000  # the newest commands kept for inspection; ``n_commands`` counts them all
 MAX_LAG_S = 0.25  # further behind than this, pacing starts again from now
 
 
@@ -97,7 +104,8 @@ class ReplayPlant(Plant):
         super().__init__(spec)
         self.config = config
         self.frames: list[SensorFrame] = []
-        self.commands: list[RecordedCommand] = []
+        self.commands: deque[RecordedCommand] = deque(maxlen=KEPT_COMMANDS)
+        self.n_commands = 0
         self.index = 0
         self.laps = 0
         self._offset_mm = np.zeros(spec.M)
@@ -142,6 +150,7 @@ class ReplayPlant(Plant):
 
     def _do_write(self, l_ref_mm: np.ndarray) -> None:
         self.commands.append(RecordedCommand(self._plant_t_ns(), l_ref_mm - self._offset_mm))
+        self.n_commands += 1
 
     def _do_advance(self) -> Result:
         if self.index + 1 < len(self.frames):

@@ -42,7 +42,7 @@ def test_commands_are_recorded_but_never_change_the_log(make_replay, recording, 
     assert p.write(far).ok
     assert p.advance().ok
     np.testing.assert_array_equal(p.read().reading.length_mm, frames[1].length_mm)
-    assert len(p.commands) == 1
+    assert len(p.commands) == 1 and p.n_commands == 1
     assert p.commands[0].t_ns == frames[0].t_ns
     np.testing.assert_array_equal(p.commands[0].l_ref_mm, far)
     assert p.write(np.full(elbow1.M, np.nan)).code is Code.INVALID
