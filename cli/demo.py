@@ -11,6 +11,14 @@ import typer
 
 app = typer.Typer()
 DEFAULT_OUT = Path("runs/demo")
+# the emulated robot of --gateway ros2 is not the nominal twin: it has friction the geometric model
+# lacks and noisy sensors, as hardware does (the system never sees these settings)
+ROBOT_TWIN: dict[str, Any] = {
+    "effects": [{"name": "joint_friction", "params": {"friction_nm": 0.1}}],
+    "noise_theta_rad": 0.001,
+    "noise_tension_n": 0.2,
+    "noise_length_mm": 0.05,
+}
 
 
 @app.command("demo")
@@ -71,7 +79,7 @@ def _ros2_robot(robot: str, lockstep: bool, seed: int) -> Iterator[dict[str, Any
     from services.runtime.router import free_tcp_endpoint, router
 
     endpoint = free_tcp_endpoint()
-    settings = EmulatorSettings(robot=robot, twin="sim", twin_fields={"seed": seed},
+    settings = EmulatorSettings(robot=robot, twin="sim", twin_fields={"seed": seed, **ROBOT_TWIN},
                                 lockstep=lockstep, zenoh_connect=[endpoint])  # fmt: skip
     with router([endpoint]), zenoh.open(zenoh_config("client", [endpoint])) as session:
         emu = RobotEmulator(settings, load_robot(robot), session).start()
