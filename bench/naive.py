@@ -167,7 +167,8 @@ class NaiveOnline:
         n = len(self.data)
         pick = self.rng.choice(n - 1, size=min(p.n_data, n - 1), replace=False)
         rows = torch.tensor(np.asarray(self.data, dtype=np.float32)[np.r_[pick, n - 1]])
-        rows = torch.cat((rows, torch.zeros(1, D + 2 * M)))
+        if getattr(p, "zero_sample", True):
+            rows = torch.cat((rows, torch.zeros(1, D + 2 * M)))
         if not self.r.all():
             rr = torch.tensor(self.r)
             f = rows[:, D : D + M] * rr

@@ -14,12 +14,12 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import psutil
-import torch
 
 from bench.core import FIGURES, Plan, make_setup, weights_info
 from bench.report import bus_met, compare
 from bench.timing import figure, load_average, machine_info, raw_entry
 from bench.twin import rtf_figure, twin_runs
+from rmae import blas_threads
 
 ROBOTS = ("elbow1", "arm5")
 SCHEMA = "rmae-bench/1"
@@ -86,12 +86,13 @@ def _bus(opts: Options, doc: dict[str, Any], say: Callable[[str], None]) -> None
 
 def run(opts: Options, say: Callable[[str], None] = lambda _m: None) -> dict[str, Any]:
     """Measures everything ``opts`` asks for and returns the bench.json document."""
-    # One intra-op thread: the fastest setting for a network this small, and the fair one for the
-    # naive baseline (with two threads on a loaded two-core machine it is 2–30× slower still).
-    torch.set_num_threads(1)
+    # One BLAS and one torch thread: the fastest setting for matrices this small (rmae.threads),
+    # and the fair one for the naive baseline (with two threads on a loaded two-core machine
+    # torch is 2–30× slower still).
+    blas_before = blas_threads(1)
     doc: dict[str, Any] = {
         "schema": SCHEMA,
-        "machine": machine_info(),
+        "machine": {**machine_info(), "blas_threads_default": blas_before, "blas_threads": 1},
         "settings": {**asdict(opts), "robots": list(opts.robots)},
         "robots": {},
         "comparison": {},
