@@ -198,14 +198,18 @@ class Elbow1:
         self._reset(False)
         ctl = self._controller(model, False)
         vp = VerifyParams.from_control(self.spec.control)
-        t_rupture, t_detect, flagged = None, None, []
+        t_rupture, t_detect, flagged, order = None, None, [], []
 
         def watch(fr: Frame) -> None:
-            nonlocal t_detect, flagged
+            nonlocal t_detect, flagged, order
             if t_rupture is not None and t_detect is None:
                 hit = det.check(fr.f_n, fr.l_mm)
                 if hit.any:
                     t_detect, flagged = fr.t_s, np.flatnonzero(hit.flagged).tolist()
+                    # verify the isolated muscle first, then every other one over C (the paper
+                    # verifies all of them): a false alarm (c) on one must not hide the other
+                    over = [int(j) for j in np.argsort(-hit.d) if hit.d[j] > det.params.c_thre]
+                    order = flagged + [j for j in over if j not in flagged]
 
         self.rig.observers = [watch]
         theta0, theta1 = self.targets[0], self.targets[1 % len(self.targets)]
@@ -234,12 +238,13 @@ class Elbow1:
             "t_rupture_s": t_rupture,
             "detected": t_detect is not None,
             "flagged_muscles": [self.spec.muscles[j].number for j in flagged],
+            "over_threshold": [self.spec.muscles[j].number for j in order],
         }
         if t_detect is None or t_rupture is None:
             return res
         res["time_to_detect_s"] = t_detect - t_rupture
         res["verdicts"] = {}
-        for j in flagged:
+        for j in order:
             verdict = self._pull(j, vp)
             res["verdicts"][str(self.spec.muscles[j].number)] = verdict
             if verdict == "b":
@@ -248,15 +253,22 @@ class Elbow1:
                 true_mm = float(self.plant.true_muscle_lengths()[j])
                 res["reinit_error_mm"] = float(l_est[j] - true_mm)
                 res["reading_error_before_mm"] = float(rd.length_mm[j] - true_mm)
+            if verdict in ("a", "b"):
+                break  # found the broken one; the others are left alone
         return res
 
     def _pull(self, j: int, vp: VerifyParams) -> str:
-        test = PullTest(j, float(self.plant.l_ref_mm[j]), vp)
+        before = float(self.plant.l_ref_mm[j])
+        test = PullTest(j, before, vp)
         self.rig.observers = []
         for _ in range(vp.settle_frames + 2):
             rd = self.plant.read()
             st = test.step(rd.tension_n, rd.length_mm)
             if st.verdict is not None:
+                if st.verdict.value == "c":  # a working muscle gets its command back
+                    cmd = self.plant.l_ref_mm
+                    cmd[j] = before
+                    self.plant.set_length_command(cmd)
                 return str(st.verdict.value)
             if st.l_ref_mm is not None:
                 cmd = self.plant.l_ref_mm

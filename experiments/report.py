@@ -25,6 +25,24 @@ PAPER_CTL = {
     "rupture_after_ol_with_r": {"without_r": 0.020, "with_r": 0.0089},
 }
 EST_METHODS = ("plain", "A", "A_prime")
+NOTES = """## How it was run
+
+- Twin: sim_plant's MuJoCo elbow1 (3 muscles, #3 wraps the elbow cylinder; the geometric model
+  uses straight lines and is up to 74 mm off for #3 at full flexion). Sensor noise σ: θ 1 mrad,
+  f 0.3 N, l 0.05 mm. Lock-step, one frame per 10 ms period.
+- Initial training: rmae defaults (40 000 geometric samples with f in [0, 200] N, minibatches of
+  100, 100 epochs, lr 3e-3 → 3e-5, best test epoch kept).
+- Online learning: the paper's parameters; the (0, 0, 0) row is left out because elbow1's length
+  encoders read 0 near θ = 1.2 rad, so (0, 0, 0) is not a state of this robot.
+- Rupture: #2 transmits no force and its length reading stays at its value at the rupture.
+- RMSE_est: mean over every frame of the evaluation run (5 targets × 2.5 s = 12.5 s) of
+  |θ_est − θ_true|; the three estimators read the same frames (of the controller-without-r run).
+  RMSE_control: |θ_ref − θ_true| at the end of each 0.5 s rest, mean over the 5 targets.
+- z-search: the paper's 10 γ candidates plus 3 Gauss-Newton candidates per epoch (rmae.zsearch).
+- Detection: the detector takes the learner's samples during the intact learning run (it is
+  silent there), then #2 is cut (a) or its wire end comes off by 57 mm (b) half way through a
+  motion; the flagged muscle gets the pull test, and (b) the L_verify re-initialisation.
+"""
 CTL_METHODS = ("without_r", "with_r")
 
 
@@ -113,7 +131,7 @@ def _cell(res: dict[str, Any], paper: dict[str, Any], table: str, cell: str, m: 
 
 
 def _markdown(res: dict[str, Any], n: int, elapsed_s: float, quick: bool) -> str:
-    head = "| | " + " | ".join(CELLS) + " |\n|---|" + "---|" * len(CELLS) + "\n"
+    head = "| | " + " | ".join(CELLS) + " |\n|---|" + "---|" * len(CELLS)
     lines = [
         f"# elbow1: the paper's 1-DOF experiments ({n} seeds{', quick' if quick else ''})",
         "",
@@ -150,7 +168,8 @@ def _markdown(res: dict[str, Any], n: int, elapsed_s: float, quick: bool) -> str
             lines.append(
                 f"- seed {k}, rupture ({kind}): detected {d.get('detected')}, "
                 f"after {d.get('time_to_detect_s', float('nan')):.2f} s, flagged "
-                f"{d.get('flagged_muscles')}, verdicts {d.get('verdicts')}"
+                f"{d.get('flagged_muscles')} (over C: {d.get('over_threshold')}), "
+                f"verdicts {d.get('verdicts')}"
                 + (
                     f", re-initialised length error {d['reinit_error_mm']:.1f} mm "
                     f"(reading was {d['reading_error_before_mm']:.1f} mm off)"
@@ -158,7 +177,7 @@ def _markdown(res: dict[str, Any], n: int, elapsed_s: float, quick: bool) -> str
                     else ""
                 )
             )
-    lines += ["", "Plots: learning_curve.png, control_errors.png."]
+    lines += ["", "Plots: learning_curve.png, control_errors.png.", "", NOTES]
     return "\n".join(lines) + "\n"
 
 

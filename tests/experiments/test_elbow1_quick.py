@@ -60,6 +60,9 @@ def test_detection_and_verdicts(results: tuple[Path, dict]) -> None:
     det = res["detection"]
     assert det["alarms_during_learning"] == [0]
     (a,), (b,) = det["a"], det["b"]
-    assert a["detected"] and a["flagged_muscles"] == [2] and a["verdicts"] == {"2": "a"}
-    assert b["detected"] and b["flagged_muscles"] == [2] and b["verdicts"] == {"2": "b"}
+    # #1 and #2 are near twins (both flexors): a muscle over C besides #2 must be cleared as (c)
+    assert a["detected"] and a["verdicts"]["2"] == "a"
+    assert b["detected"] and b["verdicts"]["2"] == "b"
+    for d in (a, b):
+        assert all(v == "c" for k, v in d["verdicts"].items() if k != "2")
     assert abs(b["reinit_error_mm"]) < abs(b["reading_error_before_mm"]) / 3
