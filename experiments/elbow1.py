@@ -14,6 +14,7 @@ for (b), the error of the re-initialised length.
 
 from __future__ import annotations
 
+import zlib
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -171,7 +172,7 @@ class Elbow1:
                 errs.append(float(np.linalg.norm(est - fr.theta_true_rad)))
 
         self.rig.observers = [observe]
-        rng = np.random.default_rng(self.seed + hash(tag) % 1000)
+        rng = np.random.default_rng([self.seed, zlib.crc32(tag.encode())])  # stable per run
         online_learning_run(
             self.rig,
             ctl,
