@@ -63,6 +63,7 @@ def run_analysis(recording: Path, out: Path, **kw: Any) -> dict[str, Any]:
     from experiments.analysis import (
         AnalyzeInputError,
         compare_detections,
+        compare_estimates,
         read_log,
         rerun,
         write_outputs,
@@ -99,6 +100,7 @@ def run_analysis(recording: Path, out: Path, **kw: Any) -> dict[str, Any]:
         "rupture_states": a.rupture_states,
         "detections": a.detections(),
         "live": live if log.live_anomaly else None,
+        "live_estimates": compare_estimates(a, log.live_estimates),
         "skipped": {**a.skipped, "undecodable": log.undecodable},
     }
     summary["files"] = [
@@ -121,6 +123,9 @@ def _echo(s: dict[str, Any]) -> None:
             f"  live: {lv['live_detections']} flags; offline {lv['offline_detections']}; "
             f"max {lv['max_frames_apart']} frames apart"
         )
+    if s["live_estimates"] is not None:
+        le = s["live_estimates"]
+        typer.echo(f"  θ_est vs live on {le['frames']} frames: max |Δ| {le['max_abs_rad']:.2e} rad")
     for w in s["warnings"]:
         typer.echo(f"  warning: {w}")
     typer.echo(f"wrote {len(s['files'])} files")

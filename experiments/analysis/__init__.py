@@ -8,7 +8,13 @@ gives the timeline of d_j, flags and θ_est; ``write_outputs`` writes it as JSON
 
 from experiments.analysis.log import AnalyzeInputError, LogEvent, RecordedLog, read_log
 from experiments.analysis.outputs import write_outputs
-from experiments.analysis.rerun import Analysis, AnalysisParams, compare_detections, rerun
+from experiments.analysis.rerun import (
+    Analysis,
+    AnalysisParams,
+    compare_detections,
+    compare_estimates,
+    rerun,
+)
 
 __all__ = [
     "Analysis",
@@ -17,6 +23,7 @@ __all__ = [
     "LogEvent",
     "RecordedLog",
     "compare_detections",
+    "compare_estimates",
     "read_log",
     "rerun",
     "write_outputs",

@@ -21,11 +21,13 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Literal
 
+import numpy as np
+
 from experiments.analysis.log import AnalyzeInputError, RecordedLog
 from rmae.errors import RmaeError
 from rmae.model import RmaeModel
 from rmae.params import DetectParams
-from schemas.messages import AnomalyReport, ModelUpdate, RuptureState, SensorFrame
+from schemas.messages import AnomalyReport, Estimate, ModelUpdate, RuptureState, SensorFrame
 from services.detector.core import DetectorCore
 from services.estimator.core import EstimatorCore, Method
 from services.model_store.models import ModelRejectedError, decode_model
@@ -226,6 +228,21 @@ def load_model_file(path: str | Path, log: RecordedLog) -> RmaeModel:
         raise AnalyzeInputError(f"--model {path}: {exc}") from None
 
 
+def compare_estimates(analysis: Analysis, live: list[Estimate]) -> dict[str, Any] | None:
+    """Offline θ_est against the live estimator's on the frames both have [rad]."""
+    by_seq = {e.answers_seq: e.theta_est_rad for e in live}
+    diffs = [
+        np.abs(np.subtract(est, by_seq[seq]))
+        for seq, est in zip(analysis.seq, analysis.theta_est_rad, strict=True)
+        if est is not None and seq in by_seq
+    ]
+    if not diffs:
+        return None
+    d = np.asarray(diffs)
+    return {"frames": len(diffs), "max_abs_rad": float(d.max()),
+            "rms_rad": float(np.sqrt(np.mean(d**2)))}  # fmt: skip
+
+
 def compare_detections(
     analysis: Analysis, live: list[AnomalyReport], period_s: float
 ) -> dict[str, Any]:
@@ -262,6 +279,7 @@ __all__ = [
     "Analysis",
     "AnalysisParams",
     "compare_detections",
+    "compare_estimates",
     "load_model_file",
     "load_params_file",
     "rerun",
