@@ -44,7 +44,8 @@ class DetectorService(ServiceBase):
         )
         self.out = self.publisher(keys.anomaly(self.robot), AnomalyReport)
         follow(self, self.on_model, self.on_rupture)
-        self.subscribe(keys.sensors(self.robot), SensorFrame, self.on_frame, capacity=8)
+        # every frame counts (samples, a rupture's first frames): a deep queue, not the latest only
+        self.subscribe(keys.sensors(self.robot), SensorFrame, self.on_frame, capacity=512)
 
     def on_model(self, model: RmaeModel) -> None:
         with self.lock:

@@ -75,8 +75,9 @@ class LearnerService(ServiceBase):
         r = self.robot
         self.out = self.latched(keys.model(r), ModelUpdate)
         follow(self, None, self.on_rupture)
-        self.subscribe(keys.anomaly(r), AnomalyReport, self.on_anomaly, capacity=64)
-        self.subscribe(keys.sensors(r), SensorFrame, self.on_frame, capacity=64)
+        self.subscribe(keys.anomaly(r), AnomalyReport, self.on_anomaly, capacity=512)
+        # every frame counts (samples, a rupture's first frames): a deep queue, not the latest only
+        self.subscribe(keys.sensors(r), SensorFrame, self.on_frame, capacity=512)
         self.serve("load_model", ModelUpdate, self.on_load_model)
         self._boot = threading.Thread(target=self._start_model, name="learner-boot", daemon=True)
         self._boot.start()

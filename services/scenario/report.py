@@ -190,6 +190,7 @@ def _plots(out: Path, summary: dict[str, Any], s: Any) -> list[Path]:
             ax.plot(s.d_t_s, d[:, j], lw=0.8, label=f"d #{j + 1}")
         ax.axhline(30.0, color="k", lw=0.6, ls=":")
         ax.set_yscale("symlog", linthresh=10.0)
+        ax.set_ylim(bottom=0.0)
         _marks(ax, marks)
         ax.set_xlabel("plant time [s]")
         ax.set_ylabel("anomaly score d_j")

@@ -54,7 +54,7 @@ class VerifierService(ServiceBase):
         self._adopt_kept_state()
         follow(self, self.on_model, None)
         self.subscribe(keys.command(r), LengthCommand, self.on_command, capacity=8)
-        self.subscribe(keys.anomaly(r), AnomalyReport, self.on_anomaly, capacity=64)
+        self.subscribe(keys.anomaly(r), AnomalyReport, self.on_anomaly, capacity=512)
         self.subscribe(keys.sensors(r), SensorFrame, self.on_frame, capacity=8)
         self.serve("verify", VerifyRequest, self.on_verify)
         self.serve("repaired", RestoreRequest, self.on_repaired)

@@ -131,7 +131,7 @@ def test_rupture_a_detected_classified_and_relearned(tmp_path, elbow1_update):
 def test_rupture_b_classified_and_offset_reinitialised(tmp_path, elbow1_update):
     spec = load_robot("elbow1")
     plan = build_plan(
-        spec, RuptureSpec(2, "b", offset_mm=60.0), seed=2, learn_s=20.0, relearn_s=3.0
+        spec, RuptureSpec(2, "b", offset_mm=100.0), seed=2, learn_s=20.0, relearn_s=3.0
     )
     with _launch(tmp_path, elbow1_update) as up:
         s = _run(up, plan, tmp_path / "out")
@@ -142,4 +142,4 @@ def test_rupture_b_classified_and_offset_reinitialised(tmp_path, elbow1_update):
             assert "2" in gw.detail["offsets_mm"], "the offset was re-initialised at the gateway"
         state = [e for e in s["timeline"] if e["event"] == "rupture_state"][-1]["detail"]
         assert state["states"][1] == "b"
-        assert abs(state["offsets_mm"][1]) > 20.0  # the correction undoes most of the 60 mm
+        assert abs(state["offsets_mm"][1]) > 50.0  # the correction undoes most of the 100 mm
