@@ -145,7 +145,7 @@ def table(doc: dict[str, Any], console: Console | None = None) -> Table:
         target = f"≤ {t_med} / p99 ≤ {t_p99}"
         if key == "lockstep_rtf":
             target = f"≥ {t_med}×"
-        row_met = fig.get("met")
+        row_met = doc["comparison"].get("bus", {}).get(key, {}).get("met")
         t.add_row(
             escape(label),
             "elbow1",
@@ -206,7 +206,8 @@ def markdown(doc: dict[str, Any]) -> str:
     for key, (label, t_med, t_p99) in BUS_TARGETS.items():
         fig = doc.get(key) or {}
         target = f"≥ {t_med}×" if key == "lockstep_rtf" else f"≤ {t_med} / p99 ≤ {t_p99}"
-        met = _yes(fig.get("met")) if fig.get("median") is not None else "not measured"
+        met = doc["comparison"].get("bus", {}).get(key, {}).get("met")
+        met = _yes(met) if fig.get("median") is not None else "not measured"
         cells = [label, "elbow1", _fmt(fig.get("median")), _fmt(fig.get("p99"))]
         lines.append("| " + " | ".join([*cells, "–", "–", "–", "–", "–", target, met]) + " |")
     return "\n".join(lines) + "\n"

@@ -77,9 +77,12 @@ def _bus(opts: Options, doc: dict[str, Any], say: Callable[[str], None]) -> None
 
         say("bus: all services up")
         result = measure_bus(opts.bus_seconds, opts.plan.train_epochs)
+    doc["comparison"]["bus"] = {}
     for key in ("bus_sensor_to_command_ms", "lockstep_rtf"):
-        doc[key] = result[key]
-        doc[key]["met"] = bus_met(key, result[key])
+        fig = dict(result[key])
+        n = fig.pop("n", None)
+        doc[key] = fig  # {median, p99}, plus a reason where it could not be measured
+        doc["comparison"]["bus"][key] = {"met": bus_met(key, fig), "n": n}
     doc["memory"].update(result["memory"])
     doc["raw"]["bus"] = result["raw"]
 

@@ -11,6 +11,7 @@ import pytest
 from typer.testing import CliRunner
 
 from bench.core import FIGURES, Plan, make_setup
+from bench.report import markdown
 from cli.bench import app
 
 FIGURE_KEYS = [*FIGURES, "twin_rtf"]
@@ -34,13 +35,17 @@ def test_cli_writes_every_key(tmp_path: Path) -> None:
         assert math.isfinite(fig["median"]) and fig["median"] > 0, name
         assert (fig["baseline_median"] is None) == (name == "twin_rtf"), name
     for key in ("bus_sensor_to_command_ms", "lockstep_rtf"):
+        assert set(doc[key]) == {"median", "p99", "reason"}
         assert doc[key]["median"] is None and "no-bus" in doc[key]["reason"]
+        assert doc["comparison"]["bus"][key]["met"] is None
     m = doc["machine"]
     assert m["cores_logical"] >= 1 and len(m["load_average_start"]) == 3
     assert m["versions"]["torch"] and m["versions"]["mujoco"]
     assert doc["weights"]["elbow1"]["weights_bytes"] == 4 * doc["weights"]["elbow1"]["n_weights"]
     assert len(doc["raw"]["robots"]["elbow1"]["inference_us"]["fast"]) == 20
     assert "inference" in res.output
+    table = markdown(doc).splitlines()
+    assert sum(line.startswith("| ") for line in table) == 1 + len(FIGURE_KEYS) + 2
 
 
 def test_unknown_robot_is_refused(tmp_path: Path) -> None:
