@@ -188,13 +188,14 @@ def _launcher(state: Path, lockstep: bool, log: Any) -> Any:
     )
 
 
-def _seed_store(up: Any, state_model: Any) -> None:
+def _seed_store(up: Any, model: Any) -> None:
+    """The model where the launcher's model-store volume keeps the latest one."""
     from services.model_store.models import encode_model
     from services.model_store.store import ModelStore
 
-    state_model.version = 1
+    model.version = 1
     ModelStore(up.volume_dir("model-store-data") / "models", ROBOT).save_latest(
-        encode_model(state_model, 0, "initial")
+        encode_model(model, 0, "initial")
     )
 
 
@@ -230,7 +231,7 @@ def measure_bus(seconds: float, train_epochs: int = 5) -> dict[str, Any]:
                 result[key] = _summary(probe.latency_ms, slow_tail_low=False, what="commands")
                 result["raw"][key] = probe.latency_ms
                 result["raw"]["first_command_after_target_ms"] = probe.solve_latency_ms
-                result["raw"]["frames_seen"] = len(probe.arrived_ns)
+                result["raw"]["frames_measured"] = len(probe.frames)
                 result["memory"] = {"services_rss_mib": info["rss_mib"]}
                 result["raw"]["realtime_processes"] = info
     return result
