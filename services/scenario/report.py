@@ -41,6 +41,7 @@ def build_summary(
                 }
             )
     events += _learning_events(runner)
+    events += _service_events(runner, statuses)
     events.sort(key=lambda e: e["t_s"])
     seen = {name: (st.rupture_version if st is not None else None) for name, st in statuses.items()}
     return {
@@ -81,6 +82,22 @@ def _learning_events(runner: Any) -> list[dict[str, Any]]:
                         "to_version": part[-1][1],
                         "since_s": round(part[0][0], 2),
                     },
+                }
+            )
+    return out
+
+
+def _service_events(runner: Any, statuses: dict[str, Status | None]) -> list[dict[str, Any]]:
+    """Protocol steps a service keeps on its status (the verifier's authority and offsets)."""
+    out = []
+    for name, st in statuses.items():
+        for e in [] if st is None else st.detail.get("events", []):
+            out.append(
+                {
+                    "t_s": round(runner.t_s(int(e["t_ns"])), 4),
+                    "service": name,
+                    "event": e["event"],
+                    "detail": e.get("detail", {}),
                 }
             )
     return out

@@ -45,6 +45,7 @@ class VerifierService(ServiceBase):
         self.vs = settings
         self.lock = threading.Lock()
         self.core: VerifierCore | None = None
+        self.events: list[dict[str, Any]] = []
 
     def setup(self) -> None:
         self.core = VerifierCore.for_spec(wait_spec(self, SPEC_WAIT_S))
@@ -130,6 +131,11 @@ class VerifierService(ServiceBase):
             self.cmd_out.put(out.command)
         self._do(out.actions)
 
+    def _event(self, event: str, **detail: Any) -> None:
+        """A step of the protocol, kept for the status (plant time of the latest frame)."""
+        self.events.append({"t_ns": self._t_ns(), "event": event, "detail": detail})
+        del self.events[:-50]
+
     def _t_ns(self) -> int:
         return int(getattr(self, "_last_t_ns", 0))
 
@@ -155,11 +161,17 @@ class VerifierService(ServiceBase):
                 with self.lock:
                     assert self.core is not None
                     self.core.authority_granted(reply.ok)
+            self._event(
+                "authority_taken" if take else "authority_released",
+                ok=reply.ok,
+                holder=reply.detail.get("holder"),
+            )
         elif a.kind == "offset":
             assert a.muscle is not None and a.l_mm is not None
             reply = self.request(
                 "gateway", "set_offset", SetOffsetRequest(muscle=a.muscle, l_mm=a.l_mm), Reply
             )
+            self._event("offset_reinitialised", muscle=a.muscle, l_mm=round(a.l_mm, 2), ok=reply.ok)
             if not reply.ok:
                 log.error("offset re-initialisation of #%d refused: %s", a.muscle, reply.error)
         elif a.kind == "publish":
@@ -172,6 +184,7 @@ class VerifierService(ServiceBase):
             return {}
         return {
             "phase": c.phase,
+            "events": list(self.events),
             "verdicts": {str(k): v for k, v in c.verdicts.items()},
             "states": list(c.state.states),
             **dict(c.counts),

@@ -91,6 +91,8 @@ def test_manual_verify_takes_authority_classifies_and_hands_back():
                 assert gw.core.arbiter.applied > 0, "the pull test commanded the plant"
                 st = get_status(session, "elbow1", "verifier")
                 assert st.rupture_version == 1 and st.detail["verdict_a"] == 1
+                steps = [e["event"] for e in st.detail["events"]]
+                assert steps == ["authority_taken", "authority_released"]
         finally:
             gw.stop()
             t.join(10)
