@@ -22,7 +22,7 @@ from schemas.messages import (
     RuptureState,
     SensorFrame,
 )
-from schemas.recording import BusReader
+from schemas.recording import BusReader, BusRecord
 from schemas.robot import RobotSpec
 
 EventKind = Literal["frame", "model", "rupture"]
@@ -67,20 +67,29 @@ class RecordedLog:
         return self.live_estimates[0].method if self.live_estimates else None
 
 
-def _robot_of(reader: BusReader, robot: str | None) -> str:
+_TOPICS = ("sensors", "model", "rupture", "anomaly", "estimate", "spec")
+
+
+def _robot_of(records: list[BusRecord], metadata: dict[str, str], robot: str | None) -> str:
     if robot is not None:
         return robot
-    if reader.metadata.get("robot"):
-        return reader.metadata["robot"]
-    for rec in reader.records("rmae/*/sensors"):
-        return keys.parse(rec.key).robot
-    raise AnalyzeInputError(f"{reader.path} holds no sensor frames (rmae/<robot>/sensors)")
+    if metadata.get("robot"):
+        return metadata["robot"]
+    for rec in records:
+        if rec.key.endswith("/sensors"):
+            return keys.parse(rec.key).robot
+    raise AnalyzeInputError("the recording holds no sensor frames (rmae/<robot>/sensors)")
 
 
-def _spec_of(reader: BusReader, robot: str) -> RobotSpec:
-    for _, msg in reader.messages(keys.spec(robot), skip_invalid=True):
-        assert isinstance(msg, LatchedSpec)
-        return msg.spec
+def _spec_of(records: list[BusRecord], robot: str) -> RobotSpec:
+    for rec in records:
+        if rec.key == keys.spec(robot):
+            try:
+                msg = decode_any(rec.payload, rec.encoding, key=rec.key)
+            except BusDecodeError:
+                continue
+            assert isinstance(msg, LatchedSpec)
+            return msg.spec
     from schemas.robots import load_robot
 
     try:
@@ -90,36 +99,33 @@ def _spec_of(reader: BusReader, robot: str) -> RobotSpec:
 
 
 def read_log(path: str | Path, robot: str | None = None) -> RecordedLog:
-    """Read ``path`` for ``robot`` (default: the one the recording names)."""
+    """Read ``path`` (one pass) for ``robot`` (default: the one the recording names)."""
     path = Path(path)
     if not path.is_file():
         raise AnalyzeInputError(f"recording {path} does not exist")
     reader = BusReader(path)
-    next(iter(reader.records("rmae/*/spec")), None)  # reads the metadata record on the way
-    name = _robot_of(reader, robot)
-    spec = _spec_of(reader, name)
-    log = RecordedLog(path, spec)
-    wanted = {
-        keys.sensors(name): "frame",
-        keys.model(name): "model",
-        keys.rupture(name): "rupture",
-        keys.anomaly(name): "anomaly",
-        keys.estimate(name): "estimate",
-    }
-    for rec in reader.records(list(wanted)):
+    records = list(reader.records([f"rmae/*/{t}" for t in _TOPICS]))
+    name = _robot_of(records, reader.metadata, robot)
+    spec = _spec_of(records, name)
+    log = RecordedLog(path, spec, truncated=reader.truncated)
+    kinds: dict[str, EventKind] = {
+        keys.sensors(name): "frame", keys.model(name): "model", keys.rupture(name): "rupture"
+    }  # fmt: skip
+    live = {keys.anomaly(name), keys.estimate(name)}
+    for rec in records:
+        if rec.key not in kinds and rec.key not in live:
+            continue
         try:
             msg = decode_any(rec.payload, rec.encoding, key=rec.key, spec=spec)
         except BusDecodeError:
             log.undecodable += 1  # counted and skipped, as a service would drop it
             continue
-        what = wanted[rec.key]
         if isinstance(msg, AnomalyReport):
             log.live_anomaly.append(msg)
         elif isinstance(msg, Estimate):
             log.live_estimates.append(msg)
         elif isinstance(msg, SensorFrame | ModelUpdate | RuptureState):
-            log.events.append(LogEvent(what, msg))  # type: ignore[arg-type]
-    log.truncated = reader.truncated
+            log.events.append(LogEvent(kinds[rec.key], msg))
     if not log.frames:
         raise AnalyzeInputError(f"{path} holds no {keys.sensors(name)} frames")
     return log
