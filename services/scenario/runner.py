@@ -233,6 +233,10 @@ class ScenarioRunner(ServiceBase):
         self.injected_at_s = t
 
     def _inject(self, req: SimRuptureRequest, t: float) -> None:
+        if self._detector_not_ready():
+            # an explicit T_S came before the anomaly model had its samples: say so, go on
+            log.warning("rupture at t=%.1f s meets a detector that is not ready yet", t)
+            self.timeline.add(t, "detector", "not_ready_at_rupture")
         try:
             if self.inject is not None:
                 reply = self.inject(req)
