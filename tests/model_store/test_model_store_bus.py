@@ -49,7 +49,18 @@ def test_keeps_models_snapshots_on_rupture_and_survives_a_restart(tmp_path):
             assert [s.r for s in snaps.snapshots] == [[1, 0, 1]]
             assert snaps.snapshots[0].model_version == 2
         with running(_svc(ep, tmp_path)):
-            latest = request(session, k("latest"), SnapshotRequest(), ModelUpdate)
+            # its request handlers are declared just after its status: ask until they answer
+            got: list[ModelUpdate] = []
+            assert wait(
+                lambda: (
+                    got.append(
+                        request(session, k("latest"), SnapshotRequest(), ModelUpdate, timeout_s=0.5)
+                    )
+                    or got
+                ),
+                20.0,
+            )
+            latest = got[0]
             assert latest.version == 2 and latest == model_update(SPEC, 2)
             kept = request(session, k("rupture"), SnapshotRequest(), RuptureState)
             assert kept.version == 1 and kept.states[1] == "a"
