@@ -17,7 +17,7 @@ import numpy as np
 from rmae.model import RmaeModel
 from rmae.online import OnlineLearner
 from rmae.params import OnlineParams
-from schemas.messages import AnomalyReport, RuptureState, SensorFrame
+from schemas.messages import AnomalyReport, JointTarget, RuptureState, SensorFrame
 from schemas.robot import RobotSpec
 from services.detector.core import new_breaks
 
@@ -34,6 +34,9 @@ class LearnerCore:
     paused_at_s: float | None = None
     counts: Counter[str] = field(default_factory=Counter)
     last_loss: float | None = None
+    # (t_ns, learning allowed) of recent targets: targets marked "evaluation" hold learning off,
+    # as the paper's evaluation runs do
+    target_modes: list[tuple[int, bool]] = field(default_factory=list)
 
     @property
     def model(self) -> RmaeModel | None:
@@ -73,9 +76,25 @@ class LearnerCore:
         self.paused_at_s = None
         return True
 
+    def on_target(self, target: JointTarget) -> None:
+        self.target_modes.append((target.t_ns, target.source != "evaluation"))
+        self.target_modes.sort()
+        del self.target_modes[:-16]
+
+    def learning_allowed(self, t_ns: int) -> bool:
+        allowed = True
+        for t, ok in self.target_modes:
+            if t > t_ns:
+                break
+            allowed = ok
+        return allowed
+
     def on_frame(self, frame: SensorFrame) -> bool:
         lrn = self.learner
         if lrn is None or frame.theta_rad is None:
+            return False
+        if not self.learning_allowed(frame.t_ns):
+            self.counts["evaluation_frames"] += 1
             return False
         t_s = frame.t_ns * 1e-9
         if (

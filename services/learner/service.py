@@ -22,6 +22,7 @@ from rmae.training import train_initial
 from schemas import keys
 from schemas.messages import (
     AnomalyReport,
+    JointTarget,
     ModelUpdate,
     Reply,
     RuptureState,
@@ -78,6 +79,7 @@ class LearnerService(ServiceBase):
         self.subscribe(keys.anomaly(r), AnomalyReport, self.on_anomaly, capacity=512)
         # every frame counts (samples, a rupture's first frames): a deep queue, not the latest only
         self.subscribe(keys.sensors(r), SensorFrame, self.on_frame, capacity=512)
+        self.subscribe(keys.target(r), JointTarget, self.on_target, capacity=64)
         self.serve("load_model", ModelUpdate, self.on_load_model)
         self._boot = threading.Thread(target=self._start_model, name="learner-boot", daemon=True)
         self._boot.start()
@@ -162,6 +164,11 @@ class LearnerService(ServiceBase):
             model.version = max(current, update.version) + 1
         self._install(model, "restored", update.t_ns)
         return Reply(ok=True, detail={"model_version": model.version})
+
+    def on_target(self, target: JointTarget) -> None:
+        with self.lock:
+            assert self.core is not None
+            self.core.on_target(target)
 
     def on_anomaly(self, report: AnomalyReport) -> None:
         with self.lock:

@@ -279,11 +279,14 @@ class ScenarioRunner(ServiceBase):
         self.cur.ends_at_s = t + target.move_s + target.rest_s
         self.target_seq += 1
         assert self.last_frame is not None
+        # evaluation targets say so: the learner holds online learning off during them
+        source = "scenario" if phase.learning else "evaluation"
         self.targets.put(
             JointTarget(
                 seq=self.target_seq,
                 t_ns=self.last_frame.t_ns,
                 theta_ref_rad=list(target.theta_ref_rad),
+                source=source,
             )
         )
 

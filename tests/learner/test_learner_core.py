@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from rmae.model import RmaeModel
-from schemas.messages import AnomalyReport
+from schemas.messages import AnomalyReport, JointTarget
 from schemas.robots import load_robot
 from services.learner.core import LearnerCore
 from tests.system.busutil import frame, rupture
@@ -34,3 +34,18 @@ def test_updates_pause_and_reset():
     assert core.on_rupture(rupture(SPEC, 1, broken=2))
     d = core.detail()
     assert not d["paused"] and d["n_samples"] == 0 and d["rupture_aware"]
+
+
+def test_evaluation_targets_hold_learning_off():
+    core = LearnerCore(SPEC)
+    m = RmaeModel.new(SPEC.name, SPEC.D, SPEC.M)
+    m.version = 1
+    core.set_model(m)
+    core.on_target(JointTarget(seq=1, t_ns=0, theta_ref_rad=[1.0], source="evaluation"))
+    core.on_target(JointTarget(seq=2, t_ns=10_000_000_000, theta_ref_rad=[1.0]))
+    for k in range(30):
+        core.on_frame(frame(SPEC, k, theta=1.0, f=30.0))
+    assert core.detail()["n_samples"] == 0 and core.counts["evaluation_frames"] == 30
+    for k in range(1000, 1030):  # after t = 10 s the next target allows learning again
+        core.on_frame(frame(SPEC, k, theta=1.0, f=30.0))
+    assert core.detail()["n_samples"] == 1
