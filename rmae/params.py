@@ -85,6 +85,10 @@ class ControlParams:
     w3: float = 0.01
     w4: float = 10.0
     dtheta_rad: float = 0.01  # Δθ of the finite-difference muscle Jacobian
+    # "zero": w1‖f‖ as in the paper; "bias": w1‖f − f_bias‖. Stiffness control never holds less
+    # than f_bias, and once online learning has only seen f ≥ f_bias the network extrapolates
+    # ‖f‖ → 0 into negative tensions (elbow1: −7 N planned for #3, the arm stops 0.23 rad short).
+    tension_floor: str = "zero"
     search: ZSearchParams = ZSEARCH_DEFAULT
 
 

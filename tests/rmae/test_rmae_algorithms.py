@@ -7,6 +7,7 @@ import numpy as np
 from rmae import (
     AnomalyDetector,
     Controller,
+    ControlParams,
     Estimator,
     RmaeModel,
     TrainReport,
@@ -151,3 +152,14 @@ def test_reinit_length_recovers_an_offset_origin(
         shifted[1] += 57.0  # the length origin moved: the reading is 57 mm off
         l_est = reinit_length(model, 1, theta[i], f[i], shifted)
         assert abs(l_est[1] - l[i][1]) < 2.0
+
+
+def test_controller_tension_floor_at_bias(model: RmaeModel) -> None:
+    paper = Controller(model, k_stiff_n_per_mm=5.0, f_bias_n=10.0)
+    floor = Controller(model, 5.0, 10.0, ControlParams(tension_floor="bias"))
+    for theta_ref in (0.2, 0.8):
+        low = paper.solve([theta_ref], [30.0, 30.0, 30.0], [0.2])
+        res = floor.solve([theta_ref], [30.0, 30.0, 30.0], [0.2])
+        assert res.f_pred_n.min() > low.f_pred_n.min()
+        assert res.f_pred_n.min() > 10.0 - 3.0  # held near f_bias, not driven towards 0
+        assert abs(res.theta_pred_rad[0] - theta_ref) < 0.02
