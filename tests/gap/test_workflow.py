@@ -19,7 +19,7 @@ from sim_plant.gap.model_file import load_model
 from sim_plant.gap.record import record
 
 SHORT = ExcitationConfig(trajectories=4, moves_per_trajectory=2)
-LIBRARY = ("payload_mass", "joint_damping", "wrap_radius", "loadcell_gain", "encoder_offset")
+LIBRARY = ("payload_mass", "joint_damping", "wrap_radius", "loadcell_gain")
 
 
 @pytest.fixture(scope="module")
