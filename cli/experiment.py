@@ -16,12 +16,22 @@ def elbow1(
     seeds: Annotated[int, typer.Option("--seeds", min=1, help="number of seeds")] = 5,
     quick: Annotated[bool, typer.Option("--quick", help="shorter runs (1-2 min per seed)")] = False,
     jobs: Annotated[int, typer.Option("--jobs", min=1, help="seeds run in parallel")] = 2,
+    tension_floor: Annotated[
+        str, typer.Option("--tension-floor", help="controller tension term: zero (paper) or bias")
+    ] = "zero",
 ) -> None:
     """The 1-DOF protocol: both tables of the paper, detection and verification."""
     from experiments.run import run_elbow1
 
+    if tension_floor not in ("zero", "bias"):
+        raise typer.BadParameter("zero or bias", param_hint="--tension-floor")
     res = run_elbow1(
-        out, seeds, quick, jobs, progress=lambda k, n: typer.echo(f"seed {k}/{n} done", err=True)
+        out,
+        seeds,
+        quick,
+        jobs,
+        progress=lambda k, n: typer.echo(f"seed {k}/{n} done", err=True),
+        tension_floor=tension_floor,
     )
     typer.echo((out / "report.md").read_text())
     typer.echo(f"wrote {out / 'results.json'} in {res['elapsed_s']:.0f} s")

@@ -15,7 +15,7 @@ for (b), the error of the re-initialised length.
 from __future__ import annotations
 
 import zlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -31,6 +31,7 @@ from experiments.protocol import (
 from rmae import (
     AnomalyDetector,
     Controller,
+    ControlParams,
     DetectParams,
     Estimator,
     InitParams,
@@ -73,6 +74,7 @@ class Config:
     # a state of this robot (see rmae.params.OnlineParams.zero_sample)
     online: OnlineParams = field(default_factory=lambda: OnlineParams(zero_sample=False))
     detect: DetectParams = field(default_factory=DetectParams)
+    control: ControlParams = field(default_factory=ControlParams)
     detect_offset_mm: float = 57.0  # the paper's #8 end point came off and shortened 57 mm
 
     @classmethod
@@ -109,7 +111,8 @@ class Elbow1:
         self.rig.reading = self.plant.read()
 
     def _controller(self, model: RmaeModel, with_r: bool) -> Controller:
-        return Controller.from_spec(model, self.spec, r=self.r if with_r else None)
+        r = self.r if with_r else None
+        return Controller.from_spec(model, self.spec, params=self.cfg.control, r=r)
 
     def evaluate(self, cell: str, model: RmaeModel, rupture: bool) -> None:
         """Fill one column of both tables."""
@@ -310,5 +313,7 @@ class Elbow1:
         return self.out
 
 
-def run_seed(seed: int, quick: bool = False) -> dict[str, Any]:
-    return Elbow1(seed, Config.quick() if quick else Config()).run()
+def run_seed(seed: int, quick: bool = False, tension_floor: str = "zero") -> dict[str, Any]:
+    cfg = Config.quick() if quick else Config()
+    cfg = replace(cfg, control=ControlParams(tension_floor=tension_floor))
+    return Elbow1(seed, cfg).run()
