@@ -40,9 +40,11 @@ def run_scenario(
         echo(f"system ready after {waited:.1f} s (model v{runner.model_versions[-1][1]})")
         runner.start_driving()
         t_run = time.monotonic()
+        watch = _AnswerWatch(runner)
         while not runner.done.wait(0.5):
             if alive_check is not None:
                 alive_check()
+            watch.check()
             if time.monotonic() - t_run > run_timeout_s:
                 raise ScenarioFailedError(f"the scenario did not finish in {run_timeout_s:.0f} s")
         if runner.error is not None:
@@ -71,6 +73,34 @@ def run_scenario(
         echo(f"wrote {out / 'summary.json'} and {out / 'report.md'}")
     summary["_run"] = {k: extra[k] for k in ("wall_s_total", "plant_s", "real_time_factor")}
     return summary
+
+
+class _AnswerWatch:
+    """Fails the run when frames go on but no command answers them (a controller that errs)."""
+
+    def __init__(self, runner: ScenarioRunner, every_s: float = 5.0, limit_s: float = 20.0):
+        self.runner, self.every_s, self.limit_s = runner, every_s, limit_s
+        self.last_poll = time.monotonic()
+        self.last_answer: tuple[int, float] | None = None
+
+    def check(self) -> None:
+        now = time.monotonic()
+        if now - self.last_poll < self.every_s:
+            return
+        self.last_poll = now
+        st = self.runner.statuses_of(["gateway"]).get("gateway")
+        if st is None:
+            return
+        answered = int(st.detail.get("answered_seq", -1))
+        if self.last_answer is None or answered != self.last_answer[0]:
+            self.last_answer = (answered, now)
+        elif now - self.last_answer[1] > self.limit_s:
+            ctl = self.runner.statuses_of(["controller"]).get("controller")
+            errors = None if ctl is None else ctl.detail.get("errors")
+            raise ScenarioFailedError(
+                f"no command has answered a frame for {self.limit_s:.0f} s "
+                f"(controller errors: {errors}); see the service logs"
+            )
 
 
 def run_demo(

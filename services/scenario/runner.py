@@ -328,8 +328,11 @@ class ScenarioRunner(ServiceBase):
 
     # --- after the run -------------------------------------------------------------------------
     def statuses(self) -> dict[str, Status | None]:
+        return self.statuses_of(SERVICES)
+
+    def statuses_of(self, names: Any) -> dict[str, Status | None]:
         out: dict[str, Status | None] = {}
-        for name in SERVICES:
+        for name in names:
             try:
                 out[name] = self.request(name, "status", None, Status, timeout_s=2.0)
             except RequestError:
