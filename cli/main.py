@@ -1,4 +1,4 @@
-"""Entry point of the ``rmae`` command. Each area registers its group here; imports stay lazy-cheap."""
+"""Entry point of the ``rmae`` command: each area registers its group here."""
 
 from __future__ import annotations
 

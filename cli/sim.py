@@ -27,6 +27,21 @@ def _spec(robot: str) -> Any:
         raise typer.BadParameter(text, param_hint="--robot") from None
 
 
+def _model(path: Path, robot: str) -> tuple[Any, list[Any]]:
+    """The description and effects of a twin model file; it must be for ``robot``."""
+    from sim_plant.gap.model_file import ModelFileError, load_model
+
+    try:
+        spec, effects = load_model(path)
+    except ModelFileError as exc:
+        raise typer.BadParameter(str(exc), param_hint="--model") from None
+    if spec.name != robot:
+        raise typer.BadParameter(
+            f"{path} describes robot {spec.name!r}, not {robot!r}", param_hint="--model"
+        )
+    return spec, effects
+
+
 def _print_json(data: Any) -> None:
     typer.echo(json.dumps(data, indent=1))
 
@@ -141,6 +156,10 @@ def run(
         str | None,
         typer.Option("--noise", help="sensor noise sigmas THETA_RAD,TENSION_N,LENGTH_MM"),
     ] = None,
+    model: Annotated[
+        Path | None,
+        typer.Option("--model", help="twin model JSON (e.g. a gap find's model.json)"),
+    ] = None,
 ) -> None:
     """Run the twin through held postures and record sensors and commands to MCAP.
 
@@ -149,8 +168,8 @@ def run(
     """
     from sim_plant.runner import run_recording
 
-    spec = _spec(robot)
-    effs = _effects(effect or [], spec)
+    spec, base_effects = _model(model, robot) if model is not None else (_spec(robot), [])
+    effs = base_effects + _effects(effect or [], spec)
     events = _ruptures(rupture or [], spec, duration)
     n_targets = max(1, int(np.ceil(duration / hold_s)))
     postures = _targets(targets, spec, seed, n_targets)

@@ -243,8 +243,9 @@ class SimPlant:
         self._extra_tension_n[index] += f_n
         J = np.zeros(self.model.nv)
         t = self.ids.tendon[index]
-        adr, nnz = self.data.ten_J_rowadr[t], self.data.ten_J_rownnz[t]
-        J[self.data.ten_J_colind[adr : adr + nnz]] = self.data.ten_J[adr : adr + nnz]
+        # the sparsity pattern lives on the model, the values on the data (mujoco >= 3.6)
+        adr, nnz = self.model.ten_J_rowadr[t], self.model.ten_J_rownnz[t]
+        J[self.model.ten_J_colind[adr : adr + nnz]] = self.data.ten_J[adr : adr + nnz]
         self.data.qfrc_applied[:] -= J * f_n
 
     # -- readings -------------------------------------------------------------------------

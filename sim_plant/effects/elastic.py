@@ -42,19 +42,6 @@ class StiffnessLaw(Effect):
             model.tendon_stiffnesspoly[t, 1] += float(p.k3_n_per_m3)  # type: ignore[attr-defined]
 
 
-def _add_tension(plant: SimPlant, i: int, f_n: float) -> None:
-    """``plant.add_tension_n``; where the plant looks for the tendon Jacobian's sparsity in
-    MjData (MuJoCo 4 keeps it in MjModel), the plant has booked the tension and the generalized
-    force is applied here."""
-    try:
-        plant.add_tension_n(i, f_n)
-    except AttributeError:
-        m, d = plant.model, plant.data
-        t = plant.ids.tendon[i]
-        adr, nnz = m.ten_J_rowadr[t], m.ten_J_rownnz[t]
-        d.qfrc_applied[m.ten_J_colind[adr : adr + nnz]] -= d.ten_J[adr : adr + nnz] * f_n
-
-
 class HysteresisParams(EffectParams):
     force_n: float = param(3.0, "N", 0.0, 50.0, "hysteretic force amplitude (loop half height)")
     yield_mm: float = param(
@@ -96,4 +83,4 @@ class ElasticHysteresis(Effect):
             self._z[k] = min(1.0, max(-1.0, z))
             if tension[i] > 0.0:
                 # a wire can only pull: the loop may not take the tension below zero
-                _add_tension(plant, i, max(f_h * self._z[k], -float(tension[i])))
+                plant.add_tension_n(i, max(f_h * self._z[k], -float(tension[i])))

@@ -148,3 +148,29 @@ def test_targets_file(tmp_path: Path) -> None:
         )  # fmt: skip
     )
     assert summary["targets"] == 2 and abs(summary["final_theta_error_rad"][0]) < 0.05
+
+
+def test_run_with_a_model_file_switches_its_effects_on(tmp_path: Path) -> None:
+    from schemas.robots import load_robot
+    from sim_plant.gap.report import model_document, write_json
+
+    model = tmp_path / "model.json"
+    entry = {"name": "loadcell_bias", "muscle": 1, "params": {"bias_n": 7.0}}
+    write_json(model, model_document(load_robot("elbow1"), [entry]))
+    base = ["run", "--robot", "elbow1", "--duration", "0.3", "--seed", "3"]
+    _ok(*base, "--out", str(tmp_path / "nominal.mcap"))
+    _ok(*base, "--out", str(tmp_path / "model.mcap"), "--model", str(model))
+    f = {}
+    for name in ("nominal", "model"):
+        recs = read_all(tmp_path / f"{name}.mcap")
+        f[name] = np.array(
+            [to_plain(r.payload)["tension_n"] for r in recs if r.key == "rmae/elbow1/sensors"]
+        )
+    bias = (f["model"] - f["nominal"]).mean(axis=0)
+    assert abs(bias[0] - 7.0) < 0.5 and np.abs(bias[1:]).max() < 0.5
+    _bad(
+        [*base, "--out", str(tmp_path / "x.mcap"), "--model", str(tmp_path / "none.json")],
+        "--model",
+    )
+    _bad(["run", "--robot", "arm5", "--duration", "0.3", "--out", str(tmp_path / "y.mcap"),
+          "--model", str(model)], "--model")  # fmt: skip
