@@ -13,9 +13,10 @@ import torch
 
 from rmae import units
 from rmae.model import RmaeModel
+from rmae.net import MASK_TABLE
 from rmae.params import ControlParams, DetectParams, EstimateParams, OnlineParams, ZSearchParams
 from rmae.torch_ref import TorchRmae, norm, parts_loss
-from rmae.training import MASK_TABLE, masked_inputs
+from rmae.training import masked_inputs
 
 F32 = torch.float32
 # The torque term's units follow rmae.controller: N·mm where rmae.units defines that scaling,

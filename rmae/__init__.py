@@ -5,7 +5,12 @@ Public API (physical units rad, N, mm, N·m at every function; network units sta
 ``OnlineLearner``, ``Controller``, ``Estimator`` (+ ``estimate_plain/_a/_a_prime``),
 ``AnomalyDetector``, ``PullTest``/``run_pull_test``/``reinit_length``, ``predict``/``encode``/
 ``decode``/``muscle_jacobian``, the parameter dataclasses and the named errors.
+
+Training needs torch; it is imported on first use of ``train_initial``/``TrainReport`` so that the
+services that only run the network (controller, estimator, detector, verifier) never load it.
 """
+
+from typing import Any
 
 from rmae.controller import Controller, ControlResult
 from rmae.detector import AnomalyDetector, Detection
@@ -32,7 +37,6 @@ from rmae.params import (
     ZSearchParams,
 )
 from rmae.threads import blas_threads, single_threaded
-from rmae.training import TrainReport, train_initial
 from rmae.verifier import PlantLike, PullTest, Verdict, VerifyStep, reinit_length, run_pull_test
 
 __all__ = [
@@ -77,3 +81,11 @@ __all__ = [
     "run_pull_test",
     "train_initial",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    if name in ("train_initial", "TrainReport"):
+        from rmae import training
+
+        return getattr(training, name)
+    raise AttributeError(f"module 'rmae' has no attribute {name!r}")

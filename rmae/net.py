@@ -19,6 +19,7 @@ HIDDEN = (200, 30)
 NORM_EPS = 1e-12
 # mask order: (θ, f, l) given
 MASKS = {"i": (1.0, 1.0, 0.0), "ii": (0.0, 1.0, 1.0), "iii": (1.0, 0.0, 1.0)}
+MASK_TABLE = np.array([MASKS["i"], MASKS["ii"], MASKS["iii"]], dtype=np.float32)
 
 
 def layer_sizes(D: int, M: int) -> tuple[int, ...]:

@@ -19,9 +19,8 @@ import numpy as np
 from rmae import units, validate
 from rmae.errors import RmaeInputError
 from rmae.model import RmaeModel
-from rmae.net import F32, Adam
+from rmae.net import F32, MASK_TABLE, Adam
 from rmae.params import OnlineParams
-from rmae.training import MASK_TABLE
 
 _ONLINEPARAMS = OnlineParams()
 

@@ -23,7 +23,7 @@ from tqdm import tqdm
 from rmae import units, validate
 from rmae.errors import RmaeInputError
 from rmae.model import RmaeModel
-from rmae.net import MASKS, Adam, RmaeNet
+from rmae.net import MASK_TABLE, Adam, RmaeNet
 from rmae.params import InitParams
 from rmae.threads import single_threaded
 from rmae.torch_ref import TorchRmae, as_tensor, parts_loss
@@ -32,7 +32,6 @@ _INITPARAMS = InitParams()
 
 Sampler = Callable[[int, np.random.Generator], tuple[np.ndarray, np.ndarray, np.ndarray]]
 Progress = Callable[[int, int, float, float], None]  # epoch, epochs, train loss, test loss
-MASK_TABLE = np.array([MASKS["i"], MASKS["ii"], MASKS["iii"]], dtype=np.float32)
 
 
 @dataclass
