@@ -51,6 +51,11 @@ class LearnerSettings(ServiceSettings):
     store_wait_s: float = Field(3.0, ge=0.0, description="how long to ask the model-store [s]")
     online_n_thre: int = Field(10, ge=1, description="N_online_thre")
     verify_timeout_s: float = Field(15.0, gt=0.0, description="resume without a verdict [s]")
+    # The paper's (0, 0, 0) row assumes the encoders read 0 at θ = 0 with slack wires; the shipped
+    # twins zero them at the nominal posture under f_bias, where that row contradicts the data
+    # (online learning then made elbow1's control worse: 0.10 → 0.23 rad), so it is off here
+    # exactly as in the in-process experiment. Set true for a robot calibrated at θ = 0.
+    online_zero_sample: bool = Field(False, description="add the paper's (0,0,0) training row")
 
 
 class LearnerService(ServiceBase):
@@ -71,6 +76,7 @@ class LearnerService(ServiceBase):
             OnlineParams(),
             n_thre=self.ls.online_n_thre,
             n_data=min(OnlineParams().n_data, self.ls.online_n_thre),
+            zero_sample=self.ls.online_zero_sample,
         )
         self.core = LearnerCore(spec, params, verify_timeout_s=self.ls.verify_timeout_s)
         r = self.robot

@@ -7,6 +7,7 @@ launcher in a fresh state folder under DIR, runs the scenario, writes DIR's outp
 from __future__ import annotations
 
 import logging
+import shutil
 import time
 from pathlib import Path
 from typing import Any
@@ -123,6 +124,10 @@ def run_demo(
     plan = build_plan(spec, rup, seed=seed, **(plan_kw or {}))
     out.mkdir(parents=True, exist_ok=True)
     state = out / "state"
+    # a demo tells the whole story from an untrained robot: no model or rupture state carried
+    # over from an earlier run in the same folder
+    if state.exists():
+        shutil.rmtree(state)
     with (out / "services.log").open("w") as log_file:
         launcher = Launcher(
             profile=profile,

@@ -146,10 +146,12 @@ class ScenarioRunner(ServiceBase):
             )
             rup = self.plan.rupture
             if rup is not None and self.injected_at_s is not None and self.verdict is None:
-                self.verdict = state.states[self.spec_or_raise().muscle_index(rup.muscle)]
-                if self.verdict == "intact":
-                    self.verdict = "c"
-                self.verified_at_s = t
+                # the verdict on the injected muscle: a state published for another flagged
+                # muscle (that muscle still "intact") is not one
+                mine = state.states[self.spec_or_raise().muscle_index(rup.muscle)]
+                if mine != "intact":
+                    self.verdict = mine
+                    self.verified_at_s = t
 
     def on_anomaly(self, report: AnomalyReport) -> None:
         if self.t0_ns is None:
@@ -165,7 +167,8 @@ class ScenarioRunner(ServiceBase):
                 self.false_alarms += 1
                 self.timeline.add(t, "detector", "false_alarm", flagged=list(report.flagged))
                 return
-            if self.detected_at_s is None:
+            rup = self.plan.rupture
+            if self.detected_at_s is None and (rup is None or rup.muscle in report.flagged):
                 self.detected_at_s = t
             self.timeline.add(
                 t,
