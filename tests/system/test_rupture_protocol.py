@@ -78,7 +78,11 @@ def test_rupture_a_detected_classified_and_relearned(tmp_path, elbow1_update):
         assert s["rupture"]["verdict"] == "a"
         assert s["rupture"]["detected_at_s"] is not None
         assert s["rupture"]["verified_at_s"] >= s["rupture"]["detected_at_s"]
-        assert set(s["rupture_state_version_seen"].values()) == {1}, s["rupture_state_version_seen"]
+        # every service reports the same, new rupture-state version (more than one if another
+        # flagged muscle was verified first and found working)
+        seen = set(s["rupture_state_version_seen"].values())
+        assert len(seen) == 1 and min(seen) >= 1, s["rupture_state_version_seen"]
+        version = seen.pop()
         ctl = s["rmse_control_rad"]
         assert ctl["after_rupture"] is not None, "control continues after the rupture"
         assert ctl["after_relearning"] is not None
@@ -99,7 +103,7 @@ def test_rupture_a_detected_classified_and_relearned(tmp_path, elbow1_update):
             # once it answers, the latched model and rupture state reach it within 1 s
             assert _wait(
                 lambda: (
-                    _field(session, "controller", lambda st: st.rupture_version) == 1
+                    _field(session, "controller", lambda st: st.rupture_version) == version
                     and _field(session, "controller", lambda st: st.model_version)
                 ),
                 1.0,
@@ -122,17 +126,13 @@ def test_rupture_a_detected_classified_and_relearned(tmp_path, elbow1_update):
             assert restored.ok, restored.error
             assert restored.detail["model_version"] > before
             assert _wait(
-                lambda: _field(session, "controller", lambda st: st.rupture_version) == 2, 5.0
+                lambda: _field(session, "controller", lambda st: st.rupture_version) == version + 1,
+                5.0,
             )
-            assert _status(session, "verifier").detail["states"] == ["intact"] * 3
+            states = _status(session, "verifier").detail["states"]
+            assert states[1] == "intact" and set(states) <= {"intact", "c"}, states
     assert (tmp_path / "out" / "summary.json").exists()
-    if not ctl["after_relearning"] <= 2.0 * ctl["before_rupture"]:
-        # the project's target, missed in some runs: online learning on this twin does not yet
-        # bring the error back (see the report: rmae's (0,0,0) online sample hurts here)
-        pytest.xfail(
-            f"RMSE_control after relearning {ctl['after_relearning']:.3f} rad is not "
-            f"within 2x of {ctl['before_rupture']:.3f} rad before the rupture"
-        )
+    assert ctl["after_relearning"] <= 2.0 * ctl["before_rupture"], ctl
 
 
 def test_rupture_b_classified_and_offset_reinitialised(tmp_path, elbow1_update):
