@@ -37,6 +37,9 @@ def test_demo_through_the_ros2_backend(tmp_path, monkeypatch, elbow1_update):
     assert inj["detail"]["ok"] is True
     assert inj["t_s"] <= rup["detected_at_s"] <= rup["verified_at_s"]
     assert s["false_alarms_before_rupture"] == 0
-    assert set(s["rupture_state_version_seen"].values()) == {1}
+    # every service reports the same, new rupture-state version (more than one when a working
+    # muscle was flagged and verified (c) before the cut one)
+    seen = set(s["rupture_state_version_seen"].values())
+    assert len(seen) == 1 and min(seen) >= 1, s["rupture_state_version_seen"]
     assert set(s["rmse_control_rad"]) == {"before_rupture", "after_rupture", "after_relearning"}
     assert s["rmse_control_rad"]["after_rupture"] is not None
