@@ -19,6 +19,13 @@ def elbow1(
     tension_floor: Annotated[
         str, typer.Option("--tension-floor", help="controller tension term: zero (paper) or bias")
     ] = "zero",
+    rupture_hold_mm: Annotated[
+        float | None,
+        typer.Option(
+            "--rupture-hold-mm",
+            help="ruptured #2's length reading [mm] (default: its value at the rupture)",
+        ),
+    ] = None,
 ) -> None:
     """The 1-DOF protocol: both tables of the paper, detection and verification."""
     from experiments.run import run_elbow1
@@ -32,6 +39,7 @@ def elbow1(
         jobs,
         progress=lambda k, n: typer.echo(f"seed {k}/{n} done", err=True),
         tension_floor=tension_floor,
+        hold_mm=rupture_hold_mm,
     )
     typer.echo((out / "report.md").read_text())
     typer.echo(f"wrote {out / 'results.json'} in {res['elapsed_s']:.0f} s")

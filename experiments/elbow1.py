@@ -75,6 +75,9 @@ class Config:
     online: OnlineParams = field(default_factory=lambda: OnlineParams(zero_sample=False))
     detect: DetectParams = field(default_factory=DetectParams)
     control: ControlParams = field(default_factory=ControlParams)
+    # the ruptured #2's reading: None holds it at its value at the rupture; the paper's 1-DOF
+    # run held it at a constant 100 mm
+    rupture_hold_mm: float | None = None
     detect_offset_mm: float = 57.0  # the paper's #8 end point came off and shortened 57 mm
 
     @classmethod
@@ -106,7 +109,9 @@ class Elbow1:
     def _reset(self, rupture: bool) -> None:
         self.plant.reset()
         if rupture:
-            hold = float(self.plant.read().length_mm[self.i])
+            hold = self.cfg.rupture_hold_mm
+            if hold is None:
+                hold = float(self.plant.read().length_mm[self.i])
             self.plant.rupture(self.cfg.rupture_number, "a", hold_length_mm=hold)
         self.rig.reading = self.plant.read()
 
@@ -313,7 +318,9 @@ class Elbow1:
         return self.out
 
 
-def run_seed(seed: int, quick: bool = False, tension_floor: str = "zero") -> dict[str, Any]:
+def run_seed(
+    seed: int, quick: bool = False, tension_floor: str = "zero", hold_mm: float | None = None
+) -> dict[str, Any]:
     cfg = Config.quick() if quick else Config()
-    cfg = replace(cfg, control=ControlParams(tension_floor=tension_floor))
+    cfg = replace(cfg, control=ControlParams(tension_floor=tension_floor), rupture_hold_mm=hold_mm)
     return Elbow1(seed, cfg).run()
