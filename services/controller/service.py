@@ -8,12 +8,12 @@ from typing import Any
 
 from pydantic import Field
 
-from rmae.model import RmaeModel
 from schemas import keys
 from schemas.messages import JointTarget, LengthCommand, RuptureState, SensorFrame
 from services.controller.core import ControllerCore
 from services.model_store.models import SPEC_WAIT_S, follow, wait_spec
 from services.runtime import ServiceBase, ServiceSettings, service_config
+from services.runtime.shell import CoreShell
 
 log = logging.getLogger("services.controller")
 
@@ -24,7 +24,7 @@ class ControllerSettings(ServiceSettings):
     use_rupture: bool = Field(True, description="False: the paper's controller w/o r")
 
 
-class ControllerService(ServiceBase):
+class ControllerService(CoreShell, ServiceBase):
     name = "controller"
 
     def __init__(self, settings: ControllerSettings, **kw: Any) -> None:
@@ -42,28 +42,16 @@ class ControllerService(ServiceBase):
         self.subscribe(keys.target(r), JointTarget, self.on_target)
         self.subscribe(keys.sensors(r), SensorFrame, self.on_frame, capacity=8)
 
-    def on_model(self, model: RmaeModel) -> None:
-        with self.lock:
-            assert self.core is not None
-            self.core.on_model(model)
-
-    def on_rupture(self, state: RuptureState) -> None:
-        with self.lock:
-            assert self.core is not None
-            if self.core.on_rupture(state):
-                log.info("rupture state v%d: r=%s", state.version, state.r)
+    def on_rupture(self, state: RuptureState) -> bool:
+        changed = bool(super().on_rupture(state))
+        if changed:
+            log.info("rupture state v%d: r=%s", state.version, state.r)
+        return changed
 
     def on_target(self, target: JointTarget) -> None:
         with self.lock:
             assert self.core is not None
             self.core.on_target(target)
-
-    def on_frame(self, frame: SensorFrame) -> None:
-        with self.lock:
-            assert self.core is not None
-            cmd = self.core.on_frame(frame)
-        if cmd is not None:
-            self.out.put(cmd)
 
     def status_detail(self) -> dict[str, Any]:
         c = self.core

@@ -8,13 +8,13 @@ from typing import Any
 
 from pydantic import Field
 
-from rmae.model import RmaeModel
 from rmae.params import DetectParams
 from schemas import keys
-from schemas.messages import AnomalyReport, RuptureState, SensorFrame
+from schemas.messages import AnomalyReport, SensorFrame
 from services.detector.core import DetectorCore
 from services.model_store.models import SPEC_WAIT_S, follow, wait_spec
 from services.runtime import ServiceBase, ServiceSettings, service_config
+from services.runtime.shell import CoreShell
 
 log = logging.getLogger("services.detector")
 
@@ -27,7 +27,7 @@ class DetectorSettings(ServiceSettings):
     verify_timeout_s: float = Field(15.0, gt=0.0, description="resume without a verdict [s]")
 
 
-class DetectorService(ServiceBase):
+class DetectorService(CoreShell, ServiceBase):
     name = "detector"
 
     def __init__(self, settings: DetectorSettings, **kw: Any) -> None:
@@ -46,23 +46,6 @@ class DetectorService(ServiceBase):
         follow(self, self.on_model, self.on_rupture)
         # every frame counts (samples, a rupture's first frames): a deep queue, not the latest only
         self.subscribe(keys.sensors(self.robot), SensorFrame, self.on_frame, capacity=512)
-
-    def on_model(self, model: RmaeModel) -> None:
-        with self.lock:
-            assert self.core is not None
-            self.core.on_model(model)
-
-    def on_rupture(self, state: RuptureState) -> None:
-        with self.lock:
-            assert self.core is not None
-            self.core.on_rupture(state)
-
-    def on_frame(self, frame: SensorFrame) -> None:
-        with self.lock:
-            assert self.core is not None
-            report = self.core.on_frame(frame)
-        if report is not None:
-            self.out.put(report)
 
     def status_detail(self) -> dict[str, Any]:
         return {} if self.core is None else self.core.detail()

@@ -8,12 +8,12 @@ from typing import Any, Literal
 
 from pydantic import Field
 
-from rmae.model import RmaeModel
 from schemas import keys
-from schemas.messages import Estimate, RuptureState, SensorFrame
+from schemas.messages import Estimate, SensorFrame
 from services.estimator.core import EstimatorCore
 from services.model_store.models import SPEC_WAIT_S, follow, wait_spec
 from services.runtime import ServiceBase, ServiceSettings, service_config
+from services.runtime.shell import CoreShell
 
 log = logging.getLogger("services.estimator")
 
@@ -23,7 +23,7 @@ class EstimatorSettings(ServiceSettings):
     method: Literal["plain", "A", "A_prime"] = Field("A_prime", description="paper's method")
 
 
-class EstimatorService(ServiceBase):
+class EstimatorService(CoreShell, ServiceBase):
     name = "estimator"
 
     def __init__(self, settings: EstimatorSettings, **kw: Any) -> None:
@@ -37,23 +37,6 @@ class EstimatorService(ServiceBase):
         self.out = self.publisher(keys.estimate(self.robot), Estimate)
         follow(self, self.on_model, self.on_rupture)
         self.subscribe(keys.sensors(self.robot), SensorFrame, self.on_frame, capacity=8)
-
-    def on_model(self, model: RmaeModel) -> None:
-        with self.lock:
-            assert self.core is not None
-            self.core.on_model(model)
-
-    def on_rupture(self, state: RuptureState) -> None:
-        with self.lock:
-            assert self.core is not None
-            self.core.on_rupture(state)
-
-    def on_frame(self, frame: SensorFrame) -> None:
-        with self.lock:
-            assert self.core is not None
-            est = self.core.on_frame(frame)
-        if est is not None:
-            self.out.put(est)
 
     def status_detail(self) -> dict[str, Any]:
         c = self.core
