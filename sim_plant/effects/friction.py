@@ -11,12 +11,12 @@ import math
 from typing import TYPE_CHECKING
 
 from sim_plant.effects import register
-from sim_plant.effects.base import Effect, EffectError, EffectParams, param
+from sim_plant.effects.base import Effect, EffectParams, param
+from sim_plant.effects.joint import HingeEffect
 
 if TYPE_CHECKING:
     import mujoco
 
-    from schemas.robot import RobotSpec
     from sim_plant.plant import SimPlant
 
 
@@ -77,23 +77,13 @@ class JointFrictionParams(EffectParams):
 
 
 @register
-class JointFriction(Effect):
+class JointFriction(HingeEffect):
     """Dry friction in the bearings: a torque opposing joint motion, independent of speed."""
 
     name = "joint_friction"
     summary = "extra Coulomb friction in the hinge joints (tau = -F_c sign(dtheta/dt))"
     Params = JointFrictionParams
 
-    def _joints(self, D: int) -> list[int]:
-        j = int(self.params.joint)  # type: ignore[attr-defined]
-        if j > D:
-            raise EffectError(f"effect {self.name}: parameter joint: robot has {D} joints, got {j}")
-        return list(range(D)) if j == 0 else [j - 1]
-
-    def check(self, spec: RobotSpec) -> None:
-        self._joints(spec.D)
-
     def on_model(self, model: mujoco.MjModel, plant: SimPlant) -> None:
         f = float(self.params.friction_nm)  # type: ignore[attr-defined]
-        for j in self._joints(plant.spec.D):
-            model.dof_frictionloss[plant.ids.joint_dof[j]] += f
+        self._add_per_dof(model.dof_frictionloss, f, plant)
