@@ -239,8 +239,11 @@ def compare_estimates(analysis: Analysis, live: list[Estimate]) -> dict[str, Any
     if not diffs:
         return None
     d = np.asarray(diffs)
+    # a live service applies a new model or rupture state between frames, so a switch can land
+    # a frame apart from the log's order: count the frames that agree as well as the spread
+    agree = int((d.max(axis=1) < 1e-4).sum())
     return {"frames": len(diffs), "max_abs_rad": float(d.max()),
-            "rms_rad": float(np.sqrt(np.mean(d**2)))}  # fmt: skip
+            "rms_rad": float(np.sqrt(np.mean(d**2))), "agreeing_frames": agree}  # fmt: skip
 
 
 def compare_detections(

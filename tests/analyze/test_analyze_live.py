@@ -61,7 +61,7 @@ def test_analyze_reproduces_the_live_detections(live, tmp_path, elbow1):
     assert len(est) == summary["frames_processed"] and np.all(np.isfinite(est))
     # the live estimator's θ_est again, but for frames where it switched models a frame apart
     match = summary["live_estimates"]
-    assert match["frames"] > 500 and match["rms_rad"] < 1e-3, match
+    assert match["frames"] > 500 and match["agreeing_frames"] >= match["frames"] - 3, match
 
 
 def test_replay_runs_the_services_on_the_log(live, endpoint, tmp_path, elbow1):
