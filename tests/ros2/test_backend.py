@@ -40,7 +40,9 @@ def test_driver_tokens_keys_and_attachments_on_the_wire(start_robot, router):
         assert key == topic_key(0, "/elbow1/muscle_states", JOINT_STATE)
         got = []
         sub = s.declare_subscriber(key, lambda smp: got.append(smp))
-        deadline = time.monotonic() + 2.0
+        # bounded, but generous: on a loaded machine the subscription takes a while to reach the
+        # robot's router, and the loop ends as soon as three frames are in
+        deadline = time.monotonic() + 10.0
         while len(got) < 3 and time.monotonic() < deadline:
             time.sleep(0.02)
         sub.undeclare()
