@@ -10,13 +10,13 @@ from schemas.robots import load_robot
 from services.controller.service import ControllerService, ControllerSettings
 from tests.system.busutil import (
     Collector,
-    bad_payloads,
     bus,
     frame,
     get_status,
     model_update,
     put,
     put_until,
+    reject_all_bad,
     running,
     rupture,
     serve_spec,
@@ -47,12 +47,7 @@ def test_bad_payloads_on_every_key_are_counted_and_never_actuate(controller):
     assert put_until(
         session, keys.model("elbow1"), model_update(SPEC, 1), lambda: svc.core.model_version == 1
     )
-    sent = 0
-    for topic, cls in SUBSCRIBED.items():
-        for payload in bad_payloads(SPEC, cls).values():
-            put(session, keys.topic("elbow1", topic), payload, cls)
-            sent += 1
-    assert wait(lambda: sum(get_status(session, "elbow1", "controller").rejects.values()) >= sent)
+    assert reject_all_bad(session, SPEC, "controller", SUBSCRIBED)
     rejects = get_status(session, "elbow1", "controller").rejects
     assert {k.split(":")[0] for k in rejects} == set(SUBSCRIBED), rejects
     assert commands.got == []

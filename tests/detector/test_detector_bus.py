@@ -8,13 +8,13 @@ from schemas.robots import load_robot
 from services.detector.service import DetectorService, DetectorSettings
 from tests.system.busutil import (
     Collector,
-    bad_payloads,
     bus,
     frame,
     get_status,
     model_update,
     put,
     put_until,
+    reject_all_bad,
     running,
     serve_spec,
     wait,
@@ -35,17 +35,11 @@ def test_reports_per_frame_and_rejects_bad_payloads():
                 model_update(SPEC, 1),
                 lambda: svc.core.model_version == 1,
             )
-            sent = 0
-            for topic, cls in (
-                ("sensors", SensorFrame),
-                ("model", ModelUpdate),
-                ("rupture", RuptureState),
-            ):
-                for payload in bad_payloads(SPEC, cls).values():
-                    put(session, keys.topic("elbow1", topic), payload, cls)
-                    sent += 1
-            assert wait(
-                lambda: sum(get_status(session, "elbow1", "detector").rejects.values()) >= sent
+            assert reject_all_bad(
+                session,
+                SPEC,
+                "detector",
+                {"sensors": SensorFrame, "model": ModelUpdate, "rupture": RuptureState},
             )
             assert out.got == []
             put(session, keys.sensors("elbow1"), frame(SPEC, 3))

@@ -8,13 +8,13 @@ from schemas.robots import load_robot
 from services.estimator.service import EstimatorService, EstimatorSettings
 from tests.system.busutil import (
     Collector,
-    bad_payloads,
     bus,
     frame,
     get_status,
     model_update,
     put,
     put_until,
+    reject_all_bad,
     running,
     rupture,
     serve_spec,
@@ -36,17 +36,11 @@ def test_estimates_per_frame_and_rejects_bad_payloads():
                 model_update(SPEC, 1),
                 lambda: svc.core.model_version == 1,
             )
-            sent = 0
-            for topic, cls in (
-                ("sensors", SensorFrame),
-                ("model", ModelUpdate),
-                ("rupture", RuptureState),
-            ):
-                for payload in bad_payloads(SPEC, cls).values():
-                    put(session, keys.topic("elbow1", topic), payload, cls)
-                    sent += 1
-            assert wait(
-                lambda: sum(get_status(session, "elbow1", "estimator").rejects.values()) >= sent
+            assert reject_all_bad(
+                session,
+                SPEC,
+                "estimator",
+                {"sensors": SensorFrame, "model": ModelUpdate, "rupture": RuptureState},
             )
             assert out.got == []
             put(session, keys.rupture("elbow1"), rupture(SPEC, 1, broken=2))

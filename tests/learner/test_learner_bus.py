@@ -8,11 +8,11 @@ from schemas.messages import AnomalyReport, ModelUpdate, RuptureState, SensorFra
 from schemas.robots import load_robot
 from services.learner.service import LearnerService, LearnerSettings
 from tests.system.busutil import (
-    bad_payloads,
     bus,
     get_status,
     put,
     put_until,
+    reject_all_bad,
     running,
     rupture,
     serve_spec,
@@ -38,17 +38,11 @@ def test_trains_when_no_store_publishes_latched_and_rejects_bad_payloads():
             reply = next(iter(session.get(keys.model("elbow1"), timeout=2.0)))
             latched = decode(reply.ok.payload.to_bytes(), ModelUpdate, key="model")
             assert latched.version == 1 and latched.origin == "initial"
-            sent = 0
-            for topic, cls in (
-                ("sensors", SensorFrame),
-                ("anomaly", AnomalyReport),
-                ("rupture", RuptureState),
-            ):
-                for payload in bad_payloads(SPEC, cls).values():
-                    put(session, keys.topic("elbow1", topic), payload, cls)
-                    sent += 1
-            assert wait(
-                lambda: sum(get_status(session, "elbow1", "learner").rejects.values()) >= sent
+            assert reject_all_bad(
+                session,
+                SPEC,
+                "learner",
+                {"sensors": SensorFrame, "anomaly": AnomalyReport, "rupture": RuptureState},
             )
             assert svc.core.model.version == 1
             assert put_until(

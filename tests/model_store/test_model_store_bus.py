@@ -8,12 +8,11 @@ from schemas.robots import load_robot
 from services.model_store.service import ModelStoreService, ModelStoreSettings
 from services.runtime import request
 from tests.system.busutil import (
-    bad_payloads,
     bus,
-    get_status,
     model_update,
     put,
     put_until,
+    reject_all_bad,
     running,
     rupture,
     serve_spec,
@@ -35,13 +34,8 @@ def test_keeps_models_snapshots_on_rupture_and_survives_a_restart(tmp_path):
             assert put_until(
                 session, keys.model("elbow1"), model_update(SPEC, 2), lambda: svc.latest is not None
             )
-            sent = 0
-            for topic, cls in (("model", ModelUpdate), ("rupture", RuptureState)):
-                for payload in bad_payloads(SPEC, cls).values():
-                    put(session, keys.topic("elbow1", topic), payload, cls)
-                    sent += 1
-            assert wait(
-                lambda: sum(get_status(session, "elbow1", "model_store").rejects.values()) >= sent
+            assert reject_all_bad(
+                session, SPEC, "model_store", {"model": ModelUpdate, "rupture": RuptureState}
             )
             put(session, keys.rupture("elbow1"), rupture(SPEC, 1, broken=2))
             assert wait(lambda: svc.snapshots_taken == 1)

@@ -181,3 +181,16 @@ def bad_payloads(spec: RobotSpec, cls: type) -> dict[str, bytes]:
     else:
         out["nan"] = msgpack.packb({**good, "t_ns": math.nan})
     return out
+
+
+def reject_all_bad(
+    session: zenoh.Session, spec: RobotSpec, service: str, topics: dict[str, type]
+) -> bool:
+    """Puts every bad payload of each ``topic: message class``; True once the service's status
+    counts at least that many rejects."""
+    sent = 0
+    for topic, cls in topics.items():
+        for payload in bad_payloads(spec, cls).values():
+            put(session, keys.topic(spec.name, topic), payload, cls)
+            sent += 1
+    return wait(lambda: sum(get_status(session, spec.name, service).rejects.values()) >= sent)

@@ -22,12 +22,11 @@ from services.runtime import request
 from services.verifier.service import VerifierService, VerifierSettings
 from tests.system.busutil import (
     Collector,
-    bad_payloads,
     bus,
     get_status,
     model_update,
-    put,
     put_until,
+    reject_all_bad,
     running,
     wait,
 )
@@ -61,18 +60,16 @@ def test_manual_verify_takes_authority_classifies_and_hands_back():
                     model_update(SPEC, 1),
                     lambda: svc.core.model is not None,
                 )
-                sent = 0
-                for topic, cls in (
-                    ("sensors", SensorFrame),
-                    ("anomaly", AnomalyReport),
-                    ("command", LengthCommand),
-                    ("model", ModelUpdate),
-                ):
-                    for payload in bad_payloads(SPEC, cls).values():
-                        put(session, keys.topic("elbow1", topic), payload, cls)
-                        sent += 1
-                assert wait(
-                    lambda: sum(get_status(session, "elbow1", "verifier").rejects.values()) >= sent
+                assert reject_all_bad(
+                    session,
+                    SPEC,
+                    "verifier",
+                    {
+                        "sensors": SensorFrame,
+                        "anomaly": AnomalyReport,
+                        "command": LengthCommand,
+                        "model": ModelUpdate,
+                    },
                 )
                 assert all(s.version == 0 for s in states.got) and svc.core.state.version == 0
                 k = lambda svc_, op: keys.svc("elbow1", svc_, op)  # noqa: E731
