@@ -1,5 +1,5 @@
-"""Effects of the series elastic element: a changed stiffness law and rate-independent
-hysteresis (a Bouc-Wen element in parallel with the spring)."""
+"""Effects of the series elastic element: a changed stiffness law, rate-independent hysteresis (a
+Bouc-Wen element in parallel with the spring) and slack in the wire (a dead band before load)."""
 
 from __future__ import annotations
 
@@ -84,3 +84,31 @@ class ElasticHysteresis(Effect):
             if tension[i] > 0.0:
                 # a wire can only pull: the loop may not take the tension below zero
                 plant.add_tension_n(i, max(f_h * self._z[k], -float(tension[i])))
+
+
+class SlackParams(EffectParams):
+    slack_mm: float = param(
+        3.0, "mm", 0.0, 30.0, "wire slack: the element carries nothing until stretched this much"
+    )
+
+
+@register
+class Slack(Effect):
+    """Slack in the wire: a dead band of ``slack_mm`` before the elastic element takes load,
+    f = k(max(0, x - x0)). The motor winds (the length changes) with no tension and no joint
+    motion until the slack is taken up.
+
+    With the stiffness loop closed on the motor encoder, this is the same, in every sensor
+    channel, as an encoder offset of -x0 (both move the length at which the wire goes taut): the
+    gap workflow names it as that and reports slack as the equivalent reading.
+    """
+
+    name = "slack"
+    summary = "wire slack, dead band x0 before the elastic element takes load (f = k max(0, x-x0))"
+    Params = SlackParams
+    per_muscle = True
+
+    def on_model(self, model: mujoco.MjModel, plant: SimPlant) -> None:
+        x0_m = float(self.params.slack_mm) * 1e-3  # type: ignore[attr-defined]
+        for i in self.muscle_indices(plant.spec):
+            model.tendon_lengthspring[plant.ids.tendon[i], 1] += x0_m

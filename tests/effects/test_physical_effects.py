@@ -37,6 +37,7 @@ def _loop_width(run: Run, i: int) -> float:
         ("stiffness_law", {"muscle": 3, "k1_scale": 1.0, "k2_scale": 1.0}),
         ("wrap_radius", {"scale": 1.0}),
         ("payload_mass", {"mass_kg": 0.0}),
+        ("slack", {"muscle": 2, "slack_mm": 0.0}),
     ],
 )
 def test_neutral_value_changes_nothing(name, neutral, nominal: Run, with_effect) -> None:
@@ -159,3 +160,20 @@ def test_effects_reject_bad_parameters_and_muscles(elbow) -> None:
         SimPlant(elbow, effects=[make_effect("joint_friction", joint=3)])
     with pytest.raises(EffectError, match="takes no muscle"):
         make_effect("sensor_delay", muscle=1)
+
+
+def test_slack_is_wound_up_by_the_motor_on_that_muscle_only(nominal: Run, with_effect) -> None:
+    run = with_effect("slack", muscle=1, slack_mm=30.0)
+    _calibrated(run)
+    m, ids = run.plant.model, run.plant.ids
+    base = nominal.plant.model.tendon_lengthspring
+    np.testing.assert_allclose(m.tendon_lengthspring[ids.tendon[0], 1] - base[ids.tendon[0], 1],
+                               0.030)  # fmt: skip
+    np.testing.assert_array_equal(m.tendon_lengthspring[ids.tendon[1:]], base[ids.tendon[1:]])
+    # the stiffness loop winds most of the slack in (the length moves 25 of 30 mm) while the
+    # joint barely moves: the wire only pulls again at the loop's floor tension f_bias
+    dl = run.l[-1] - nominal.l[-1]
+    assert dl[0] < -20.0 and np.all(np.abs(dl[1:]) < 2.0)
+    assert abs(run.theta[-1, 0] - nominal.theta[-1, 0]) < 0.06
+    f_bias = run.plant.spec.control.f_bias_n
+    assert run.f[-1, 0] < nominal.f[-1, 0] - 5.0 and run.f[-1, 0] > f_bias - 1.0
