@@ -29,7 +29,7 @@ Params = dict[str, dict[str, float]]
 def build_effects(cands: tuple[Candidate, ...], params: Params) -> list[Effect]:
     out = []
     for c in cands:
-        kw: dict[str, float | int] = dict(params[c.key])
+        kw: dict[str, float | int] = {**params[c.key], **c.where}
         if c.muscle is not None:
             kw["muscle"] = c.muscle
         out.append(make_effect(c.effect, **kw))

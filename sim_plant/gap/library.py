@@ -1,10 +1,11 @@
 """The candidate library: every registry effect that applies to the robot, per muscle where the
 effect is per-muscle, with how to fit it (which parameters, their scale and a probe value).
 
-Selector parameters (``joint``, ``wrap``, ``body``) stay at their "every one" value and shape
-parameters without a signature of their own (hysteresis yield) stay at their default; everything
-else an effect declares is fitted. An effect missing from ``_HOW`` is fitted in all of its float
-parameters, probed at its default.
+Selector parameters (``joint``, ``wrap``, ``body``) are discrete: each value is a candidate of its
+own (the effect on every joint, and on joint 1, 2, ... where the robot has more than one), so the
+selection says where the effect sits. Shape parameters without a signature of their own
+(hysteresis yield) stay at their default; everything else an effect declares is fitted. An effect
+missing from ``_HOW`` is fitted in all of its float parameters, probed at its default.
 """
 
 from __future__ import annotations
@@ -42,6 +43,68 @@ _HOW: dict[str, How] = {
 _SELECTORS = {"joint", "wrap", "body"}
 
 
+@dataclass(frozen=True)
+class Equivalent:
+    """An effect that gives the very same sensor data as a library candidate (so it is not fitted
+    on its own): ``name`` with ``param`` = ``factor`` * the candidate's ``of`` parameter, valid
+    when that value lies in the effect's range."""
+
+    name: str
+    param: str
+    of: str
+    factor: float
+
+
+# slack x0 moves the length at which the wire goes taut exactly as an encoder offset -x0 does,
+# since the stiffness loop closes on the encoder (tests/gap/test_library.py checks the identity)
+EQUIVALENT: dict[str, list[Equivalent]] = {
+    "encoder_offset": [Equivalent("slack", "slack_mm", "offset_mm", -1.0)],
+}
+NOT_FITTED = {e.name for eqs in EQUIVALENT.values() for e in eqs}
+
+
+def equivalents(effect: str, params: dict[str, float]) -> list[dict[str, object]]:
+    """The other effects that explain a fitted candidate equally well, with their values."""
+    out: list[dict[str, object]] = []
+    for eq in EQUIVALENT.get(effect, []):
+        value = eq.factor * params[eq.of]
+        p = REGISTRY[eq.name].params[eq.param]
+        if (p.min is None or value >= p.min) and (p.max is None or value <= p.max):
+            out.append({"name": eq.name, "params": {eq.param: value}})
+    return out
+
+
+_MIN_LINK_M = 0.05  # a body this short (a gimbal between two hinges) holds no payload
+
+
+def selector_choices(spec: RobotSpec, effect: str) -> tuple[str, list[int]] | None:
+    """The effect's selector parameter and the values worth a candidate of their own (beyond the
+    default); None when it has none or the robot offers a single choice."""
+    names = [n for n in REGISTRY[effect].params if n in _SELECTORS]
+    if not names:
+        return None
+    sel = names[0]
+    if sel == "joint":
+        values = list(range(1, spec.D + 1))
+    elif sel == "wrap":
+        values = list(range(1, len(spec.wraps) + 1))
+    else:
+        moving = {j.body for j in spec.joints}
+        for b in spec.bodies:  # children of moving bodies move too (spec order is parent first)
+            if b.parent in moving:
+                moving.add(b.name)
+        last = len(spec.bodies)  # the default body=0
+        values = [
+            k + 1
+            for k, b in enumerate(spec.bodies)
+            if b.name in moving
+            and k + 1 != last
+            and sum(x * x for x in b.visual_to_m) ** 0.5 >= _MIN_LINK_M
+        ]
+        return (sel, values) if values else None
+    return (sel, values) if len(values) > 1 else None
+
+
 def how(effect: str) -> How:
     if effect in _HOW:
         return _HOW[effect]
@@ -61,14 +124,17 @@ def library(spec: RobotSpec, exclude: tuple[str, ...] = ()) -> list[Candidate]:
     out: list[Candidate] = []
     for name in sorted(REGISTRY):
         info = REGISTRY[name]
-        if name in exclude or (info.twins and spec.name not in info.twins):
+        if name in exclude or name in NOT_FITTED or (info.twins and spec.name not in info.twins):
             continue
         if name == "wrap_radius" and not spec.wraps:
             continue
         if info.per_muscle:
             out += [Candidate(name, n) for n in spec.muscle_numbers]
-        else:
-            out.append(Candidate(name))
+            continue
+        out.append(Candidate(name))
+        choice = selector_choices(spec, name)
+        if choice is not None:
+            out += [Candidate(name, selector=choice[0], at=v) for v in choice[1]]
     return out
 
 

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from schemas.robot import RobotSpec
+from sim_plant.gap import library as lib
 from sim_plant.gap.select import Candidate, Selection
 
 MODEL_KIND = "rmae.twin_model"
@@ -24,6 +25,11 @@ def effect_entries(
         e: dict[str, Any] = {"name": c.effect, "params": dict(params[c.key])}
         if c.muscle is not None:
             e["muscle"] = c.muscle
+        if c.where:
+            e["where"] = dict(c.where)
+        same = lib.equivalents(c.effect, params[c.key])
+        if same:
+            e["equivalent"] = same
         if ci is not None:
             e["ci"] = {k: _finite(v) for k, v in ci[c.key].items()}
         out.append(e)
@@ -39,9 +45,16 @@ def model_document(spec: RobotSpec, effects: list[dict[str, Any]]) -> dict[str, 
     return {
         "kind": MODEL_KIND,
         "robot": json.loads(spec.model_dump_json()),
-        "effects": [{"name": e["name"], "muscle": e.get("muscle"), "params": e["params"]}
-                    for e in effects],
+        "effects": [{"name": e["name"], "muscle": e.get("muscle"),
+                     "params": {**e["params"], **e.get("where", {})}} for e in effects],
     }  # fmt: skip
+
+
+def _on(entry: dict[str, Any]) -> str:
+    """Where an effect sits, for the report table: its muscle and/or selected part."""
+    parts = [f"muscle {entry['muscle']}"] if entry.get("muscle") is not None else []
+    parts += [f"{k} {v}" for k, v in entry.get("where", {}).items()]
+    return ", ".join(parts) or "all"
 
 
 def write_json(path: Path, doc: dict[str, Any]) -> None:
@@ -109,13 +122,18 @@ def markdown(
 ) -> str:
     lines = [f"# Gap report: {doc['robot']}", "", f"Verdict: **{doc['verdict']}**", ""]
     if doc["effects"]:
-        lines += ["| effect | muscle | parameter | value | 95 % CI (±) |", "|---|---|---|---|---|"]
+        lines += ["| effect | on | parameter | value | 95 % CI (±) |", "|---|---|---|---|---|"]
         for e in doc["effects"]:
             for k, v in e["params"].items():
                 ci = e["ci"].get(k)
                 ci_s = "inf" if ci is None else f"{ci:.3g}"
-                lines.append(f"| {e['name']} | {e.get('muscle', '')} | {k} | {v:.4g} | {ci_s} |")
+                lines.append(f"| {e['name']} | {_on(e)} | {k} | {v:.4g} | {ci_s} |")
         lines.append("")
+        for e in doc["effects"]:
+            for q in e.get("equivalent", []):
+                vals = ", ".join(f"{k} = {v:.4g}" for k, v in q["params"].items())
+                lines += [f"{e['name']} on {_on(e)} gives the same sensor data as {q['name']} "
+                          f"({vals}) there: these sensors cannot tell them apart.", ""]  # fmt: skip
     lines += [
         f"Held-out chi2/N: {doc['held_out_gap_before']:.3g} (nominal) -> "
         f"{doc['held_out_gap_after']:.3g} (corrected); noise floor 1.",

@@ -16,14 +16,24 @@ from sim_plant.gap.stats import bic
 
 @dataclass(frozen=True, order=True)
 class Candidate:
-    """One effect of the registry, on one muscle for per-muscle effects."""
+    """One effect of the registry, on one muscle for per-muscle effects, and for effects with a
+    selector parameter (``joint``, ``wrap``, ``body``) on one selected part (``at``); no selector
+    means the effect's default (every joint, every wrap, the last body)."""
 
     effect: str
     muscle: int | None = None
+    selector: str | None = None
+    at: int | None = None
 
     @property
     def key(self) -> str:
-        return self.effect if self.muscle is None else f"{self.effect}#{self.muscle}"
+        key = self.effect if self.muscle is None else f"{self.effect}#{self.muscle}"
+        return key if self.selector is None else f"{key}@{self.selector}={self.at}"
+
+    @property
+    def where(self) -> dict[str, int]:
+        """The selector as effect parameters ({} for the default part)."""
+        return {} if self.selector is None or self.at is None else {self.selector: self.at}
 
 
 @dataclass

@@ -1,0 +1,70 @@
+"""The candidate library: selector values as candidates of their own, and effects that are the
+same in every sensor channel declared as equivalents instead of being fitted twice."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from schemas.robots import load_robot
+from sim_plant.effects import make_effect
+from sim_plant.gap.engine import build_effects
+from sim_plant.gap.excitation import ExcitationConfig
+from sim_plant.gap.library import equivalents, library, selector_choices
+from sim_plant.gap.model_file import effects_from
+from sim_plant.gap.record import record
+from sim_plant.gap.report import effect_entries, model_document
+from sim_plant.gap.select import Candidate
+from sim_plant.plant import SimPlant
+
+
+def test_every_joint_wrap_and_link_of_arm5_is_a_candidate() -> None:
+    keys = {c.key for c in library(load_robot("arm5"))}
+    for j in range(1, 6):
+        assert f"joint_friction@joint={j}" in keys and f"joint_damping@joint={j}" in keys
+    assert {f"wrap_radius@wrap={w}" for w in range(1, 5)} <= keys
+    assert {"joint_friction", "wrap_radius", "payload_mass"} <= keys  # the default parts too
+    # the upper arm holds a payload; the gimbal bodies between the shoulder hinges do not
+    assert selector_choices(load_robot("arm5"), "payload_mass") == ("body", [4])
+
+
+def test_a_single_joint_or_wrap_gives_no_extra_candidates() -> None:
+    elbow = load_robot("elbow1")
+    assert selector_choices(elbow, "joint_friction") is None
+    assert selector_choices(elbow, "wrap_radius") is None
+    assert selector_choices(elbow, "encoder_offset") is None
+    assert not any(c.selector for c in library(elbow))
+
+
+def test_a_selected_candidate_acts_on_its_joint_only() -> None:
+    arm5 = load_robot("arm5")
+    c = Candidate("joint_damping", selector="joint", at=3)
+    assert c.key == "joint_damping@joint=3" and c.where == {"joint": 3}
+    effects = build_effects((c,), {c.key: {"damping_nms_per_rad": 0.7}})
+    plant, nominal = SimPlant(arm5, effects=effects), SimPlant(arm5)
+    extra = plant.model.dof_damping - nominal.model.dof_damping
+    dof = plant.ids.joint_dof
+    np.testing.assert_allclose(extra[dof], [0.0, 0.0, 0.7, 0.0, 0.0])
+    # the model file keeps the selector, so the corrected twin puts the effect where it was found
+    entries = effect_entries((c,), {c.key: {"damping_nms_per_rad": 0.7}})
+    assert entries[0]["where"] == {"joint": 3}
+    doc = model_document(arm5, entries)
+    (eff,) = effects_from(doc["effects"], arm5)
+    assert eff.params.joint == 3  # type: ignore[attr-defined]
+
+
+def test_slack_is_an_encoder_offset_in_every_channel() -> None:
+    elbow = load_robot("elbow1")
+    cfg = ExcitationConfig(trajectories=2, moves_per_trajectory=1)
+    slack = record(elbow, [make_effect("slack", muscle=2, slack_mm=4.0)], seed=5, config=cfg)
+    offset = record(elbow, [make_effect("encoder_offset", muscle=2, offset_mm=-4.0)], 5, config=cfg)
+    nominal = record(elbow, [], seed=5, config=cfg)
+    np.testing.assert_allclose(slack.values(), offset.values(), atol=1e-8)
+    assert np.abs(slack.values() - nominal.values()).max() > 1.0
+    assert "slack" not in {c.effect for c in library(elbow)}
+
+
+@pytest.mark.parametrize(("offset", "named"), [(-4.0, [("slack", 4.0)]), (4.0, [])])
+def test_a_fitted_offset_reports_slack_only_where_slack_can_be(offset, named) -> None:
+    got = equivalents("encoder_offset", {"offset_mm": offset})
+    assert [(e["name"], e["params"]["slack_mm"]) for e in got] == named
