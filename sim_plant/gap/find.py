@@ -12,7 +12,7 @@ import numpy as np
 from schemas.robot import RobotSpec
 from sim_plant.gap import report as rep
 from sim_plant.gap.data import Measured
-from sim_plant.gap.engine import EngineConfig, TwinEngine
+from sim_plant.gap.engine import EngineConfig, TwinEngine, replay
 from sim_plant.gap.library import library
 from sim_plant.gap.select import Candidate, Rules, Selection, greedy
 from sim_plant.gap.stats import (
@@ -31,6 +31,28 @@ def split(n_traj: int) -> tuple[list[int], list[int]]:
         raise GapDataError(f"need at least 2 trajectories for a held-out split, got {n_traj}")
     held = [k for k in range(n_traj) if k % 3 == 2] or [n_traj - 1]
     return [k for k in range(n_traj) if k not in held], held
+
+
+def noise_sigma(m: Measured, nominal_pred: dict[int, np.ndarray], settle_frames: int) -> np.ndarray:
+    """Per-channel noise σ from the rest frames of the nominal twin's residual.
+
+    The robot still moves a little while the commands rest (the stiffness loop is a force loop:
+    the arm settles for a while after each move, more so with an unmodelled load); in the raw data
+    that motion passed for noise and made σ 10-30 % too large, so the noise floor sat at χ²/N ≈
+    0.8 and every gap looked smaller. The nominal twin settles the same way, so the residual's
+    frame-to-frame differences at rest hold the noise and little else. Falls back to the raw data
+    when too few rest frames lie outside the replay's first settling.
+    """
+    mask = rest_mask(m.l_ref_mm)
+    scored = np.zeros_like(mask)
+    res = np.zeros_like(m.values())
+    for k, (s, e) in enumerate(m.bounds()):
+        res[s:e] = nominal_pred[k] - m.values()[s:e]
+        scored[s + min(settle_frames, (e - s) // 2) : e] = True
+    try:
+        return sigma_at_rest(res, mask & scored)
+    except GapDataError:
+        return sigma_at_rest(m.values(), mask)
 
 
 def _stack(engine: TwinEngine, pred: dict[int, np.ndarray], trajs: list[int]) -> tuple:
@@ -62,15 +84,15 @@ def find(
     t0, c0 = time.perf_counter(), time.process_time()
     if m.l_ref_mm.shape[1] != spec.M or m.theta_rad.shape[1] != spec.D:
         raise GapDataError(f"measured data shapes do not match robot {spec.name}")
-    sigma = sigma_at_rest(m.values(), rest_mask(m.l_ref_mm))
     train, held = split(len(m.starts))
+    everything = train + held
+    nominal_pred = replay(spec, [], m, sorted(everything))
+    sigma = noise_sigma(m, nominal_pred, (config or EngineConfig()).settle_frames)
     engine = TwinEngine(spec, m, sigma, train, held, config)
     cands = [c for c in library(spec, exclude) if only is None or c.effect in only]
     if not cands:
         raise GapDataError(f"no candidate effects left (only={only}, exclude={exclude})")
     sel = greedy(engine, cands, rules)
-    everything = train + held
-    nominal_pred = engine.predict((), {}, everything)
     final_pred = engine.predict(sel.final.candidates, sel.final.params, everything)
     r0, meas = _stack(engine, nominal_pred, everything)
     r1, _ = _stack(engine, final_pred, everything)
@@ -126,15 +148,16 @@ def _signature_axes(spec: RobotSpec, c: Candidate, Y: np.ndarray, period_s: floa
     hysteresis and elastic loops, loadcell errors), its length against the joint angle (encoder),
     the joint angle against its velocity (damping, dry friction, delay), else against posture."""
     D, M = spec.D, spec.M
-    q_name = f"theta_{spec.joint_names[0]}"
+    j = c.at - 1 if c.selector == "joint" and c.at else int(np.argmax(np.std(Y[:, :D], axis=0)))
+    q_name = f"theta_{spec.joint_names[j]}"
     if c.muscle is not None:
         i = spec.muscle_index(c.muscle)
         if c.effect == "encoder_offset":
-            return Y[:, 0], D + M + i, f"{q_name} [rad]"
+            return Y[:, j], D + M + i, f"{q_name} [rad]"
         return Y[:, D + M + i], D + i, f"l_{c.muscle} [mm]"
     if c.effect in _VELOCITY_EFFECTS:
-        return np.gradient(Y[:, 0], period_s), 0, f"d{q_name}/dt [rad/s]"
-    return Y[:, 0], 0, f"{q_name} [rad]"
+        return np.gradient(Y[:, j], period_s), j, f"d{q_name}/dt [rad/s]"
+    return Y[:, j], j, f"{q_name} [rad]"
 
 
 def _write(out: Path, spec: RobotSpec, doc: dict[str, Any], sel: Selection, channels: list[str],
@@ -149,7 +172,7 @@ def _write(out: Path, spec: RobotSpec, doc: dict[str, Any], sel: Selection, chan
     Y = engine.Y[s:e]
     for c in sel.final.candidates:
         x, col, xl = _signature_axes(spec, c, Y, engine.m.period_s)
-        name = f"signature_{c.key.replace('#', '_m')}.png"
+        name = f"signature_{c.key.replace('#', '_m').replace('@', '_').replace('=', '')}.png"
         title = f"{c.key} on held-out trajectory {k}"
         rep.signature_plot(out / name, title, x, Y[:, col], nominal_pred[k][:, col],
                            final_pred[k][:, col], xl, channels[col])  # fmt: skip
