@@ -1,0 +1,190 @@
+"""The identification suite of the gap workflow: which effects are hidden in which case, and how a
+``find`` report is judged against them. ``scripts/bench_gap.py`` runs it over many seeds; the
+slow tests in ``tests/gap`` run a few of its cases.
+
+A case is identified when the named effects are exactly the hidden ones (on the same muscle and
+the same joint, wrap or body) with every hidden parameter within 10 %, or, where the two are not
+separable from the sensors, the declared other one (``NOT_SEPARABLE``; exact equivalents such as
+slack = -encoder offset also have their parameter checked through ``library.EQUIVALENT``).
+
+The gap is closed when the held-out χ²/N after the fix is at the noise floor (≤ 1.5) and the
+excess over the floor (χ²/N - 1) fell by ≥ 80 %. Where the gap before is clearly above the noise
+(χ²/N ≥ 5) that is the plain "80 % smaller" of the issue; below 5 even a fix down to the floor
+cannot make the gap 80 % smaller, so there the excess is what is judged (the report says which).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from schemas.robots import load_robot
+from sim_plant.effects import REGISTRY, make_effect
+from sim_plant.gap.find import find
+from sim_plant.gap.library import EQUIVALENT, selector_choices
+from sim_plant.gap.record import record
+
+# hidden at magnitudes a real robot shows; per-muscle ones get a muscle by seed, effects with a
+# selector (joint, wrap, body) a part by seed where the robot has more than one
+TRUTH: dict[str, dict[str, float]] = {
+    "routing_friction": {"friction_n": 3.0},
+    "capstan_friction": {"mu_theta": 0.15},
+    "joint_friction": {"friction_nm": 0.2},
+    "joint_damping": {"damping_nms_per_rad": 0.3},
+    "elastic_hysteresis": {"force_n": 4.0},
+    "stiffness_law": {"k1_scale": 1.3, "k2_scale": 0.8},
+    "wrap_radius": {"scale": 1.15},
+    "encoder_offset": {"offset_mm": 4.0},
+    "loadcell_bias": {"bias_n": 3.0},
+    "loadcell_gain": {"gain": 1.1},
+    "sensor_delay": {"delay_ms": 15.0},
+    "payload_mass": {"mass_kg": 0.4},
+    "slack": {"slack_mm": 4.0},
+}
+PAIRS = [("joint_damping", "loadcell_bias"), ("payload_mass", "loadcell_gain")]
+
+# On elbow1 the extensor (#3) runs over the elbow cylinder along the whole range, so its moment
+# arm is the constant radius: route friction F there is joint friction F R, exactly. The two
+# flexors share the wrap and their moment arms stay within 16 % of proportional over the range,
+# so friction on one is friction on the other with a 3-16 % larger force.
+NOT_SEPARABLE: dict[str, set[frozenset[str]]] = {
+    "elbow1": {
+        frozenset({"routing_friction#3", "joint_friction"}),
+        frozenset({"routing_friction#1", "routing_friction#2"}),
+    },
+}
+FLOOR = 1.0
+CLEARLY_ABOVE_NOISE = 5.0  # held-out χ²/N before from which the plain 80 % can be asked for
+
+
+def key(name: str, muscle: int | None, where: dict[str, int] | None = None) -> str:
+    k = name if muscle is None else f"{name}#{muscle}"
+    for s, v in (where or {}).items():
+        k += f"@{s}={v}"
+    return k
+
+
+def _hidden(robot: str, name: str, k: int) -> tuple[str, int | None, dict[str, float]]:
+    """The k-th placement of effect ``name`` on ``robot``: a muscle, or a selected part."""
+    spec = load_robot(robot)
+    params: dict[str, float] = dict(TRUTH[name])
+    if REGISTRY[name].per_muscle:
+        return name, spec.muscle_numbers[k % spec.M], params
+    choice = selector_choices(spec, name)
+    if choice is not None and k % 2 == 1:  # every other case on one part, the rest on the default
+        sel, values = choice
+        params[sel] = values[(k // 2) % len(values)]
+    return name, None, params
+
+
+def cases(robot: str, seeds: int, effects: list[str] | None = None) -> list[dict[str, Any]]:
+    """Every effect alone on every seed, no effect, and the pairs."""
+    spec = load_robot(robot)
+    out: list[dict[str, Any]] = []
+    for seed in range(seeds):
+        for name in effects or list(TRUTH):
+            if REGISTRY[name].twins and robot not in REGISTRY[name].twins:
+                continue
+            if name == "wrap_radius" and not spec.wraps:
+                continue
+            out.append(
+                {
+                    "robot": robot,
+                    "seed": 100 + seed,
+                    "hidden": [_hidden(robot, name, seed + len(out))],
+                }
+            )
+        if effects is None:
+            out.append({"robot": robot, "seed": 100 + seed, "hidden": []})
+            for a, b in PAIRS:
+                hidden = [_hidden(robot, n, seed + k + 1) for k, n in enumerate((a, b))]
+                out.append({"robot": robot, "seed": 100 + seed, "hidden": hidden})
+    return out
+
+
+def _split(name: str, muscle: int | None, params: dict[str, float]) -> tuple[str, dict[str, float]]:
+    """(key with the selector, the fitted parameters alone)."""
+    sel = {s: int(v) for s, v in params.items() if s in ("joint", "wrap", "body") and v}
+    rest = {p: v for p, v in params.items() if p not in ("joint", "wrap", "body")}
+    return key(name, muscle, sel), rest
+
+
+def _close(params: dict[str, float], got: dict[str, float], where: str) -> str | None:
+    for p, v in params.items():
+        g = got.get(p)
+        if g is None or abs(g - v) > 0.1 * abs(v):
+            return f"{where}.{p} = {g} (hidden {v})"
+    return None
+
+
+def _as_equivalent(
+    name: str, muscle: int | None, params: dict[str, float], named: dict[str, dict[str, float]]
+) -> str | None:
+    """The named candidate that is an exact equivalent of a hidden effect, if its value fits."""
+    for of, eqs in EQUIVALENT.items():
+        for eq in eqs:
+            k = key(of, muscle)
+            if eq.name == name and k in named:
+                got = {eq.param: eq.factor * named[k][eq.of]}
+                return k if _close(params, got, k) is None else None
+    return None
+
+
+def judge(case: dict[str, Any], doc: dict[str, Any]) -> tuple[bool, str]:
+    named = {key(e["name"], e.get("muscle"), e.get("where")): e["params"] for e in doc["effects"]}
+    if not case["hidden"]:
+        return doc["verdict"] == "none", f"verdict {doc['verdict']}"
+    if len(named) != len(case["hidden"]):
+        return False, f"named {sorted(named)}"
+    classes = NOT_SEPARABLE.get(case["robot"], set())
+    notes = []
+    for name, muscle, hidden_params in case["hidden"]:
+        k, params = _split(name, muscle, hidden_params)
+        if k in named:
+            bad = _close(params, named[k], k)
+            if bad:
+                return False, bad
+            continue
+        eq = _as_equivalent(name, muscle, params, named)
+        if eq is not None:
+            notes.append(f"{k} named as its equivalent {eq}")
+            continue
+        alt = [n for n in named if frozenset({k, n}) in classes]
+        if not alt:
+            return False, f"named {sorted(named)}"
+        notes.append(f"{k} named as {alt[0]} (not separable)")
+    return True, "; ".join(notes)
+
+
+def gap_closed(before: float, after: float) -> dict[str, Any]:
+    """The issue's 'back near the floor and ≥ 80 % smaller', judged as the module doc says."""
+    drop = 1.0 - after / before
+    excess_drop = 1.0 - max(after - FLOOR, 0.0) / max(before - FLOOR, 1e-9)
+    clear = before >= CLEARLY_ABOVE_NOISE
+    return {
+        "drop": drop,
+        "excess_drop": excess_drop,
+        "clearly_above_noise": clear,
+        "at_floor": after <= 1.5,
+        "closed": after <= 1.5 and (drop >= 0.8 if clear else excess_drop >= 0.8),
+    }
+
+
+def run_case(case: dict[str, Any]) -> dict[str, Any]:
+    spec = load_robot(case["robot"])
+    effects = [make_effect(n, **({"muscle": m} if m else {}), **p) for n, m, p in case["hidden"]]
+    t0 = time.perf_counter()
+    m = record(spec, effects, case["seed"])
+    t1 = time.perf_counter()
+    doc = find(spec, m)
+    ok, why = judge(case, doc)
+    before, after = doc["held_out_gap_before"], doc["held_out_gap_after"]
+    return {
+        "robot": case["robot"], "hidden": [_split(n, mm, p)[0] for n, mm, p in case["hidden"]],
+        "seed": case["seed"], "verdict": doc["verdict"],
+        "named": [(key(e["name"], e.get("muscle"), e.get("where")), e["params"])
+                  for e in doc["effects"]],
+        "identified": ok, "note": why, "held_before": before, "held_after": after,
+        **gap_closed(before, after), "find_s": doc["seconds"], "record_s": t1 - t0,
+        "cpu_find_s": doc.get("cpu_seconds"),
+    }  # fmt: skip
