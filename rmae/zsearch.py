@@ -13,11 +13,22 @@ zero where −g/|g| stops being a descent direction, and the smallest nonzero γ
 is large against the spread of this network's latent codes (~0.3), so the loop freezes after one
 or two epochs. The extra candidates only add choices: the loss still never rises, and the best
 candidate of the batch is still the one kept. P independent problems are solved together.
+
+How it is computed (the same loop in fewer array operations, since a search is ~50 of them per
+epoch on matrices of 3–30 columns): the decoder's output layer is folded into the loss
+(``FoldedLoss``: a candidate's loss needs only its last hidden layer), the gradient and the
+Gauss-Newton system come from one residual Jacobian, the small system is solved by Cholesky, and
+the loop stops as soon as an epoch keeps every problem's γ = 0 candidate with the state bit for
+bit unchanged (the remaining epochs would recompute the same batch). The folding reassociates
+float32 sums, so z differs from the term-by-term form by float32 rounding; the discrete choice of
+the best candidate amplifies that as much as a 1e-6 change of z0 does (bench/README_PERFORMANCE.md).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -68,18 +79,23 @@ class NormTerm:
             g = (g[:, None, :] @ np.swapaxes(self.mat, 1, 2))[:, 0, :]
         g_out[:, self.lo : self.hi] += g
 
-    def out_jacobian(self, P: int, n_out: int) -> np.ndarray:
-        """∂residual/∂out (P, q, n_out): constant, since the term is affine in the output."""
-        n = self.hi - self.lo
-        if self.mat is None:
-            base = np.broadcast_to(np.eye(n, dtype=F32), (P, n, n))
-        else:
-            base = np.swapaxes(self.mat, 1, 2)
-        E = np.zeros((P, base.shape[1], n_out), dtype=F32)
-        E[:, :, self.lo : self.hi] = base
+    @property
+    def size(self) -> int:
+        """q, the length of the residual."""
+        return self.hi - self.lo if self.mat is None else int(self.mat.shape[2])
+
+    def fold_into(self, W5: np.ndarray, b5: np.ndarray, A: np.ndarray, d: np.ndarray) -> None:
+        """Writes A (P, h, q) and d (P, q) such that residual = h·A + d when out = h·W5 + b5."""
+        Wt, bt = W5[:, self.lo : self.hi], b5[self.lo : self.hi]
+        if self.mat is not None:
+            Wt, bt = Wt @ self.mat, bt @ self.mat
+        if self.target is not None:
+            bt = bt - self.target
         if self.mask is not None:
-            E *= self.mask[..., :, None] if self.mask.ndim == 2 else self.mask[None, :, None]
-        return E
+            Wt = Wt * (self.mask if self.mask.ndim == 1 else self.mask[:, None, :])
+            bt = bt * self.mask
+        A[...] = Wt
+        d[...] = bt
 
 
 def active(terms: list[NormTerm]) -> list[NormTerm]:
@@ -103,48 +119,83 @@ def gradient(terms: list[NormTerm], out: np.ndarray) -> np.ndarray:
     return g_out
 
 
-class StackedLoss:
-    """All terms as one affine residual R = E·out − c (P, Q) cut into T segments.
+@lru_cache(maxsize=32)
+def _segments(sizes: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """S (Q, T) summing each term's squared residual entries, and Sᵀ."""
+    S = np.zeros((sum(sizes), len(sizes)), dtype=F32)
+    lo = 0
+    for k, q in enumerate(sizes):
+        S[lo : lo + q, k] = 1.0
+        lo += q
+    return S, S.T.copy()
 
-    Evaluating any number of terms then costs the same few array operations.
+
+class FoldedLoss:
+    """All terms as one residual R = h₂·A + d (P, Q) of the decoder's last hidden layer h₂.
+
+    Every term is affine in the decoder output out = h₂·W₅ + b₅, so the output layer folds into
+    the loss once per search (``NormTerm.fold``) and a candidate's loss never needs its output.
+    R is cut into T segments, one per term; any number of terms costs the same few operations.
     """
 
-    def __init__(self, terms: list[NormTerm], P: int, n_out: int) -> None:
-        Es = [t.out_jacobian(P, n_out) for t in terms]
-        self.E = np.concatenate(Es, axis=1)
-        cs = []
-        for t in terms:
-            zero = np.zeros((P, 1, n_out), dtype=F32)
-            cs.append(-t.residual(zero)[:, 0, :])  # residual at out = 0 is −c
-        self.c = np.concatenate(cs, axis=1).astype(F32)
-        sizes = [E.shape[1] for E in Es]
-        self.S = np.zeros((sum(sizes), len(terms)), dtype=F32)
+    def __init__(self, terms: list[NormTerm], W5: np.ndarray, b5: np.ndarray, P: int) -> None:
+        sizes = tuple(t.size for t in terms)
+        self.A = np.empty((P, W5.shape[0], sum(sizes)), dtype=F32)  # (P, h, Q)
+        self.d = np.empty((P, sum(sizes)), dtype=F32)  # (P, Q)
         lo = 0
-        for k, q in enumerate(sizes):
-            self.S[lo : lo + q, k] = 1.0
+        for t, q in zip(terms, sizes, strict=True):
+            t.fold_into(W5, b5, self.A[:, :, lo : lo + q], self.d[:, lo : lo + q])
             lo += q
+        self.S, self.ST = _segments(sizes)
         self.w = np.asarray([t.weight for t in terms], dtype=F32)
-        self.Et = np.swapaxes(self.E, 1, 2).copy()
 
-    def values(self, out: np.ndarray) -> np.ndarray:
-        """Loss (P, K) for outputs (P, K, n_out)."""
-        R = out @ self.Et - self.c[:, None, :]
-        v: np.ndarray = np.sqrt((R * R) @ self.S + F32(NORM_EPS)) @ self.w
-        return v
+    def residual(self, h2: np.ndarray) -> np.ndarray:
+        """R (P, K, Q) for last hidden activations ``h2`` (P, K, h)."""
+        R: np.ndarray = h2 @ self.A + self.d[:, None, :]
+        return R
 
-    def linearise(self, out: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Residual (P, Q) and IRLS weight per residual entry (P, Q) at outputs (P, n_out)."""
-        R = (out[:, None, :] @ self.Et)[:, 0, :] - self.c
-        a = self.w / np.sqrt((R * R) @ self.S + F32(NORM_EPS))
-        return R, a @ self.S.T
+    def norms(self, R: np.ndarray) -> np.ndarray:
+        """Each term's norm (…, T), before its weight, from residuals (…, Q)."""
+        n: np.ndarray = np.sqrt((R * R) @ self.S + F32(NORM_EPS))
+        return n
+
+    def irls_weights(self, n: np.ndarray) -> np.ndarray:
+        """IRLS weight per residual entry (P, Q) from the term norms (P, T)."""
+        a: np.ndarray = (self.w / n) @ self.ST
+        return a
 
 
-def decoder_jacobian(net: RmaeNet, h1: np.ndarray, h2: np.ndarray) -> np.ndarray:
-    """∂out/∂z (P, n_out, n_z) at the activations of ``decode_acts``."""
-    W = net.W
-    A = W[3][None] * (1.0 - h1 * h1)[:, None, :]  # (P, nz, 30)
-    B = (A @ W[4]) * (1.0 - h2 * h2)[:, None, :]  # (P, nz, 200)
-    return np.swapaxes(B @ W[5], 1, 2)
+def residual_jacobian_t(net: RmaeNet, h1: np.ndarray, h2: np.ndarray, A: np.ndarray) -> np.ndarray:
+    """(∂R/∂z)ᵀ (P, n_z, Q) at activations (h1, h2) (P, ·), ``A`` from ``FoldedLoss``."""
+    B = net.W[3] * (1.0 - h1 * h1)[:, None, :]  # (P, nz, 30)
+    B = (B @ net.W[4]) * (1.0 - h2 * h2)[:, None, :]  # (P, nz, 200)
+    JT: np.ndarray = B @ A
+    return JT
+
+
+@lru_cache(maxsize=8)
+def _coefficients(params: ZSearchParams) -> tuple[np.ndarray, np.ndarray]:
+    """(−γ (N_batch,), Gauss-Newton scales) of one epoch's candidates."""
+    neg_gammas = -np.linspace(0.0, params.gamma_max, params.n_batch, dtype=F32)
+    return neg_gammas, np.asarray(params.gn_scales if params.gauss_newton else (), dtype=F32)
+
+
+@lru_cache(maxsize=1)
+def _dposv() -> Callable[..., tuple[np.ndarray, np.ndarray, int]]:
+    # imported on first use: scipy.linalg costs ~0.2 s to import and most users never search
+    from scipy.linalg.lapack import dposv
+
+    return dposv  # type: ignore[no-any-return]
+
+
+def _rows(a: np.ndarray, pick: np.ndarray) -> np.ndarray:
+    """``a[pick]``; a single row as a basic slice (a view, a fifth of a gather's cost)."""
+    if pick.shape[0] == 1:
+        i = int(pick[0])
+        one: np.ndarray = a[i : i + 1]
+        return one
+    rows: np.ndarray = a[pick]
+    return rows
 
 
 @dataclass
@@ -155,40 +206,88 @@ class SearchResult:
     loss_start: np.ndarray  # (P,)
 
 
+def _unchanged(best: np.ndarray, old: tuple[np.ndarray, ...], new: tuple[np.ndarray, ...]) -> bool:
+    """Every problem kept γ = 0 and the state the next epoch reads is bit for bit the same."""
+    return not best.any() and all(np.array_equal(a, b) for a, b in zip(old, new, strict=True))
+
+
+def _gn_step(JA: np.ndarray, JT: np.ndarray, g: np.ndarray, damping: float) -> np.ndarray:
+    """Damped Gauss-Newton step δ (P, n_z) = −(JᵀAJ + λI)⁻¹ g, λ = damping · trace / n_z.
+
+    The float64 system is solved by LAPACK's Cholesky (``dposv``, ~2 µs) per problem instead of
+    ``np.linalg.solve`` (LU, ~16 µs of wrapper per call on 3–15-dim systems); a matrix that is
+    not numerically positive definite goes through ``np.linalg.solve``. Many problems at once
+    take one batched ``np.linalg.solve``.
+    """
+    P, nz = g.shape
+    if P > 8:
+        H = (JA @ np.swapaxes(JT, 1, 2)).astype(np.float64)
+        diag = H.reshape(P, nz * nz)[:, :: nz + 1]  # a view: λ is added in place
+        diag += (damping * diag.sum(axis=1) / nz + 1e-12)[:, None]
+        step: np.ndarray = np.linalg.solve(H, -g[:, :, None].astype(np.float64))[:, :, 0]
+        return step
+    dposv = _dposv()
+    step = np.empty((P, nz), dtype=np.float64)
+    for p in range(P):
+        H = (JA[p] @ JT[p].T).astype(np.float64)
+        diag = H.reshape(nz * nz)[:: nz + 1]
+        diag += damping * diag.sum() / nz + 1e-12
+        _, x, info = dposv(H, g[p])
+        step[p] = x if info == 0 else np.linalg.solve(H, g[p].astype(np.float64))
+    np.negative(step, out=step)
+    return step
+
+
 def search(
     net: RmaeNet, z0: np.ndarray, terms: list[NormTerm], params: ZSearchParams = _ZSEARCHPARAMS
 ) -> SearchResult:
-    """Runs the z-update loop from ``z0`` (P, n_z) on the sum of ``terms``."""
+    """Runs the z-update loop from ``z0`` (P, n_z) on the sum of ``terms``.
+
+    The batch of an epoch is z + C·(g, δ): C holds −γ/|g| for the paper's candidates and the
+    Gauss-Newton scales for the others. An epoch in which every problem keeps its γ = 0
+    candidate leaves z, and with it everything the next epoch computes, unchanged; the loop then
+    stops early with the result the remaining epochs would have returned.
+    """
     P, nz = z0.shape
-    loss_fn = StackedLoss(active(terms), P, net.n_out)
-    steps = np.linspace(0.0, params.gamma_max, params.n_batch, dtype=F32)[None, :, None]
-    gn = np.asarray(params.gn_scales if params.gauss_newton else (), dtype=F32)[None, :, None]
-    nk, K = steps.shape[1], steps.shape[1] + gn.shape[1]
+    W3, b3, W4, b4 = net.W[3], net.b[3], net.W[4], net.b[4]
+    loss_fn = FoldedLoss(active(terms), net.W[5], net.b[5], P)
+    neg_gammas, scales = _coefficients(params)
+    nk, K = neg_gammas.size, neg_gammas.size + scales.size
+    coef = np.zeros((P, K, 2), dtype=F32)
+    coef[:, nk:, 1] = scales
+    dirs = np.zeros((P, 2, nz), dtype=F32)  # (g, δ) per problem
     rows = np.arange(P) * K
-    eye = np.eye(nz)
     z = z0.astype(F32, copy=True)
-    h1, h2, out = net.decode_acts(z)
-    loss_start = loss_fn.values(out[:, None, :])[:, 0]
-    loss = loss_start
+    h1, h2, _ = net.decode_acts(z)
+    R = loss_fn.residual(h2[:, None, :])[:, 0, :]
+    n = loss_fn.norms(R)
+    loss_start = loss = n @ loss_fn.w
     cand = np.empty((P, K, nz), dtype=F32)
+    flat = cand.reshape(P * K, nz)
+    g_norm = np.empty((P, 1), dtype=F32)
     for _ in range(params.epochs):
-        J = decoder_jacobian(net, h1, h2)  # (P, n_out, nz)
-        R, a = loss_fn.linearise(out)
-        Jq = loss_fn.E @ J  # (P, Q, nz)
-        JqT = np.swapaxes(Jq, 1, 2)
-        g = (JqT @ (a * R)[:, :, None])[:, :, 0]  # ∂L/∂z
-        gn_dir = g / (np.sqrt((g * g).sum(axis=1, keepdims=True)) + F32(1e-12))
-        cand[:, :nk] = z[:, None, :] - steps * gn_dir[:, None, :]
+        JT = residual_jacobian_t(net, h1, h2, loss_fn.A)  # (P, nz, Q)
+        JA = JT * loss_fn.irls_weights(n)[:, None, :]
+        g = (JA @ R[:, :, None])[:, :, 0]  # ∂L/∂z
+        dirs[:, 0] = g
+        np.sqrt((g * g).sum(axis=1, keepdims=True), out=g_norm)
+        g_norm += F32(1e-12)
+        np.divide(neg_gammas, g_norm, out=coef[:, :nk, 0])
         if nk < K:
-            H = (JqT @ (a[:, :, None] * Jq)).astype(np.float64)
-            lam = params.gn_damping * np.trace(H, axis1=1, axis2=2) / nz + 1e-12
-            delta = -np.linalg.solve(H + lam[:, None, None] * eye, g[:, :, None].astype(np.float64))
-            cand[:, nk:] = z[:, None, :] + gn * delta[:, None, :, 0].astype(F32)
-        flat = cand.reshape(P * K, nz)
-        H1, H2, OUT = net.decode_acts(flat)
-        vals = loss_fn.values(OUT.reshape(P, K, -1))
+            dirs[:, 1] = _gn_step(JA, JT, g, params.gn_damping)
+        np.add(z[:, None, :], coef @ dirs, out=cand)
+        H1 = np.tanh(flat @ W3 + b3)
+        H2 = np.tanh(H1 @ W4 + b4)
+        RR = loss_fn.residual(H2.reshape(P, K, -1))  # (P, K, Q)
+        NN = loss_fn.norms(RR)
+        vals = NN @ loss_fn.w
         best = vals.argmin(axis=1)
         pick = rows + best
-        z, h1, h2, out = flat[pick], H1[pick], H2[pick], OUT[pick]
-        loss = vals[np.arange(P), best]
+        state = (h1, h2, R, n)
+        z, h1, h2 = _rows(flat, pick).copy(), _rows(H1, pick), _rows(H2, pick)
+        R, n = _rows(RR.reshape(P * K, -1), pick), _rows(NN.reshape(P * K, -1), pick)
+        loss = vals.min(axis=1)
+        if _unchanged(best, state, (h1, h2, R, n)):
+            break
+    out = h2 @ net.W[5] + net.b[5]
     return SearchResult(z, out, loss, loss_start)
