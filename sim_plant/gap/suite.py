@@ -7,10 +7,13 @@ the same joint, wrap or body) with every hidden parameter within 10 %, or, where
 separable from the sensors, the declared other one (``NOT_SEPARABLE``; exact equivalents such as
 slack = -encoder offset also have their parameter checked through ``library.EQUIVALENT``).
 
-The gap is closed when the held-out χ²/N after the fix is at the noise floor (≤ 1.5) and the
-excess over the floor (χ²/N - 1) fell by ≥ 80 %. Where the gap before is clearly above the noise
-(χ²/N ≥ 5) that is the plain "80 % smaller" of the issue; below 5 even a fix down to the floor
-cannot make the gap 80 % smaller, so there the excess is what is judged (the report says which).
+The gap is closed when the held-out χ²/N after the fix is at the noise floor (≤ 1.5) and 80 %
+smaller than before. That is asked for literally where the gap before is clearly above the noise
+(χ²/N ≥ 5): below 5 even a fix down to the floor (χ²/N ≈ 1) cannot make it 80 % smaller (a
+stiffness law 30 % off, seen through a tension-controlled wire, starts at 1.1-2.5). There, ≥ 80 %
+of the excess over the floor this data allows (the held-out χ²/N of the hidden effects
+themselves) must be gone.
+Every result carries both numbers and which rule judged it.
 """
 
 from __future__ import annotations
@@ -18,11 +21,17 @@ from __future__ import annotations
 import time
 from typing import Any
 
+import numpy as np
+
+from schemas.robot import RobotSpec
 from schemas.robots import load_robot
 from sim_plant.effects import REGISTRY, make_effect
+from sim_plant.gap.data import Measured
+from sim_plant.gap.engine import TwinEngine
 from sim_plant.gap.find import find
 from sim_plant.gap.library import EQUIVALENT, selector_choices
 from sim_plant.gap.record import record
+from sim_plant.gap.select import Candidate
 
 # hidden at magnitudes a real robot shows; per-muscle ones get a muscle by seed, effects with a
 # selector (joint, wrap, body) a part by seed where the robot has more than one
@@ -53,7 +62,7 @@ NOT_SEPARABLE: dict[str, set[frozenset[str]]] = {
         frozenset({"routing_friction#1", "routing_friction#2"}),
     },
 }
-FLOOR = 1.0
+_SELECTORS = ("joint", "wrap", "body")
 CLEARLY_ABOVE_NOISE = 5.0  # held-out χ²/N before from which the plain 80 % can be asked for
 
 
@@ -104,8 +113,8 @@ def cases(robot: str, seeds: int, effects: list[str] | None = None) -> list[dict
 
 def _split(name: str, muscle: int | None, params: dict[str, float]) -> tuple[str, dict[str, float]]:
     """(key with the selector, the fitted parameters alone)."""
-    sel = {s: int(v) for s, v in params.items() if s in ("joint", "wrap", "body") and v}
-    rest = {p: v for p, v in params.items() if p not in ("joint", "wrap", "body")}
+    sel = {s: int(v) for s, v in params.items() if s in _SELECTORS and v}
+    rest = {p: v for p, v in params.items() if p not in _SELECTORS}
     return key(name, muscle, sel), rest
 
 
@@ -156,18 +165,39 @@ def judge(case: dict[str, Any], doc: dict[str, Any]) -> tuple[bool, str]:
     return True, "; ".join(notes)
 
 
-def gap_closed(before: float, after: float) -> dict[str, Any]:
-    """The issue's 'back near the floor and ≥ 80 % smaller', judged as the module doc says."""
+def gap_closed(before: float, after: float, truth: float) -> dict[str, Any]:
+    """The issue's 'back near the floor and ≥ 80 % smaller', judged as the module doc says.
+
+    ``truth`` is the held-out χ²/N of the hidden effects themselves: the floor this data allows
+    (1 up to the error of the σ estimate, a few %), so the excess is measured from it.
+    """
     drop = 1.0 - after / before
-    excess_drop = 1.0 - max(after - FLOOR, 0.0) / max(before - FLOOR, 1e-9)
+    excess_drop = (before - after) / max(before - truth, 1e-9)
     clear = before >= CLEARLY_ABOVE_NOISE
     return {
+        "held_truth": truth,
         "drop": drop,
         "excess_drop": excess_drop,
         "clearly_above_noise": clear,
         "at_floor": after <= 1.5,
         "closed": after <= 1.5 and (drop >= 0.8 if clear else excess_drop >= 0.8),
     }
+
+
+def truth_held_chi2n(
+    spec: RobotSpec, m: Measured, doc: dict[str, Any], case: dict[str, Any]
+) -> float:
+    """Held-out χ²/N of the hidden effects at their hidden values, scored as ``find`` scores."""
+    sigma = np.array([doc["sigma"][c] for c in m.channels(spec)])
+    engine = TwinEngine(spec, m, sigma, doc["split"]["train"], doc["split"]["held_out"])
+    cands, params = [], {}
+    for name, muscle, p in case["hidden"]:
+        where = {s: int(v) for s, v in p.items() if s in _SELECTORS and v}
+        sel, at = next(iter(where.items())) if where else (None, None)
+        c = Candidate(name, muscle, sel, at)
+        cands.append(c)
+        params[c.key] = {k: v for k, v in p.items() if k not in _SELECTORS}
+    return engine.held_chi2n(tuple(cands), params)
 
 
 def run_case(case: dict[str, Any]) -> dict[str, Any]:
@@ -179,12 +209,13 @@ def run_case(case: dict[str, Any]) -> dict[str, Any]:
     doc = find(spec, m)
     ok, why = judge(case, doc)
     before, after = doc["held_out_gap_before"], doc["held_out_gap_after"]
+    truth = truth_held_chi2n(spec, m, doc, case) if case["hidden"] else before
     return {
         "robot": case["robot"], "hidden": [_split(n, mm, p)[0] for n, mm, p in case["hidden"]],
         "seed": case["seed"], "verdict": doc["verdict"],
         "named": [(key(e["name"], e.get("muscle"), e.get("where")), e["params"])
                   for e in doc["effects"]],
         "identified": ok, "note": why, "held_before": before, "held_after": after,
-        **gap_closed(before, after), "find_s": doc["seconds"], "record_s": t1 - t0,
+        **gap_closed(before, after, truth), "find_s": doc["seconds"], "record_s": t1 - t0,
         "cpu_find_s": doc.get("cpu_seconds"),
     }  # fmt: skip
