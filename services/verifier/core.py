@@ -4,6 +4,13 @@ It turns the rupture protocol into actions for its shell to carry out: take auth
 gateway, send the pull-test commands (the other muscles keep the command they had), ask the gateway
 to re-initialise a length origin for (b), publish the new latched rupture state, hand authority
 back. The pull test itself and the L_verify re-initialisation are rmae.verifier's.
+
+A persisting alarm (beyond the paper): one corrupted muscle drags the reconstruction of its
+synergists along, so the detector may flag a working muscle first (elbow1, #2 cut: d ≈ (31, 23, 6)
+on the first frame over C). The pull test then finds it working, (c); the alarm comes back on the
+next frame, on the same muscle. Testing it again would loop until the detector absorbs the broken
+robot into its anomaly model and falls silent. Instead, an alarm that names only muscles found
+working within ``recheck_s`` is put on the most anomalous intact muscle not yet cleared.
 """
 
 from __future__ import annotations
@@ -54,6 +61,9 @@ class VerifierCore:
     verdicts: dict[int, str] = field(default_factory=dict)
     offsets: dict[int, float] = field(default_factory=dict)
     reason: str = ""
+    # muscle number → plant time [s] of its last (c): the alarm that follows is not its own
+    cleared: dict[int, float] = field(default_factory=dict)
+    recheck_s: float = 1.0
     seq_out: int = 0
     counts: Counter[str] = field(default_factory=Counter)
 
@@ -82,7 +92,24 @@ class VerifierCore:
         todo = [n for n in report.flagged if r[self.spec.muscle_index(n)] == 1]
         if not todo or self.busy:
             return []
+        recent = {n for n, t in self.cleared.items() if 0.0 <= t_s - t <= self.recheck_s}
+        if set(todo) <= recent:
+            nxt = self._next_suspect(report, recent)
+            if nxt is not None:
+                self.counts["escalations"] += 1
+                return self.start([nxt], f"anomaly on {todo} persists after (c): #{nxt}")
         return self.start(todo, f"anomaly on {todo}")
+
+    def _next_suspect(self, report: AnomalyReport, cleared: set[int]) -> int | None:
+        """The intact muscle with the largest d_j among those not found working just now."""
+        best: tuple[float, int] | None = None
+        for m, d in zip(self.spec.muscles, report.d, strict=True):
+            i = self.spec.muscle_index(m.number)
+            if m.number in cleared or self.state.r[i] == 0:
+                continue
+            if best is None or d > best[0]:
+                best = (d, m.number)
+        return None if best is None else best[1]
 
     def start(self, muscles: list[int], reason: str) -> list[Action]:
         if self.busy:
@@ -139,6 +166,10 @@ class VerifierCore:
         i = self.test.i
         self.verdicts[number] = verdict.value
         self.counts[f"verdict_{verdict.value}"] += 1
+        if verdict is Verdict.FALSE_ALARM:
+            self.cleared[number] = frame.t_ns * 1e-9
+        else:
+            self.cleared.pop(number, None)
         log.info("muscle #%d: verdict (%s)", number, verdict.value)
         actions: list[Action] = []
         if verdict is Verdict.OFFSET:

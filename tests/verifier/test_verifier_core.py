@@ -86,3 +86,29 @@ def test_refused_authority_abandons(spec):
     core.authority_granted(False)
     assert not core.busy and core.counts["authority_refused"] == 1
     assert np.all(np.array(core.state.r) == 1)
+
+
+def test_an_alarm_that_persists_after_c_moves_to_the_next_suspect(spec):
+    """#1 flagged, found working (c); the alarm comes back on #1: #2 (larger d of the rest) next."""
+    core = VerifierCore.for_spec(spec)
+    core.cleared[1] = 10.0  # as _conclude records a (c) at t = 10 s
+    report = AnomalyReport(
+        answers_seq=5, t_ns=10_020_000_000, d=[42.0, 26.0, 8.0], flagged=[1], threshold=30.0
+    )
+    assert [a.kind for a in core.on_anomaly(report, 10.02)] == ["take"]
+    assert core.queue == [2] and core.counts["escalations"] == 1
+
+
+def test_a_later_alarm_on_a_cleared_muscle_tests_it_again(spec):
+    core = VerifierCore.for_spec(spec)
+    core.cleared[1] = 10.0
+    report = AnomalyReport(
+        answers_seq=5, t_ns=20_000_000_000, d=[42.0, 26.0, 8.0], flagged=[1], threshold=30.0
+    )
+    core.on_anomaly(report, 20.0)
+    assert core.queue == [1] and core.counts["escalations"] == 0
+
+
+def test_c_verdict_records_the_muscle_as_cleared(spec):
+    core, _, _ = _run(spec, None)
+    assert core.verdicts == {2: "c"} and 2 in core.cleared
