@@ -9,6 +9,12 @@ nearly singular; it is regularised as Σ_j + diag(σ_f², σ_l²) with the floor
 (0.5 N, 0.5 mm by default), i.e. an error smaller than the sensor resolution never counts as large.
 Muscles already known ruptured (r_j = 0) are never flagged.
 
+Gate (DetectParams.gate_frac, beyond the paper): a new sample whose d_j against the current
+anomaly model exceeds gate_frac · C is kept out of it. The paper rebuilds at every sample, and a
+sample of a broken robot that stayed under C inflates Σ so much (20 samples: d falls from ~20 to
+~4) that the rupture is never flagged afterwards; kept out, the rupture stays visible until a
+posture pushes d_j over C. Intact samples sit far below the gate (d ≈ 1–5 on elbow1).
+
 Isolation (DetectParams.isolate, on by default; beyond the paper): with only a few muscles, one
 corrupted muscle drags the h_enc,ii reconstruction of the others along, so several d_j exceed the
 threshold together (on the 1-DOF stand-in a 60 mm error on #2 gives d ≈ (140, 120, 90)). When any
@@ -95,14 +101,22 @@ class AnomalyDetector:
         self._mu = self._inv = None
 
     def add_sample(self, f_n: object, l_mm: object) -> bool:
-        """Adds one online-learning sample and rebuilds; ignored while paused. True if added."""
+        """Adds one online-learning sample and rebuilds; ignored while paused or gated out."""
         f, l, _ = net_inputs(self.model, "ii", None, f_n, l_mm)
-        if self.paused:
+        if self.paused or self.gated(f_n, l_mm):
             return False
         self._f.append(f[0])
         self._l.append(l[0])
         self.rebuild()
         return True
+
+    def gated(self, f_n: object, l_mm: object) -> bool:
+        """True when the frame is too anomalous to become part of the anomaly model."""
+        frac = self.params.gate_frac
+        if frac is None or self._mu is None:
+            return False
+        d = np.asarray(self.distances(f_n, l_mm))
+        return bool(((d > frac * self.params.c_thre) & (self.r > 0)).any())
 
     def _errors(self, f: np.ndarray, l: np.ndarray) -> np.ndarray:
         """e (B, M, 2) of (f, l) against h_dec(h_enc,ii(f, l)), network units."""

@@ -111,6 +111,9 @@ class DetectParams:
     sigma_floor_l_mm: float = 0.5
     # on an alarm, find the one muscle whose exclusion makes the others consistent (see detector)
     isolate: bool = True
+    # a sample whose d_j exceeds gate_frac · c_thre is not absorbed into the anomaly model (see
+    # detector); None takes every sample, as the paper does
+    gate_frac: float | None = 0.5
 
 
 @dataclass(frozen=True)

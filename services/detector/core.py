@@ -102,8 +102,9 @@ class DetectorCore:
             self._resume()
         # the rule is paused with the detector, as the learner's is, so both pick the same samples
         taken = frame.theta_rad is not None and self.rule.observe(frame.theta_rad, f, l).taken
-        if taken and det.add_sample(f, l):
-            self.counts["samples"] += 1
+        if taken:
+            # a sample too anomalous to join the anomaly model is counted, not absorbed
+            self.counts["samples" if det.add_sample(f, l) else "samples_gated"] += 1
         check = det.check(f, l)
         flagged = [self.spec.muscles[i].number for i in np.flatnonzero(check.flagged)]
         if flagged:

@@ -49,3 +49,36 @@ def test_ready_after_samples_then_flags_one_muscle_and_pauses():
 def test_new_breaks():
     assert new_breaks(None, rupture(SPEC, 1, broken=2)) == [1]
     assert new_breaks(rupture(SPEC, 1, broken=2), rupture(SPEC, 2, broken=2)) == []
+
+
+def _ready_core(params):
+    m = RmaeModel.new(SPEC.name, SPEC.D, SPEC.M)
+    m.version = 1
+    core = DetectorCore(SPEC, params)
+    core.on_model(m)
+    for k, th in enumerate(np.linspace(0.3, 2.0, 6)):
+        _rest(core, 25 * k, float(th), 30.0 + k)
+    assert core.detail()["ready"]
+    return core
+
+
+def _bad_rest(core, seq=1000, n=25):
+    """At rest with #2's reading 40 mm off: one sample's worth of frames."""
+    for k in range(n):
+        fr = frame(SPEC, seq + k, theta=2.5, f=40.0, l=25.0)
+        core.on_frame(fr.model_copy(update={"length_mm": [25.0, -15.0, 25.0]}))
+
+
+def test_a_sample_too_anomalous_is_not_absorbed():
+    """A broken robot's sample under C must not inflate Σ until the rupture can never be seen."""
+    probe = _ready_core(DetectParams(n_data=10, min_samples=5, c_thre=1e9, gate_frac=None))
+    d_bad = float(probe.detector.distances([40.0, 40.0, 40.0], [25.0, -15.0, 25.0]).max())
+    c = 4.0 * d_bad  # never flags; the gate (c / 8) sits under the bad sample
+    gated = _ready_core(DetectParams(n_data=10, min_samples=5, c_thre=c, gate_frac=0.125))
+    taken = _ready_core(DetectParams(n_data=10, min_samples=5, c_thre=c, gate_frac=None))
+    n0 = gated.detail()["n_samples"]
+    assert taken.detail()["n_samples"] == n0
+    _bad_rest(gated)
+    _bad_rest(taken)
+    assert gated.detail()["n_samples"] == n0 and gated.detail()["samples_gated"] == 1
+    assert taken.detail()["n_samples"] == n0 + 1, "without the gate the paper's rule takes it"
