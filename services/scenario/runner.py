@@ -95,12 +95,19 @@ class ScenarioRunner(ServiceBase):
         self.target_seq = 0
         self.injected_at_s: float | None = None
         self.detected_at_s: float | None = None
+        self.first_alarm_s: float | None = None  # the first alarm after the injection
         self.verified_at_s: float | None = None
         self.verdict: str | None = None
         self.false_alarms = 0
         self.model_versions: list[tuple[float, int, str]] = []
         self.error: str | None = None
         self.max_extra_learn = 60
+        self.lead_s = 0.5  # plant time between publishing a target and its taking effect
+        # the detector's readiness, polled off the frame path: a status request inside the frame
+        # callback stalls the scenario behind the plant on a loaded machine (and a timed-out one
+        # read as "not ready" stretched the learning phase)
+        self.detector_ready = False
+        self.detector_polls = {"ok": 0, "failed": 0}
 
     # --- wiring --------------------------------------------------------------------------------
     def setup(self) -> None:
@@ -114,6 +121,8 @@ class ScenarioRunner(ServiceBase):
 
     def start_driving(self) -> None:
         """Begin the scenario: from now on every frame moves it on."""
+        self.detector_ready = self._ask_detector_ready(timeout_s=2.0)
+        threading.Thread(target=self._poll_detector, name="scenario-detector", daemon=True).start()
         self.subscribe(keys.sensors(self.robot), SensorFrame, self.on_frame, capacity=1024)
 
     def t_s(self, t_ns: int) -> float:
@@ -152,6 +161,10 @@ class ScenarioRunner(ServiceBase):
                 if mine != "intact":
                     self.verdict = mine
                     self.verified_at_s = t
+                    if self.detected_at_s is None:
+                        # the alarm named a working synergist first and the verifier moved on to
+                        # the injected muscle: the rupture was detected by that first alarm
+                        self.detected_at_s = self.first_alarm_s
 
     def on_anomaly(self, report: AnomalyReport) -> None:
         if self.t0_ns is None:
@@ -168,6 +181,8 @@ class ScenarioRunner(ServiceBase):
                 self.timeline.add(t, "detector", "false_alarm", flagged=list(report.flagged))
                 return
             rup = self.plan.rupture
+            if self.first_alarm_s is None:
+                self.first_alarm_s = t
             if self.detected_at_s is None and (rup is None or rup.muscle in report.flagged):
                 self.detected_at_s = t
             self.timeline.add(
@@ -279,7 +294,10 @@ class ScenarioRunner(ServiceBase):
         self.cur.target += 1
         target = self._target(phase, self.cur.target)
         self.theta_ref = np.asarray(target.theta_ref_rad)
-        self.cur.ends_at_s = t + target.move_s + target.rest_s
+        # the target holds from a plant time ahead of this frame: the scenario runs behind the
+        # plant when the machine is loaded, and a target that took effect on arrival had its
+        # rest cut short by that lag (the control error then taken mid-motion)
+        self.cur.ends_at_s = t + self.lead_s + target.move_s + target.rest_s
         self.target_seq += 1
         assert self.last_frame is not None
         # evaluation targets say so: the learner holds online learning off during them
@@ -287,7 +305,7 @@ class ScenarioRunner(ServiceBase):
         self.targets.put(
             JointTarget(
                 seq=self.target_seq,
-                t_ns=self.last_frame.t_ns,
+                t_ns=self.last_frame.t_ns + int(self.lead_s * 1e9),
                 theta_ref_rad=list(target.theta_ref_rad),
                 source=source,
             )
@@ -323,11 +341,21 @@ class ScenarioRunner(ServiceBase):
         return True
 
     def _detector_not_ready(self) -> bool:
+        return not self.detector_ready
+
+    def _ask_detector_ready(self, timeout_s: float) -> bool:
         try:
-            st = self.request("detector", "status", None, Status, timeout_s=1.0)
+            st = self.request("detector", "status", None, Status, timeout_s=timeout_s)
         except RequestError:
-            return True
-        return not bool(st.detail.get("ready"))
+            self.detector_polls["failed"] += 1
+            return self.detector_ready  # no answer: keep what it said last
+        self.detector_polls["ok"] += 1
+        return bool(st.detail.get("ready"))
+
+    def _poll_detector(self) -> None:
+        while not self.done.is_set() and not self.stop_event.is_set():
+            self.detector_ready = self._ask_detector_ready(timeout_s=2.0)
+            self.stop_event.wait(0.25)
 
     # --- after the run -------------------------------------------------------------------------
     def statuses(self) -> dict[str, Status | None]:
