@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import json
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
 
 import pytest
 
@@ -19,6 +23,7 @@ from schemas.messages import (
 from schemas.robots import load_robot
 from services.runtime import RequestError, request
 from services.scenario.plan import RuptureSpec, build_plan
+from services.scenario.report import timeline_text
 from services.scenario.run import run_scenario
 from services.scenario.runner import SERVICES, ScenarioSettings
 from tests.system.conftest import FAST_ENV, seed_store
@@ -39,6 +44,22 @@ def _launch(tmp_path, update):
         log=log,
         color=False,
     )
+
+
+def _story(s: dict[str, Any]) -> str:
+    """What a failed assertion prints: the run's rupture section, errors and timeline."""
+    keys_ = ("rupture", "rmse_control_rad", "rmse_est_rad", "rupture_state_version_seen")
+    head = {k: s.get(k) for k in (*keys_, "false_alarms_before_rupture", "_run")}
+    return "\n--- the run ---\n" + json.dumps(head, indent=1, default=str) + "\n" + timeline_text(s)
+
+
+@contextmanager
+def _explained(s: dict[str, Any]) -> Iterator[None]:
+    """Every assertion inside tells the story of the run it failed on."""
+    try:
+        yield
+    except AssertionError as exc:
+        raise AssertionError(f"{exc}{_story(s)}") from None
 
 
 def _run(up, plan, out):
@@ -71,89 +92,97 @@ def _wait(pred, timeout_s):
 
 def test_rupture_a_detected_classified_and_relearned(tmp_path, elbow1_update):
     spec = load_robot("elbow1")
-    plan = build_plan(spec, RuptureSpec(2, "a"), seed=1, learn_s=20.0, relearn_s=60.0)
+    # relearning is sample-limited (one sample per learning target, N_online_thre of them before
+    # the first update): 120 s gives ~40 new samples, ~30 updates
+    plan = build_plan(spec, RuptureSpec(2, "a"), seed=1, learn_s=20.0, relearn_s=120.0)
     with _launch(tmp_path, elbow1_update) as up:
         s = _run(up, plan, tmp_path / "out")
-        assert s["false_alarms_before_rupture"] == 0
-        assert s["rupture"]["verdict"] == "a"
-        assert s["rupture"]["detected_at_s"] is not None
-        assert s["rupture"]["verified_at_s"] >= s["rupture"]["detected_at_s"]
-        # every service reports the same, new rupture-state version (more than one if another
-        # flagged muscle was verified first and found working)
-        seen = set(s["rupture_state_version_seen"].values())
-        assert len(seen) == 1 and min(seen) >= 1, s["rupture_state_version_seen"]
-        version = seen.pop()
-        ctl = s["rmse_control_rad"]
-        assert ctl["after_rupture"] is not None, "control continues after the rupture"
-        assert ctl["after_relearning"] is not None
-        with up.session() as session:
-            snaps = request(
-                session,
-                keys.svc("elbow1", "model_store", "list"),
-                SnapshotRequest(reason="list"),
-                SnapshotList,
-            )
-            assert len(snaps.snapshots) == 1 and snaps.snapshots[0].r == [1, 0, 1]
-            # the controller is killed: the gateway's watchdog holds; restarted, it resumes
-            up.kill("controller")
-            assert _wait(lambda: _status(session, "gateway").detail["watchdog_holding"], 10.0)
-            up.restart("controller")
-            assert _wait(lambda: _field(session, "controller", lambda st: st) is not None, 60.0)
-            t_up = time.monotonic()
-            # once it answers, the latched model and rupture state reach it within 1 s
-            assert _wait(
-                lambda: (
-                    _field(session, "controller", lambda st: st.rupture_version) == version
-                    and _field(session, "controller", lambda st: st.model_version)
-                ),
-                1.0,
-            )
-            assert time.monotonic() - t_up <= 1.0
-            assert _wait(lambda: not _status(session, "gateway").detail["watchdog_holding"], 5.0)
-            # after repair the snapshot comes back and the muscle is intact again
-            k = lambda svc, op: keys.svc("elbow1", svc, op)  # noqa: E731
-            assert request(
-                session, k("gateway", "sim_repair"), SimRepairRequest(muscle=2), Reply
-            ).ok
-            before = _status(session, "learner").model_version
-            restored = request(
-                session,
-                k("model_store", "restore"),
-                RestoreRequest(repaired_muscles=[2]),
-                Reply,
-                timeout_s=10.0,
-            )
-            assert restored.ok, restored.error
-            assert restored.detail["model_version"] > before
-            assert _wait(
-                lambda: _field(session, "controller", lambda st: st.rupture_version) == version + 1,
-                5.0,
-            )
-            states = _status(session, "verifier").detail["states"]
-            assert states[1] == "intact" and set(states) <= {"intact", "c"}, states
+        with _explained(s):
+            _check_rupture_a(s, up)
     assert (tmp_path / "out" / "summary.json").exists()
+    ctl = s["rmse_control_rad"]
     if not ctl["after_relearning"] <= 2.0 * ctl["before_rupture"]:
         # the project's target, met in most runs but not all: with five evaluation targets the
         # pre-rupture error itself ranges 0.018-0.08 rad from run to run, and relearning does
         # not always bring the error back within 2x of a low one; reported, not hidden
         pytest.xfail(
             f"RMSE_control after relearning {ctl['after_relearning']:.3f} rad is not "
-            f"within 2x of {ctl['before_rupture']:.3f} rad before the rupture"
+            f"within 2x of {ctl['before_rupture']:.3f} rad before the rupture{_story(s)}"
         )
+
+
+def _check_rupture_a(s: dict[str, Any], up: Launcher) -> None:
+    assert s["false_alarms_before_rupture"] == 0
+    assert s["rupture"]["verdict"] == "a"
+    assert s["rupture"]["detected_at_s"] is not None
+    assert s["rupture"]["verified_at_s"] >= s["rupture"]["detected_at_s"]
+    # every service reports the same, new rupture-state version (more than one if another
+    # flagged muscle was verified first and found working)
+    seen = set(s["rupture_state_version_seen"].values())
+    assert len(seen) == 1 and min(seen) >= 1, s["rupture_state_version_seen"]
+    version = seen.pop()
+    ctl = s["rmse_control_rad"]
+    assert ctl["after_rupture"] is not None, "control continues after the rupture"
+    assert ctl["after_relearning"] is not None
+    with up.session() as session:
+        snaps = request(
+            session,
+            keys.svc("elbow1", "model_store", "list"),
+            SnapshotRequest(reason="list"),
+            SnapshotList,
+        )
+        assert len(snaps.snapshots) == 1 and snaps.snapshots[0].r == [1, 0, 1], snaps
+        # the controller is killed: the gateway's watchdog holds; restarted, it resumes
+        up.kill("controller")
+        assert _wait(lambda: _status(session, "gateway").detail["watchdog_holding"], 10.0)
+        up.restart("controller")
+        assert _wait(lambda: _field(session, "controller", lambda st: st) is not None, 60.0)
+        t_up = time.monotonic()
+        # once it answers, the latched model and rupture state reach it within 1 s
+        assert _wait(
+            lambda: (
+                _field(session, "controller", lambda st: st.rupture_version) == version
+                and _field(session, "controller", lambda st: st.model_version)
+            ),
+            1.0,
+        )
+        assert time.monotonic() - t_up <= 1.0
+        assert _wait(lambda: not _status(session, "gateway").detail["watchdog_holding"], 5.0)
+        # after repair the snapshot comes back and the muscle is intact again
+        k = lambda svc, op: keys.svc("elbow1", svc, op)  # noqa: E731
+        assert request(session, k("gateway", "sim_repair"), SimRepairRequest(muscle=2), Reply).ok
+        before = _status(session, "learner").model_version
+        restored = request(
+            session,
+            k("model_store", "restore"),
+            RestoreRequest(repaired_muscles=[2]),
+            Reply,
+            timeout_s=10.0,
+        )
+        assert restored.ok, restored.error
+        assert restored.detail["model_version"] > before
+        assert _wait(
+            lambda: _field(session, "controller", lambda st: st.rupture_version) == version + 1,
+            5.0,
+        )
+        states = _status(session, "verifier").detail["states"]
+        assert states[1] == "intact" and set(states) <= {"intact", "c"}, states
 
 
 def test_rupture_b_classified_and_offset_reinitialised(tmp_path, elbow1_update):
     spec = load_robot("elbow1")
-    plan = build_plan(
-        spec, RuptureSpec(2, "b", offset_mm=100.0), seed=2, learn_s=20.0, relearn_s=3.0
-    )
+    plan = build_plan(spec, RuptureSpec(2, "b"), seed=2, learn_s=20.0, relearn_s=3.0)
     with _launch(tmp_path, elbow1_update) as up:
         s = _run(up, plan, tmp_path / "out")
-        assert s["false_alarms_before_rupture"] == 0
-        assert s["rupture"]["verdict"] == "b"
-        with up.session() as session:
-            gw = _status(session, "gateway")
-            assert "2" in gw.detail["offsets_mm"], "the offset was re-initialised at the gateway"
-        state = [e for e in s["timeline"] if e["event"] == "rupture_state"][-1]["detail"]
-        assert state["states"][1] == "b"
-        assert abs(state["offsets_mm"][1]) > 50.0  # the correction undoes most of the 100 mm
+        with _explained(s):
+            assert s["false_alarms_before_rupture"] == 0
+            assert s["rupture"]["verdict"] == "b"
+            with up.session() as session:
+                gw = _status(session, "gateway")
+                assert "2" in gw.detail["offsets_mm"], (
+                    "the offset was re-initialised at the gateway"
+                )
+            state = [e for e in s["timeline"] if e["event"] == "rupture_state"][-1]["detail"]
+            assert state["states"][1] == "b"
+            # the correction undoes most of the default 60 mm offset
+            assert abs(state["offsets_mm"][1]) > 30.0
