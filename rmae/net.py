@@ -26,6 +26,15 @@ def layer_sizes(D: int, M: int) -> tuple[int, ...]:
     return (D + 2 * M + 3, HIDDEN[0], HIDDEN[1], D + M, HIDDEN[1], HIDDEN[0], D + 2 * M)
 
 
+def _blocks(flat: np.ndarray, shapes: list[tuple[int, int]]) -> list[np.ndarray]:
+    """(in + 1, out) views [W; b] of each layer into a flat buffer laid out W₀, b₀, W₁, b₁, …"""
+    out, off = [], 0
+    for a, b in shapes:
+        out.append(flat[off : off + (a + 1) * b].reshape(a + 1, b))
+        off += (a + 1) * b
+    return out
+
+
 class RmaeNet:
     """Weights plus the batched computations every RMAE algorithm is made of."""
 
@@ -44,16 +53,19 @@ class RmaeNet:
         self.flat = flat
         self.W: list[np.ndarray] = []
         self.b: list[np.ndarray] = []
-        off = 0
-        for a, b in shapes:
-            self.W.append(flat[off : off + a * b].reshape(a, b))
-            off += a * b
-            self.b.append(flat[off : off + b])
-            off += b
+        self.Wb = _blocks(flat, shapes)  # [W; b] (in + 1, out): b is stored right after W
+        for Wb in self.Wb:
+            self.W.append(Wb[:-1])
+            self.b.append(Wb[-1])
+        self._shapes = shapes
         self._variants: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-        self._gviews: tuple[np.ndarray, list[np.ndarray], list[np.ndarray]] | None = None
-        self._cuts = np.array([0, self.D, self.D + self.M])
-        self._part_sizes = np.array([self.D, self.M, self.M])
+        self._gviews: tuple[np.ndarray, list[np.ndarray]] | None = None
+        self._acts: dict[int, list[np.ndarray]] = {}
+        # S sums each part's squared errors (θ, f, l); Sᵀ spreads a per-part scale back
+        self._S = np.zeros((self.n_out, 3), dtype=F32)
+        for k, (lo, hi) in enumerate(((0, D), (D, D + M), (D + M, D + 2 * M))):
+            self._S[lo:hi, k] = 1.0
+        self._ST = self._S.T.copy()
 
     # ----------------------------------------------------------------- construction
     @classmethod
@@ -172,71 +184,94 @@ class RmaeNet:
     ) -> tuple[float, np.ndarray]:
         """Mean over rows of w_θ‖Δθ‖ + w_f‖Δf‖ + w_l‖l_keep⊗Δl‖ and its gradient (flat).
 
-        ``w_out`` is (w_θ, w_f, w_l); ``l_keep`` (M,) or (B, M) zeroes the dropped l terms.
+        ``w_out`` is (w_θ, w_f, w_l); ``l_keep``, a 0/1 mask (M,) or (B, M), drops l terms.
         ``out``, a float32 buffer of the weights' size, receives the gradient (an online update
-        reuses one; each temporary is made once per call, as this runs thousands of times).
+        reuses one). Every activation carries a trailing column of ones, so each layer is one
+        matmul with its [W; b] block, and each layer's weight and bias gradients are one matmul
+        into the gradient's [W; b] block; buffers are kept per batch size, as this runs thousands
+        of times on 10-row batches where the cost of a numpy call outweighs its arithmetic.
         """
-        W, b = self.W, self.b
-        acts = [x]
-        h = x
+        acts = self._activations(x.shape[0])
+        acts[0][:, :-1] = x
         for k in range(5):
-            h = h @ W[k]
-            h += b[k]
+            h = acts[k + 1][:, :-1]
+            np.matmul(acts[k], self.Wb[k], out=h)
             np.tanh(h, out=h)
-            acts.append(h)
-        diff = h @ W[5]
-        diff += b[5]
+        diff = acts[5] @ self.Wb[5]
         diff -= target
-        D, M = self.D, self.M
-        diff[:, D + M :] *= l_keep
-        norm = np.add.reduceat(diff * diff, self._cuts, axis=1)  # (B, 3): ‖Δθ‖², ‖Δf‖², ‖Δl‖²
+        lo = self.D + self.M
+        diff[:, lo:] *= l_keep  # zero stays zero below: no second mask on the gradient
+        norm = (diff * diff) @ self._S  # (B, 3): ‖Δθ‖², ‖Δf‖², ‖Δl‖²
         norm += NORM_EPS
         np.sqrt(norm, out=norm)
         inv_b = 1.0 / x.shape[0]
-        total = float(norm.sum(axis=0) @ w_out) * inv_b
+        total = float((norm @ w_out).sum()) * inv_b
         scale = (w_out * inv_b) / norm
-        g = diff * scale.repeat(self._part_sizes, axis=1)
-        g[:, D + M :] *= l_keep
+        g = diff
+        g *= scale @ self._ST
         grad = np.empty_like(self.flat) if out is None else out
-        gW, gb = self._grad_views(grad)
+        gWb = self._grad_views(grad)
         for k in range(5, -1, -1):
-            np.matmul(acts[k].T, g, out=gW[k])
-            g.sum(axis=0, out=gb[k])
+            np.matmul(acts[k].T, g, out=gWb[k])
             if k:
-                deriv = acts[k] * acts[k]
+                a = acts[k][:, :-1]
+                deriv = a * a
                 np.subtract(1.0, deriv, out=deriv)
-                g = g @ W[k].T
+                g = g @ self.W[k].T
                 g *= deriv
         return total, grad
 
-    def _grad_views(self, buf: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
-        """W- and b-shaped views into a gradient buffer (kept for the last buffer seen)."""
+    def _activations(self, B: int) -> list[np.ndarray]:
+        """Per-layer (B, in + 1) buffers whose last column is ones (kept per batch size)."""
+        acts = self._acts.get(B)
+        if acts is None:
+            acts = [np.ones((B, a + 1), dtype=F32) for a, _ in self._shapes]
+            self._acts[B] = acts
+        return acts
+
+    def _grad_views(self, buf: np.ndarray) -> list[np.ndarray]:
+        """[W; b]-shaped views into a gradient buffer (kept for the last buffer seen)."""
         if self._gviews is None or self._gviews[0] is not buf:
-            view = RmaeNet(self.D, self.M, buf)
-            if view.flat is not buf:
+            if buf.shape != self.flat.shape or buf.dtype != F32 or not buf.flags.c_contiguous:
                 raise RmaeInputError("gradient buffer: expected a contiguous float32 array")
-            self._gviews = (buf, view.W, view.b)
-        return self._gviews[1], self._gviews[2]
+            self._gviews = (buf, _blocks(buf, self._shapes))
+        return self._gviews[1]
 
 
 class Adam:
-    """Adam on a flat float32 buffer, step for step the same update as torch.optim.Adam."""
+    """Adam on a flat float32 buffer, step for step the same update as torch.optim.Adam.
+
+    The moments are kept divided by (1 − β): m' = β₁m' + g and v' = β₂v' + g², and the
+    constant factors go into the step's scalars, so a step is ten passes over the weights,
+    each into a kept buffer, instead of fourteen with eight temporaries.
+    """
 
     def __init__(
         self, n: int, lr: float = 1e-3, betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8
     ) -> None:
         self.lr, self.b1, self.b2, self.eps = lr, betas[0], betas[1], eps
-        self.m = np.zeros(n, dtype=F32)
-        self.v = np.zeros(n, dtype=F32)
+        self.m = np.zeros(n, dtype=F32)  # m / (1 − β₁)
+        self.v = np.zeros(n, dtype=F32)  # v / (1 − β₂)
+        self._tmp = np.empty(n, dtype=F32)
         self.t = 0
 
     def step(self, params: np.ndarray, grad: np.ndarray) -> None:
         self.t += 1
-        self.m *= F32(self.b1)
-        self.m += F32(1.0 - self.b1) * grad
-        self.v *= F32(self.b2)
-        self.v += F32(1.0 - self.b2) * grad * grad
-        bc1 = 1.0 - self.b1**self.t
-        bc2_sqrt = np.sqrt(1.0 - self.b2**self.t)
-        denom = np.sqrt(self.v) / F32(bc2_sqrt) + F32(self.eps)
-        params -= F32(self.lr / bc1) * self.m / denom
+        m, v, tmp = self.m, self.v, self._tmp
+        m *= F32(self.b1)
+        m += grad
+        np.multiply(grad, grad, out=tmp)
+        v *= F32(self.b2)
+        v += tmp
+        # torch: p −= lr/bc1 · m / (sqrt(v)/sqrt(bc2) + eps), with m = (1−β₁)m', v = (1−β₂)v';
+        # divided through by the step size s = lr(1−β₁)/bc1, the denominator is
+        # sqrt(v')·c + eps/s with c = sqrt(1−β₂)/(sqrt(bc2)·s)
+        s = self.lr * (1.0 - self.b1) / (1.0 - self.b1**self.t)
+        if s == 0.0:  # lr = 0: the moments advance, the weights stay
+            return
+        c = np.sqrt((1.0 - self.b2) / (1.0 - self.b2**self.t)) / s
+        np.sqrt(v, out=tmp)
+        tmp *= F32(c)
+        tmp += F32(self.eps / s)
+        np.divide(m, tmp, out=tmp)
+        params -= tmp

@@ -99,3 +99,21 @@ def test_training_gradient_and_adam_match_torch(D: int, M: int) -> None:
         opt.step()
         adam.step(net.flat, grad)
     np.testing.assert_allclose(net.flat, mod.to_net().flat, atol=1e-6)
+
+
+def test_training_gradient_buffers_are_reused_without_leaking_between_batch_sizes() -> None:
+    rng = np.random.default_rng(5)
+    net = RmaeNet.initialised(5, 10, rng)
+    keep = (np.arange(10) % 3 > 0).astype(np.float32)
+    w = np.array([1.0, 10.0, 100.0], np.float32)
+    batches = [
+        (rng.normal(size=(b, net.n_in)).astype(np.float32), rng.normal(size=(b, net.n_out)))
+        for b in (7, 12, 7)
+    ]
+    grad = np.empty_like(net.flat)
+    for x, y in batches:
+        loss, g = net.loss_and_grad(x, y.astype(np.float32), w, keep, grad)
+        fresh_loss, fresh = net.copy().loss_and_grad(x, y.astype(np.float32), w, keep)
+        assert g is grad
+        assert loss == fresh_loss
+        np.testing.assert_array_equal(g, fresh)
