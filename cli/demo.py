@@ -29,7 +29,7 @@ def demo(
     out: Annotated[Path, typer.Option("--out", help="output folder")] = DEFAULT_OUT,
     seed: Annotated[int, typer.Option(help="seeds the targets")] = 0,
     learn_s: Annotated[float, typer.Option(help="least plant time of learning motion")] = 40.0,
-    relearn_s: Annotated[float, typer.Option(help="plant time of relearning")] = 60.0,
+    relearn_s: Annotated[float, typer.Option(help="plant time of relearning")] = 120.0,
     gateway: Annotated[
         str, typer.Option(help="sim: the MuJoCo twin; ros2: an emulated ROS 2 robot (rmw_zenoh)")
     ] = "sim",

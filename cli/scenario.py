@@ -22,7 +22,7 @@ def run(
     ] = None,
     seed: Annotated[int, typer.Option()] = 0,
     learn_s: Annotated[float, typer.Option()] = 40.0,
-    relearn_s: Annotated[float, typer.Option()] = 60.0,
+    relearn_s: Annotated[float, typer.Option(help="plant time of relearning")] = 120.0,
 ) -> None:
     """Random motion for learning, evaluation, optional rupture, evaluation, relearning."""
     from schemas.robots import load_robot

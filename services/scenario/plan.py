@@ -95,7 +95,7 @@ def build_plan(
     rupture: RuptureSpec | None,
     seed: int = 0,
     learn_s: float = 40.0,
-    relearn_s: float = 60.0,
+    relearn_s: float = 120.0,
     eval_targets: int = 5,
     move_s: float = 2.0,
     rest_s: float = 0.5,
