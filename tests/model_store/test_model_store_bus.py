@@ -38,8 +38,10 @@ def test_keeps_models_snapshots_on_rupture_and_survives_a_restart(tmp_path):
                 session, SPEC, "model_store", {"model": ModelUpdate, "rupture": RuptureState}
             )
             put(session, keys.rupture("elbow1"), rupture(SPEC, 1, broken=2))
-            assert wait(lambda: svc.snapshots_taken == 1)
-            snaps = request(session, k("list"), SnapshotRequest(reason="list"), SnapshotList)
+            assert wait(lambda: svc.snapshots_taken == 1, 20.0)  # a snapshot is a write + fsync
+            snaps = request(
+                session, k("list"), SnapshotRequest(reason="list"), SnapshotList, timeout_s=10.0
+            )
             assert [s.r for s in snaps.snapshots] == [[1, 0, 1]]
             assert snaps.snapshots[0].model_version == 2
         with running(_svc(ep, tmp_path)):
@@ -56,5 +58,5 @@ def test_keeps_models_snapshots_on_rupture_and_survives_a_restart(tmp_path):
             )
             latest = got[0]
             assert latest.version == 2 and latest == model_update(SPEC, 2)
-            kept = request(session, k("rupture"), SnapshotRequest(), RuptureState)
+            kept = request(session, k("rupture"), SnapshotRequest(), RuptureState, timeout_s=10.0)
             assert kept.version == 1 and kept.states[1] == "a"
