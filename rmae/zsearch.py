@@ -188,16 +188,6 @@ def _dposv() -> Callable[..., tuple[np.ndarray, np.ndarray, int]]:
     return dposv  # type: ignore[no-any-return]
 
 
-def _rows(a: np.ndarray, pick: np.ndarray) -> np.ndarray:
-    """``a[pick]``; a single row as a basic slice (a view, a fifth of a gather's cost)."""
-    if pick.shape[0] == 1:
-        i = int(pick[0])
-        one: np.ndarray = a[i : i + 1]
-        return one
-    rows: np.ndarray = a[pick]
-    return rows
-
-
 @dataclass
 class SearchResult:
     z: np.ndarray  # (P, n_z)
@@ -226,15 +216,22 @@ def _gn_step(JA: np.ndarray, JT: np.ndarray, g: np.ndarray, damping: float) -> n
         diag += (damping * diag.sum(axis=1) / nz + 1e-12)[:, None]
         step: np.ndarray = np.linalg.solve(H, -g[:, :, None].astype(np.float64))[:, :, 0]
         return step
-    dposv = _dposv()
     step = np.empty((P, nz), dtype=np.float64)
     for p in range(P):
-        H = (JA[p] @ JT[p].T).astype(np.float64)
-        diag = H.reshape(nz * nz)[:: nz + 1]
-        diag += damping * diag.sum() / nz + 1e-12
-        _, x, info = dposv(H, g[p])
-        step[p] = x if info == 0 else np.linalg.solve(H, g[p].astype(np.float64))
-    np.negative(step, out=step)
+        step[p] = _gn_one(JA[p], JT[p], g[p], damping)
+    return step
+
+
+def _gn_one(JA: np.ndarray, JT: np.ndarray, g: np.ndarray, damping: float) -> np.ndarray:
+    """``_gn_step`` of one problem: JA, JT (n_z, Q), g (n_z,)."""
+    nz = g.shape[0]
+    H = (JA @ JT.T).astype(np.float64)
+    diag = H.reshape(nz * nz)[:: nz + 1]  # a view: λ is added in place
+    diag += damping * diag.sum() / nz + 1e-12
+    _, x, info = _dposv()(H, g)
+    if info != 0:
+        x = np.linalg.solve(H, g.astype(np.float64))
+    step: np.ndarray = np.negative(x, out=x)
     return step
 
 
@@ -249,8 +246,10 @@ def search(
     stops early with the result the remaining epochs would have returned.
     """
     P, nz = z0.shape
-    W3, b3, W4, b4 = net.W[3], net.b[3], net.W[4], net.b[4]
     loss_fn = FoldedLoss(active(terms), net.W[5], net.b[5], P)
+    if P == 1:
+        return _search_one(net, z0, loss_fn, params)
+    W3, b3, W4, b4 = net.W[3], net.b[3], net.W[4], net.b[4]
     neg_gammas, scales = _coefficients(params)
     nk, K = neg_gammas.size, neg_gammas.size + scales.size
     coef = np.zeros((P, K, 2), dtype=F32)
@@ -284,10 +283,58 @@ def search(
         best = vals.argmin(axis=1)
         pick = rows + best
         state = (h1, h2, R, n)
-        z, h1, h2 = _rows(flat, pick).copy(), _rows(H1, pick), _rows(H2, pick)
-        R, n = _rows(RR.reshape(P * K, -1), pick), _rows(NN.reshape(P * K, -1), pick)
+        z, h1, h2 = flat[pick], H1[pick], H2[pick]
+        R, n = RR.reshape(P * K, -1)[pick], NN.reshape(P * K, -1)[pick]
         loss = vals.min(axis=1)
         if _unchanged(best, state, (h1, h2, R, n)):
             break
     out = h2 @ net.W[5] + net.b[5]
     return SearchResult(z, out, loss, loss_start)
+
+
+def _search_one(
+    net: RmaeNet, z0: np.ndarray, loss_fn: FoldedLoss, params: ZSearchParams
+) -> SearchResult:
+    """``search`` for one problem (the services' case) on 1-D and 2-D arrays.
+
+    The same steps as the batched loop; without the problem axis each of an epoch's ~45 array
+    operations is cheaper (no broadcasting over P, no gathers: the best candidate is a row).
+    """
+    W3, b3, W4, b4 = net.W[3], net.b[3], net.W[4], net.b[4]
+    A, d, S, ST, w = loss_fn.A[0], loss_fn.d[0], loss_fn.S, loss_fn.ST, loss_fn.w
+    neg_gammas, scales = _coefficients(params)
+    nk, K, nz = neg_gammas.size, neg_gammas.size + scales.size, z0.shape[1]
+    coef = np.zeros((K, 2), dtype=F32)
+    coef[nk:, 1] = scales
+    dirs = np.zeros((2, nz), dtype=F32)  # (g, δ)
+    cand = np.empty((K, nz), dtype=F32)
+    z = z0[0].astype(F32, copy=True)
+    h1 = np.tanh(z @ W3 + b3)
+    h2 = np.tanh(h1 @ W4 + b4)
+    R = h2 @ A + d
+    n = np.sqrt((R * R) @ S + F32(NORM_EPS))
+    loss_start = loss = n @ w
+    for _ in range(params.epochs):
+        B = W3 * (1.0 - h1 * h1)  # (nz, 30)
+        B = (B @ W4) * (1.0 - h2 * h2)  # (nz, 200)
+        JT = B @ A  # (nz, Q) = (∂R/∂z)ᵀ
+        JA = JT * ((w / n) @ ST)
+        g = JA @ R  # ∂L/∂z
+        dirs[0] = g
+        np.divide(neg_gammas, np.sqrt(g @ g) + F32(1e-12), out=coef[:nk, 0])
+        if nk < K:
+            dirs[1] = _gn_one(JA, JT, g, params.gn_damping)
+        np.matmul(coef, dirs, out=cand)
+        cand += z
+        H1 = np.tanh(cand @ W3 + b3)
+        H2 = np.tanh(H1 @ W4 + b4)
+        RR = H2 @ A + d  # (K, Q)
+        NN = np.sqrt((RR * RR) @ S + F32(NORM_EPS))
+        vals = NN @ w
+        b = int(vals.argmin())
+        state = (h1, h2, R, n)
+        z, h1, h2, R, n, loss = cand[b].copy(), H1[b], H2[b], RR[b], NN[b], vals[b]
+        if b == 0 and _unchanged(np.zeros(1), state, (h1, h2, R, n)):
+            break
+    out = h2 @ net.W[5] + net.b[5]
+    return SearchResult(z[None], out[None], np.asarray([loss]), np.asarray([loss_start]))

@@ -7,18 +7,21 @@ import pytest
 
 from rmae import zsearch
 from rmae.net import RmaeNet
+from rmae.params import ZSearchParams
 from rmae.zsearch import FoldedLoss, NormTerm, gradient, residual_jacobian_t, search, total
 
 DIMS = [(1, 3), (5, 10)]
 
 
 def _problem(D: int, M: int, P: int, seed: int) -> tuple[RmaeNet, np.ndarray, list[NormTerm]]:
+    """Random terms whose targets the decoder reaches at a z near the start (as in use)."""
     rng = np.random.default_rng(seed)
     net = RmaeNet.initialised(D, M, rng)
     z = rng.normal(scale=0.5, size=(P, D + M)).astype(np.float32)
-    G = rng.normal(size=(P, M, D)).astype(np.float32)
-    tgt = rng.normal(size=(P, D)).astype(np.float32)
-    f_tgt = rng.normal(size=(P, M)).astype(np.float32)
+    near = net.decode(z + rng.normal(scale=0.3, size=z.shape).astype(np.float32))
+    G = rng.normal(scale=0.3, size=(P, M, D)).astype(np.float32)
+    tgt = near[:, :D]
+    f_tgt = near[:, D + M :]
     terms = [
         NormTerm(D, D + M, 1.0),
         NormTerm(0, D, 2.0, target=tgt),
@@ -67,7 +70,9 @@ def test_gauss_newton_step_solves_the_damped_system(P: int) -> None:
 
 
 def test_early_stop_returns_what_every_epoch_would(monkeypatch: pytest.MonkeyPatch) -> None:
-    net, z0, terms = _problem(5, 10, 1, seed=3)
+    rng = np.random.default_rng(3)
+    net = RmaeNet.initialised(5, 10, rng)
+    z0 = rng.normal(scale=0.5, size=(1, 15)).astype(np.float32)
     fired = []
 
     def counting(*args: object) -> bool:
@@ -77,15 +82,47 @@ def test_early_stop_returns_what_every_epoch_would(monkeypatch: pytest.MonkeyPat
 
     real = zsearch._unchanged
     results = []
-    for start in range(12):  # a few starting points; the stop fires on some of them
-        z = z0 + np.float32(0.1 * start)
+    for k in range(12):  # targets from ever farther z: the near ones stall within ten epochs
+        near = net.decode(z0 + np.float32(0.05 * k) * rng.normal(size=z0.shape).astype(np.float32))
+        terms = [
+            NormTerm(0, 5, 1.0, target=near[:, :5]),
+            NormTerm(5, 15, 1.0, target=near[:, 5:15]),
+            NormTerm(15, 25, 0.1, target=near[:, 15:]),
+        ]
         monkeypatch.setattr(zsearch, "_unchanged", counting)
-        early = search(net, z, terms)
+        early = search(net, z0, terms)
         monkeypatch.setattr(zsearch, "_unchanged", lambda *a: False)
-        full = search(net, z, terms)
+        full = search(net, z0, terms)
         results.append((early, full))
     assert any(fired), "no start stalled: the test did not exercise the early stop"
     for early, full in results:
         np.testing.assert_array_equal(early.z, full.z)
         np.testing.assert_array_equal(early.out, full.out)
         np.testing.assert_array_equal(early.loss, full.loss)
+
+
+@pytest.mark.parametrize(("D", "M"), DIMS)
+@pytest.mark.parametrize("epochs", [1, 3])
+def test_one_problem_path_matches_the_batched_loop(D: int, M: int, epochs: int) -> None:
+    # few epochs: further on, float32 rounding may flip a near-tie between two candidates
+    net, z, terms = _problem(D, M, 3, seed=10 + D)
+    params = ZSearchParams(epochs=epochs)
+    batch = search(net, z, terms, params)
+    for p in range(3):
+        one_terms = [
+            NormTerm(
+                t.lo,
+                t.hi,
+                t.weight,
+                target=None if t.target is None else t.target[p : p + 1],
+                mask=t.mask if t.mask is None or t.mask.ndim == 1 else t.mask[p : p + 1],
+                mat=None if t.mat is None else t.mat[p : p + 1],
+            )
+            for t in terms
+        ]
+        one = search(net, z[p : p + 1], one_terms, params)
+        np.testing.assert_allclose(one.z[0], batch.z[p], atol=2e-5)
+        np.testing.assert_allclose(one.out[0], batch.out[p], atol=2e-5)
+        np.testing.assert_allclose(one.loss[0], batch.loss[p], rtol=1e-5)
+        np.testing.assert_allclose(one.loss_start[0], batch.loss_start[p], rtol=1e-6)
+        assert one.loss[0] <= one.loss_start[0]
