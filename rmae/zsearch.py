@@ -26,6 +26,7 @@ the best candidate amplifies that as much as a 1e-6 change of z0 does (bench/REA
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
@@ -227,7 +228,7 @@ def _gn_one(JA: np.ndarray, JT: np.ndarray, g: np.ndarray, damping: float) -> np
     nz = g.shape[0]
     H = (JA @ JT.T).astype(np.float64)
     diag = H.reshape(nz * nz)[:: nz + 1]  # a view: λ is added in place
-    diag += damping * diag.sum() / nz + 1e-12
+    diag += damping * float(diag.sum()) / nz + 1e-12
     _, x, info = _dposv()(H, g)
     if info != 0:
         x = np.linalg.solve(H, g.astype(np.float64))
@@ -321,7 +322,7 @@ def _search_one(
         JA = JT * ((w / n) @ ST)
         g = JA @ R  # ∂L/∂z
         dirs[0] = g
-        np.divide(neg_gammas, np.sqrt(g @ g) + F32(1e-12), out=coef[:nk, 0])
+        np.divide(neg_gammas, math.sqrt(g @ g) + 1e-12, out=coef[:nk, 0])
         if nk < K:
             dirs[1] = _gn_one(JA, JT, g, params.gn_damping)
         np.matmul(coef, dirs, out=cand)
