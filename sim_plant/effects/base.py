@@ -20,6 +20,10 @@ muscle). The plant calls four hooks, in the order the effects were switched on:
 ``on_reading(reading, plant) -> reading``
     On every sensor read, sensor side only: loadcell bias/gain, delay. Returns a new reading.
 
+Effects that depend on a quantity outside the twin's state (``inputs``, e.g. the temperature of
+the elastic elements) are told its value before each control period through ``set_input``; the
+gap workflow records such a channel next to the sensor frames and replays it.
+
 What the plant offers an effect (and nothing above ``sim_plant`` touches): ``plant.model``,
 ``plant.data``, ``plant.spec`` (after ``on_spec``), ``plant.ids`` (tendon, route-friction tendon,
 motor dof, joint dof and body ids by array index), ``plant.muscle_index(number)``,
@@ -83,6 +87,7 @@ class Effect:
     Params: ClassVar[type[EffectParams]] = EffectParams
     per_muscle: ClassVar[bool] = False
     twins: ClassVar[tuple[str, ...]] = ("elbow1", "arm5")
+    inputs: ClassVar[tuple[str, ...]] = ()  # exogenous channels the effect reads (set_input)
 
     def __init__(self, muscle: int | None = None, **params: Any) -> None:
         if muscle is not None and not self.per_muscle:
@@ -135,6 +140,17 @@ class Effect:
     def check(self, spec: RobotSpec) -> None:
         """Raise ``EffectError`` if this effect cannot act on ``spec`` (e.g. no such muscle)."""
         self.muscle_indices(spec)
+
+    def set_input(self, name: str, value: float) -> None:
+        """The current value of exogenous channel ``name`` (one of ``inputs``)."""
+        if name not in self.inputs:
+            raise EffectError(f"effect {self.name}: no input {name!r}; it reads {self.inputs}")
+        setattr(self, f"_input_{name}", float(value))
+
+    def input_value(self, name: str) -> float | None:
+        """The last value given through ``set_input`` (None if none was given)."""
+        value: float | None = getattr(self, f"_input_{name}", None)
+        return value
 
     # -- hooks (defaults do nothing) --------------------------------------------------------
     def on_spec(self, spec: RobotSpec) -> RobotSpec:
