@@ -3,7 +3,9 @@
 On disk it is an ordinary bus recording (MCAP): ``SensorFrame`` on ``rmae/<robot>/sensors`` and
 ``LengthCommand`` on ``rmae/<robot>/command`` whose ``answers_seq`` pairs it with a frame. Where a
 trajectory starts is stored in the recording's metadata when the excitation program wrote it;
-otherwise the long rests in the commands mark the boundaries.
+otherwise the long rests in the commands mark the boundaries. A temperature channel
+(``rmae/<robot>/temperature``, JSON ``{"t_ns", "temperature_c"}``) is read where there is one: it
+is what temperature-dependent effects are replayed with.
 """
 
 from __future__ import annotations
@@ -20,6 +22,8 @@ from schemas.recording import BusReader, BusRecorder
 from schemas.robot import RobotSpec
 from sim_plant.gap.stats import GapDataError, rest_mask
 
+TEMPERATURE_ENC = "application/json"
+
 
 @dataclass
 class Measured:
@@ -34,6 +38,7 @@ class Measured:
     length_mm: np.ndarray  # (T, M)
     starts: list[int]
     meta: dict[str, str] = field(default_factory=dict)
+    temperature_c: np.ndarray | None = None  # (T,) where the recording has a temperature channel
 
     @property
     def n_frames(self) -> int:
@@ -70,6 +75,33 @@ def write_measured(path: str | Path, spec: RobotSpec, m: Measured, source: str =
             )
             rec.write_message(keys.sensors(spec.name), frame, t)
             rec.write_message(keys.command(spec.name), cmd, t)
+            if m.temperature_c is not None:
+                doc = {"t_ns": t, "temperature_c": float(m.temperature_c[k])}
+                rec.write(temperature_key(spec.name), json.dumps(doc).encode(), TEMPERATURE_ENC, t)
+
+
+def temperature_key(robot: str) -> str:
+    return f"{keys.robot_prefix(robot)}/temperature"
+
+
+def _temperatures(reader: BusReader, robot: str, t_ns: np.ndarray) -> np.ndarray | None:
+    """The temperature channel at the frame times (linear in between), None if there is none."""
+    samples = []
+    for r in reader.records(temperature_key(robot)):
+        try:
+            doc = json.loads(r.payload)
+            samples.append((int(doc["t_ns"]), float(doc["temperature_c"])))
+        except (ValueError, KeyError, TypeError) as exc:
+            raise GapDataError(
+                f"temperature channel: bad sample {r.payload[:60]!r}: {exc}"
+            ) from None
+    if not samples:
+        return None
+    samples.sort()
+    ts, vs = np.array([s[0] for s in samples], dtype=float), np.array([s[1] for s in samples])
+    if not np.all(np.isfinite(vs)):
+        raise GapDataError("temperature channel: values must be finite")
+    return np.asarray(np.interp(t_ns.astype(float), ts, vs))
 
 
 def _starts_from_rest(l_ref: np.ndarray, min_rest_frames: int = 80) -> list[int]:
@@ -115,5 +147,5 @@ def read_measured(path: str | Path, spec: RobotSpec) -> Measured:
         theta_rad=np.array([f.theta_rad for f in fr], dtype=float),
         tension_n=np.array([f.tension_n for f in fr]),
         length_mm=np.array([f.length_mm for f in fr]),
-        starts=starts or [0], meta=meta,
+        starts=starts or [0], meta=meta, temperature_c=_temperatures(reader, spec.name, t_ns),
     )  # fmt: skip

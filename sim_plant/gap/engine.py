@@ -17,10 +17,12 @@ from scipy.optimize import lsq_linear
 
 from schemas.robot import RobotSpec
 from sim_plant.effects import Effect, make_effect
+from sim_plant.effects.thermal import TEMPERATURE
 from sim_plant.gap import library as lib
 from sim_plant.gap.data import Measured
 from sim_plant.gap.fit import FreeParam, fit
 from sim_plant.gap.select import Candidate, FitResult
+from sim_plant.gap.stats import GapDataError
 from sim_plant.plant import SimPlant
 
 Params = dict[str, dict[str, float]]
@@ -42,12 +44,17 @@ def replay(
     """Predicted frames (T_k, C) per trajectory: reset at its measured posture, then commands."""
     plant = SimPlant(spec, effects=effects)
     lo, hi = np.array(spec.joint_ranges_rad()).T
+    warm = [x for x in effects if TEMPERATURE in x.inputs]
+    if warm and m.temperature_c is None:
+        raise GapDataError(f"effect {warm[0].name} needs the recording's temperature channel")
     out = {}
     for k in trajs:
         s, e = m.bounds()[k]
         plant.reset(theta_rad=np.clip(m.theta_rad[s], lo + 1e-3, hi - 1e-3))
         Y = np.empty((e - s, spec.D + 2 * spec.M))
         for j in range(s, e):
+            for x in warm:
+                x.set_input(TEMPERATURE, m.temperature_c[j])  # type: ignore[index]
             r = plant.read()
             Y[j - s] = np.concatenate([r.theta_rad, r.tension_n, r.length_mm])
             plant.set_length_command(m.l_ref_mm[j])

@@ -10,10 +10,12 @@ from typing import Any
 import numpy as np
 
 from schemas.robot import RobotSpec
+from sim_plant.effects import REGISTRY
+from sim_plant.effects.thermal import TEMPERATURE
 from sim_plant.gap import report as rep
 from sim_plant.gap.data import Measured
 from sim_plant.gap.engine import EngineConfig, TwinEngine, replay
-from sim_plant.gap.library import library
+from sim_plant.gap.library import library, needs_missing_input
 from sim_plant.gap.select import Candidate, Rules, Selection, greedy
 from sim_plant.gap.stats import (
     GapDataError,
@@ -89,9 +91,15 @@ def find(
     nominal_pred = replay(spec, [], m, sorted(everything))
     sigma = noise_sigma(m, nominal_pred, (config or EngineConfig()).settle_frames)
     engine = TwinEngine(spec, m, sigma, train, held, config)
-    cands = [c for c in library(spec, exclude) if only is None or c.effect in only]
+    inputs = {TEMPERATURE} if m.temperature_c is not None else set()
+    cands = [c for c in library(spec, exclude, inputs) if only is None or c.effect in only]
+    # said in the report: a user without the channel learns what the data cannot test
+    not_tried = sorted(
+        {n for n in REGISTRY if needs_missing_input(n, inputs) and (only is None or n in only)}
+    )
     if not cands:
-        raise GapDataError(f"no candidate effects left (only={only}, exclude={exclude})")
+        why = f"; {not_tried} need a temperature channel" if not_tried else ""
+        raise GapDataError(f"no candidate effects left (only={only}, exclude={exclude}){why}")
     sel = greedy(engine, cands, rules)
     final_pred = engine.predict(sel.final.candidates, sel.final.params, everything)
     r0, meas = _stack(engine, nominal_pred, everything)
@@ -114,6 +122,7 @@ def find(
             r0, sigma, channels, meas[:, : spec.D], meas[:, spec.D : spec.D + spec.M]
         ),  # fmt: skip
         "not_separable": {k: v for k, v in sel.ties.items() if v},
+        "not_tried": {n: "the recording has no temperature channel" for n in not_tried},
         "trials": _trials(sel),
         "split": {"train": train, "held_out": held},
         "evaluations": engine.evaluations,

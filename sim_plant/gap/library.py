@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from schemas.robot import RobotSpec
-from sim_plant.effects import REGISTRY
+from sim_plant.effects import REGISTRY, effect_class
 from sim_plant.gap.fit import FreeParam
 from sim_plant.gap.select import Candidate
 
@@ -38,6 +38,7 @@ _HOW: dict[str, How] = {
     "loadcell_gain": How({"gain": (0.05, 1.1, 1.0)}),
     "sensor_delay": How({"delay_ms": (5.0, 20.0, 0.0)}),
     "payload_mass": How({"mass_kg": (0.1, 0.5, 0.0)}),
+    "temperature_drift": How({"beta_per_k": (0.002, -0.01, 0.0)}),
 }
 
 _SELECTORS = {"joint", "wrap", "body"}
@@ -119,12 +120,22 @@ def how(effect: str) -> How:
     return How(fit)
 
 
-def library(spec: RobotSpec, exclude: tuple[str, ...] = ()) -> list[Candidate]:
-    """All candidates for ``spec`` in registry order (per muscle in muscle order)."""
+def needs_missing_input(effect: str, inputs: set[str]) -> bool:
+    """True when the effect reads an exogenous channel (temperature) the data does not carry."""
+    return not set(effect_class(effect).inputs) <= inputs
+
+
+def library(
+    spec: RobotSpec, exclude: tuple[str, ...] = (), inputs: set[str] | None = None
+) -> list[Candidate]:
+    """All candidates for ``spec`` in registry order (per muscle in muscle order); effects that
+    read a channel missing from ``inputs`` (the recording's exogenous channels) are left out."""
     out: list[Candidate] = []
     for name in sorted(REGISTRY):
         info = REGISTRY[name]
         if name in exclude or name in NOT_FITTED or (info.twins and spec.name not in info.twins):
+            continue
+        if needs_missing_input(name, inputs or set()):
             continue
         if name == "wrap_radius" and not spec.wraps:
             continue

@@ -165,6 +165,8 @@ def markdown(
     if any(sel.ties.values()):
         lines += ["", "Not separable from this data (held-out within 1 %): "]
         lines += [f"- {k}: {', '.join(v)}" for k, v in sel.ties.items() if v]
+    for name, why in doc.get("not_tried", {}).items():
+        lines += ["", f"Not tried: {name} ({why}; a slow drift it would cause stays in the gap)."]
     lines += ["", f"Run time: {timing_s:.1f} s", ""]
     lines += [f"![{p}]({p})" for p in plots]
     return "\n".join(lines) + "\n"

@@ -68,3 +68,9 @@ def test_slack_is_an_encoder_offset_in_every_channel() -> None:
 def test_a_fitted_offset_reports_slack_only_where_slack_can_be(offset, named) -> None:
     got = equivalents("encoder_offset", {"offset_mm": offset})
     assert [(e["name"], e["params"]["slack_mm"]) for e in got] == named
+
+
+def test_temperature_drift_is_tried_only_with_a_temperature_channel() -> None:
+    elbow = load_robot("elbow1")
+    assert "temperature_drift" not in {c.effect for c in library(elbow)}
+    assert "temperature_drift" in {c.effect for c in library(elbow, inputs={"temperature_c"})}

@@ -89,3 +89,26 @@ def test_measured_data_round_trips_through_mcap(elbow, tmp_path: Path) -> None:
     np.testing.assert_allclose(back.values(), m.values())
     np.testing.assert_allclose(back.l_ref_mm, m.l_ref_mm)
     assert back.period_s == pytest.approx(elbow.control.period_s)
+    # the session warms up: the temperature channel comes back with the frames
+    assert m.temperature_c is not None and m.temperature_c[-1] > m.temperature_c[0] + 3.0
+    np.testing.assert_allclose(back.temperature_c, m.temperature_c)
+    m.temperature_c = None
+    write_measured(tmp_path / "bare.mcap", elbow, m)
+    assert read_measured(tmp_path / "bare.mcap", elbow).temperature_c is None
+
+
+@pytest.mark.slow
+def test_temperature_drift_is_named_from_the_temperature_channel(elbow, tmp_path: Path) -> None:
+    m = record(elbow, [make_effect("temperature_drift", beta_per_k=-0.015)], seed=14, config=SHORT)
+    doc = find(elbow, m, only=("temperature_drift", *LIBRARY))
+    assert [e["name"] for e in doc["effects"]] == ["temperature_drift"]
+    assert abs(doc["effects"][0]["params"]["beta_per_k"] + 0.015) <= 0.0015
+    assert doc["held_out_gap_after"] <= 1.5 and doc["not_tried"] == {}
+    # without the channel the drift cannot be put down to temperature, and the report says so
+    m.temperature_c = None
+    write_measured(tmp_path / "bare.mcap", elbow, m)
+    bare = find(
+        elbow, read_measured(tmp_path / "bare.mcap", elbow), only=("temperature_drift", *LIBRARY)
+    )
+    assert "temperature_drift" in bare["not_tried"] and bare["verdict"] != "none"
+    assert "temperature_drift" not in {e["name"] for e in bare["effects"]}
