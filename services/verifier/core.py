@@ -11,6 +11,14 @@ on the first frame over C). The pull test then finds it working, (c); the alarm 
 next frame, on the same muscle. Testing it again would loop until the detector absorbs the broken
 robot into its anomaly model and falls silent. Instead, an alarm that names only muscles found
 working within ``recheck_s`` is put on the most anomalous intact muscle not yet cleared.
+
+Backups (beyond the paper, which tests every muscle with d_j > C): the detector's isolation flags
+the one muscle whose exclusion best explains the frame, but the others over C are muscles with an
+anomaly too. They are queued after the flagged ones as backups, most anomalous first, and tested
+only while no break has been found: once a muscle reads (a) or (b) it explains the alarm, and a
+working synergist dragged along is not pulled. If the flagged muscle is a working synergist, its
+(c) is followed straight away by the test of the broken one (elbow1, #2 cut: d ≈ (30.3, 30.0,
+11.7), #1 flagged) instead of waiting for an alarm that may not come again.
 """
 
 from __future__ import annotations
@@ -55,6 +63,7 @@ class VerifierCore:
     model: RmaeModel | None = None
     last_l_ref_mm: np.ndarray | None = None
     queue: list[int] = field(default_factory=list)  # muscle numbers still to test
+    backups: set[int] = field(default_factory=set)  # queued only because d_j > C
     test: PullTest | None = None
     hold_mm: np.ndarray | None = None
     phase: Literal["idle", "acquiring", "testing"] = "idle"
@@ -98,7 +107,18 @@ class VerifierCore:
             if nxt is not None:
                 self.counts["escalations"] += 1
                 return self.start([nxt], f"anomaly on {todo} persists after (c): #{nxt}")
-        return self.start(todo, f"anomaly on {todo}")
+        return self.start(todo, f"anomaly on {todo}", backups=self._over_threshold(report, todo))
+
+    def _over_threshold(self, report: AnomalyReport, todo: list[int]) -> list[int]:
+        """Intact muscles with d_j > C besides ``todo``, most anomalous first."""
+        over = [
+            (d, m.number)
+            for m, d in zip(self.spec.muscles, report.d, strict=True)
+            if d > report.threshold
+            and m.number not in todo
+            and self.state.r[self.spec.muscle_index(m.number)] == 1
+        ]
+        return [n for _, n in sorted(over, reverse=True)]
 
     def _next_suspect(self, report: AnomalyReport, cleared: set[int]) -> int | None:
         """The intact muscle with the largest d_j among those not found working just now."""
@@ -111,10 +131,14 @@ class VerifierCore:
                 best = (d, m.number)
         return None if best is None else best[1]
 
-    def start(self, muscles: list[int], reason: str) -> list[Action]:
+    def start(
+        self, muscles: list[int], reason: str, backups: tuple[int, ...] | list[int] = ()
+    ) -> list[Action]:
         if self.busy:
             return []
         self.queue, self.verdicts, self.offsets, self.reason = list(muscles), {}, {}, reason
+        self.queue += [n for n in backups if n not in self.queue]
+        self.backups = set(backups)
         self.phase = "acquiring"
         self.counts["verifications"] += 1
         log.info("verifying muscles %s (%s)", muscles, reason)
@@ -179,6 +203,9 @@ class VerifierCore:
             assert self.hold_mm is not None
             self.hold_mm[i] = l_est  # hold the muscle where its new origin says it is
         self.test = None
+        if verdict is not Verdict.FALSE_ALARM:
+            # a break explains the alarm: the backups were dragged along by it
+            self.queue = [n for n in self.queue if n not in self.backups]
         if not self.queue:
             actions += [Action("publish", state=self._new_state(frame.t_ns)), Action("release")]
             self.phase, self.hold_mm = "idle", None

@@ -78,9 +78,14 @@ def test_manual_verify_takes_authority_classifies_and_hands_back():
                     k("gateway", "sim_rupture"),
                     SimRuptureRequest(muscle=2, kind="a"),
                     Reply,
+                    timeout_s=10.0,
                 ).ok
                 assert request(
-                    session, k("verifier", "verify"), VerifyRequest(muscles=[2]), Reply
+                    session,
+                    k("verifier", "verify"),
+                    VerifyRequest(muscles=[2]),
+                    Reply,
+                    timeout_s=10.0,
                 ).ok
                 assert wait(lambda: states.got and states.got[-1].version == 1, 20)
                 assert states.got[-1].states == ["intact", "a", "intact"]

@@ -30,7 +30,7 @@ def _gateway(spec):
     return g, cmd
 
 
-def _run(spec, kind: str | None):
+def _run(spec, kind: str | None, d=(0.0, 99.0, 0.0), flagged=(2,)):
     gw, cmd = _gateway(spec)
     core = VerifierCore.for_spec(spec)
     model = RmaeModel.new(spec.name, spec.D, spec.M)
@@ -39,7 +39,7 @@ def _run(spec, kind: str | None):
     if kind is not None:
         gw.plant.inject_rupture(2, kind, offset_mm=50.0)
         gw.step()
-    report = AnomalyReport(answers_seq=1, t_ns=0, d=[0.0, 99.0, 0.0], flagged=[2], threshold=30.0)
+    report = AnomalyReport(answers_seq=1, t_ns=0, d=list(d), flagged=list(flagged), threshold=30.0)
     actions = core.on_anomaly(report, 0.0)
     assert [a.kind for a in actions] == ["take"]
     ok, holder = gw.take_authority("verifier", True)
@@ -112,3 +112,22 @@ def test_a_later_alarm_on_a_cleared_muscle_tests_it_again(spec):
 def test_c_verdict_records_the_muscle_as_cleared(spec):
     core, _, _ = _run(spec, None)
     assert core.verdicts == {2: "c"} and 2 in core.cleared
+
+
+def test_a_working_flagged_muscle_is_followed_by_the_others_over_threshold(spec):
+    """#2 cut, isolation flags the synergist #1 (both over C): #1 reads (c), then #2 reads (a)."""
+    core, done, _ = _run(spec, "a", d=(30.27, 30.04, 11.72), flagged=(1,))
+    assert core.verdicts == {1: "c", 2: "a"}
+    state = [a.state for a in done if a.kind == "publish"]
+    assert len(state) == 1 and state[0].states == ["c", "a", "intact"] and state[0].r == [1, 0, 1]
+
+
+def test_a_break_found_first_skips_the_backups(spec):
+    """#2 flagged and found (a): #1, over C only because #2 drags it along, is not pulled."""
+    core, _, _ = _run(spec, "a", d=(35.0, 99.0, 0.0), flagged=(2,))
+    assert core.verdicts == {2: "a"}
+
+
+def test_no_break_tests_every_muscle_over_threshold(spec):
+    core, _, _ = _run(spec, None, d=(31.0, 45.0, 10.0), flagged=(1,))
+    assert core.verdicts == {1: "c", 2: "c"}
