@@ -22,9 +22,14 @@ def record(
         typer.Option("--effect", help="hidden effect NAME[:PARAM=VALUE,...] (repeatable)"),
     ] = None,
     seed: Annotated[int, typer.Option("--seed", help="excitation program and noise seed")] = 0,
+    no_temperature: Annotated[
+        bool,
+        typer.Option("--no-temperature", help="leave out the temperature channel (no sensor)"),
+    ] = False,
 ) -> None:
     """Drive the twin (with hidden effects, always with sensor noise) through the excitation
-    program and record sensor frames and commands."""
+    program and record sensor frames, commands and the session's temperature (the elastic
+    elements warm up 25 -> ~40 degC over a recording)."""
     from sim_plant.gap.data import write_measured
     from sim_plant.gap.record import record as run_record
 
@@ -33,6 +38,8 @@ def record(
     if seed < 0:
         raise typer.BadParameter("seed must be >= 0", param_hint="--seed")
     m = run_record(spec, effects, seed)
+    if no_temperature:
+        m.temperature_c = None
     write_measured(out, spec, m)
     typer.echo(json.dumps({"out": str(out), "frames": m.n_frames, "trajectories": len(m.starts)}))
 
@@ -71,7 +78,7 @@ def find(
         doc = run_find(spec, read_measured(measured, spec), out, only=only, rmae_check=rmae_check)
     except GapDataError as exc:
         raise typer.BadParameter(str(exc), param_hint="--measured") from None
-    keys = ("verdict", "effects", "held_out_gap_before", "held_out_gap_after", "seconds",
-            "rmae_check")  # fmt: skip
+    keys = ("verdict", "effects", "held_out_gap_before", "held_out_gap_after", "not_tried",
+            "seconds", "rmae_check")  # fmt: skip
     summary = {k: doc[k] for k in keys if k in doc}
     typer.echo(json.dumps(summary, indent=1))

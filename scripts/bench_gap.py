@@ -30,7 +30,7 @@ def main() -> None:
         for r in pool.imap_unordered(run_case, todo):
             results.append(r)
             ok = "OK " if r["identified"] else "BAD"
-            closed = "closed" if r["closed"] else "OPEN  "
+            closed = ("closed" if r["closed"] else "OPEN  ") if r["hidden"] else "-     "
             print(f"{'+'.join(r['hidden']) or 'none':42s} seed {r['seed']}  {r['verdict']:11s} "
                   f"{ok} held {r['held_before']:8.2f} -> {r['held_after']:5.2f}  "
                   f"{closed} find {r['find_s']:6.1f} s  {r['note']}", flush=True)  # fmt: skip

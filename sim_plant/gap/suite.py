@@ -49,6 +49,7 @@ TRUTH: dict[str, dict[str, float]] = {
     "sensor_delay": {"delay_ms": 15.0},
     "payload_mass": {"mass_kg": 0.4},
     "slack": {"slack_mm": 4.0},
+    "temperature_drift": {"beta_per_k": -0.015},  # over the session's 25 -> 40 degC warm-up
 }
 PAIRS = [("joint_damping", "loadcell_bias"), ("payload_mass", "loadcell_gain")]
 

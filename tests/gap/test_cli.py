@@ -1,0 +1,52 @@
+"""``rmae gap record`` and the argument checks of ``rmae gap find`` (the search itself is tested
+in test_workflow.py)."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+from typer.testing import CliRunner
+
+from cli.gap import app
+from schemas.robots import load_robot
+from sim_plant.gap.data import read_measured
+
+runner = CliRunner()
+
+
+def _text(output: str) -> str:
+    """The error text without the box the terminal draws around it."""
+    return re.sub(r"[\s│╭╮╰╯─]+", " ", output)
+
+
+def test_record_writes_frames_commands_and_temperature(tmp_path: Path) -> None:
+    out = tmp_path / "m.mcap"
+    res = runner.invoke(app, ["record", "--robot", "elbow1", "--out", str(out), "--seed", "2",
+                              "--effect", "slack:muscle=1,slack_mm=3"])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.output)
+    m = read_measured(out, load_robot("elbow1"))
+    assert m.n_frames == summary["frames"] and len(m.starts) == summary["trajectories"] == 6
+    assert m.temperature_c is not None and m.temperature_c[-1] - m.temperature_c[0] > 10.0
+    bare = tmp_path / "bare.mcap"
+    res = runner.invoke(
+        app, ["record", "--robot", "elbow1", "--out", str(bare), "--no-temperature"]
+    )
+    assert res.exit_code == 0, res.output
+    assert read_measured(bare, load_robot("elbow1")).temperature_c is None
+
+
+def test_bad_arguments_are_refused_before_anything_runs(tmp_path: Path) -> None:
+    res = runner.invoke(app, ["record", "--robot", "elbow1", "--out", str(tmp_path / "x.mcap"),
+                              "--effect", "backlash:mm=2"])  # fmt: skip
+    assert res.exit_code != 0 and not (tmp_path / "x.mcap").exists()
+    no = str(tmp_path / "no.mcap")
+    gap = str(tmp_path / "gap")
+    res = runner.invoke(app, ["find", "--robot", "elbow1", "--measured", no, "--out", gap,
+                              "--candidates", "slack_wire"])  # fmt: skip
+    assert res.exit_code == 2 and "unknown effects" in _text(res.output)
+    res = runner.invoke(app, ["find", "--robot", "elbow1", "--measured", no, "--out", gap])
+    assert res.exit_code == 2 and "no such file" in _text(res.output)
+    assert not (tmp_path / "gap").exists()
