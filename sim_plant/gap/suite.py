@@ -74,16 +74,20 @@ def key(name: str, muscle: int | None, where: dict[str, int] | None = None) -> s
     return k
 
 
-def _hidden(robot: str, name: str, k: int) -> tuple[str, int | None, dict[str, float]]:
-    """The k-th placement of effect ``name`` on ``robot``: a muscle, or a selected part."""
+def _hidden(
+    robot: str, name: str, k: int, part_k: int | None = None
+) -> tuple[str, int | None, dict[str, float]]:
+    """The k-th placement of effect ``name`` on ``robot``: a muscle, or (by ``part_k``, default
+    ``k``) a selected part."""
     spec = load_robot(robot)
     params: dict[str, float] = dict(TRUTH[name])
     if REGISTRY[name].per_muscle:
         return name, spec.muscle_numbers[k % spec.M], params
     choice = selector_choices(spec, name)
-    if choice is not None and k % 2 == 1:  # every other case on one part, the rest on the default
+    part_k = k if part_k is None else part_k
+    if choice is not None and part_k % 2 == 1:  # every other case on one part, else the default
         sel, values = choice
-        params[sel] = values[(k // 2) % len(values)]
+        params[sel] = values[(part_k // 2) % len(values)]
     return name, None, params
 
 
@@ -92,7 +96,7 @@ def cases(robot: str, seeds: int, effects: list[str] | None = None) -> list[dict
     spec = load_robot(robot)
     out: list[dict[str, Any]] = []
     for seed in range(seeds):
-        for name in effects or list(TRUTH):
+        for i, name in enumerate(effects or list(TRUTH)):
             if REGISTRY[name].twins and robot not in REGISTRY[name].twins:
                 continue
             if name == "wrap_radius" and not spec.wraps:
@@ -101,7 +105,7 @@ def cases(robot: str, seeds: int, effects: list[str] | None = None) -> list[dict
                 {
                     "robot": robot,
                     "seed": 100 + seed,
-                    "hidden": [_hidden(robot, name, seed + len(out))],
+                    "hidden": [_hidden(robot, name, seed + len(out), seed + i + 1)],
                 }
             )
         if effects is None:
