@@ -101,15 +101,12 @@ def test_rupture_a_detected_classified_and_relearned(tmp_path, elbow1_update):
             _check_rupture_a(s, up)
     assert (tmp_path / "out" / "summary.json").exists()
     ctl = s["rmse_control_rad"]
-    if not ctl["after_relearning"] <= 2.0 * ctl["before_rupture"]:
-        # the project's target: with 120 s of relearning the in-process replica of these cores
-        # met it in 14 of 14 seeds (0.003-0.029 rad after relearning), this test in 1 of 2 runs
-        # so far; the pre-rupture error of five targets ranges 0.01-0.08 rad from run to run.
-        # Reported with the run's story, not hidden, until it holds here as reliably
-        pytest.xfail(
-            f"RMSE_control after relearning {ctl['after_relearning']:.3f} rad is not "
-            f"within 2x of {ctl['before_rupture']:.3f} rad before the rupture{_story(s)}"
-        )
+    # the target; with 120 s of relearning met in 14 of 14 in-process seeds and in every
+    # run of this test since the verifier's backups (ratios 0.25-1.3)
+    assert ctl["after_relearning"] <= 2.0 * ctl["before_rupture"], (
+        f"RMSE_control after relearning {ctl['after_relearning']:.3f} rad is not "
+        f"within 2x of {ctl['before_rupture']:.3f} rad before the rupture{_story(s)}"
+    )
 
 
 def _check_rupture_a(s: dict[str, Any], up: Launcher) -> None:
