@@ -15,7 +15,11 @@ from sim_plant.effects.thermal import TEMPERATURE
 from sim_plant.gap import report as rep
 from sim_plant.gap.data import Measured
 from sim_plant.gap.engine import EngineConfig, TwinEngine, replay
-from sim_plant.gap.library import library, needs_missing_input
+from sim_plant.gap.library import (
+    library,
+    needs_missing_input,
+    route_friction_as_joint_friction,
+)
 from sim_plant.gap.select import Candidate, Rules, Selection, greedy
 from sim_plant.gap.stats import (
     GapDataError,
@@ -55,6 +59,18 @@ def noise_sigma(m: Measured, nominal_pred: dict[int, np.ndarray], settle_frames:
         return sigma_at_rest(res, mask & scored)
     except GapDataError:
         return sigma_at_rest(m.values(), mask)
+
+
+def _add_route_equivalents(
+    spec: RobotSpec, effects: list[dict[str, Any]], theta: np.ndarray
+) -> None:
+    for e in effects:
+        if e["name"] == "routing_friction" and e.get("muscle") is not None:
+            eq = route_friction_as_joint_friction(
+                spec, e["muscle"], e["params"]["friction_n"], theta
+            )
+            if eq is not None:
+                e.setdefault("equivalent", []).append(eq)
 
 
 def _stack(engine: TwinEngine, pred: dict[int, np.ndarray], trajs: list[int]) -> tuple:
@@ -106,6 +122,7 @@ def find(
     r1, _ = _stack(engine, final_pred, everything)
     channels = m.channels(spec)
     effects = rep.effect_entries(sel.final.candidates, sel.final.params, sel.final.ci)
+    _add_route_equivalents(spec, effects, m.theta_rad[:: max(1, m.n_frames // 400)])
     elapsed = time.perf_counter() - t0
     doc: dict[str, Any] = {
         "robot": spec.name,

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from schemas.robot import RobotSpec
 from sim_plant.effects import REGISTRY, effect_class
 from sim_plant.gap.fit import FreeParam
@@ -166,3 +168,28 @@ def probe(cand: Candidate) -> dict[str, float]:
 
 def nominal(cand: Candidate) -> dict[str, float]:
     return {name: v[2] for name, v in how(cand.effect).fit.items()}
+
+
+def route_friction_as_joint_friction(
+    spec: RobotSpec, muscle: int, friction_n: float, theta_rad: np.ndarray, tol: float = 0.02
+) -> dict[str, object] | None:
+    """Route friction F on a muscle that spans one joint with a constant moment arm r over the
+    recorded postures is joint friction F r on that joint, exactly: the data cannot tell them
+    apart (elbow1's extensor over its cylinder). None when the moment arm varies by > ``tol``."""
+    from sim_plant.model import RouteProbe
+
+    i = spec.muscle_index(muscle)
+    G = RouteProbe(spec).moment_jacobian(theta_rad)[:, i, :]  # (N, D) mm/rad
+    spans = np.flatnonzero(np.max(np.abs(G), axis=0) > 1e-6)
+    if len(spans) != 1:
+        return None
+    r_mm = np.abs(G[:, spans[0]])
+    if r_mm.std() > tol * r_mm.mean():
+        return None
+    out: dict[str, object] = {
+        "name": "joint_friction",
+        "params": {"friction_nm": float(friction_n * r_mm.mean() / 1e3)},
+    }
+    if spec.D > 1:
+        out["where"] = {"joint": int(spans[0]) + 1}
+    return out

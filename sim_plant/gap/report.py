@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from schemas.robot import RobotSpec
+from sim_plant.effects import REGISTRY
 from sim_plant.gap import library as lib
 from sim_plant.gap.select import Candidate, Selection
 
@@ -55,6 +56,13 @@ def _on(entry: dict[str, Any]) -> str:
     parts = [f"muscle {entry['muscle']}"] if entry.get("muscle") is not None else []
     parts += [f"{k} {v}" for k, v in entry.get("where", {}).items()]
     return ", ".join(parts) or "all"
+
+
+def _on_equivalent(entry: dict[str, Any], same: dict[str, Any]) -> str:
+    """Where an equivalent effect sits: its own part, else the entry's muscle if it has one."""
+    if "where" in same:
+        return _on({"where": same["where"]})
+    return _on(entry) if REGISTRY[same["name"]].per_muscle else "all"
 
 
 def write_json(path: Path, doc: dict[str, Any]) -> None:
@@ -132,8 +140,9 @@ def markdown(
         for e in doc["effects"]:
             for q in e.get("equivalent", []):
                 vals = ", ".join(f"{k} = {v:.4g}" for k, v in q["params"].items())
+                on = _on_equivalent(e, q)
                 lines += [f"{e['name']} on {_on(e)} gives the same sensor data as {q['name']} "
-                          f"({vals}) there: these sensors cannot tell them apart.", ""]  # fmt: skip
+                          f"on {on} ({vals}): this data cannot tell them apart.", ""]  # fmt: skip
     lines += [
         f"Held-out chi2/N: {doc['held_out_gap_before']:.3g} (nominal) -> "
         f"{doc['held_out_gap_after']:.3g} (corrected); noise floor 1.",

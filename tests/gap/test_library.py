@@ -10,7 +10,12 @@ from schemas.robots import load_robot
 from sim_plant.effects import make_effect
 from sim_plant.gap.engine import build_effects
 from sim_plant.gap.excitation import ExcitationConfig
-from sim_plant.gap.library import equivalents, library, selector_choices
+from sim_plant.gap.library import (
+    equivalents,
+    library,
+    route_friction_as_joint_friction,
+    selector_choices,
+)
 from sim_plant.gap.model_file import effects_from
 from sim_plant.gap.record import record
 from sim_plant.gap.report import effect_entries, model_document
@@ -74,3 +79,14 @@ def test_temperature_drift_is_tried_only_with_a_temperature_channel() -> None:
     elbow = load_robot("elbow1")
     assert "temperature_drift" not in {c.effect for c in library(elbow)}
     assert "temperature_drift" in {c.effect for c in library(elbow, inputs={"temperature_c"})}
+
+
+def test_route_friction_over_a_constant_moment_arm_is_reported_as_joint_friction() -> None:
+    elbow = load_robot("elbow1")
+    theta = np.linspace(0.3, 2.3, 40)[:, None]
+    # the extensor wraps the 30 mm elbow cylinder over the whole range: F r exactly
+    same = route_friction_as_joint_friction(elbow, 3, 3.0, theta)
+    assert same is not None and same["name"] == "joint_friction"
+    assert same["params"]["friction_nm"] == pytest.approx(0.09, rel=1e-6)
+    # the flexors' moment arms change with the angle: no exact equivalent
+    assert route_friction_as_joint_friction(elbow, 1, 3.0, theta) is None
