@@ -99,6 +99,21 @@ class RestoreRequest(BusMessage):
         need_muscles("repaired_muscles", self.repaired_muscles, spec)
 
 
+class MaintenanceRequest(BusMessage):
+    """Hold the verifier off while a muscle module is repaired or replaced on a running robot.
+
+    Repairing changes the tensions the detector sees before the restore request says the muscle
+    is intact again, so alarms in between are counted, not verified. The restore ends the hold.
+    """
+
+    SCHEMA: ClassVar[str] = "rmae.MaintenanceRequest"
+    hold: bool
+    reason: str = Field("", max_length=200)
+
+    def check(self, spec: RobotSpec) -> None:
+        return None
+
+
 class VerifyRequest(BusMessage):
     """Run the pull test on these muscles now."""
 

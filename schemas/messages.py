@@ -39,6 +39,7 @@ from schemas._base import (
 )
 from schemas._services import (
     AuthorityRequest,
+    MaintenanceRequest,
     Reply,
     RestoreRequest,
     SetOffsetRequest,
@@ -252,6 +253,7 @@ ALL_MESSAGES: tuple[type[BusMessage], ...] = (
     SnapshotList,
     RestoreRequest,
     VerifyRequest,
+    MaintenanceRequest,
     SetOffsetRequest,
     AuthorityRequest,
     SimRuptureRequest,
@@ -270,6 +272,7 @@ __all__ = [
     "JointTarget",
     "LatchedSpec",
     "LengthCommand",
+    "MaintenanceRequest",
     "MessageCheckError",
     "ModelUpdate",
     "MuscleState",

@@ -1,4 +1,4 @@
-"""The robot description: one pydantic model that the twin, the geometric model and every service read.
+"""The robot description: one pydantic model read by the twin, the geometric model, every service.
 
 Units are SI unless a field name says otherwise (``*_mm``, ``*_n``, ``*_rad``). Muscles are numbered
 from 1 as in the paper (#1 … #M); arrays over muscles are ordered by that number.
@@ -67,7 +67,7 @@ class PointSpec(_Frozen):
 
 
 class WrapUse(_Frozen):
-    """A muscle passes over ``wrap`` between route points ``after_point`` and ``after_point + 1``."""
+    """A muscle passes over ``wrap`` between route points ``after_point`` and ``after_point+1``."""
 
     wrap: str
     after_point: int = Field(ge=0)

@@ -73,6 +73,8 @@ class VerifierCore:
     # muscle number → plant time [s] of its last (c): the alarm that follows is not its own
     cleared: dict[int, float] = field(default_factory=dict)
     recheck_s: float = 1.0
+    # maintenance: a muscle module is being repaired; alarms are counted, not verified
+    hold_reason: str | None = None
     seq_out: int = 0
     counts: Counter[str] = field(default_factory=Counter)
 
@@ -100,6 +102,9 @@ class VerifierCore:
         r = self.state.r
         todo = [n for n in report.flagged if r[self.spec.muscle_index(n)] == 1]
         if not todo or self.busy:
+            return []
+        if self.hold_reason is not None:
+            self.counts["alarms_held"] += 1
             return []
         recent = {n for n, t in self.cleared.items() if 0.0 <= t_s - t <= self.recheck_s}
         if set(todo) <= recent:
@@ -225,10 +230,21 @@ class VerifierCore:
         )
         return float(l_est[i])
 
+    def hold(self, on: bool, reason: str = "") -> bool:
+        """Start (or end) maintenance; refused while a verification runs."""
+        if on and self.busy:
+            return False
+        self.hold_reason = (reason or "maintenance") if on else None
+        return True
+
     def repaired(self, muscles: list[int], t_ns: int) -> RuptureState | None:
-        """The muscles listed are intact again (after repair or replacement): a new version."""
+        """The muscles listed are intact again (after repair or replacement): a new version.
+
+        It ends maintenance: the robot is whole again and alarms mean something again.
+        """
         if self.busy:
             return None
+        self.hold_reason = None
         states: list[Any] = list(self.state.states)
         offsets = list(self.state.offsets_mm)
         for number in muscles:

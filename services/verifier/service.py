@@ -17,6 +17,7 @@ from schemas.messages import (
     AnomalyReport,
     AuthorityRequest,
     LengthCommand,
+    MaintenanceRequest,
     Reply,
     RestoreRequest,
     RuptureState,
@@ -59,6 +60,7 @@ class VerifierService(ServiceBase):
         self.subscribe(keys.sensors(r), SensorFrame, self.on_frame, capacity=8)
         self.serve("verify", VerifyRequest, self.on_verify)
         self.serve("repaired", RestoreRequest, self.on_repaired)
+        self.serve("maintenance", MaintenanceRequest, self.on_maintenance)
 
     def _adopt_kept_state(self) -> None:
         assert self.core is not None
@@ -112,6 +114,16 @@ class VerifierService(ServiceBase):
             return Reply(ok=False, error="a verification is already running")
         self._do(actions)
         return Reply(ok=True, detail={"muscles": list(req.muscles)})
+
+    def on_maintenance(self, req: MaintenanceRequest) -> Reply:
+        with self.lock:
+            assert self.core is not None
+            ok = self.core.hold(req.hold, req.reason)
+        if not ok:
+            return Reply(ok=False, error="a verification is running")
+        self._event("maintenance_started" if req.hold else "maintenance_ended", reason=req.reason)
+        log.info("maintenance %s (%s)", "on" if req.hold else "off", req.reason)
+        return Reply(ok=True, detail={"holding": req.hold})
 
     def on_repaired(self, req: RestoreRequest) -> Reply:
         with self.lock:
@@ -184,6 +196,7 @@ class VerifierService(ServiceBase):
             return {}
         return {
             "phase": c.phase,
+            "maintenance": c.hold_reason,
             "events": list(self.events),
             "verdicts": {str(k): v for k, v in c.verdicts.items()},
             "states": list(c.state.states),

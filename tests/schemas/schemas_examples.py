@@ -87,4 +87,5 @@ def examples(spec: RobotSpec) -> list[m.BusMessage]:
         m.SimRuptureRequest(muscle=2, kind="b", offset_mm=40.0),
         m.SimRepairRequest(muscle=2),
         m.SimEffectRequest(name="routing_friction", params={"muscle": 2, "f_n": 3.5}, enable=True),
+        m.MaintenanceRequest(hold=True, reason="replacing #2"),
     ]

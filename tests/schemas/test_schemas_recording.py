@@ -45,12 +45,8 @@ def test_round_trip_all_messages_and_standard_mcap(tmp_path: Path) -> None:
     got = [msg for _, msg in reader.messages("rmae/toy/x*")]
     assert got == sent and not reader.truncated
     assert reader.metadata == {"robot": "toy"}
-    assert reader.topics() == {
-        "rmae/toy/x0": 9,
-        "rmae/toy/x1": 9,
-        "rmae/toy/x2": 8,
-        "rmae/toy/raw": 1,
-    }
+    per_topic = {f"rmae/toy/x{k}": len(range(k, len(sent), 3)) for k in range(3)}
+    assert reader.topics() == {**per_topic, "rmae/toy/raw": 1}
     ((raw, log_ns),) = list(reader.entries("rmae/toy/raw"))
     assert raw == BusRecord("rmae/toy/raw", "zenoh/bytes", 99, b"\x01\x02") and log_ns == 5
     with open(path, "rb") as f:  # the standard reader sees channels, schemas and a summary

@@ -13,6 +13,7 @@ import pytest
 from launcher.core import Launcher
 from schemas import keys
 from schemas.messages import (
+    MaintenanceRequest,
     Reply,
     RestoreRequest,
     SimRepairRequest,
@@ -146,8 +147,12 @@ def _check_rupture_a(s: dict[str, Any], up: Launcher) -> None:
         )
         assert time.monotonic() - t_up <= 1.0
         assert _wait(lambda: not _status(session, "gateway").detail["watchdog_holding"], 5.0)
-        # after repair the snapshot comes back and the muscle is intact again
+        # after repair the snapshot comes back and the muscle is intact again; the repair is done
+        # under maintenance (the re-tensioned muscle changes every tension before the restore
+        # says it is intact: an alarm then would pull a working muscle mid-transient)
         k = lambda svc, op: keys.svc("elbow1", svc, op)  # noqa: E731
+        hold = MaintenanceRequest(hold=True, reason="replacing #2")
+        assert request(session, k("verifier", "maintenance"), hold, Reply, timeout_s=10.0).ok
         assert request(session, k("gateway", "sim_repair"), SimRepairRequest(muscle=2), Reply).ok
         before = _status(session, "learner").model_version
         restored = request(

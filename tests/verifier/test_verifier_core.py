@@ -131,3 +131,14 @@ def test_a_break_found_first_skips_the_backups(spec):
 def test_no_break_tests_every_muscle_over_threshold(spec):
     core, _, _ = _run(spec, None, d=(31.0, 45.0, 10.0), flagged=(1,))
     assert core.verdicts == {1: "c", 2: "c"}
+
+
+def test_maintenance_holds_alarms_until_the_repair_is_declared(spec):
+    core = VerifierCore.for_spec(spec)
+    report = AnomalyReport(answers_seq=1, t_ns=0, d=[2.8, 24.9, 31.5], flagged=[3], threshold=30.0)
+    assert core.hold(True, "replacing #2")
+    assert core.on_anomaly(report, 1.0) == [] and core.counts["alarms_held"] == 1
+    state = core.repaired([2], 2_000_000_000)
+    assert state is not None and core.hold_reason is None
+    assert [a.kind for a in core.on_anomaly(report, 3.0)] == ["take"]
+    assert not core.hold(True, "busy"), "maintenance cannot start inside a verification"
