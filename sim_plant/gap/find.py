@@ -167,12 +167,14 @@ def _trials(sel: Selection) -> list[dict[str, Any]]:
 
 
 _VELOCITY_EFFECTS = {"joint_damping", "joint_friction", "sensor_delay"}
+_SLIDING_EFFECTS = {"routing_friction", "capstan_friction"}
 
 
 def _signature_axes(spec: RobotSpec, c: Candidate, Y: np.ndarray, period_s: float) -> tuple:
-    """What to plot an effect's residual against: a muscle's tension against its length (friction,
-    hysteresis and elastic loops, loadcell errors), its length against the joint angle (encoder),
-    the joint angle against its velocity (damping, dry friction, delay), else against posture."""
+    """What to plot an effect's residual against: a muscle's tension against its sliding speed
+    (route friction), against its length (hysteresis and elastic loops, loadcell errors), its
+    length against the joint angle (encoder), the joint angle against its velocity (damping, dry
+    friction, delay), else against posture."""
     D, M = spec.D, spec.M
     j = c.at - 1 if c.selector == "joint" and c.at else int(np.argmax(np.std(Y[:, :D], axis=0)))
     q_name = f"theta_{spec.joint_names[j]}"
@@ -180,6 +182,8 @@ def _signature_axes(spec: RobotSpec, c: Candidate, Y: np.ndarray, period_s: floa
         i = spec.muscle_index(c.muscle)
         if c.effect == "encoder_offset":
             return Y[:, j], D + M + i, f"{q_name} [rad]"
+        if c.effect in _SLIDING_EFFECTS:  # the tension flips with the wire's sliding direction
+            return np.gradient(Y[:, D + M + i], period_s), D + i, f"dl_{c.muscle}/dt [mm/s]"
         return Y[:, D + M + i], D + i, f"l_{c.muscle} [mm]"
     if c.effect in _VELOCITY_EFFECTS:
         return np.gradient(Y[:, j], period_s), j, f"d{q_name}/dt [rad/s]"
