@@ -25,6 +25,7 @@ _GROUPS: list[tuple[str, str, str | None]] = [
     ("cli.bench", "app", None),
     ("cli.ros2", "app", "ros2"),
     ("cli.experiment", "app", "experiment"),
+    ("cli.repair", "app", None),
 ]
 
 for _module, _attr, _name in _GROUPS:

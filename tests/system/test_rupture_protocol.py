@@ -9,14 +9,12 @@ from contextlib import contextmanager
 from typing import Any
 
 import pytest
+from typer.testing import CliRunner
 
+from cli.main import app as cli_app
 from launcher.core import Launcher
 from schemas import keys
 from schemas.messages import (
-    MaintenanceRequest,
-    Reply,
-    RestoreRequest,
-    SimRepairRequest,
     SnapshotList,
     SnapshotRequest,
     Status,
@@ -147,23 +145,17 @@ def _check_rupture_a(s: dict[str, Any], up: Launcher) -> None:
         )
         assert time.monotonic() - t_up <= 1.0
         assert _wait(lambda: not _status(session, "gateway").detail["watchdog_holding"], 5.0)
-        # after repair the snapshot comes back and the muscle is intact again; the repair is done
-        # under maintenance (the re-tensioned muscle changes every tension before the restore
-        # says it is intact: an alarm then would pull a working muscle mid-transient)
-        k = lambda svc, op: keys.svc("elbow1", svc, op)  # noqa: E731
-        hold = MaintenanceRequest(hold=True, reason="replacing #2")
-        assert request(session, k("verifier", "maintenance"), hold, Reply, timeout_s=10.0).ok
-        assert request(session, k("gateway", "sim_repair"), SimRepairRequest(muscle=2), Reply).ok
+        # after repair the snapshot comes back and the muscle is intact again: `rmae repair` puts
+        # the verifier under maintenance (the re-tensioned muscle changes every tension before
+        # the restore says it is intact), repairs the twin and restores the snapshot
         before = _status(session, "learner").model_version
-        restored = request(
-            session,
-            k("model_store", "restore"),
-            RestoreRequest(repaired_muscles=[2]),
-            Reply,
-            timeout_s=10.0,
+        res = CliRunner().invoke(
+            cli_app, ["repair", "--muscle", "2", "--sim", "--connect", up.endpoint]
         )
-        assert restored.ok, restored.error
-        assert restored.detail["model_version"] > before
+        assert res.exit_code == 0, res.output
+        assert "maintenance on" in res.output and "restored:" in res.output, res.output
+        restored = json.loads(res.output.split("restored: ", 1)[1].splitlines()[0])
+        assert restored["model_version"] > before
         assert _wait(
             lambda: _field(session, "controller", lambda st: st.rupture_version) == version + 1,
             5.0,
