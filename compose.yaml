@@ -88,6 +88,7 @@ services:
   learner:
     <<: *service
     command: ["python", "-m", "services.learner"]
+    cpu_shares: 128  # off the control path: the gateway, router and controller come first
     healthcheck:
       <<: *health
       test: ["CMD", "python", "-m", "services.runtime.health", "learner"]
@@ -106,6 +107,7 @@ services:
   estimator:
     <<: *service
     command: ["python", "-m", "services.estimator"]
+    cpu_shares: 128  # off the control path: the gateway, router and controller come first
     healthcheck:
       <<: *health
       test: ["CMD", "python", "-m", "services.runtime.health", "estimator"]
@@ -116,6 +118,7 @@ services:
   detector:
     <<: *service
     command: ["python", "-m", "services.detector"]
+    cpu_shares: 128  # off the control path: the gateway, router and controller come first
     healthcheck:
       <<: *health
       test: ["CMD", "python", "-m", "services.runtime.health", "detector"]

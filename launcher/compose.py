@@ -8,6 +8,7 @@ list), string or list commands, profiles and ``depends_on`` order. The router se
 
 from __future__ import annotations
 
+import math
 import re
 import shlex
 from collections.abc import Mapping
@@ -36,6 +37,7 @@ class ServiceDef:
     depends_on: list[str] = field(default_factory=list)
     image: str = ""
     volumes: dict[str, str] = field(default_factory=dict, repr=False)  # target -> named volume
+    cpu_shares: int | None = None  # CFS weight relative to 1024 (docker's cpu_shares)
 
     @property
     def is_router(self) -> bool:
@@ -137,6 +139,30 @@ def _named_volumes(raw: Any) -> dict[str, str]:
     return out
 
 
+def _cpu_shares(raw: Any, where: str) -> int | None:
+    if raw is None:
+        return None
+    try:
+        shares = int(str(raw))
+    except ValueError:
+        raise ComposeError(f"{where}: cpu_shares must be an integer, got {raw!r}") from None
+    if shares < 2:
+        raise ComposeError(f"{where}: cpu_shares must be at least 2, got {shares}")
+    return shares
+
+
+def nice_for_shares(shares: int | None) -> int:
+    """The nice value giving a process the CFS weight ``shares`` / 1024 (1.25x per step).
+
+    cgroup cpu shares and nice values are the same kernel weight: docker applies cpu_shares to
+    the container's group, the launcher, running services as plain processes, applies the
+    matching nice value (0 to 19: a weight above the default would need privileges).
+    """
+    if shares is None or shares >= 1024:
+        return 0
+    return min(19, round(math.log(1024 / shares) / math.log(1.25)))
+
+
 def load(path: str | Path, env: Mapping[str, str]) -> list[ServiceDef]:
     """Every service of ``path`` in declaration order, interpolated with ``env``."""
     path = Path(path)
@@ -159,6 +185,7 @@ def load(path: str | Path, env: Mapping[str, str]) -> list[ServiceDef]:
                 depends_on=_depends(svc.get("depends_on")),
                 image=str(svc.get("image", "")),
                 volumes=_named_volumes(svc.get("volumes")),
+                cpu_shares=_cpu_shares(svc.get("cpu_shares"), where),
             )
         )
     return out

@@ -26,9 +26,9 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import IO, Any
 
-from launcher.compose import ComposeError, ServiceDef, load, start_order
+from launcher.compose import ComposeError, ServiceDef, load, nice_for_shares, start_order
 from launcher.logs import LogSink
-from launcher.procs import Proc, signal_group, spawn, terminate
+from launcher.procs import Proc, renice, signal_group, spawn, terminate
 from services.runtime.router import free_tcp_endpoint
 
 REPO = Path(__file__).resolve().parents[1]
@@ -170,7 +170,10 @@ class Launcher:
                 for volume in service.volumes.values():
                     self.volume_dir(volume).mkdir(parents=True, exist_ok=True)
                 self._sink.note(f"starting {service.name}: {' '.join(service.command)}")
-                self._spawn(service.name, self.command_of(service), self.environment_of(service))
+                proc = self._spawn(
+                    service.name, self.command_of(service), self.environment_of(service)
+                )
+                renice(proc, nice_for_shares(service.cpu_shares), self._sink.note)
         except BaseException:
             self.stop()
             raise

@@ -90,6 +90,22 @@ def terminate(procs: Sequence[Proc], timeout_s: float, on_error: Callable[[str],
             p.reader.join(max(0.0, reader_deadline - time.monotonic()))
 
 
+def renice(proc: Proc, nice: int, note: Callable[[str], None]) -> None:
+    """Lower ``proc``'s CPU weight to ``nice`` (its threads included); a refusal is only noted."""
+    if nice <= 0:
+        return
+    try:
+        for tid in os.listdir(f"/proc/{proc.popen.pid}/task"):
+            os.setpriority(os.PRIO_PROCESS, int(tid), nice)
+    except OSError:
+        try:  # no /proc (not Linux): the process alone; its threads inherit it from here on
+            os.setpriority(os.PRIO_PROCESS, proc.popen.pid, nice)
+        except OSError as exc:
+            note(f"{proc.name}: cannot lower its priority to nice {nice}: {exc}")
+            return
+    note(f"{proc.name}: nice {nice} (cpu_shares)")
+
+
 def signal_group(popen: subprocess.Popen[str], sig: int) -> None:
     if popen.poll() is not None:
         return

@@ -56,6 +56,7 @@ services:
   beta:
     image: test
     command: python -m dummy_echo
+    cpu_shares: 128
     environment:
       - RMAE_ROBOT=toy
       - ECHO_NAME=beta

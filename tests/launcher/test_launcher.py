@@ -15,7 +15,7 @@ import psutil
 import pytest
 
 from launcher import ComposeError, Launcher, ServiceDiedError
-from launcher.compose import interpolate
+from launcher.compose import interpolate, nice_for_shares
 from schemas import keys
 from schemas import messages as m
 from services.runtime import request
@@ -64,6 +64,9 @@ def test_runs_the_profile_with_rewritten_environment(project: Path) -> None:
         )
         assert (project / "state" / "volumes" / "alpha-data").is_dir()
         assert set(up.running()) == {"router", "alpha", "beta"}
+        # cpu_shares 128 = 1/8 of the default weight: nice 9 (1.25x per step), threads included
+        assert os.getpriority(os.PRIO_PROCESS, up.pid("beta")) == 9
+        assert os.getpriority(os.PRIO_PROCESS, up.pid("alpha")) == 0
         up.check()
         pids = [up.pid(n) for n in ("router", "alpha", "beta")]
     codes = launcher.stop()
@@ -213,3 +216,15 @@ def _alive(pid: int) -> bool:
         return psutil.Process(pid).status() != psutil.STATUS_ZOMBIE
     except psutil.NoSuchProcess:
         return False
+
+
+@pytest.mark.parametrize(
+    ("shares", "nice"), [(None, 0), (1024, 0), (4096, 0), (512, 3), (256, 6), (128, 9), (2, 19)]
+)
+def test_cpu_shares_become_the_nice_value_of_the_same_weight(shares, nice) -> None:
+    assert nice_for_shares(shares) == nice
+
+
+def test_bad_cpu_shares_are_named(project: Path) -> None:
+    with pytest.raises(ComposeError, match="cpu_shares must be an integer"):
+        Launcher(write_compose(project, "gamma:\n  image: test\n  command: x\n  cpu_shares: lots"))
