@@ -201,8 +201,20 @@ def _write(out: Path, spec: RobotSpec, doc: dict[str, Any], sel: Selection, chan
     s, e = engine.m.bounds()[k]
     Y = engine.Y[s:e]
     for c in sel.final.candidates:
-        x, col, xl = _signature_axes(spec, c, Y, engine.m.period_s)
         name = f"signature_{c.key.replace('#', '_m').replace('@', '_').replace('=', '')}.png"
+        if c.effect == "temperature_drift" and engine.m.temperature_c is not None:
+            # a drift over the session: every trajectory, against the recorded temperature
+            order = sorted(nominal_pred)
+            col = max(range(len(channels)), key=lambda i: doc["gap_before"][channels[i]])
+            nom, fix = (
+                np.vstack([p[t] for t in order])[:, col] for p in (nominal_pred, final_pred)
+            )
+            rep.signature_plot(out / name, f"{c.key} over the whole recording",
+                               engine.m.temperature_c, engine.Y[:, col], nom, fix,
+                               "temperature [degC]", channels[col])  # fmt: skip
+            plots.append(name)
+            continue
+        x, col, xl = _signature_axes(spec, c, Y, engine.m.period_s)
         title = f"{c.key} on held-out trajectory {k}"
         rep.signature_plot(out / name, title, x, Y[:, col], nominal_pred[k][:, col],
                            final_pred[k][:, col], xl, channels[col])  # fmt: skip

@@ -166,7 +166,7 @@ def markdown(
     for t in sel.trials:
         res = (
             "accepted"
-            if t.candidate in sel.final.candidates and t.passed
+            if t.round < len(sel.accepted) and sel.accepted[t.round] == t.candidate.key
             else ("; ".join(t.reasons) or "passed, not best")
         )
         lines.append(f"| {t.round} | {t.candidate.key} | {t.screen_chi2:.4g} | "
