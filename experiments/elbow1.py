@@ -207,18 +207,30 @@ class Elbow1:
         self._reset(False)
         ctl = self._controller(model, False)
         vp = VerifyParams.from_control(self.spec.control)
-        t_rupture, t_detect, flagged, order = None, None, [], []
+        t_rupture, t_detect, hit_at = None, None, None
+        cleared: list[int] = []  # muscles found working (c): an alarm on them alone moves on
+        alarm: tuple[list[int], list[int]] | None = None  # (flagged, verification order)
 
         def watch(fr: Frame) -> None:
-            nonlocal t_detect, flagged, order
-            if t_rupture is not None and t_detect is None:
-                hit = det.check(fr.f_n, fr.l_mm)
-                if hit.any:
-                    t_detect, flagged = fr.t_s, np.flatnonzero(hit.flagged).tolist()
-                    # verify the isolated muscle first, then every other one over C (the paper
-                    # verifies all of them): a false alarm (c) on one must not hide the other
-                    over = [int(j) for j in np.argsort(-hit.d) if hit.d[j] > det.params.c_thre]
-                    order = flagged + [j for j in over if j not in flagged]
+            nonlocal t_detect, alarm, hit_at
+            if t_rupture is None or alarm is not None:
+                return
+            hit = det.check(fr.f_n, fr.l_mm)
+            if not hit.any:
+                return
+            flagged = np.flatnonzero(hit.flagged).tolist()
+            # the isolated muscle first, then every other one over C (the paper verifies all of
+            # them); muscles just found working are skipped for the most anomalous other one,
+            # as the verifier service does (a (c) on a synergist must not hide the broken one)
+            over = [int(j) for j in np.argsort(-hit.d) if hit.d[j] > det.params.c_thre]
+            order = [j for j in flagged + over if j not in cleared]
+            if not order:
+                rest = [int(j) for j in np.argsort(-hit.d) if int(j) not in cleared]
+                order = rest[:1]
+            alarm = (flagged, list(dict.fromkeys(order)))
+            hit_at = fr.t_s
+            if t_detect is None:
+                t_detect = fr.t_s
 
         self.rig.observers = [watch]
         theta0, theta1 = self.targets[0], self.targets[1 % len(self.targets)]
@@ -239,20 +251,38 @@ class Elbow1:
                 t_rupture = self.plant.time_s
             self.plant.set_length_command(start + (goal - start) * (k / n))
             self.rig.frame("control")
-        for _ in range(300):  # keep holding while the detector looks
-            if t_detect is not None:
+        res: dict[str, Any] = {"t_rupture_s": t_rupture, "verdicts": {}, "rounds": []}
+        for _round in range(self.spec.M):  # each round: wait for an alarm, verify its muscles
+            for _ in range(300):  # keep holding while the detector looks
+                if alarm is not None:
+                    break
+                self.rig.frame("hold")
+            if alarm is None:
                 break
-            self.rig.frame("hold")
-        res: dict[str, Any] = {
-            "t_rupture_s": t_rupture,
-            "detected": t_detect is not None,
-            "flagged_muscles": [self.spec.muscles[j].number for j in flagged],
-            "over_threshold": [self.spec.muscles[j].number for j in order],
-        }
-        if t_detect is None or t_rupture is None:
-            return res
-        res["time_to_detect_s"] = t_detect - t_rupture
-        res["verdicts"] = {}
+            flagged, order = alarm
+            res["rounds"].append(
+                {
+                    "t_s": hit_at,
+                    "flagged": [self.spec.muscles[j].number for j in flagged],
+                    "verified": [self.spec.muscles[j].number for j in order],
+                }
+            )
+            broken = self._verify(model, order, vp, res)
+            if broken:
+                break
+            cleared.extend(order)
+            self.rig.observers = [watch]
+            alarm = None
+        first = res["rounds"][0] if res["rounds"] else {"flagged": [], "verified": []}
+        res["detected"] = t_detect is not None
+        res["flagged_muscles"] = first["flagged"]
+        res["over_threshold"] = first["verified"]
+        if t_detect is not None and t_rupture is not None:
+            res["time_to_detect_s"] = t_detect - t_rupture
+        return res
+
+    def _verify(self, model: RmaeModel, order: list[int], vp: VerifyParams, res: dict) -> bool:
+        """Pull tests in ``order`` until one muscle reads (a) or (b); True if one did."""
         for j in order:
             verdict = self._pull(j, vp)
             res["verdicts"][str(self.spec.muscles[j].number)] = verdict
@@ -263,8 +293,8 @@ class Elbow1:
                 res["reinit_error_mm"] = float(l_est[j] - true_mm)
                 res["reading_error_before_mm"] = float(rd.length_mm[j] - true_mm)
             if verdict in ("a", "b"):
-                break  # found the broken one; the others are left alone
-        return res
+                return True  # found the broken one; the others are left alone
+        return False
 
     def _pull(self, j: int, vp: VerifyParams) -> str:
         before = float(self.plant.l_ref_mm[j])
