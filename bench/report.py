@@ -9,6 +9,7 @@ backpropagations (40 with the paper's parameters), so its paper equivalent is 40
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -110,6 +111,34 @@ def _yes(met: bool | None) -> str:
     return "–" if met is None else ("yes" if met else "NO")
 
 
+def rows(doc: dict[str, Any]) -> Iterator[list[str]]:
+    """One row of cells per figure (core figures per robot, then the bus figures), as text."""
+    for robot, figs in doc["robots"].items():
+        for name, fig in figs.items():
+            c = doc["comparison"][robot][name]
+            raw = doc.get("raw", {}).get("robots", {}).get(robot, {}).get(name, {})
+            yield [
+                REFERENCES[name].label,
+                robot,
+                _fmt(fig["median"]),
+                _fmt(fig["p99"]),
+                _fmt(raw.get("cpu_median")),
+                _fmt(fig["baseline_median"]),
+                _fmt(c["speedup_vs_baseline"]),
+                c["paper_text"],
+                _fmt(c["speedup_vs_paper"]),
+                c["target_text"],
+                _yes(c["met"]),
+            ]
+    for key, (label, t_med, t_p99) in BUS_TARGETS.items():
+        fig = doc.get(key) or {}
+        target = f"≥ {t_med}×" if key == "lockstep_rtf" else f"≤ {t_med} / p99 ≤ {t_p99}"
+        met = doc["comparison"].get("bus", {}).get(key, {}).get("met")
+        shown = _yes(met) if fig.get("median") is not None else "not measured"
+        cells = [label, "elbow1", _fmt(fig.get("median")), _fmt(fig.get("p99"))]
+        yield [*cells, "–", "–", "–", "–", "–", target, shown]
+
+
 def table(doc: dict[str, Any], console: Console | None = None) -> Table:
     """The printed table: every figure beside the paper's number, the baseline and the target."""
     m = doc["machine"]
@@ -123,42 +152,8 @@ def table(doc: dict[str, Any], console: Console | None = None) -> Table:
         t.add_column(col, justify="left" if col in ("figure", "robot") else "right")
     t.add_column("target")
     t.add_column("met")
-    for robot, figs in doc["robots"].items():
-        for name, fig in figs.items():
-            c = doc["comparison"][robot][name]
-            raw = doc.get("raw", {}).get("robots", {}).get(robot, {}).get(name, {})
-            t.add_row(
-                escape(REFERENCES[name].label),
-                robot,
-                _fmt(fig["median"]),
-                _fmt(fig["p99"]),
-                _fmt(raw.get("cpu_median")),
-                _fmt(fig["baseline_median"]),
-                _fmt(c["speedup_vs_baseline"]),
-                c["paper_text"],
-                _fmt(c["speedup_vs_paper"]),
-                c["target_text"],
-                _yes(c["met"]),
-            )
-    for key, (label, t_med, t_p99) in BUS_TARGETS.items():
-        fig = doc.get(key) or {}
-        target = f"≤ {t_med} / p99 ≤ {t_p99}"
-        if key == "lockstep_rtf":
-            target = f"≥ {t_med}×"
-        row_met = doc["comparison"].get("bus", {}).get(key, {}).get("met")
-        t.add_row(
-            escape(label),
-            "elbow1",
-            _fmt(fig.get("median")),
-            _fmt(fig.get("p99")),
-            "–",
-            "–",
-            "–",
-            "–",
-            "–",
-            target,
-            _yes(row_met) if fig.get("median") is not None else "not measured",
-        )
+    for cells in rows(doc):
+        t.add_row(escape(cells[0]), *cells[1:])
     (console or Console(width=160)).print(t)
     return t
 
@@ -185,31 +180,7 @@ def markdown(doc: dict[str, Any]) -> str:
         "| target | met |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for robot, figs in doc["robots"].items():
-        for name, fig in figs.items():
-            c = doc["comparison"][robot][name]
-            raw = doc.get("raw", {}).get("robots", {}).get(robot, {}).get(name, {})
-            cells = [
-                REFERENCES[name].label,
-                robot,
-                _fmt(fig["median"]),
-                _fmt(fig["p99"]),
-                _fmt(raw.get("cpu_median")),
-                _fmt(fig["baseline_median"]),
-                _fmt(c["speedup_vs_baseline"]),
-                c["paper_text"],
-                _fmt(c["speedup_vs_paper"]),
-                c["target_text"],
-                _yes(c["met"]),
-            ]
-            lines.append("| " + " | ".join(cells) + " |")
-    for key, (label, t_med, t_p99) in BUS_TARGETS.items():
-        fig = doc.get(key) or {}
-        target = f"≥ {t_med}×" if key == "lockstep_rtf" else f"≤ {t_med} / p99 ≤ {t_p99}"
-        met = doc["comparison"].get("bus", {}).get(key, {}).get("met")
-        met = _yes(met) if fig.get("median") is not None else "not measured"
-        cells = [label, "elbow1", _fmt(fig.get("median")), _fmt(fig.get("p99"))]
-        lines.append("| " + " | ".join([*cells, "–", "–", "–", "–", "–", target, met]) + " |")
+    lines += ["| " + " | ".join(cells) + " |" for cells in rows(doc)]
     return "\n".join(lines) + "\n"
 
 
