@@ -108,33 +108,24 @@ class VerifierCore:
             return []
         recent = {n for n, t in self.cleared.items() if 0.0 <= t_s - t <= self.recheck_s}
         if set(todo) <= recent:
-            nxt = self._next_suspect(report, recent)
-            if nxt is not None:
+            suspects = self._ranked(report, exclude=recent)
+            if suspects:
+                nxt = suspects[0]
                 self.counts["escalations"] += 1
                 return self.start([nxt], f"anomaly on {todo} persists after (c): #{nxt}")
-        return self.start(todo, f"anomaly on {todo}", backups=self._over_threshold(report, todo))
+        over = self._ranked(report, exclude=set(todo), above=report.threshold)
+        return self.start(todo, f"anomaly on {todo}", backups=over)
 
-    def _over_threshold(self, report: AnomalyReport, todo: list[int]) -> list[int]:
-        """Intact muscles with d_j > C besides ``todo``, most anomalous first."""
-        over = [
+    def _ranked(self, report: AnomalyReport, exclude: set[int], above: float = -1.0) -> list[int]:
+        """Intact muscles not in ``exclude`` with d_j > ``above``, most anomalous first."""
+        ranked = [
             (d, m.number)
             for m, d in zip(self.spec.muscles, report.d, strict=True)
-            if d > report.threshold
-            and m.number not in todo
+            if d > above
+            and m.number not in exclude
             and self.state.r[self.spec.muscle_index(m.number)] == 1
         ]
-        return [n for _, n in sorted(over, reverse=True)]
-
-    def _next_suspect(self, report: AnomalyReport, cleared: set[int]) -> int | None:
-        """The intact muscle with the largest d_j among those not found working just now."""
-        best: tuple[float, int] | None = None
-        for m, d in zip(self.spec.muscles, report.d, strict=True):
-            i = self.spec.muscle_index(m.number)
-            if m.number in cleared or self.state.r[i] == 0:
-                continue
-            if best is None or d > best[0]:
-                best = (d, m.number)
-        return None if best is None else best[1]
+        return [n for _, n in sorted(ranked, reverse=True)]
 
     def start(
         self, muscles: list[int], reason: str, backups: tuple[int, ...] | list[int] = ()
