@@ -44,6 +44,7 @@ from rmae import (
     estimate_plain,
     reinit_length,
     train_initial,
+    verification_order,
 )
 from schemas.robots import load_robot
 from sim_plant.geometry import GeometricModel
@@ -208,7 +209,7 @@ class Elbow1:
         ctl = self._controller(model, False)
         vp = VerifyParams.from_control(self.spec.control)
         t_rupture, t_detect, hit_at = None, None, None
-        cleared: list[int] = []  # muscles found working (c): an alarm on them alone moves on
+        cleared: set[int] = set()  # muscles found working (c): an alarm on them alone moves on
         alarm: tuple[list[int], list[int]] | None = None  # (flagged, verification order)
 
         def watch(fr: Frame) -> None:
@@ -219,15 +220,11 @@ class Elbow1:
             if not hit.any:
                 return
             flagged = np.flatnonzero(hit.flagged).tolist()
-            # the isolated muscle first, then every other one over C (the paper verifies all of
-            # them); muscles just found working are skipped for the most anomalous other one,
-            # as the verifier service does (a (c) on a synergist must not hide the broken one)
-            over = [int(j) for j in np.argsort(-hit.d) if hit.d[j] > det.params.c_thre]
-            order = [j for j in flagged + over if j not in cleared]
-            if not order:
-                rest = [int(j) for j in np.argsort(-hit.d) if int(j) not in cleared]
-                order = rest[:1]
-            alarm = (flagged, list(dict.fromkeys(order)))
+            # the verifier service's rule: the flagged muscle, then the others over C; muscles
+            # just found working give way to the most anomalous other one
+            todo, backups = verification_order(hit.d, flagged, det.r, det.params.c_thre, cleared)
+            order = todo + backups
+            alarm = (flagged, order)
             hit_at = fr.t_s
             if t_detect is None:
                 t_detect = fr.t_s
@@ -270,7 +267,7 @@ class Elbow1:
             broken = self._verify(model, order, vp, res)
             if broken:
                 break
-            cleared.extend(order)
+            cleared.update(order)
             self.rig.observers = [watch]
             alarm = None
         first = res["rounds"][0] if res["rounds"] else {"flagged": [], "verified": []}

@@ -37,7 +37,15 @@ from rmae.params import (
     ZSearchParams,
 )
 from rmae.threads import blas_threads, single_threaded
-from rmae.verifier import PlantLike, PullTest, Verdict, VerifyStep, reinit_length, run_pull_test
+from rmae.verifier import (
+    PlantLike,
+    PullTest,
+    Verdict,
+    VerifyStep,
+    reinit_length,
+    run_pull_test,
+    verification_order,
+)
 
 __all__ = [
     "AnomalyDetector",
@@ -78,6 +86,7 @@ __all__ = [
     "muscle_jacobian",
     "predict",
     "reinit_length",
+    "verification_order",
     "run_pull_test",
     "train_initial",
 ]

@@ -87,6 +87,28 @@ class PullTest:
         return VerifyStep(self.l_pull_mm, self.verdict, df, dl)
 
 
+def verification_order(
+    d: object, flagged: list[int], r: object, c_thre: float, cleared: set[int] | frozenset[int]
+) -> tuple[list[int], list[int]]:
+    """Which muscles (0-based) an alarm sends to the pull test: (to test, backups).
+
+    The flagged muscles come first. The other intact muscles over ``c_thre`` are backups, most
+    anomalous first, to be tested only until one reads (a) or (b): with few muscles one broken
+    muscle drags its synergists' reconstruction over the threshold too, and the detector's
+    isolation may pick a working synergist. Muscles in ``cleared`` (just found working) are not
+    tested again; if every flagged muscle is cleared, the most anomalous other intact muscle is
+    tested instead, since the alarm that persists is not theirs.
+    """
+    dd = np.asarray(d, dtype=np.float64)
+    rr = validate.rupture(r, dd.shape[0])
+    ranked = [int(j) for j in np.argsort(-dd, kind="stable") if rr[j] > 0 and int(j) not in cleared]
+    todo = [j for j in flagged if rr[j] > 0 and j not in cleared]
+    if not todo:
+        flagged_intact = [j for j in flagged if rr[j] > 0]
+        return (ranked[:1] if flagged_intact else []), []
+    return todo, [j for j in ranked if dd[j] > c_thre and j not in todo]
+
+
 class PlantLike(Protocol):
     """What the pull test needs from a plant: frames in, one muscle's l_ref out, one period on."""
 

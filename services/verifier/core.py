@@ -32,7 +32,7 @@ import numpy as np
 
 from rmae.model import RmaeModel
 from rmae.params import VerifyParams
-from rmae.verifier import PullTest, Verdict, reinit_length
+from rmae.verifier import PullTest, Verdict, reinit_length, verification_order
 from schemas.messages import AnomalyReport, LengthCommand, RuptureState, SensorFrame
 from schemas.robot import RobotSpec
 
@@ -99,33 +99,29 @@ class VerifierCore:
             self.last_l_ref_mm = np.asarray(cmd.l_ref_mm, dtype=float)
 
     def on_anomaly(self, report: AnomalyReport, t_s: float) -> list[Action]:
-        r = self.state.r
-        todo = [n for n in report.flagged if r[self.spec.muscle_index(n)] == 1]
-        if not todo or self.busy:
+        if not report.flagged or self.busy:
             return []
         if self.hold_reason is not None:
             self.counts["alarms_held"] += 1
             return []
         recent = {n for n, t in self.cleared.items() if 0.0 <= t_s - t <= self.recheck_s}
-        if set(todo) <= recent:
-            suspects = self._ranked(report, exclude=recent)
-            if suspects:
-                nxt = suspects[0]
-                self.counts["escalations"] += 1
-                return self.start([nxt], f"anomaly on {todo} persists after (c): #{nxt}")
-        over = self._ranked(report, exclude=set(todo), above=report.threshold)
-        return self.start(todo, f"anomaly on {todo}", backups=over)
-
-    def _ranked(self, report: AnomalyReport, exclude: set[int], above: float = -1.0) -> list[int]:
-        """Intact muscles not in ``exclude`` with d_j > ``above``, most anomalous first."""
-        ranked = [
-            (d, m.number)
-            for m, d in zip(self.spec.muscles, report.d, strict=True)
-            if d > above
-            and m.number not in exclude
-            and self.state.r[self.spec.muscle_index(m.number)] == 1
-        ]
-        return [n for _, n in sorted(ranked, reverse=True)]
+        idx, num = self.spec.muscle_index, lambda j: self.spec.muscles[j].number
+        todo, backups = verification_order(
+            report.d,
+            [idx(n) for n in report.flagged],
+            self.state.r,
+            report.threshold,
+            {idx(n) for n in recent},
+        )
+        if not todo:
+            return []  # nothing intact flagged
+        flagged = [n for n in report.flagged if self.state.r[idx(n)] == 1]
+        if set(flagged) <= recent:
+            self.counts["escalations"] += 1
+            nxt = num(todo[0])
+            return self.start([nxt], f"anomaly on {flagged} persists after (c): #{nxt}")
+        muscles = [num(j) for j in todo]
+        return self.start(muscles, f"anomaly on {muscles}", backups=[num(j) for j in backups])
 
     def start(
         self, muscles: list[int], reason: str, backups: tuple[int, ...] | list[int] = ()

@@ -118,3 +118,22 @@ def test_pull_test_is_non_blocking_and_checks_input() -> None:
     assert step.verdict is Verdict.FALSE_ALARM and test.done
     with pytest.raises(ValueError):
         PullTest(1, 0.0).step([1.0, np.nan, 1.0], [0.0, 0.0, 0.0])
+
+
+def test_verification_order_flagged_first_then_the_others_over_threshold():
+    from rmae.verifier import verification_order
+
+    # #2 cut, isolation flags the synergist #1: #1 first, #2 (also over C) as a backup
+    assert verification_order([30.27, 30.04, 11.7], [0], [1, 1, 1], 30.0, set()) == ([0], [1])
+    # a ruptured muscle is never tested again, nor a backup under C
+    assert verification_order([99.0, 50.0, 40.0], [0], [1, 0, 1], 30.0, set()) == ([0], [2])
+    assert verification_order([99.0, 20.0, 10.0], [0], [1, 1, 1], 30.0, set()) == ([0], [])
+
+
+def test_verification_order_moves_on_from_muscles_just_found_working():
+    from rmae.verifier import verification_order
+
+    # the alarm on #1 persists right after #1 read (c): the most anomalous other muscle, #2
+    assert verification_order([42.0, 26.0, 8.0], [0], [1, 1, 1], 30.0, {0}) == ([1], [])
+    # nothing flagged that is intact: nothing to test
+    assert verification_order([42.0, 26.0, 8.0], [1], [1, 0, 1], 30.0, set()) == ([], [])
