@@ -76,6 +76,9 @@ def repair(
                 typer.prompt(f"repair or replace muscle #{muscle}, then press Enter", default="")
             req = RestoreRequest(snapshot_id=snapshot, repaired_muscles=[muscle])
             reply = _ask(session, robot, "model_store", "restore", req, 15)
+            marked = reply.detail.get("verifier")
+            if not isinstance(marked, dict):  # the model came back, the muscle is not intact yet
+                raise RepairStepError(f"verifier/repaired: {marked or 'no answer'}")
         except (RepairStepError, KeyboardInterrupt, typer.Abort) as exc:
             end = MaintenanceRequest(hold=False, reason=f"{why}: abandoned")
             try:
