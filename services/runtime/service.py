@@ -72,6 +72,7 @@ class ServiceBase:
         self.session: zenoh.Session | None = None
         self._zenoh_overrides = zenoh_overrides or {}
         self._closables: list[Any] = []
+        self._closables_lock = threading.Lock()  # subscriptions come and go on worker threads
         self._spec_inbox: LatchedInbox[LatchedSpec] | None = None
 
     # ------------------------------------------------------------------ lifecycle
@@ -125,8 +126,11 @@ class ServiceBase:
             self.teardown()
         except Exception:
             log.exception("%s teardown failed", self.name)
-        while self._closables:
-            item = self._closables.pop()
+        while True:
+            with self._closables_lock:
+                if not self._closables:
+                    break
+                item = self._closables.pop()
             try:
                 closer = item.close if hasattr(item, "close") else item.undeclare
                 closer()
@@ -169,7 +173,8 @@ class ServiceBase:
         return self.session
 
     def _track(self, item: Any) -> Any:
-        self._closables.append(item)
+        with self._closables_lock:
+            self._closables.append(item)
         return item
 
     def _get_spec(self) -> RobotSpec | None:
@@ -221,6 +226,19 @@ class ServiceBase:
             self._session, key, cls, self._wrap(handler), self.counters, self._get_spec, capacity
         )
         return self._track(inbox)  # type: ignore[no-any-return]
+
+    def unsubscribe(self, inbox: Inbox[Any]) -> None:
+        """Undeclare a subscription made with ``subscribe`` while the service runs (a key needed
+        only for a while); its queued messages are dropped. Unknown or closed inboxes are a no-op.
+
+        Safe from any thread, the inbox's own handler included (its worker is then not joined).
+        """
+        with self._closables_lock:
+            at = [k for k, item in enumerate(self._closables) if item is inbox]
+            if not at:
+                return
+            del self._closables[at[0]]
+        inbox.close()
 
     def subscribe_latched(
         self, key: str, cls: type[M], handler: Callable[[M], None]

@@ -249,3 +249,51 @@ def test_a_failing_status_detail_still_answers(make_settings, endpoint) -> None:
     with Broken(make_settings()), _client(endpoint) as s:
         status = request(s, keys.status("toy", "broken"), None, m.Status)
         assert status.detail["status_error"] == "RuntimeError: detail failed"
+
+
+def test_unsubscribe_at_run_time_stops_delivery_and_counting(
+    make_settings, endpoint, spec
+) -> None:
+    """A subscription made and undeclared while the service runs, the last one from inside its
+    own handler: nothing more is delivered, decoded or counted for its key."""
+    with Probe(make_settings()) as probe, _client(endpoint) as s:
+        probe.set_spec(spec)
+        probe.unsubscribe(probe.inbox)
+        probe.unsubscribe(probe.inbox)  # twice: a no-op
+        key = keys.command("toy")
+        got: list[m.LengthCommand] = []
+
+        def on_command(cmd: m.LengthCommand) -> None:
+            got.append(cmd)
+            if cmd.seq == 3:
+                probe.unsubscribe(inbox)  # from its own worker thread
+
+        inbox = probe.subscribe(key, m.LengthCommand, on_command, capacity=8)
+        enc = zenoh.Encoding(codec.encoding_for(m.LengthCommand))
+        pub = s.declare_publisher(key, encoding=enc)
+        assert _wait(lambda: pub.matching_status.matching)
+
+        def cmd(seq: int) -> bytes:
+            c = m.LengthCommand(
+                seq=seq, answers_seq=seq, t_ns=seq, l_ref_mm=[5.0] * 3, source="controller"
+            )
+            return codec.encode(c)
+
+        for seq in (1, 2, 3):
+            pub.put(cmd(seq))
+        assert _wait(lambda: [c.seq for c in got] == [1, 2, 3])
+        assert _wait(lambda: not pub.matching_status.matching)
+        n_in = probe.counters.snapshot()["msgs_in"]
+        for seq in (4, 5):
+            pub.put(cmd(seq))
+        pub.put(b"\xc1garbage")
+        frame_enc = zenoh.Encoding(codec.encoding_for(m.SensorFrame))
+        s.put(keys.sensors("toy"), msgpack.packb(_frame(1)), encoding=frame_enc)
+        time.sleep(0.2)
+        assert [c.seq for c in got] == [1, 2, 3] and probe.got == []
+        assert probe.counters.snapshot()["msgs_in"] == n_in and probe.counters.rejected_total == 0
+        again = probe.subscribe(key, m.LengthCommand, got.append)  # and declared anew
+        assert _wait(lambda: pub.matching_status.matching)
+        pub.put(cmd(6))
+        assert _wait(lambda: [c.seq for c in got] == [1, 2, 3, 6])
+        probe.unsubscribe(again)
