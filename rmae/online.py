@@ -3,10 +3,12 @@
 A frame becomes a training sample when the robot is stationary (θ and l steady over the last
 ``still_frames`` frames) and θ or f moved farther than a threshold from the previous sample. Once
 more than N_thre samples are held, every new sample triggers one update: N_data random earlier
-samples + the latest + one (0, 0, 0) sample, each with all three masks, 3 × (N_data + 2) rows,
+samples + the latest + one anchor row, each with all three masks, 3 × (N_data + 2) rows,
 N_epoch epochs of minibatches of N_batch rows (N_online_batch read as the minibatch size, as for
 the initial training), Adam, loss L_online = L_initial. With rupture r: f_i = 0, l_i replaced by
-h_dec,l(h_enc,i(θ, f))_i and the l_i term dropped (L'_online).
+h_dec,l(h_enc,i(θ, f))_i and the l_i term dropped (L'_online); the anchor row gets the same.
+The anchor row (OnlineParams.anchor) is the paper's (0, 0, 0) by default, the robot's own
+calibration state (θ_cal, f = 0, l_cal) on request, or left out.
 """
 
 from __future__ import annotations
@@ -51,6 +53,7 @@ class OnlineLearner:
         self._data: list[np.ndarray] = []  # rows (θ, f, l) in network units
         self._window: deque[np.ndarray] = deque(maxlen=params.still_frames)
         self._w = np.array([params.weights.w_theta, params.weights.w_f, params.weights.w_l], F32)
+        self._anchor = self._anchor_row(params)
 
     # ----------------------------------------------------------------- state
     @property
@@ -107,6 +110,29 @@ class OnlineLearner:
         l = units.l_to_net(validate.vector("l_mm", l_mm, M))
         return np.concatenate((th, f, l))
 
+    def _anchor_row(self, p: OnlineParams) -> np.ndarray | None:
+        """The extra row of every update in network units, or None."""
+        D, M = self.model.D, self.model.M
+        kind = p.anchor_kind
+        if kind == "none":
+            return None
+        if kind == "zero":
+            return np.zeros((1, D + 2 * M), F32)
+        th = validate.vector("anchor_theta_rad", p.anchor_theta_rad, D)
+        l = validate.vector("anchor_l_mm", p.anchor_l_mm, M)
+        row = np.concatenate((units.theta_to_net(th), np.zeros(M), units.l_to_net(l)))
+        return row.astype(F32)[None, :]
+
+    @property
+    def anchor_row(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """The anchor row in physical units (θ [rad], f [N], l [mm]), None when left out."""
+        if self._anchor is None:
+            return None
+        D, M = self.model.D, self.model.M
+        a = self._anchor[0].astype(np.float64)
+        th, f, l = units.state_from_net(a[:D], a[D : D + M], a[D + M :])
+        return np.asarray(th), np.asarray(f), np.asarray(l)
+
     def _stationary(self) -> bool:
         p, D, M = self.params, self.model.D, self.model.M
         if len(self._window) < p.still_frames:
@@ -135,15 +161,15 @@ class OnlineLearner:
 
     # ----------------------------------------------------------------- the update
     def batch_rows(self) -> np.ndarray:
-        """The N_data random + latest + zero rows, with L'_online's substitution applied."""
+        """The N_data random + latest + anchor rows, with L'_online's substitution applied."""
         p, net = self.params, self.model.net
         D, M = net.D, net.M
         n = len(self._data)
         pick = self.rng.choice(n - 1, size=min(p.n_data, n - 1), replace=False)
         data = np.asarray(self._data, dtype=F32)
         parts = [data[pick], data[-1:]]
-        if p.zero_sample:
-            parts.append(np.zeros((1, D + 2 * M), F32))
+        if self._anchor is not None:
+            parts.append(self._anchor.copy())
         rows = np.concatenate(parts)
         if not self.r.all():
             rows[:, D : D + M] *= self.r

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from rmae.errors import RmaeInputError
 
 
@@ -33,6 +35,10 @@ class InitParams:
     weights: PartWeights = PartWeights()
 
 
+# the extra row of every online update (OnlineParams.anchor)
+ANCHORS = ("zero", "none", "calibration")
+
+
 @dataclass(frozen=True)
 class OnlineParams:
     """Online learning; thresholds decide when a frame becomes a training sample."""
@@ -48,6 +54,13 @@ class OnlineParams:
     # robot zeroed elsewhere (elbow1: l = 0 near θ = 1.2 rad, l(0, f=0) = (75, 72, −32) mm) it
     # teaches a state tens of mm off at weight w_l = 100, so it can be switched off.
     zero_sample: bool = True
+    # The extra row of every update: "zero" the paper's (0, 0, 0) row (dropped when zero_sample
+    # is False), "none" no extra row, "calibration" the robot's own calibration state
+    # (anchor_theta_rad, f = 0, anchor_l_mm): the posture where its encoders were zeroed and what
+    # they read there with slack wires. The caller knows the robot and supplies both.
+    anchor: str = "zero"
+    anchor_theta_rad: tuple[float, ...] = ()
+    anchor_l_mm: tuple[float, ...] = ()
     # a sample is taken when θ or f moved this far (max over components) from the last sample
     theta_thre_rad: float = 0.03
     f_thre_n: float = 10.0
@@ -60,6 +73,33 @@ class OnlineParams:
     def __post_init__(self) -> None:
         if self.n_data > self.n_thre:
             raise RmaeInputError("n_data must be <= n_thre (paper: N_data <= N_thre)")
+        if self.anchor not in ANCHORS:
+            raise RmaeInputError(f"anchor must be one of {ANCHORS}, got {self.anchor!r}")
+        for name in ("anchor_theta_rad", "anchor_l_mm"):
+            object.__setattr__(self, name, _finite_tuple(name, getattr(self, name)))
+        given = bool(self.anchor_theta_rad) or bool(self.anchor_l_mm)
+        if self.anchor == "calibration" and not (self.anchor_theta_rad and self.anchor_l_mm):
+            raise RmaeInputError("anchor 'calibration' needs anchor_theta_rad and anchor_l_mm")
+        if self.anchor != "calibration" and given:
+            raise RmaeInputError(f"anchor {self.anchor!r} takes no anchor_theta_rad/anchor_l_mm")
+
+    @property
+    def anchor_kind(self) -> str:
+        """The extra row actually used: "zero", "none" or "calibration"."""
+        if self.anchor == "zero" and not self.zero_sample:
+            return "none"
+        return self.anchor
+
+
+def _finite_tuple(name: str, values: object) -> tuple[float, ...]:
+    """An array-like of finite floats as a tuple (keeps the frozen params hashable)."""
+    try:
+        out = tuple(float(v) for v in np.asarray(values, dtype=float).reshape(-1))
+    except (TypeError, ValueError) as exc:
+        raise RmaeInputError(f"{name}: not an array of numbers ({exc})") from None
+    if not all(np.isfinite(out)):
+        raise RmaeInputError(f"{name}: values must be finite, got {out}")
+    return out
 
 
 @dataclass(frozen=True)
