@@ -146,6 +146,16 @@ class VerifierCore:
             self.counts["authority_refused"] += 1
             self.phase, self.queue = "idle", []
 
+    def abandon(self, why: str) -> bool:
+        """Give up a verification before authority was asked for (no fresh sensor frame came):
+        nothing was tested and the rupture state stays as it is. Counted as ``abandoned``."""
+        if self.phase != "acquiring":
+            return False
+        log.warning("verification of %s abandoned: %s", self.queue, why)
+        self.counts["abandoned"] += 1
+        self.phase, self.queue, self.backups = "idle", [], set()
+        return True
+
     # --- per frame ---------------------------------------------------------------------------
     def on_frame(self, frame: SensorFrame) -> Outcome:
         if self.phase != "testing":

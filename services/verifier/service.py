@@ -2,6 +2,16 @@
 
 It is the single writer of the latched ``rupture`` key. At start it adopts the state the
 model-store kept (so a restart does not forget a rupture), else all intact (version 0).
+
+The pull test needs the sensor frames and the controller's latest command (the lengths the other
+muscles hold), but only while a verification runs: ``sensors`` and ``command`` are subscribed when
+one starts and undeclared when it ends, so an idle verifier costs nothing per frame beyond the
+anomaly report. A verification begins from fresh data: it waits up to ``fresh_wait_s`` for the
+first frame after subscribing (and, within the same time, for the controller's next command),
+and without a frame it is abandoned before authority is asked for (``NoFreshDataError``; the
+manual request is answered ``ok=False``). Malformed payloads on those two keys are therefore
+rejected and counted only while subscribed (``detail.watching`` names the keys subscribed now).
+While idle the plant time of the events is the anomaly reports'.
 """
 
 from __future__ import annotations
@@ -10,6 +20,8 @@ import logging
 import threading
 import time
 from typing import Any
+
+from pydantic import Field
 
 from rmae.model import RmaeModel
 from schemas import keys
@@ -27,7 +39,7 @@ from schemas.messages import (
     VerifyRequest,
 )
 from services.model_store.models import SPEC_WAIT_S, follow, wait_spec
-from services.runtime import RequestError, ServiceBase, ServiceSettings, service_config
+from services.runtime import Inbox, RequestError, ServiceBase, ServiceSettings, service_config
 from services.verifier.core import Action, VerifierCore
 
 log = logging.getLogger("services.verifier")
@@ -36,6 +48,13 @@ log = logging.getLogger("services.verifier")
 class VerifierSettings(ServiceSettings):
     model_config = service_config("verifier")
     store_wait_s: float = 2.0
+    fresh_wait_s: float = Field(
+        1.0, gt=0.0, description="wait for the first frame (and command) of a verification [s]"
+    )
+
+
+class NoFreshDataError(RuntimeError):
+    """No sensor frame arrived within ``fresh_wait_s`` of subscribing: no pull test is started."""
 
 
 class VerifierService(ServiceBase):
@@ -47,6 +66,11 @@ class VerifierService(ServiceBase):
         self.lock = threading.Lock()
         self.core: VerifierCore | None = None
         self.events: list[dict[str, Any]] = []
+        # the per-frame keys, subscribed only while a verification runs
+        self._watch_lock = threading.Lock()
+        self._watched: list[Inbox[Any]] = []
+        self._fresh_frame = threading.Event()
+        self._fresh_command = threading.Event()
 
     def setup(self) -> None:
         self.core = VerifierCore.for_spec(wait_spec(self, SPEC_WAIT_S))
@@ -55,9 +79,7 @@ class VerifierService(ServiceBase):
         self.cmd_out = self.publisher(keys.command(r), LengthCommand)
         self._adopt_kept_state()
         follow(self, self.on_model, None)
-        self.subscribe(keys.command(r), LengthCommand, self.on_command, capacity=8)
         self.subscribe(keys.anomaly(r), AnomalyReport, self.on_anomaly, capacity=512)
-        self.subscribe(keys.sensors(r), SensorFrame, self.on_frame, capacity=8)
         self.serve("verify", VerifyRequest, self.on_verify)
         self.serve("repaired", RestoreRequest, self.on_repaired)
         self.serve("maintenance", MaintenanceRequest, self.on_maintenance)
@@ -97,8 +119,12 @@ class VerifierService(ServiceBase):
         with self.lock:
             assert self.core is not None
             self.core.on_command(cmd)
+        if cmd.source == "controller":
+            self._fresh_command.set()
 
     def on_anomaly(self, report: AnomalyReport) -> None:
+        if not self._watched:
+            self._last_t_ns = report.t_ns  # while frames are not followed, plant time is this
         if not report.flagged:
             return
         with self.lock:
@@ -112,7 +138,9 @@ class VerifierService(ServiceBase):
             actions = self.core.start(list(req.muscles), "manual request")
         if not actions:
             return Reply(ok=False, error="a verification is already running")
-        self._do(actions)
+        abandoned = self._do(actions)
+        if abandoned is not None:
+            return Reply(ok=False, error=abandoned)
         return Reply(ok=True, detail={"muscles": list(req.muscles)})
 
     def on_maintenance(self, req: MaintenanceRequest) -> Reply:
@@ -139,6 +167,7 @@ class VerifierService(ServiceBase):
             assert self.core is not None
             self._last_t_ns = frame.t_ns
             out = self.core.on_frame(frame)
+        self._fresh_frame.set()
         if out.command is not None:
             self.cmd_out.put(out.command)
         self._do(out.actions)
@@ -151,10 +180,19 @@ class VerifierService(ServiceBase):
     def _t_ns(self) -> int:
         return int(getattr(self, "_last_t_ns", 0))
 
-    def _do(self, actions: list[Action]) -> None:
+    def _do(self, actions: list[Action]) -> str | None:
+        """Carries out the core's actions; returns why a verification was abandoned, if it was."""
+        abandoned = None
         for a in actions:
             try:
                 self._do_one(a)
+            except NoFreshDataError as exc:
+                abandoned = f"NoFreshDataError: {exc}"
+                log.error("verification not started: %s", exc)
+                with self.lock:
+                    assert self.core is not None
+                    self.core.abandon(str(exc))
+                self._event("verification_abandoned", error=abandoned)
             except RequestError as exc:
                 self.counters.error(f"action:{a.kind}")
                 log.error("verifier %s failed: %s", a.kind, exc)
@@ -162,10 +200,55 @@ class VerifierService(ServiceBase):
                     with self.lock:
                         assert self.core is not None
                         self.core.authority_granted(False)
+        self._unwatch_if_idle()
+        return abandoned
+
+    def _watch(self) -> None:
+        """Subscribes to frames and commands for a verification, then waits for fresh ones.
+
+        Only a controller command seen from now on is the pull test's starting ``l_ref``; without
+        one within the wait the core holds the muscles at the measured lengths."""
+        assert self.core is not None
+        r = self.robot
+        with self._watch_lock:
+            with self.lock:
+                self.core.last_l_ref_mm = None
+            self._fresh_frame.clear()
+            self._fresh_command.clear()
+            if not self._watched:
+                self._watched = [
+                    self.subscribe(keys.command(r), LengthCommand, self.on_command, capacity=8),
+                    self.subscribe(keys.sensors(r), SensorFrame, self.on_frame, capacity=8),
+                ]
+        end = time.monotonic() + self.vs.fresh_wait_s
+        if not self._fresh_frame.wait(self.vs.fresh_wait_s):
+            raise NoFreshDataError(
+                f"no sensor frame on {keys.sensors(r)} within {self.vs.fresh_wait_s:g} s"
+            )
+        if not self._fresh_command.wait(max(0.0, end - time.monotonic())):
+            log.warning(
+                "no controller command within %g s: holding the measured lengths",
+                self.vs.fresh_wait_s,
+            )
+
+    def _unwatch_if_idle(self) -> None:
+        if not self._watched:
+            return
+        with self._watch_lock:
+            with self.lock:
+                assert self.core is not None
+                idle = not self.core.busy
+            if not idle:
+                return  # a verification began meanwhile: it keeps the subscriptions
+            watched, self._watched = self._watched, []
+        for inbox in watched:
+            self.unsubscribe(inbox)
 
     def _do_one(self, a: Action) -> None:
         if a.kind in ("take", "release"):
             take = a.kind == "take"
+            if take:
+                self._watch()
             reply = self.request(
                 "gateway", "authority", AuthorityRequest(source="verifier", take=take), Reply
             )
@@ -196,6 +279,8 @@ class VerifierService(ServiceBase):
             return {}
         return {
             "phase": c.phase,
+            # sensors/command rejects are counted only while these are subscribed
+            "watching": [inbox.key.rsplit("/", 1)[-1] for inbox in list(self._watched)],
             "maintenance": c.hold_reason,
             "events": list(self.events),
             "verdicts": {str(k): v for k, v in c.verdicts.items()},

@@ -11,7 +11,7 @@ from hw_gateway.safety import Arbiter
 from rmae.model import RmaeModel
 from schemas import load_robot
 from schemas.messages import AnomalyReport, LengthCommand
-from services.verifier.core import VerifierCore
+from services.verifier.core import Action, VerifierCore
 
 
 @pytest.fixture
@@ -86,6 +86,17 @@ def test_refused_authority_abandons(spec):
     core.authority_granted(False)
     assert not core.busy and core.counts["authority_refused"] == 1
     assert np.all(np.array(core.state.r) == 1)
+
+
+def test_no_fresh_data_abandons_before_authority_and_nothing_else(spec):
+    core = VerifierCore.for_spec(spec)
+    core.start([2], "manual", backups=[1])
+    assert core.abandon("no sensor frame")
+    assert not core.busy and core.queue == [] and core.counts["abandoned"] == 1
+    assert core.state.version == 0 and core.verdicts == {}
+    assert core.start([2], "manual") == [Action("take")]  # a later verification starts as usual
+    core.authority_granted(True)
+    assert not core.abandon("too late: authority is held")
 
 
 def test_an_alarm_that_persists_after_c_moves_to_the_next_suspect(spec):
