@@ -26,12 +26,23 @@ def elbow1(
             help="ruptured #2's length reading [mm] (default: its value at the rupture)",
         ),
     ] = None,
+    anchor: Annotated[
+        str,
+        typer.Option(
+            "--anchor",
+            help="extra row of every online update: zero (the paper's (0,0,0)), none, or "
+            "calibration (elbow1's calibration state: nominal posture, f = 0)",
+        ),
+    ] = "none",
 ) -> None:
     """The 1-DOF protocol: both tables of the paper, detection and verification."""
     from experiments.run import run_elbow1
+    from rmae.params import ANCHORS
 
     if tension_floor not in ("zero", "bias"):
         raise typer.BadParameter("zero or bias", param_hint="--tension-floor")
+    if anchor not in ANCHORS:
+        raise typer.BadParameter(" or ".join(ANCHORS), param_hint="--anchor")
     res = run_elbow1(
         out,
         seeds,
@@ -40,6 +51,7 @@ def elbow1(
         progress=lambda k, n: typer.echo(f"seed {k}/{n} done", err=True),
         tension_floor=tension_floor,
         hold_mm=rupture_hold_mm,
+        anchor=anchor,
     )
     typer.echo((out / "report.md").read_text())
     typer.echo(f"wrote {out / 'results.json'} in {res['elapsed_s']:.0f} s")

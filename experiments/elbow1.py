@@ -71,9 +71,11 @@ class Config:
     f_rand_max_n: float = 100.0
     # the geometric model's samples include slack wires (f = 0), which a ruptured muscle reads
     f_train_range_n: tuple[float, float] = (0.0, 200.0)
-    # elbow1's encoders read 0 near θ = 1.2 rad, not at θ = 0: the paper's (0, 0, 0) row is not
-    # a state of this robot (see rmae.params.OnlineParams.zero_sample)
-    online: OnlineParams = field(default_factory=lambda: OnlineParams(zero_sample=False))
+    online: OnlineParams = field(default_factory=OnlineParams)
+    # the extra row of every online update (OnlineParams.anchor): elbow1's encoders read 0 near
+    # θ = 1.2 rad, not at θ = 0, so the paper's (0, 0, 0) row ("zero") is not a state of this
+    # robot; "none" leaves it out, "calibration" puts the robot's own calibration state there
+    anchor: str = "none"
     detect: DetectParams = field(default_factory=DetectParams)
     control: ControlParams = field(default_factory=ControlParams)
     # the ruptured #2's reading: None holds it at its value at the rupture; the paper's 1-DOF
@@ -104,7 +106,13 @@ class Elbow1:
         self.r = np.ones(self.spec.M)
         self.r[self.i] = 0.0
         self.targets = random_targets(self.rig, cfg.n_targets, np.random.default_rng(seed + 1000))
+        self.online = online_params(cfg, self.plant)
         self.out: dict[str, Any] = {"estimator": {}, "controller": {}, "curves": {}}
+        self.out["anchor"] = {
+            "kind": self.online.anchor_kind,
+            "theta_rad": list(self.online.anchor_theta_rad),
+            "l_mm": list(self.online.anchor_l_mm),
+        }
 
     # ----------------------------------------------------------------- pieces
     def _reset(self, rupture: bool) -> None:
@@ -160,9 +168,7 @@ class Elbow1:
         """One online-learning run on a copy of ``model``; returns the learned copy."""
         learned = model.copy()
         self._reset(rupture)
-        learner = OnlineLearner(
-            learned, self.cfg.online, r=self.r if with_r else None, seed=self.seed
-        )
+        learner = OnlineLearner(learned, self.online, r=self.r if with_r else None, seed=self.seed)
         ctl = self._controller(learned, with_r)
         times: list[float] = []
         errs: list[float] = []
@@ -345,9 +351,42 @@ class Elbow1:
         return self.out
 
 
+def calibration_state(plant: SimPlant) -> tuple[np.ndarray, np.ndarray]:
+    """The robot's calibration state (θ_cal [rad], l_cal [mm]), its wires slack (f = 0).
+
+    The spec zeroes the encoders at its nominal posture under f_bias (l = route − stretch −
+    length_origin_mm = 0 there), so with slack wires they read the true route minus the origin
+    there: the stretch at f_bias, 4.1 mm per muscle on elbow1. The twin's wrapped routes give it
+    (the straight-line model is 16 mm off for #3, which wraps).
+    """
+    spec = plant.spec
+    if spec.nominal_theta_rad is None:
+        raise ValueError(f"{spec.name}: no nominal_theta_rad, so no calibration posture")
+    theta = np.asarray(spec.nominal_theta_rad, dtype=float)
+    origin = np.array([m.length_origin_mm for m in spec.muscles])
+    return theta, plant.route_lengths_mm(theta[None])[0] - origin
+
+
+def online_params(cfg: Config, plant: SimPlant) -> OnlineParams:
+    """cfg.online with the anchor row cfg.anchor asks for."""
+    if cfg.anchor == "calibration":
+        theta, l_mm = calibration_state(plant)
+        return replace(cfg.online, anchor="calibration", anchor_theta_rad=theta, anchor_l_mm=l_mm)
+    return replace(cfg.online, anchor=cfg.anchor)
+
+
 def run_seed(
-    seed: int, quick: bool = False, tension_floor: str = "zero", hold_mm: float | None = None
+    seed: int,
+    quick: bool = False,
+    tension_floor: str = "zero",
+    hold_mm: float | None = None,
+    anchor: str = "none",
 ) -> dict[str, Any]:
     cfg = Config.quick() if quick else Config()
-    cfg = replace(cfg, control=ControlParams(tension_floor=tension_floor), rupture_hold_mm=hold_mm)
+    cfg = replace(
+        cfg,
+        control=ControlParams(tension_floor=tension_floor),
+        rupture_hold_mm=hold_mm,
+        anchor=anchor,
+    )
     return Elbow1(seed, cfg).run()

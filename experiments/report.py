@@ -32,8 +32,7 @@ NOTES = """## How it was run
   f 0.3 N, l 0.05 mm. Lock-step, one frame per 10 ms period.
 - Initial training: rmae defaults (40 000 geometric samples with f in [0, 200] N, minibatches of
   100, 100 epochs, lr 3e-3 → 3e-5, best test epoch kept).
-- Online learning: the paper's parameters; the (0, 0, 0) row is left out because elbow1's length
-  encoders read 0 near θ = 1.2 rad, so (0, 0, 0) is not a state of this robot.
+{anchor}
 - Rupture: #2 transmits no force and its length reading stays at its value at the rupture.
 - RMSE_est: mean over every frame of the evaluation run (5 targets × 2.5 s = 12.5 s) of
   |θ_est − θ_true|; the three estimators read the same frames (of the controller-without-r run).
@@ -44,6 +43,16 @@ NOTES = """## How it was run
   motion; the flagged muscle gets the pull test, and (b) the L_verify re-initialisation.
 """
 CTL_METHODS = ("without_r", "with_r")
+ANCHOR_NOTES = {
+    "none": "- Online learning: the paper's parameters; the (0, 0, 0) row is left out because "
+    "elbow1's length\n  encoders read 0 near θ = 1.2 rad, so (0, 0, 0) is not a state of this "
+    "robot.",
+    "zero": "- Online learning: the paper's parameters, with its (0, 0, 0) row in every update "
+    "(not a state\n  of elbow1, whose length encoders read 0 near θ = 1.2 rad).",
+    "calibration": "- Online learning: the paper's parameters; the extra row of every update is "
+    "elbow1's\n  calibration state in place of (0, 0, 0): θ = {theta}, f = 0, l = {l}\n  "
+    "(the nominal posture, where the encoders were zeroed, with slack wires).",
+}
 
 
 def _stats(values: list[float]) -> dict[str, Any]:
@@ -69,6 +78,7 @@ def aggregate(seeds: list[dict[str, Any]]) -> dict[str, Any]:
     }
     out["orderings"] = orderings(seeds)
     out["initial_training"] = [s["initial_training"] for s in seeds]
+    out["anchor"] = seeds[0].get("anchor", {"kind": "none", "theta_rad": [], "l_mm": []})
     return out
 
 
@@ -177,8 +187,18 @@ def _markdown(res: dict[str, Any], n: int, elapsed_s: float, quick: bool) -> str
                     else ""
                 )
             )
-    lines += ["", "Plots: learning_curve.png, control_errors.png.", "", NOTES]
+    lines += ["", "Plots: learning_curve.png, control_errors.png.", "", _notes(res["anchor"])]
     return "\n".join(lines) + "\n"
+
+
+def _notes(anchor: dict[str, Any]) -> str:
+    def mm(values: list[float], unit: str) -> str:
+        return "(" + ", ".join(f"{v:.2f}" for v in values) + f") {unit}"
+
+    line = ANCHOR_NOTES[anchor["kind"]].format(
+        theta=mm(anchor["theta_rad"], "rad"), l=mm(anchor["l_mm"], "mm")
+    )
+    return NOTES.format(anchor=line)
 
 
 def _plots(out_dir: Path, seeds: list[dict[str, Any]]) -> None:
