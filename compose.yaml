@@ -114,6 +114,7 @@ services:
     environment:
       <<: *env
       RMAE_ESTIMATOR_METHOD: ${RMAE_ESTIMATOR_METHOD:-A_prime}
+      RMAE_ESTIMATOR_A_PRIME_START: ${RMAE_ESTIMATOR_A_PRIME_START:-substituted}
 
   detector:
     <<: *service

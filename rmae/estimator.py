@@ -4,6 +4,8 @@
 - A:      for ruptured i, f_i = 0 and l_i = h_dec,l(h_enc,i(θ_est,prev, f_cur))_i, then plain.
 - A':     z = h_enc,ii(f_cur, l_cur), then the z-update loop on
           L_estimate = w5‖f_i‖ + w6‖r⊗(f − f_cur)‖ + w7‖r⊗(l − l_cur)‖; θ_est = h_dec,θ(z).
+          With ``EstimateParams.a_prime_start="substituted"`` the search starts from method A's
+          substituted inputs instead (same loss, a start away from a cut wire's reading).
 The functions take batches; ``Estimator`` keeps θ_est,prev between frames for method A.
 """
 
@@ -45,10 +47,19 @@ def estimate_a(
     prev, _ = validate.batch("theta_prev_rad", theta_prev_rad, model.D)
     validate.same_rows(f_cur_n=f, theta_prev_rad=prev)
     net = model.net
-    f = f * rr
-    l_pred = net.decode(net.encode_parts("i", units.theta_to_net(prev), f))[:, net.D + net.M :]
-    l = l * rr + l_pred * (1.0 - rr)
+    f, l = _substituted(model, f, l, rr, prev)
     return _theta_out(model, net.decode(net.encode_parts("ii", f, l))[:, : net.D], single)
+
+
+def _substituted(
+    model: RmaeModel, f: np.ndarray, l: np.ndarray, rr: np.ndarray, prev_rad: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Network-unit (f, l) with each ruptured muscle's f set to 0 and its l predicted from
+    θ_prev and the other tensions (method A's substitution)."""
+    net = model.net
+    f = f * rr
+    l_pred = net.decode(net.encode_parts("i", units.theta_to_net(prev_rad), f))[:, net.D + net.M :]
+    return f, l * rr + l_pred * (1.0 - rr)
 
 
 def estimate_a_prime(
@@ -57,7 +68,9 @@ def estimate_a_prime(
     l_cur_mm: object,
     r: object,
     params: EstimateParams = _ESTIMATEPARAMS,
+    theta_prev_rad: object = None,
 ) -> np.ndarray:
+    """``theta_prev_rad`` is used only by the "substituted" start (ignored without a rupture)."""
     rr = validate.rupture(r, model.M)
     f, l, single = net_inputs(model, "ii", None, f_cur_n, l_cur_mm)
     net = model.net
@@ -67,12 +80,17 @@ def estimate_a_prime(
         NormTerm(D, D + M, params.w6, target=f, mask=rr),
         NormTerm(D + M, D + 2 * M, params.w7, target=l, mask=rr),
     ]
-    res = search(net, net.encode_parts("ii", f, l), terms, params.search)
+    f0, l0 = f, l
+    if params.a_prime_start == "substituted" and theta_prev_rad is not None and not rr.all():
+        prev, _ = validate.batch("theta_prev_rad", theta_prev_rad, model.D)
+        validate.same_rows(f_cur_n=f, theta_prev_rad=prev)
+        f0, l0 = _substituted(model, f, l, rr, prev)
+    res = search(net, net.encode_parts("ii", f0, l0), terms, params.search)
     return _theta_out(model, res.out[:, :D], single)
 
 
 class Estimator:
-    """Stateful per-frame estimator (keeps θ_est,prev for method A)."""
+    """Stateful per-frame estimator (keeps θ_est,prev for method A and A's substituted start)."""
 
     def __init__(
         self,
@@ -103,7 +121,9 @@ class Estimator:
         if self.method == "plain":
             th = estimate_plain(self.model, f_cur_n, l_cur_mm)
         elif self.method == "A_prime":
-            th = estimate_a_prime(self.model, f_cur_n, l_cur_mm, self.r, self.params)
+            th = estimate_a_prime(
+                self.model, f_cur_n, l_cur_mm, self.r, self.params, self.theta_prev_rad
+            )
         else:
             if self.theta_prev_rad is None:
                 # first frame: no previous estimate yet, start from the A' answer

@@ -138,6 +138,18 @@ class EstimateParams:
     w6: float = 1.0
     w7: float = 1.0
     search: ZSearchParams = ZSEARCH_DEFAULT
+    # where A' starts its z-search. "reading": z = h_enc,ii(f_cur, l_cur), the paper's start.
+    # "substituted": the ruptured muscles' f set to 0 and l predicted from the previous estimate,
+    # as method A does. A cut wire's motor winds to its over-wind stop (elbow1 #2 reads −160 mm),
+    # and from that reading the search often ends in another basin: mean |θ error| 0.03–0.57 rad
+    # from "reading", 0.009–0.054 rad from "substituted" on five relearned models.
+    a_prime_start: str = "reading"
+
+    def __post_init__(self) -> None:
+        if self.a_prime_start not in ("reading", "substituted"):
+            raise ValueError(
+                f"a_prime_start must be 'reading' or 'substituted', got {self.a_prime_start!r}"
+            )
 
 
 @dataclass(frozen=True)

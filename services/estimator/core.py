@@ -14,6 +14,7 @@ import numpy as np
 
 from rmae.estimator import Estimator
 from rmae.model import RmaeModel
+from rmae.params import EstimateParams
 from schemas.messages import Estimate, RuptureState, SensorFrame
 from schemas.robot import RobotSpec
 
@@ -24,6 +25,7 @@ Method = Literal["plain", "A", "A_prime"]
 class EstimatorCore:
     spec: RobotSpec
     method: Method = "A_prime"
+    params: EstimateParams = field(default_factory=EstimateParams)
     estimator: Estimator | None = None
     model_version: int | None = None
     r: np.ndarray | None = None
@@ -35,7 +37,7 @@ class EstimatorCore:
             self.ignored["stale_model"] += 1
             return False
         if self.estimator is None:
-            self.estimator = Estimator(model, self.method, r=self.r)
+            self.estimator = Estimator(model, self.method, r=self.r, params=self.params)
         else:
             self.estimator.set_model(model)
         self.model_version = model.version

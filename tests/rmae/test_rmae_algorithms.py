@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from rmae import (
     AnomalyDetector,
     Controller,
     ControlParams,
+    EstimateParams,
     Estimator,
     RmaeModel,
     TrainReport,
@@ -163,3 +165,29 @@ def test_controller_tension_floor_at_bias(model: RmaeModel) -> None:
         assert res.f_pred_n.min() > low.f_pred_n.min()
         assert res.f_pred_n.min() > 10.0 - 3.0  # held near f_bias, not driven towards 0
         assert abs(res.theta_pred_rad[0] - theta_ref) < 0.02
+
+
+def test_a_prime_substituted_start_recovers_theta_from_a_wound_up_motor(
+    model: RmaeModel, rng: np.random.Generator
+) -> None:
+    # a cut wire's motor winds under f_bias to its over-wind stop: the length reads far off.
+    # (This stand-in model, trained on the whole range, finds θ from either start; where the
+    # raw reading's start fails on a relearned model: tests/estimator/test_a_prime_start.py.)
+    theta, _, _, f_read, l_read = _ruptured_states(rng, 40)
+    f_read[:, 1] = 0.0
+    l_read[:, 1] = -160.0
+    sub = EstimateParams(a_prime_start="substituted")
+    prev = theta + rng.normal(0.0, 0.05, theta.shape)  # the previous frame's estimate, ~3° off
+    err = estimate_a_prime(model, f_read, l_read, [1, 0, 1], sub, prev) - theta
+    assert float(np.sqrt(np.mean(err**2))) < 0.03
+
+
+def test_a_prime_start_changes_nothing_without_a_rupture(
+    model: RmaeModel, rng: np.random.Generator
+) -> None:
+    theta, f, l = standin.sample(20, rng)
+    sub = EstimateParams(a_prime_start="substituted")
+    same = estimate_a_prime(model, f, l, [1, 1, 1], sub, theta + 0.3)
+    np.testing.assert_array_equal(same, estimate_a_prime(model, f, l, [1, 1, 1]))
+    with pytest.raises(ValueError, match="a_prime_start"):
+        EstimateParams(a_prime_start="previous")
