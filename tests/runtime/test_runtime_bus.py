@@ -251,9 +251,7 @@ def test_a_failing_status_detail_still_answers(make_settings, endpoint) -> None:
         assert status.detail["status_error"] == "RuntimeError: detail failed"
 
 
-def test_unsubscribe_at_run_time_stops_delivery_and_counting(
-    make_settings, endpoint, spec
-) -> None:
+def test_unsubscribe_at_run_time_stops_delivery_and_counting(make_settings, endpoint, spec) -> None:
     """A subscription made and undeclared while the service runs, the last one from inside its
     own handler: nothing more is delivered, decoded or counted for its key."""
     with Probe(make_settings()) as probe, _client(endpoint) as s:
