@@ -92,6 +92,11 @@ class ErrorBook:
             self.control.setdefault(phase, []).append(err)
         return err
 
+    def per_target(self, phases: tuple[str, ...]) -> dict[str, list[float]]:
+        """Each evaluation target's control error, in the order driven (which target dominates)."""
+        with self.lock:
+            return {p: [round(e, 5) for e in self.control.get(p, [])] for p in phases}
+
     def rmse(self, which: str, phases: tuple[str, ...]) -> dict[str, float | None]:
         book = self.control if which == "control" else self.est
         with self.lock:

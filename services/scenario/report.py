@@ -57,6 +57,7 @@ def build_summary(
         "rupture_state_version_seen": seen,
         "rmse_control_rad": _rounded(runner.book.rmse("control", KEYS)),
         "rmse_est_rad": _rounded(runner.book.rmse("est", KEYS)),
+        "control_errors_rad": runner.book.per_target(KEYS),
         "false_alarms_before_rupture": runner.false_alarms,
     }
 
@@ -140,6 +141,24 @@ def metrics_text(summary: dict[str, Any]) -> str:
     return "\n".join(rows)
 
 
+def _per_target_md(summary: dict[str, Any]) -> list[str]:
+    """One row per evaluation phase: each target's control error (the means hide the tails)."""
+    per = summary.get("control_errors_rad") or {}
+    n = max((len(v) for v in per.values()), default=0)
+    if n == 0:
+        return []
+    rows = [
+        "Control error per evaluation target [rad]:",
+        "",
+        "| phase | " + " | ".join(str(k + 1) for k in range(n)) + " |",
+        "|---|" + "---|" * n,
+    ]
+    for phase, errs in per.items():
+        cells = [f"{e:.3f}" for e in errs] + [""] * (n - len(errs))
+        rows.append(f"| {phase} | " + " | ".join(cells) + " |")
+    return [*rows, ""]
+
+
 def write_outputs(out: Path, summary: dict[str, Any], series: Any, extra: dict[str, Any]) -> None:
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
@@ -155,6 +174,7 @@ def write_outputs(out: Path, summary: dict[str, Any], series: Any, extra: dict[s
         metrics_text(summary),
         "```",
         "",
+        *_per_target_md(summary),
         "## Timeline",
         "",
         "```",

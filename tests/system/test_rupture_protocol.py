@@ -92,16 +92,20 @@ def _wait(pred, timeout_s):
 def test_rupture_a_detected_classified_and_relearned(tmp_path, elbow1_update):
     spec = load_robot("elbow1")
     # relearning is sample-limited (one sample per learning target, N_online_thre of them before
-    # the first update): 120 s gives ~40 new samples, ~30 updates
-    plan = build_plan(spec, RuptureSpec(2, "a"), seed=1, learn_s=20.0, relearn_s=120.0)
+    # the first update): 150 s gives ~50 new samples, ~40 updates. Ten evaluation targets, not
+    # the paper's five: single targets' errors are heavy-tailed (0.003-0.15 rad in one phase), and
+    # with five the before/after ratio of one run exceeded 2 in 2 of 8 runs (CI: 0.016 -> 0.032)
+    plan = build_plan(
+        spec, RuptureSpec(2, "a"), seed=1, learn_s=20.0, relearn_s=150.0, eval_targets=10
+    )
     with _launch(tmp_path, elbow1_update) as up:
         s = _run(up, plan, tmp_path / "out")
         with _explained(s):
             _check_rupture_a(s, up)
     assert (tmp_path / "out" / "summary.json").exists()
     ctl = s["rmse_control_rad"]
-    # the issue's target; with 120 s of relearning met in 14 of 14 in-process seeds and in every
-    # run of this test since the verifier's backups (ratios 0.25-1.3)
+    # the issue's target; with 10 targets and 150 s of relearning the ratio was 0.20-1.32 in
+    # nine runs (seed 1 five times: 0.20-0.53; five targets, 120 s: 0.19-2.28 in six)
     assert ctl["after_relearning"] <= 2.0 * ctl["before_rupture"], (
         f"RMSE_control after relearning {ctl['after_relearning']:.3f} rad is not "
         f"within 2x of {ctl['before_rupture']:.3f} rad before the rupture{_story(s)}"

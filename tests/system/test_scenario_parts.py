@@ -57,6 +57,11 @@ def test_error_book():
         "before_rupture": pytest.approx(0.2),
         "after_rupture": None,
     }
+    book.target_reached("before_rupture", np.array([1.0]), np.array([0.9]))
+    assert book.per_target(("before_rupture", "after_rupture")) == {
+        "before_rupture": [pytest.approx(0.2), pytest.approx(0.1)],
+        "after_rupture": [],
+    }
 
 
 class _Runner:
@@ -83,6 +88,7 @@ def test_summary_has_exactly_the_documented_structure(tmp_path):
         "rupture_state_version_seen",
         "rmse_control_rad",
         "rmse_est_rad",
+        "control_errors_rad",  # beyond the structure: each target's error
         "false_alarms_before_rupture",
     }
     assert set(s["rupture"]) == {"muscle", "injected", "verdict", "detected_at_s", "verified_at_s"}
@@ -93,3 +99,7 @@ def test_summary_has_exactly_the_documented_structure(tmp_path):
     write_outputs(tmp_path, s, Series(), {})
     assert json.loads((tmp_path / "summary.json").read_text()) == s
     assert (tmp_path / "report.md").exists()
+    s["control_errors_rad"] = {"before_rupture": [0.01, 0.25], "after_rupture": [0.03]}
+    write_outputs(tmp_path, s, Series(), {})
+    md = (tmp_path / "report.md").read_text()
+    assert "| before_rupture | 0.010 | 0.250 |" in md and "| after_rupture | 0.030 |  |" in md
