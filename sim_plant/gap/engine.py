@@ -13,19 +13,20 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import lsq_linear
 
 from schemas.robot import RobotSpec
 from sim_plant.effects import Effect, make_effect
 from sim_plant.effects.thermal import TEMPERATURE
 from sim_plant.gap import library as lib
+from sim_plant.gap import screen as sc
 from sim_plant.gap.data import Measured
 from sim_plant.gap.fit import FreeParam, fit
-from sim_plant.gap.select import Candidate, FitResult
+from sim_plant.gap.select import Candidate, FitResult, Screened
 from sim_plant.gap.stats import GapDataError
 from sim_plant.plant import SimPlant
 
 Params = dict[str, dict[str, float]]
+Array = np.ndarray
 
 
 def build_effects(cands: tuple[Candidate, ...], params: Params) -> list[Effect]:
@@ -69,6 +70,7 @@ class EngineConfig:
     max_iters: int = 6
     starts: int = 2
     budget_per_start: int = 24
+    screen_trajectories: int | None = 1  # training trajectories the screen replays (None: all)
 
 
 class TwinEngine:
@@ -84,6 +86,8 @@ class TwinEngine:
         self.log: list[tuple[str, int, float]] = []  # (what, evaluations, seconds)
         self._estimates: dict[str, dict[str, float]] = {}
         self._r_cache: dict[tuple, np.ndarray] = {}
+        self._pred_cache: dict[tuple, dict] = {}
+        self._base: tuple[tuple, sc.Base] | None = None
 
     # -- residuals ------------------------------------------------------------------------
     def scored(self, k: int) -> slice:
@@ -99,14 +103,26 @@ class TwinEngine:
         self.evaluations += 1
         return replay(self.spec, build_effects(cands, params), self.m, trajs)
 
-    def train_residual(self, cands: tuple[Candidate, ...], params: Params) -> np.ndarray:
-        key = (cands, tuple(sorted((k, tuple(sorted(v.items()))) for k, v in params.items())))
+    def _params_key(self, cands: tuple[Candidate, ...], params: Params) -> tuple:
+        return (cands, tuple(sorted((k, tuple(sorted(v.items()))) for k, v in params.items())))
+
+    def _predicted(self, cands: tuple[Candidate, ...], params: Params, trajs: list[int]) -> dict:
+        key = (self._params_key(cands, params), tuple(trajs))
+        if key not in self._pred_cache:
+            self._pred_cache[key] = self.predict(cands, params, trajs)
+        return self._pred_cache[key]
+
+    def residual(self, cands: tuple[Candidate, ...], params: Params, trajs: list[int]) -> Array:
+        """Whitened residual of ``trajs``' scored frames, flattened (replays cached)."""
+        key = (self._params_key(cands, params), tuple(trajs))
         if key not in self._r_cache:
-            pred = self.predict(cands, params, self.train)
-            self._r_cache[key] = np.concatenate(
-                [self.whitened(pred, k).ravel() for k in self.train]
-            )
+            # predictions are kept only for the models screened from (``_predicted``)
+            pred = self._pred_cache.get(key) or self.predict(cands, params, trajs)
+            self._r_cache[key] = np.concatenate([self.whitened(pred, k).ravel() for k in trajs])
         return self._r_cache[key]
+
+    def train_residual(self, cands: tuple[Candidate, ...], params: Params) -> np.ndarray:
+        return self.residual(cands, params, self.train)
 
     def held_chi2n(self, cands: tuple[Candidate, ...], params: Params) -> float:
         pred = self.predict(cands, params, self.held)
@@ -118,27 +134,54 @@ class TwinEngine:
         r = self.train_residual((), {})
         return FitResult((), {}, {}, float(r @ r), r.size, self.held_chi2n((), {}))
 
-    def screen(self, current: FitResult, cand: Candidate) -> float:
-        """Secant Gauss-Newton step from the current model towards the candidate's probe value."""
-        r0 = self.train_residual(current.candidates, current.params)
-        nominal, probe = lib.nominal(cand), lib.probe(cand)
-        free = lib.free_params(cand)
-        cols = []
-        for p in free:
-            vals = {**nominal, p.name: probe[p.name]}
-            r1 = self.train_residual(
-                (*current.candidates, cand), {**current.params, cand.key: vals}
-            )
-            cols.append((r1 - r0) / (probe[p.name] - nominal[p.name]))
-        J = np.stack(cols, axis=1)
-        lo = np.array([p.lo - nm for p, nm in zip(free, nominal.values(), strict=True)])
-        hi = np.array([p.hi - nm for p, nm in zip(free, nominal.values(), strict=True)])
-        step = lsq_linear(J, -r0, bounds=(lo, hi)).x
-        self._estimates[cand.key] = {
-            p.name: float(nominal[p.name] + s) for p, s in zip(free, step, strict=True)
-        }
-        r = r0 + J @ step
+    @property
+    def screen_trajs(self) -> list[int]:
+        """Training trajectories the screen replays: ``screen_trajectories`` of them, spread."""
+        n = self.cfg.screen_trajectories
+        if n is None or n >= len(self.train):
+            return list(self.train)
+        return list(self.train[:: len(self.train) // n][:n])
+
+    def _screen_base(self, current: FitResult) -> sc.Base:
+        key = self._params_key(current.candidates, current.params)
+        if self._base is None or self._base[0] != key:
+            self._base = (key, self._make_base(current))
+        return self._base[1]
+
+    def _make_base(self, current: FitResult) -> sc.Base:
+        trajs = self.screen_trajs
+        pred = self._predicted(current.candidates, current.params, trajs)
+        rows, rates = [], []
+        for k in trajs:
+            s, _ = self.m.bounds()[k]
+            sl = self.scored(k)
+            rows.append(pred[k][sl.start - s :])
+            rates.append(np.gradient(pred[k], self.m.period_s, axis=0)[sl.start - s :])
+        r0 = self.residual(current.candidates, current.params, trajs)
+        return sc.Base(r0, np.vstack(rows), np.vstack(rates), self.sigma, self.spec.D, self.spec.M)
+
+    def screen_chi2(self, model: FitResult) -> float:
+        r = self.residual(model.candidates, model.params, self.screen_trajs)
         return float(r @ r)
+
+    def screen(self, current: FitResult, cand: Candidate) -> Screened:
+        """One-step linearised fit of ``cand`` added to the current model (``screen`` module)."""
+        base = self._screen_base(current)
+        n0 = self.evaluations
+        if cand.effect in sc.SENSOR_ONLY:
+            i = None if cand.muscle is None else self.spec.muscle_index(cand.muscle)
+            J = sc.sensor_columns(base, cand, i)
+        else:
+            cands = (*current.candidates, cand)
+            trajs = self.screen_trajs
+
+            def res(vals: dict[str, float]) -> np.ndarray:
+                return self.residual(cands, {**current.params, cand.key: vals}, trajs)
+
+            J = sc.secant_columns(cand, base.r0, res)
+        chi2, est = sc.linear_step(cand, base.r0, J)
+        self._estimates[cand.key] = est
+        return Screened(chi2, est, self.evaluations - n0)
 
     def _starts(self, cand: Candidate, free: list[FreeParam]) -> list[np.ndarray]:
         """Screening estimate, probe value, then further out: the cost surface is not convex."""

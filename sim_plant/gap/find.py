@@ -141,6 +141,7 @@ def find(
         "not_separable": {k: v for k, v in sel.ties.items() if v},
         "not_tried": {n: "the recording has no temperature channel" for n in not_tried},
         "trials": _trials(sel),
+        "screening": _screening(sel),
         "split": {"train": train, "held_out": held},
         "evaluations": engine.evaluations,
         "fit_log": [{"fit": a, "evaluations": b, "seconds": c} for a, b, c in engine.log],
@@ -163,6 +164,24 @@ def _trials(sel: Selection) -> list[dict[str, Any]]:
          "held_out_chi2n": t.fit.held_chi2n, "bic": t.fit.bic,
          "params": t.fit.params.get(t.candidate.key, {}), "rejected_because": t.reasons}
         for t in sel.trials
+    ]  # fmt: skip
+
+
+def _outcome(sel: Selection, k: int, key: str) -> str:
+    trial = next(t for t in sel.trials if t.round == k and t.candidate.key == key)
+    if k < len(sel.accepted) and sel.accepted[k] == key:
+        return "accepted"
+    return "rejected: " + "; ".join(trial.reasons) if trial.reasons else "passed, not the best"
+
+
+def _screening(sel: Selection) -> list[dict[str, Any]]:
+    """Every candidate of every round's screen: its score, and why it was or was not fitted."""
+    return [
+        {"round": r.round, "rank": r.rank, "candidate": r.candidate.key,
+         "screen_chi2": r.screened.chi2, "screened_drop": r.drop, "of_best": r.of_best,
+         "estimate": r.screened.estimate, "replays": r.screened.replays, "fitted": r.fitted,
+         "why": r.why if not r.fitted else f"{r.why}; {_outcome(sel, r.round, r.candidate.key)}"}
+        for rows in sel.screens for r in rows
     ]  # fmt: skip
 
 

@@ -171,6 +171,7 @@ def markdown(
         )
         lines.append(f"| {t.round} | {t.candidate.key} | {t.screen_chi2:.4g} | "
                      f"{t.fit.held_chi2n:.4g} | {t.fit.bic:.5g} | {res} |")  # fmt: skip
+    lines += _screen_lines(doc.get("screening", []))
     if any(sel.ties.values()):
         lines += ["", "Not separable from this data (held-out within 1 %): "]
         lines += [f"- {k}: {', '.join(v)}" for k, v in sel.ties.items() if v]
@@ -179,3 +180,20 @@ def markdown(
     lines += ["", f"Run time: {timing_s:.1f} s", ""]
     lines += [f"![{p}]({p})" for p in plots]
     return "\n".join(lines) + "\n"
+
+
+def _screen_lines(rows: list[dict], top: int = 8) -> list[str]:
+    """The best ``top`` of each round's screen (all of it is in report.json["screening"])."""
+    lines = ["", "## Screen (one-step linearised fit of every candidate)", "",
+             "| round | rank | candidate | screened drop | of the best | estimate | fitted |",
+             "|---|---|---|---|---|---|---|"]  # fmt: skip
+    for r in rows:
+        if r["rank"] > top:
+            continue
+        est = ", ".join(f"{k} = {v:.3g}" for k, v in r["estimate"].items())
+        lines.append(f"| {r['round']} | {r['rank']} | {r['candidate']} | {r['screened_drop']:.1%} "
+                     f"| {r['of_best']:.0%} | {est} | {r['why']} |")  # fmt: skip
+    n = len(rows)
+    lines += ["", f"{n} screened in all, {sum(r['replays'] for r in rows)} replays; "
+              f"{sum(r['fitted'] for r in rows)} fully fitted."]  # fmt: skip
+    return lines

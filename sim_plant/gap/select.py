@@ -62,14 +62,26 @@ class FitResult:
         return all(math.isfinite(v) for c in self.ci.values() for v in c.values())
 
 
+@dataclass
+class Screened:
+    """A cheap prediction of what ``candidate`` added to the current model could do."""
+
+    chi2: float  # training χ² predicted on the screening data (lower is better)
+    estimate: dict[str, float] = field(default_factory=dict)  # its parameters at that χ²
+    replays: int = 0  # model replays the prediction cost
+
+
 class Engine(Protocol):
     """What the selection layer needs from a fitting engine."""
 
     def baseline(self) -> FitResult:
         """The nominal model, nothing fitted."""
 
-    def screen(self, current: FitResult, candidate: Candidate) -> float:
-        """A cheap prediction of the training χ² with ``candidate`` added (lower is better)."""
+    def screen_chi2(self, model: FitResult) -> float:
+        """A model's χ² on the screening data (what screened χ² values are compared with)."""
+
+    def screen(self, current: FitResult, candidate: Candidate) -> Screened:
+        """A cheap prediction of the training χ² with ``candidate`` added."""
 
     def fit(self, candidates: tuple[Candidate, ...], warm: FitResult | None) -> FitResult:
         """Fit all ``candidates`` jointly (multi-start), score on training and held-out data."""
@@ -81,8 +93,14 @@ class Rules:
 
     min_rel_drop: float = 0.03  # held-out χ²/N must fall by this fraction of its current value
     min_delta_bic: float = 10.0
-    shortlist: int = 4  # candidates fully fitted in the first round
+    shortlist: int = 3  # at most this many candidates fully fitted in the first round
     shortlist_later: int = 3  # and in later rounds (each fit there refits every accepted effect)
+    # after the screen's best, a candidate is fully fitted only if its screened drop of the
+    # training χ² is at least this fraction of the best one's
+    screen_cut: float = 0.1
+    # once a fit passes at the noise floor, a further candidate is fitted only if its screened
+    # χ² is within this factor of that fit's χ² on the screening data (else it cannot tie)
+    screen_margin: float = 1.1
     max_effects: int = 3
     floor_chi2n: float = 1.5  # a held-out gap at or below this is at the noise floor
     tie_rel: float = 0.01  # alternatives within this relative held-out margin are reported as ties
@@ -104,12 +122,26 @@ class Trial:
 
 
 @dataclass
+class ScreenRow:
+    """One candidate in one round's screen: its screened score and whether it was fitted."""
+
+    round: int
+    rank: int
+    candidate: Candidate
+    screened: Screened
+    drop: float  # screened drop of the screening χ², as a fraction of the current one
+    of_best: float  # that drop as a fraction of the round's best drop
+    fitted: bool
+    why: str
+
+
+@dataclass
 class Selection:
     verdict: str
     baseline: FitResult
     final: FitResult
     trials: list[Trial]
-    screens: list[dict[str, float]]
+    screens: list[list[ScreenRow]]
     ties: dict[str, list[str]]
     accepted: list[str] = field(default_factory=list)  # key taken in each round, in order
 
@@ -134,18 +166,55 @@ def judge(current: FitResult, new: FitResult, rules: Rules) -> list[str]:
     return reasons
 
 
+def rank_screen(
+    base_chi2: float, scores: dict[Candidate, Screened], rules: Rules, k: int
+) -> list[ScreenRow]:
+    """Order a round's screen and decide what is fully fitted: the best always, then up to the
+    shortlist those whose screened drop is at least ``screen_cut`` of the best one's."""
+    order = sorted(scores, key=lambda c: scores[c].chi2)
+    limit = rules.shortlist if k == 0 else rules.shortlist_later
+    best = base_chi2 - scores[order[0]].chi2 if order else 0.0
+    rows = []
+    for rank, c in enumerate(order, 1):
+        drop = base_chi2 - scores[c].chi2
+        of_best = drop / best if best > 0 else 0.0
+        if rank == 1:
+            fitted, why = True, "best screened"
+        elif rank > limit:
+            fitted, why = False, f"rank {rank}: only the best {limit} are fitted"
+        elif of_best < rules.screen_cut:
+            fitted, why = (
+                False,
+                f"screened drop {of_best:.1%} of the best's < {rules.screen_cut:.0%}",
+            )
+        else:
+            fitted, why = True, f"screened drop {of_best:.0%} of the best's"
+        rows.append(ScreenRow(k, rank, c, scores[c], drop / max(base_chi2, 1e-300), of_best,
+                              fitted, why))  # fmt: skip
+    return rows
+
+
 def _round(
     engine: Engine, current: FitResult, library: list[Candidate], rules: Rules, k: int
-) -> tuple[dict[str, float], list[Trial]]:
+) -> tuple[list[ScreenRow], list[Trial]]:
     taken = {c.key for c in current.candidates}
     pool = [c for c in library if c.key not in taken]
-    scores = {c.key: engine.screen(current, c) for c in pool}
-    pool.sort(key=lambda c: scores[c.key])
-    trials = []
-    for cand in pool[: rules.shortlist if k == 0 else rules.shortlist_later]:
-        res = engine.fit((*current.candidates, cand), warm=current)
-        trials.append(Trial(k, cand, scores[cand.key], res, judge(current, res, rules)))
-    return scores, trials
+    rows = rank_screen(engine.screen_chi2(current), {c: engine.screen(current, c) for c in pool},
+                       rules, k)  # fmt: skip
+    trials: list[Trial] = []
+    floor_chi2: float | None = None  # the first passing fit at the floor, on the screening data
+    for row in (r for r in rows if r.fitted):
+        if floor_chi2 is not None and row.screened.chi2 > rules.screen_margin * floor_chi2:
+            row.fitted = False
+            row.why = (f"screened chi2 {row.screened.chi2:.4g} > {rules.screen_margin} x "
+                       f"{floor_chi2:.4g} of a passing fit at the noise floor")  # fmt: skip
+            continue
+        res = engine.fit((*current.candidates, row.candidate), warm=current)
+        trial = Trial(k, row.candidate, row.screened.chi2, res, judge(current, res, rules))
+        trials.append(trial)
+        if floor_chi2 is None and trial.passed and res.held_chi2n <= rules.floor_chi2n:
+            floor_chi2 = engine.screen_chi2(res)
+    return rows, trials
 
 
 def greedy(engine: Engine, library: list[Candidate], rules: Rules | None = None) -> Selection:
@@ -154,14 +223,14 @@ def greedy(engine: Engine, library: list[Candidate], rules: Rules | None = None)
     base = engine.baseline()
     current = base
     all_trials: list[Trial] = []
-    screens: list[dict[str, float]] = []
+    screens: list[list[ScreenRow]] = []
     ties: dict[str, list[str]] = {}
     accepted: list[str] = []
     for k in range(rules.max_effects):
         if current.held_chi2n <= rules.floor_chi2n and k > 0:
             break
-        scores, trials = _round(engine, current, library, rules, k)
-        screens.append(scores)
+        rows, trials = _round(engine, current, library, rules, k)
+        screens.append(rows)
         all_trials.extend(trials)
         passing = [t for t in trials if t.passed]
         if not passing:

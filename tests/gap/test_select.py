@@ -4,7 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim_plant.gap.select import Candidate, FitResult, Rules, greedy, judge
+from sim_plant.gap.select import (
+    Candidate,
+    FitResult,
+    Rules,
+    Screened,
+    greedy,
+    judge,
+    rank_screen,
+)
 
 
 class LinearEngine:
@@ -51,8 +59,11 @@ class LinearEngine:
     def baseline(self) -> FitResult:
         return self._score(())
 
-    def screen(self, current: FitResult, candidate: Candidate) -> float:
-        return self._score((*current.candidates, candidate)).train_chi2
+    def screen_chi2(self, model: FitResult) -> float:
+        return model.train_chi2
+
+    def screen(self, current: FitResult, candidate: Candidate) -> Screened:
+        return Screened(self._score((*current.candidates, candidate)).train_chi2)
 
     def fit(self, candidates: tuple[Candidate, ...], warm: FitResult | None) -> FitResult:
         return self._score(candidates)
@@ -119,3 +130,24 @@ def test_judge_requires_a_clear_held_out_drop() -> None:
         good.held_chi2n,
     )
     assert any("finite" in r for r in judge(base, inf, Rules()))
+
+
+def test_the_screen_fits_the_best_and_close_runners_up_only() -> None:
+    scores = {Candidate(k): Screened(v) for k, v in {"a": 10, "b": 50, "c": 95, "d": 20}.items()}
+    rows = rank_screen(100.0, scores, Rules(shortlist=4), 0)
+    assert [r.candidate.key for r in rows] == ["a", "d", "b", "c"]
+    assert [r.fitted for r in rows] == [True, True, True, False]
+    assert rows[1].of_best == 80 / 90 and rows[0].drop == 0.9
+    assert "< 10%" in rows[3].why
+    short = rank_screen(100.0, scores, Rules(shortlist=2), 0)
+    assert [r.fitted for r in short] == [True, True, False, False]
+    assert "only the best 2" in short[2].why
+
+
+def test_a_fit_at_the_floor_stops_fits_of_clearly_worse_screens() -> None:
+    eng = LinearEngine({"c": 2.0}, seed=6)
+    sel = greedy(eng, _library(), Rules(shortlist=5, screen_cut=0.0))
+    assert _names(sel) == ["c"]
+    assert [t.candidate.key for t in sel.trials] == ["c"]
+    skipped = [r for r in sel.screens[0] if not r.fitted]
+    assert len(skipped) == 4 and all("noise floor" in r.why for r in skipped)

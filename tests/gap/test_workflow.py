@@ -46,6 +46,14 @@ def test_payload_is_named_fitted_and_closes_the_gap(elbow, tmp_path: Path) -> No
                 "held_out_gap_after"):  # fmt: skip
         assert key in report
     assert set(report["gap_before"]) == set(m.channels(elbow))
+    # the screen: every candidate scored in round 0, why each was or was not fitted
+    first = [r for r in report["screening"] if r["round"] == 0]
+    assert len(first) == len(report["screening"]) and first[0]["candidate"] == "payload_mass"
+    assert first[0]["fitted"] and "accepted" in first[0]["why"]
+    assert {r["candidate"] for r in first if r["fitted"]} == {
+        t["candidate"] for t in report["trials"]
+    }
+    assert all(r["why"] for r in first) and abs(first[0]["estimate"]["mass_kg"] - 0.4) < 0.1
     md = (tmp_path / "report.md").read_text()
     assert "payload_mass" in md and "gap_per_channel.png" in md
     assert (tmp_path / "gap_per_channel.png").stat().st_size > 1000
