@@ -1,7 +1,10 @@
 """Identification matrix of the gap workflow: every effect hidden alone (several seeds), none,
 and pairs; prints a table, the identification rate and timings, and writes JSON.
 
-    .venv/bin/python scripts/bench_gap.py --robot elbow1 --seeds 2 --jobs 2 --out gap_bench.json
+    .venv/bin/python scripts/bench_gap.py --robot elbow1 --seeds 2 --jobs 2
+    .venv/bin/python scripts/bench_gap.py --robot arm5 --seeds 1 --first-seed 1 --kinds single
+
+Results go to sim_plant/gap/results/<robot>.json unless ``--out`` says otherwise.
 
 The cases and how they are judged (named right, parameters within 10 %, gap closed) live in
 ``sim_plant.gap.suite``.
@@ -12,8 +15,16 @@ from __future__ import annotations
 import argparse
 import json
 from multiprocessing import Pool
+from pathlib import Path
+from typing import Any
 
 from sim_plant.gap.suite import cases, run_case
+
+RESULTS = Path(__file__).resolve().parents[1] / "sim_plant" / "gap" / "results"
+
+
+def _kind(case: dict[str, Any]) -> str:
+    return {0: "none", 1: "single"}.get(len(case["hidden"]), "pair")
 
 
 def main() -> None:
@@ -22,9 +33,22 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=2)
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--only", default="", help="comma-separated effect names to hide (default all)")
-    ap.add_argument("--out", default="gap_bench.json")
+    ap.add_argument("--first-seed", type=int, default=0, help="skip the seeds before this one")
+    ap.add_argument(
+        "--kinds", default="single,none,pair", help="which cases: single, none, pair (comma list)"
+    )
+    ap.add_argument("--out", default="", help="default sim_plant/gap/results/<robot>.json")
     args = ap.parse_args()
-    todo = cases(args.robot, args.seeds, args.only.split(",") if args.only else None)
+    out = Path(args.out or RESULTS / f"{args.robot}.json")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    kinds = set(args.kinds.split(","))
+    todo = [
+        c
+        for c in cases(
+            args.robot, args.first_seed + args.seeds, args.only.split(",") if args.only else None
+        )
+        if c["seed"] >= 100 + args.first_seed and _kind(c) in kinds
+    ]
     results = []
     with Pool(args.jobs) as pool:
         for r in pool.imap_unordered(run_case, todo):
@@ -33,8 +57,8 @@ def main() -> None:
             closed = ("closed" if r["closed"] else "OPEN  ") if r["hidden"] else "-     "
             print(f"{'+'.join(r['hidden']) or 'none':42s} seed {r['seed']}  {r['verdict']:11s} "
                   f"{ok} held {r['held_before']:8.2f} -> {r['held_after']:5.2f}  "
-                  f"{closed} find {r['find_s']:6.1f} s  {r['note']}", flush=True)  # fmt: skip
-            with open(args.out, "w") as f:
+                  f"{closed} {r['cpu_find_s']:5.1f} CPU-s  {r['note']}", flush=True)  # fmt: skip
+            with open(out, "w") as f:
                 json.dump({"robot": args.robot, "results": results}, f, indent=1)
     n_ok = sum(r["identified"] for r in results)
     single = [r for r in results if len(r["hidden"]) == 1]
@@ -50,9 +74,11 @@ def main() -> None:
         ],
         "find_s_max": max(r["find_s"] for r in results),
         "find_s_mean": sum(r["find_s"] for r in results) / len(results),
+        "cpu_find_s_mean": sum(r["cpu_find_s"] for r in results) / len(results),
+        "cpu_find_s_max": max(r["cpu_find_s"] for r in results),
     }  # fmt: skip
     print(json.dumps(summary, indent=1))
-    with open(args.out, "w") as f:
+    with open(out, "w") as f:
         json.dump({"robot": args.robot, "summary": summary, "results": results}, f, indent=1)
 
 

@@ -205,6 +205,20 @@ def truth_held_chi2n(
     return engine.held_chi2n(tuple(cands), params)
 
 
+def screen_ranks(case: dict[str, Any], doc: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """Where each hidden effect (or its exact equivalent) stood in the first round's screen."""
+    rows = {r["candidate"]: r for r in doc.get("screening", []) if r["round"] == 0}
+    out = {}
+    for name, muscle, p in case["hidden"]:
+        k = _split(name, muscle, p)[0]
+        alt = [key(of, muscle) for of, eqs in EQUIVALENT.items() for eq in eqs if eq.name == name]
+        r = rows.get(k) or next((rows[a] for a in alt if a in rows), None)
+        if r is not None:
+            out[k] = {"as": r["candidate"], "rank": r["rank"], "of_best": r["of_best"],
+                      "fitted": r["fitted"]}  # fmt: skip
+    return out
+
+
 def run_case(case: dict[str, Any]) -> dict[str, Any]:
     spec = load_robot(case["robot"])
     effects = [make_effect(n, **({"muscle": m} if m else {}), **p) for n, m, p in case["hidden"]]
@@ -222,5 +236,6 @@ def run_case(case: dict[str, Any]) -> dict[str, Any]:
                   for e in doc["effects"]],
         "identified": ok, "note": why, "held_before": before, "held_after": after,
         **gap_closed(before, after, truth), "find_s": doc["seconds"], "record_s": t1 - t0,
-        "cpu_find_s": doc.get("cpu_seconds"),
+        "cpu_find_s": doc.get("cpu_seconds"), "screen_rank": screen_ranks(case, doc),
+        "full_fits": len(doc["fit_log"]), "evaluations": doc["evaluations"],
     }  # fmt: skip
