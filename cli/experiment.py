@@ -33,7 +33,7 @@ def elbow1(
             help="extra row of every online update: zero (the paper's (0,0,0)), none, or "
             "calibration (elbow1's calibration state: nominal posture, f = 0)",
         ),
-    ] = "none",
+    ] = "calibration",
 ) -> None:
     """The 1-DOF protocol: both tables of the paper, detection and verification."""
     from experiments.run import run_elbow1

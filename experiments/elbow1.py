@@ -75,7 +75,7 @@ class Config:
     # the extra row of every online update (OnlineParams.anchor): elbow1's encoders read 0 near
     # θ = 1.2 rad, not at θ = 0, so the paper's (0, 0, 0) row ("zero") is not a state of this
     # robot; "none" leaves it out, "calibration" puts the robot's own calibration state there
-    anchor: str = "none"
+    anchor: str = "calibration"
     detect: DetectParams = field(default_factory=DetectParams)
     control: ControlParams = field(default_factory=ControlParams)
     # the ruptured #2's reading: None holds it at its value at the rupture; the paper's 1-DOF
@@ -380,7 +380,7 @@ def run_seed(
     quick: bool = False,
     tension_floor: str = "zero",
     hold_mm: float | None = None,
-    anchor: str = "none",
+    anchor: str = "calibration",
 ) -> dict[str, Any]:
     cfg = Config.quick() if quick else Config()
     cfg = replace(

@@ -26,7 +26,7 @@ def run_elbow1(
     progress: Any = None,
     tension_floor: str = "zero",
     hold_mm: float | None = None,
-    anchor: str = "none",
+    anchor: str = "calibration",
 ) -> dict[str, Any]:
     t0 = time.perf_counter()
     args = [(s, quick, tension_floor, hold_mm, anchor) for s in range(seeds)]

@@ -36,7 +36,7 @@ def test_online_params_per_anchor(plant: SimPlant) -> None:
     theta, l_mm = calibration_state(plant)
     assert cal.anchor_kind == "calibration"
     assert cal.anchor_theta_rad == tuple(theta) and cal.anchor_l_mm == tuple(l_mm)
-    assert Config().anchor == "none"  # the experiment's default: the retaken results
+    assert Config().anchor == "calibration"  # the experiment's default: the retaken results
 
 
 def test_cli_refuses_an_unknown_anchor(tmp_path) -> None:

@@ -105,7 +105,7 @@ def test_rupture_a_detected_classified_and_relearned(tmp_path, elbow1_update):
     assert (tmp_path / "out" / "summary.json").exists()
     ctl = s["rmse_control_rad"]
     # the target; with 10 targets and 150 s of relearning the ratio was 0.20-1.32 in
-    # nine runs (seed 1 five times: 0.20-0.53; five targets, 120 s: 0.19-2.28 in six)
+    # ten runs (seed 1 six times: 0.20-0.69; five targets, 120 s: 0.19-2.28 in six)
     assert ctl["after_relearning"] <= 2.0 * ctl["before_rupture"], (
         f"RMSE_control after relearning {ctl['after_relearning']:.3f} rad is not "
         f"within 2x of {ctl['before_rupture']:.3f} rad before the rupture{_story(s)}"
