@@ -28,12 +28,11 @@ def _svc(ep, root):
 
 def test_keeps_models_snapshots_on_rupture_and_survives_a_restart(tmp_path):
     k = lambda op: keys.svc("elbow1", "model_store", op)  # noqa: E731
+    sent = model_update(SPEC, 2)  # one object: a model's blob carries its creation time
     with bus() as (ep, session):
         serve_spec(session, SPEC)
         with running(_svc(ep, tmp_path)) as svc:
-            assert put_until(
-                session, keys.model("elbow1"), model_update(SPEC, 2), lambda: svc.latest is not None
-            )
+            assert put_until(session, keys.model("elbow1"), sent, lambda: svc.latest is not None)
             assert reject_all_bad(
                 session, SPEC, "model_store", {"model": ModelUpdate, "rupture": RuptureState}
             )
@@ -57,6 +56,6 @@ def test_keeps_models_snapshots_on_rupture_and_survives_a_restart(tmp_path):
                 20.0,
             )
             latest = got[0]
-            assert latest.version == 2 and latest == model_update(SPEC, 2)
+            assert latest.version == 2 and latest == sent
             kept = request(session, k("rupture"), SnapshotRequest(), RuptureState, timeout_s=10.0)
             assert kept.version == 1 and kept.states[1] == "a"
