@@ -198,6 +198,19 @@ class RobotSpec(_Frozen):
     def joint_ranges_rad(self) -> list[tuple[float, float]]:
         return [j.range_rad for j in self.joints]
 
+    def calibration_state(self) -> tuple[list[float], list[float]] | None:
+        """(θ_cal [rad], l_cal [mm]) with slack wires, or None without a nominal posture.
+
+        A description's ``length_origin_mm`` zeroes each encoder at ``nominal_theta_rad`` under
+        f_bias; with the wires slack the encoders read there the stretch f_bias had put in.
+        (The paper's robot was zeroed at θ = 0 with slack wires: its (0, 0, 0) row.)
+        """
+        if self.nominal_theta_rad is None:
+            return None
+        f_bias = self.control.f_bias_n
+        l_cal = [1000.0 * m.elastic.stretch_m(f_bias) for m in self.muscles]
+        return list(self.nominal_theta_rad), l_cal
+
     @model_validator(mode="after")
     def _consistent(self) -> RobotSpec:
         bodies = {b.name for b in self.bodies}

@@ -119,6 +119,7 @@ class LearnerCore:
         return {
             "paused": bool(lrn is not None and lrn.paused),
             "n_samples": 0 if lrn is None else lrn.n_samples,
+            "anchor": self.params.anchor_kind,
             "rupture_aware": bool(lrn is not None and not lrn.r.all()),
             "last_loss": self.last_loss,
             **dict(self.counts),

@@ -29,6 +29,7 @@ from schemas.messages import (
     SensorFrame,
     SnapshotRequest,
 )
+from schemas.robot import RobotSpec
 from services.learner.core import LearnerCore
 from services.model_store.models import (
     SPEC_WAIT_S,
@@ -51,11 +52,29 @@ class LearnerSettings(ServiceSettings):
     store_wait_s: float = Field(3.0, ge=0.0, description="how long to ask the model-store [s]")
     online_n_thre: int = Field(10, ge=1, description="N_online_thre")
     verify_timeout_s: float = Field(15.0, gt=0.0, description="resume without a verdict [s]")
-    # The paper's (0, 0, 0) row assumes the encoders read 0 at θ = 0 with slack wires; the shipped
-    # twins zero them at the nominal posture under f_bias, where that row contradicts the data
-    # (online learning then made elbow1's control worse: 0.10 → 0.23 rad), so it is off here
-    # exactly as in the in-process experiment. Set true for a robot calibrated at θ = 0.
-    online_zero_sample: bool = Field(False, description="add the paper's (0,0,0) training row")
+    # The extra row of every online update. The paper's (0, 0, 0) row is its robot's calibration
+    # state (encoders zeroed at θ = 0 with slack wires); the shipped descriptions zero them at
+    # the nominal posture under f_bias, where (0, 0, 0) contradicts the data (online learning then
+    # made elbow1's control worse: 0.039 → 0.175 rad in the 1-DOF experiment), so "zero" is for
+    # a robot calibrated at θ = 0. "calibration" puts the description's own calibration state
+    # there (RobotSpec.calibration_state), as the 1-DOF experiment does. Not the default here: in
+    # the system test's scenario it lowered the error before a rupture but relearning after it
+    # did worse (after/before 0.39–1.95 in four runs, 0.20–0.69 in six without the row).
+    online_anchor: Literal["none", "calibration", "zero"] = Field(
+        "none", description="extra row of every online update"
+    )
+
+
+def anchor_params(spec: RobotSpec, anchor: str) -> dict[str, Any]:
+    """OnlineParams fields for ``anchor``; "calibration" falls back to none without a posture."""
+    if anchor != "calibration":
+        return {"anchor": anchor}
+    cal = spec.calibration_state()
+    if cal is None:
+        log.warning("%s has no nominal_theta_rad: online updates get no extra row", spec.name)
+        return {"anchor": "none"}
+    theta, l_mm = cal
+    return {"anchor": "calibration", "anchor_theta_rad": theta, "anchor_l_mm": l_mm}
 
 
 class LearnerService(ServiceBase):
@@ -76,7 +95,7 @@ class LearnerService(ServiceBase):
             OnlineParams(),
             n_thre=self.ls.online_n_thre,
             n_data=min(OnlineParams().n_data, self.ls.online_n_thre),
-            zero_sample=self.ls.online_zero_sample,
+            **anchor_params(spec, self.ls.online_anchor),
         )
         self.core = LearnerCore(spec, params, verify_timeout_s=self.ls.verify_timeout_s)
         r = self.robot

@@ -49,3 +49,14 @@ def test_evaluation_targets_hold_learning_off():
     for k in range(1000, 1030):  # after t = 10 s the next target allows learning again
         core.on_frame(frame(SPEC, k, theta=1.0, f=30.0))
     assert core.detail()["n_samples"] == 1
+
+
+def test_anchor_params_take_the_description_s_calibration_state():
+    from services.learner.service import anchor_params
+
+    theta, l_cal = SPEC.calibration_state()
+    p = anchor_params(SPEC, "calibration")
+    assert p == {"anchor": "calibration", "anchor_theta_rad": theta, "anchor_l_mm": l_cal}
+    assert anchor_params(SPEC, "zero") == {"anchor": "zero"}
+    bare = SPEC.model_copy(update={"nominal_theta_rad": None})
+    assert anchor_params(bare, "calibration") == {"anchor": "none"}

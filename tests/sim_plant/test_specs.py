@@ -57,3 +57,17 @@ def test_lengths_and_tensions_in_network_ranges(spec: RobotSpec) -> None:
     assert np.quantile(f, 0.95) < 200.0 and f.min() >= spec.control.f_bias_n
     nominal = commander.command_mm(np.array(spec.nominal_theta_rad))[0]
     assert np.abs(nominal).max() < 20.0  # l ~ 0 near the nominal posture
+
+
+def test_calibration_state_is_what_the_twin_reads_slack_at_the_nominal_posture(
+    spec: RobotSpec,
+) -> None:
+    from sim_plant.plant import SimPlant
+
+    cal = spec.calibration_state()
+    assert cal is not None
+    theta, l_cal = cal
+    origin = np.array([m.length_origin_mm for m in spec.muscles])
+    route = SimPlant(spec).route_lengths_mm(np.array([theta]))[0]
+    np.testing.assert_allclose(l_cal, route - origin, atol=1e-6)
+    assert spec.model_copy(update={"nominal_theta_rad": None}).calibration_state() is None
