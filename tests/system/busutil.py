@@ -94,12 +94,18 @@ def put(session: zenoh.Session, key: str, msg_or_bytes: Any, cls: type | None = 
 
 
 def put_until(
-    session: zenoh.Session, key: str, msg: Any, seen: Callable[[], Any], timeout_s: float = 20.0
+    session: zenoh.Session,
+    key: str,
+    msg: Any,
+    seen: Callable[[], Any],
+    timeout_s: float = 20.0,
+    cls: type | None = None,
 ) -> bool:
-    """Put ``msg`` again and again until ``seen()``: the first puts may precede the subscriber."""
+    """Put ``msg`` again and again until ``seen()``: the first puts may precede the subscriber.
+    ``cls`` names the schema when ``msg`` is raw bytes."""
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
-        put(session, key, msg)
+        put(session, key, msg, cls)
         if wait(seen, 0.2):
             return True
     return False
@@ -187,10 +193,27 @@ def reject_all_bad(
     session: zenoh.Session, spec: RobotSpec, service: str, topics: dict[str, type]
 ) -> bool:
     """Puts every bad payload of each ``topic: message class``; True once the service's status
-    counts at least that many rejects."""
-    sent = 0
-    for topic, cls in topics.items():
-        for payload in bad_payloads(spec, cls).values():
-            put(session, keys.topic(spec.name, topic), payload, cls)
-            sent += 1
-    return wait(lambda: sum(get_status(session, spec.name, service).rejects.values()) >= sent)
+    counts each of them as a reject on that topic."""
+    return all(_rejected(session, spec, service, topic, cls) for topic, cls in topics.items())
+
+
+def _rejected(session: zenoh.Session, spec: RobotSpec, service: str, topic: str, cls: type) -> bool:
+    """A subscription declared a moment ago may not have reached the router yet, and a put then
+    meets no subscriber: the topic's first bad payload is repeated until it is counted."""
+
+    def counted() -> int:
+        rejects = get_status(session, spec.name, service).rejects
+        return sum(n for k, n in rejects.items() if k.split(":")[0] == topic)
+
+    key = keys.topic(spec.name, topic)
+    first, *rest = bad_payloads(spec, cls).values()
+    seen: list[int] = []
+    if not wait(lambda: seen.append(counted()) or True):  # the status may not answer at once
+        return False
+    before = seen[-1]
+    if not put_until(session, key, first, lambda: counted() > before, 10.0, cls):
+        return False
+    start = counted()
+    for payload in rest:
+        put(session, key, payload, cls)
+    return wait(lambda: counted() >= start + len(rest))
