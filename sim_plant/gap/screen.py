@@ -75,12 +75,33 @@ def linear_step(cand: Candidate, r0: np.ndarray, J: np.ndarray) -> tuple[float, 
 
 
 def secant_columns(
-    cand: Candidate, r0: np.ndarray, residual: Callable[[dict[str, float]], np.ndarray]
+    cand: Candidate,
+    r0: np.ndarray,
+    residual: Callable[[dict[str, float]], np.ndarray],
+    refine_ratio: float = 2.0,
 ) -> np.ndarray:
-    """One replay per parameter: (r(probe) - r0) / (probe - nominal), other parameters nominal."""
+    """One replay per parameter: (r(probe) - r0) / (probe - nominal), other parameters nominal.
+
+    Where the probe makes the fit more than ``refine_ratio`` times worse than the current model,
+    the response is far from linear over that step (all of arm5's wraps 20 % larger throw the
+    fit 40 times worse, 15 % larger is the hidden truth): one more replay at half the step, and
+    the column whose own step predicts the lower χ² is kept.
+    """
     nominal, probe = lib.nominal(cand), lib.probe(cand)
+    base = float(r0 @ r0)
     cols = []
     for p in lib.free_params(cand):
+        d = probe[p.name] - nominal[p.name]
         r1 = residual({**nominal, p.name: probe[p.name]})
-        cols.append((r1 - r0) / (probe[p.name] - nominal[p.name]))
+        col = (r1 - r0) / d
+        if float(r1 @ r1) > refine_ratio * base:
+            half = (residual({**nominal, p.name: nominal[p.name] + d / 2}) - r0) / (d / 2)
+            col = min((col, half), key=lambda c: _one_d_chi2(r0, c))
+        cols.append(col)
     return np.stack(cols, axis=1)
+
+
+def _one_d_chi2(r0: np.ndarray, col: np.ndarray) -> float:
+    """χ² left after the unbounded 1-D least-squares step along ``col``."""
+    cc = float(col @ col)
+    return float(r0 @ r0) - (float(col @ r0) ** 2 / cc if cc > 0 else 0.0)

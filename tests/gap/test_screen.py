@@ -38,8 +38,8 @@ def test_sensor_columns_match_a_replayed_secant(engine, cand, min_corr) -> None:
     def res(vals: dict[str, float]) -> np.ndarray:
         return engine.residual((cand,), {cand.key: vals}, trajs)
 
-    n0 = engine.evaluations
-    replayed = sc.secant_columns(cand, b.r0, res)[:, 0]
+    n0 = engine.evaluations  # no refinement: the comparison wants the probe's own secant
+    replayed = sc.secant_columns(cand, b.r0, res, refine_ratio=np.inf)[:, 0]
     assert engine.evaluations == n0 + 1
     corr = analytic @ replayed / np.linalg.norm(analytic) / np.linalg.norm(replayed)
     assert corr >= min_corr
@@ -47,3 +47,24 @@ def test_sensor_columns_match_a_replayed_secant(engine, cand, min_corr) -> None:
     # and the screen itself costs no replay for them
     n1 = engine.evaluations
     assert engine.screen(base, cand).replays == 0 and engine.evaluations == n1
+
+
+def test_a_probe_far_past_the_optimum_is_refined_at_half_the_step() -> None:
+    cand = Candidate("wrap_radius")  # probe scale 1.2 from nominal 1.0
+    y = np.linspace(-1.0, 1.0, 50)
+    calls: list[float] = []
+
+    def residual(vals: dict[str, float]) -> np.ndarray:
+        s = vals["scale"]
+        calls.append(s)
+        return y * (10.0 * (s - 1.0) - 1.0) + 400.0 * max(s - 1.15, 0.0) ** 2  # steep past 1.15
+
+    r0 = residual({"scale": 1.0})
+    col = sc.secant_columns(cand, r0, residual)
+    assert calls[1:] == [1.2, pytest.approx(1.1)]
+    chi2, est = sc.linear_step(cand, r0, col)
+    assert abs(est["scale"] - 1.1) < 0.01 and chi2 < 1e-6 * float(r0 @ r0)
+    # a mild probe costs no second replay
+    calls.clear()
+    sc.secant_columns(cand, r0, lambda v: residual({"scale": 1.0 + (v["scale"] - 1.0) / 4}))
+    assert len(calls) == 1
