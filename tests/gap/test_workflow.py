@@ -30,9 +30,12 @@ def elbow():
 @pytest.mark.slow
 def test_payload_is_named_fitted_and_closes_the_gap(elbow, tmp_path: Path) -> None:
     m = record(elbow, [make_effect("payload_mass", mass_kg=0.4)], seed=11, config=SHORT)
-    doc = find(elbow, m, tmp_path, only=LIBRARY)
+    doc = find(elbow, m, tmp_path, only=LIBRARY, rmae_check=True)
     assert doc["verdict"] == "effects"
     assert [e["name"] for e in doc["effects"]] == ["payload_mass"]
+    # the corrected twin is useful: RMAE trained from it estimates θ on the measured robot better
+    check = doc["rmae_check"]
+    assert check["theta_rmse_corrected_rad"] < 0.8 * check["theta_rmse_nominal_rad"], check
     mass = doc["effects"][0]["params"]["mass_kg"]
     assert abs(mass - 0.4) <= 0.04
     assert 0 < doc["effects"][0]["ci"]["mass_kg"] < 0.04
@@ -55,7 +58,7 @@ def test_payload_is_named_fitted_and_closes_the_gap(elbow, tmp_path: Path) -> No
     }
     assert all(r["why"] for r in first) and abs(first[0]["estimate"]["mass_kg"] - 0.4) < 0.1
     md = (tmp_path / "report.md").read_text()
-    assert "payload_mass" in md and "gap_per_channel.png" in md
+    assert "payload_mass" in md and "gap_per_channel.png" in md and "corrected twin" in md
     assert (tmp_path / "gap_per_channel.png").stat().st_size > 1000
     spec, effects = load_model(tmp_path / "model.json")
     assert spec == elbow and effects[0].name == "payload_mass"
