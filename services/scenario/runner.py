@@ -102,7 +102,13 @@ class ScenarioRunner(ServiceBase):
         self.model_versions: list[tuple[float, int, str]] = []
         self.error: str | None = None
         self.max_extra_learn = 60
-        self.lead_s = 0.5  # plant time between publishing a target and its taking effect
+        # plant time between publishing a target and its taking effect: the scenario runs
+        # behind the plant on a loaded machine (its frames queue up), and a target that reached
+        # the controller after its start had its motion cut short and the error taken mid-way
+        # (0.27 and 0.67 rad on the last two targets of one run, 0.5 s ahead). The next target
+        # is decided and published this long before the current one ends.
+        self.lead_s = 2.0
+        self.ahead: tuple[int, int, float] | None = None  # (phase, target, starts at [s]) sent
         # the detector's readiness, polled off the frame path: a status request inside the frame
         # callback stalls the scenario behind the plant on a loaded machine (and a timed-out one
         # read as "not ready" stretched the learning phase)
@@ -234,7 +240,9 @@ class ScenarioRunner(ServiceBase):
                 ref = self.theta_ref if self.theta_ref is not None else theta
                 self.series.theta_ref.append([float(x) for x in ref])
             self._maybe_inject(t)
-            if t >= self.cur.ends_at_s:
+            if self.ahead is None and t >= self.cur.ends_at_s - self.lead_s:
+                self._publish_next(t)
+            if self.ahead is not None and t >= self.ahead[2]:
                 self._next_target(t, theta)
 
     def _maybe_inject(self, t: float) -> None:
@@ -276,40 +284,52 @@ class ScenarioRunner(ServiceBase):
         if not ok:
             self.error = f"rupture injection failed: {err}"
 
-    def _next_target(self, t: float, theta: np.ndarray) -> None:
+    def _publish_next(self, t: float) -> None:
+        """Decides the target after the current one and publishes it to start when that ends."""
         phases = self.plan.phases
-        phase = phases[self.cur.phase]
-        if self.cur.target >= 0 and phase.name in EVAL_PHASES:
-            assert self.theta_ref is not None
-            self.book.target_reached(phase.name, self.theta_ref, theta)
-        if not self._phase_goes_on(phase.name, t):
-            self.cur.phase += 1
-            self.cur.target = -1
-            if self.cur.phase >= len(phases):
-                self.timeline.add(t, "scenario", "end")
-                self.done.set()
-                return
-            phase = phases[self.cur.phase]
-            self.timeline.add(t, "scenario", f"phase_{phase.name}")
-        self.cur.target += 1
-        target = self._target(phase, self.cur.target)
-        self.theta_ref = np.asarray(target.theta_ref_rad)
-        # the target holds from a plant time ahead of this frame: the scenario runs behind the
-        # plant when the machine is loaded, and a target that took effect on arrival had its
-        # rest cut short by that lag (the control error then taken mid-motion)
-        self.cur.ends_at_s = t + self.lead_s + target.move_s + target.rest_s
+        index, nxt = self.cur.phase, self.cur.target + 1
+        if not self._phase_goes_on(phases[index].name, t):
+            index, nxt = index + 1, 0
+        starts_at = max(self.cur.ends_at_s, t)
+        self.ahead = (index, nxt, starts_at)
+        if index >= len(phases):
+            return
+        phase = phases[index]
+        target = self._target(phase, nxt)
         self.target_seq += 1
-        assert self.last_frame is not None
+        assert self.t0_ns is not None
         # evaluation targets say so: the learner holds online learning off during them
         source = "scenario" if phase.learning else "evaluation"
         self.targets.put(
             JointTarget(
                 seq=self.target_seq,
-                t_ns=self.last_frame.t_ns + int(self.lead_s * 1e9),
+                t_ns=self.t0_ns + int(round(starts_at * 1e9)),
                 theta_ref_rad=list(target.theta_ref_rad),
                 source=source,
             )
         )
+
+    def _next_target(self, t: float, theta: np.ndarray) -> None:
+        """The current target's time is up: its error is taken, the one sent ahead begins."""
+        phases = self.plan.phases
+        phase = phases[self.cur.phase]
+        if self.cur.target >= 0 and phase.name in EVAL_PHASES:
+            assert self.theta_ref is not None
+            self.book.target_reached(phase.name, self.theta_ref, theta)
+        assert self.ahead is not None
+        index, nxt, starts_at = self.ahead
+        self.ahead = None
+        if index >= len(phases):
+            self.timeline.add(t, "scenario", "end")
+            self.done.set()
+            return
+        if index != self.cur.phase:
+            self.cur.phase = index
+            self.timeline.add(t, "scenario", f"phase_{phases[index].name}")
+        self.cur.target = nxt
+        target = self._target(phases[index], nxt)
+        self.theta_ref = np.asarray(target.theta_ref_rad)
+        self.cur.ends_at_s = starts_at + target.move_s + target.rest_s
 
     def _target(self, phase: Any, index: int) -> Target:
         if index < len(phase.targets):

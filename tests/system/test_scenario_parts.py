@@ -103,3 +103,49 @@ def test_summary_has_exactly_the_documented_structure(tmp_path):
     write_outputs(tmp_path, s, Series(), {})
     md = (tmp_path / "report.md").read_text()
     assert "| before_rupture | 0.010 | 0.250 |" in md and "| after_rupture | 0.030 |  |" in md
+
+
+class _Outbox:
+    def __init__(self):
+        self.sent = []
+
+    def put(self, msg):
+        self.sent.append(msg)
+
+
+def test_targets_are_sent_ahead_and_errors_taken_at_their_ends():
+    """Each target reaches the bus lead_s of plant time before it starts, so a scenario that
+    runs behind the plant (its frames queued) still gives every target its whole motion."""
+    from schemas.messages import SensorFrame
+    from services.scenario.runner import ScenarioRunner, ScenarioSettings
+
+    plan = build_plan(SPEC, None, seed=2, learn_s=6.0, eval_targets=2)
+    runner = ScenarioRunner(ScenarioSettings(robot="elbow1"), plan)
+    runner.targets = _Outbox()
+    runner.detector_ready = True
+    sent_at = []
+    for k in range(3000):  # 30 s of frames, 10 ms apart, θ standing at 1.0 rad
+        n = len(runner.targets.sent)
+        runner.on_frame(
+            SensorFrame(
+                robot="elbow1", seq=k, t_ns=k * 10_000_000, theta_rad=[1.0],
+                tension_n=[20.0] * 3, length_mm=[0.0] * 3, source="sim",
+            )
+        )  # fmt: skip
+        sent_at += [k * 0.01] * (len(runner.targets.sent) - n)
+        if runner.done.is_set():
+            break
+    assert runner.done.is_set() and runner.error is None
+    starts = [m.t_ns * 1e-9 for m in runner.targets.sent]
+    assert len(starts) == 2 + 2 and starts[0] == 0.0
+    # the first starts on arrival; every later one was sent lead_s before its start
+    assert all(
+        abs(s - a - runner.lead_s) < 0.011 for s, a in zip(starts[1:], sent_at[1:], strict=True)
+    )
+    durations = [t.move_s + t.rest_s for p in plan.phases for t in p.targets]
+    np.testing.assert_allclose(np.diff(starts), durations[:-1], atol=0.011)
+    assert [m.source for m in runner.targets.sent] == ["scenario"] * 2 + ["evaluation"] * 2
+    # both evaluation targets were judged, at their ends, against θ = 1.0
+    refs = [t.theta_ref_rad[0] for t in plan.phases[1].targets]
+    errs = runner.book.per_target(("before_rupture",))["before_rupture"]
+    np.testing.assert_allclose(errs, [abs(r - 1.0) for r in refs], atol=1e-5)
