@@ -352,19 +352,13 @@ class Elbow1:
 
 
 def calibration_state(plant: SimPlant) -> tuple[np.ndarray, np.ndarray]:
-    """The robot's calibration state (θ_cal [rad], l_cal [mm]), its wires slack (f = 0).
-
-    The spec zeroes the encoders at its nominal posture under f_bias (l = route − stretch −
-    length_origin_mm = 0 there), so with slack wires they read the true route minus the origin
-    there: the stretch at f_bias, 4.1 mm per muscle on elbow1. The twin's wrapped routes give it
-    (the straight-line model is 16 mm off for #3, which wraps).
-    """
-    spec = plant.spec
-    if spec.nominal_theta_rad is None:
-        raise ValueError(f"{spec.name}: no nominal_theta_rad, so no calibration posture")
-    theta = np.asarray(spec.nominal_theta_rad, dtype=float)
-    origin = np.array([m.length_origin_mm for m in spec.muscles])
-    return theta, plant.route_lengths_mm(theta[None])[0] - origin
+    """The robot's calibration state (θ_cal [rad], l_cal [mm]), its wires slack (f = 0): the
+    description's own (``RobotSpec.calibration_state``, which equals the twin's wrapped route
+    minus the encoder origin at the nominal posture: tests/sim_plant/test_specs.py)."""
+    cal = plant.spec.calibration_state()
+    if cal is None:
+        raise ValueError(f"{plant.spec.name}: no nominal_theta_rad, so no calibration posture")
+    return np.asarray(cal[0], dtype=float), np.asarray(cal[1], dtype=float)
 
 
 def online_params(cfg: Config, plant: SimPlant) -> OnlineParams:
