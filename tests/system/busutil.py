@@ -30,7 +30,7 @@ from schemas.messages import (
 )
 from schemas.robot import RobotSpec
 from services.model_store.models import encode_model
-from services.runtime import Counters, Latched, build_config, request
+from services.runtime import Counters, Latched, RequestError, build_config, request
 from services.runtime.router import free_tcp_endpoint, router
 
 
@@ -202,18 +202,30 @@ def _rejected(session: zenoh.Session, spec: RobotSpec, service: str, topic: str,
     meets no subscriber: the topic's first bad payload is repeated until it is counted."""
 
     def counted() -> int:
-        rejects = get_status(session, spec.name, service).rejects
-        return sum(n for k, n in rejects.items() if k.split(":")[0] == topic)
+        return rejects_on(session, spec.name, service, topic)
 
     key = keys.topic(spec.name, topic)
     first, *rest = bad_payloads(spec, cls).values()
-    seen: list[int] = []
-    if not wait(lambda: seen.append(counted()) or True):  # the status may not answer at once
-        return False
-    before = seen[-1]
+    before = counted()
     if not put_until(session, key, first, lambda: counted() > before, 10.0, cls):
         return False
     start = counted()
     for payload in rest:
         put(session, key, payload, cls)
     return wait(lambda: counted() >= start + len(rest))
+
+
+def rejects_on(
+    session: zenoh.Session, robot: str, service: str, topic: str, timeout_s: float = 10.0
+) -> int:
+    """How many payloads on ``topic`` the service's status counts as rejected (asked until the
+    status answers: under load one request may time out)."""
+    end = time.monotonic() + timeout_s
+    while True:
+        try:
+            rejects = get_status(session, robot, service).rejects
+        except RequestError:
+            if time.monotonic() > end:
+                raise
+            continue
+        return sum(n for k, n in rejects.items() if k.split(":")[0] == topic)
