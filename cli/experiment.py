@@ -34,6 +34,14 @@ def elbow1(
             "calibration (elbow1's calibration state: nominal posture, f = 0)",
         ),
     ] = "calibration",
+    empty_store_without_r: Annotated[
+        bool,
+        typer.Option(
+            "--empty-store-without-r",
+            help="learning without r starts from an empty store (default: it keeps the intact "
+            "run's samples, as a system that never verified the rupture would)",
+        ),
+    ] = False,
 ) -> None:
     """The 1-DOF protocol: both tables of the paper, detection and verification."""
     from experiments.run import run_elbow1
@@ -52,6 +60,7 @@ def elbow1(
         tension_floor=tension_floor,
         hold_mm=rupture_hold_mm,
         anchor=anchor,
+        keep_store=not empty_store_without_r,
     )
     typer.echo((out / "report.md").read_text())
     typer.echo(f"wrote {out / 'results.json'} in {res['elapsed_s']:.0f} s")

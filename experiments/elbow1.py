@@ -82,6 +82,9 @@ class Config:
     # run held it at a constant 100 mm
     rupture_hold_mm: float | None = None
     detect_offset_mm: float = 57.0  # the paper's #8 end point came off and shortened 57 mm
+    # learning without r is learning by a system that never verified the rupture, so it never
+    # deleted its samples: that run starts with the intact run's store. False starts it empty
+    without_r_keeps_store: bool = True
 
     @classmethod
     def quick(cls) -> Config:
@@ -164,11 +167,14 @@ class Elbow1:
         with_r: bool,
         tag: str,
         detector: AnomalyDetector | None = None,
+        store: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     ) -> RmaeModel:
-        """One online-learning run on a copy of ``model``; returns the learned copy."""
+        """One online-learning run on a copy of ``model``, its learner starting with ``store``
+        (θ, f, l rows) when given; returns the learned copy (``self.store``: its samples)."""
         learned = model.copy()
         self._reset(rupture)
         learner = OnlineLearner(learned, self.online, r=self.r if with_r else None, seed=self.seed)
+        carried = 0 if store is None else learner.extend_store(*store)
         ctl = self._controller(learned, with_r)
         times: list[float] = []
         errs: list[float] = []
@@ -200,8 +206,10 @@ class Elbow1:
             "t_s": times,
             "rmse_est": errs,
             "n_samples": learner.n_samples,
+            "carried_samples": carried,
             "updates": learned.version,
         }
+        self.store = learner.samples()
         if detector is not None:
             self.out.setdefault("detection", {})["alarms_during_learning"] = len(alarms)
             self.out["detection"]["alarm_times_s"] = alarms[:20]
@@ -340,7 +348,10 @@ class Elbow1:
         det.set_model(model1)
         self.evaluate("no_rupture_after_ol", model1, rupture=False)
         self.evaluate("rupture_before_ol", model1, rupture=True)
-        model_wo = self.learn(model1, rupture=True, with_r=False, tag="ol_rupture_without_r")
+        intact_store = self.store if self.cfg.without_r_keeps_store else None
+        model_wo = self.learn(
+            model1, rupture=True, with_r=False, tag="ol_rupture_without_r", store=intact_store
+        )
         self.evaluate("rupture_after_ol_without_r", model_wo, rupture=True)
         model_w = self.learn(model1, rupture=True, with_r=True, tag="ol_rupture_with_r")
         self.evaluate("rupture_after_ol_with_r", model_w, rupture=True)
@@ -375,6 +386,7 @@ def run_seed(
     tension_floor: str = "zero",
     hold_mm: float | None = None,
     anchor: str = "calibration",
+    keep_store: bool = True,
 ) -> dict[str, Any]:
     cfg = Config.quick() if quick else Config()
     cfg = replace(
@@ -382,5 +394,6 @@ def run_seed(
         control=ControlParams(tension_floor=tension_floor),
         rupture_hold_mm=hold_mm,
         anchor=anchor,
+        without_r_keeps_store=keep_store,
     )
     return Elbow1(seed, cfg).run()

@@ -34,6 +34,7 @@ NOTES = """## How it was run
   100, 100 epochs, lr 3e-3 → 3e-5, best test epoch kept).
 {anchor}
 - Rupture: #2 transmits no force and its length reading stays at its value at the rupture.
+{store}
 - RMSE_est: mean over every frame of the evaluation run (5 targets × 2.5 s = 12.5 s) of
   |θ_est − θ_true|; the three estimators read the same frames (of the controller-without-r run).
   RMSE_control: |θ_ref − θ_true| at the end of each 0.5 s rest, mean over the 5 targets.
@@ -79,6 +80,9 @@ def aggregate(seeds: list[dict[str, Any]]) -> dict[str, Any]:
     out["orderings"] = orderings(seeds)
     out["initial_training"] = [s["initial_training"] for s in seeds]
     out["anchor"] = seeds[0].get("anchor", {"kind": "none", "theta_rad": [], "l_mm": []})
+    out["carried_samples"] = [
+        s["curves"].get("ol_rupture_without_r", {}).get("carried_samples", 0) for s in seeds
+    ]
     return out
 
 
@@ -187,18 +191,31 @@ def _markdown(res: dict[str, Any], n: int, elapsed_s: float, quick: bool) -> str
                     else ""
                 )
             )
-    lines += ["", "Plots: learning_curve.png, control_errors.png.", "", _notes(res["anchor"])]
+    lines += [
+        "",
+        "Plots: learning_curve.png, control_errors.png.",
+        "",
+        _notes(res["anchor"], res["carried_samples"]),
+    ]
     return "\n".join(lines) + "\n"
 
 
-def _notes(anchor: dict[str, Any]) -> str:
+def _notes(anchor: dict[str, Any], carried: list[int]) -> str:
     def mm(values: list[float], unit: str) -> str:
         return "(" + ", ".join(f"{v:.2f}" for v in values) + f") {unit}"
 
     line = ANCHOR_NOTES[anchor["kind"]].format(
         theta=mm(anchor["theta_rad"], "rad"), l=mm(anchor["l_mm"], "mm")
     )
-    return NOTES.format(anchor=line)
+    if any(carried):
+        store = (
+            "- Learning with #2 ruptured: with r from an empty store (verdict (a) deletes the\n"
+            "  samples); without r nothing was verified, so nothing was deleted: that run starts\n"
+            f"  with the intact run's {min(carried)}–{max(carried)} samples."
+        )
+    else:
+        store = "- Learning with #2 ruptured: with and without r, each from an empty store."
+    return NOTES.format(anchor=line, store=store)
 
 
 def _plots(out_dir: Path, seeds: list[dict[str, Any]]) -> None:

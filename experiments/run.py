@@ -11,7 +11,7 @@ from experiments.elbow1 import run_seed
 from experiments.report import write_report
 
 
-def _one(args: tuple[int, bool, str, float | None, str]) -> dict[str, Any]:
+def _one(args: tuple[int, bool, str, float | None, str, bool]) -> dict[str, Any]:
     from rmae import blas_threads
 
     blas_threads(1)
@@ -27,9 +27,10 @@ def run_elbow1(
     tension_floor: str = "zero",
     hold_mm: float | None = None,
     anchor: str = "calibration",
+    keep_store: bool = True,
 ) -> dict[str, Any]:
     t0 = time.perf_counter()
-    args = [(s, quick, tension_floor, hold_mm, anchor) for s in range(seeds)]
+    args = [(s, quick, tension_floor, hold_mm, anchor, keep_store) for s in range(seeds)]
     results: list[dict[str, Any]] = []
     if jobs > 1:
         with ProcessPoolExecutor(max_workers=jobs) as pool:

@@ -64,13 +64,14 @@ class Controller:
     def set_rupture(self, r: object) -> None:
         self.r = validate.rupture(r, self.model.M)
 
-    def _f_floor(self, P: int) -> np.ndarray | None:
+    def _f_floor(self, P: int, r: np.ndarray) -> np.ndarray | None:
         """Target of the tension term: 0 (the paper) or f_bias, the lowest tension the
-        stiffness control holds (f_send = f_bias + max(0, ·) never goes below it)."""
+        stiffness control holds (f_send = f_bias + max(0, ·) never goes below it); a ruptured
+        muscle holds nothing, so its floor is 0 either way."""
         if self.params.tension_floor == "zero":
             return None
-        floor = np.float32(self.f_bias_n * units.F_NET_PER_N)
-        return np.full((P, self.model.M), floor, dtype=np.float32)
+        floor = np.float32(self.f_bias_n * units.F_NET_PER_N) * r.astype(np.float32)
+        return np.broadcast_to(floor, (P, self.model.M)).copy()
 
     def terms(
         self, theta_ref: np.ndarray, f_cur: np.ndarray, tau_ref: np.ndarray, r: np.ndarray
@@ -81,7 +82,7 @@ class Controller:
         G = jacobian_net(net, theta_ref, f_cur, p.dtheta_rad)  # (P, M, D)
         fs = (D, D + M)
         return [
-            NormTerm(*fs, p.w1, target=self._f_floor(f_cur.shape[0])),
+            NormTerm(*fs, p.w1, target=self._f_floor(f_cur.shape[0], r)),
             NormTerm(0, D, p.w2, target=theta_ref),
             NormTerm(*fs, p.w3, target=-tau_ref, mat=G * np.float32(units.GTF_LOSS_PER_NET)),
             NormTerm(*fs, p.w4, mask=(1.0 - r).astype(np.float32)),

@@ -103,6 +103,26 @@ class OnlineLearner:
             return ObserveResult()
         return self._take(row)
 
+    def extend_store(self, theta_rad: object, f_n: object, l_mm: object) -> int:
+        """Append stored samples (rows of θ [rad], f [N], l [mm], e.g. ``samples()`` of an earlier
+        learner) without an update: a store carried over, as a learner that never heard of a
+        rupture would keep it. Returns the number of samples now held."""
+        D, M = self.model.D, self.model.M
+        parts = []
+        for name, a, n in (("theta_rad", theta_rad, D), ("f_n", f_n, M), ("l_mm", l_mm, M)):
+            arr = np.asarray(a, dtype=float)
+            if arr.ndim != 2 or arr.shape[1] != n:
+                raise RmaeInputError(
+                    f"extend_store: {name} must have shape (k, {n}), got {arr.shape}"
+                )
+            parts.append(arr)
+        if not parts[0].shape[0] == parts[1].shape[0] == parts[2].shape[0]:
+            raise RmaeInputError("extend_store: theta_rad, f_n and l_mm differ in length")
+        rows = [self._row(th, f, l) for th, f, l in zip(*parts, strict=True)]
+        self._data.extend(rows)
+        del self._data[: max(0, len(self._data) - self.params.max_samples)]
+        return len(self._data)
+
     def _row(self, theta_rad: object, f_n: object, l_mm: object) -> np.ndarray:
         D, M = self.model.D, self.model.M
         th = units.theta_to_net(validate.vector("theta_rad", theta_rad, D))

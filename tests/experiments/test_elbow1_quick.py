@@ -36,6 +36,10 @@ def test_files_and_structure(results: tuple[Path, dict]) -> None:
     cell = res["controller"]["no_rupture_before_ol"]["without_r"]
     assert set(cell) == {"mean", "std", "per_seed"} and len(cell["per_seed"]) == 1
     assert "paper 0.0089" in (out / "report.md").read_text()
+    # learning without r never verified, so it kept the intact run's store; with r it was deleted
+    (carried,) = res["carried_samples"]
+    assert carried > 20
+    assert f"the intact run's {carried}–{carried} samples" in (out / "report.md").read_text()
 
 
 @pytest.mark.slow

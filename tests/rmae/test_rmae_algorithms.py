@@ -167,6 +167,18 @@ def test_controller_tension_floor_at_bias(model: RmaeModel) -> None:
         assert abs(res.theta_pred_rad[0] - theta_ref) < 0.02
 
 
+def test_controller_tension_floor_is_zero_for_a_ruptured_muscle(model: RmaeModel) -> None:
+    # w4 = 0 leaves the floor alone to say where the cut wire's planned tension goes
+    params = ControlParams(tension_floor="bias", w4=0.0)
+    intact = Controller(model, 5.0, 10.0, params)
+    broken = Controller(model, 5.0, 10.0, params, r=[1, 0, 1])
+    f_cur = [30.0, 0.0, 30.0]
+    a = intact.solve([0.5], f_cur, [0.2])
+    b = broken.solve([0.5], f_cur, [0.2])
+    assert a.f_pred_n[1] > 10.0 - 3.0  # held near f_bias while intact
+    assert b.f_pred_n[1] < a.f_pred_n[1] - 3.0  # pulled down once it is cut
+
+
 def test_a_prime_substituted_start_recovers_theta_from_a_wound_up_motor(
     model: RmaeModel, rng: np.random.Generator
 ) -> None:

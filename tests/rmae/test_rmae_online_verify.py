@@ -9,6 +9,7 @@ from rmae import (
     OnlineLearner,
     OnlineParams,
     PullTest,
+    RmaeInputError,
     RmaeModel,
     Verdict,
     VerifyParams,
@@ -50,6 +51,26 @@ def test_update_rows_and_rupture_substitution(fresh: RmaeModel, rng: np.random.G
     assert np.all(rows[:, 2] == 0.0)  # f of ruptured #2 set to 0
     assert np.all(rows[-1, [0, 1, 3, 4, 6]] == 0.0)  # the zero sample, bar the substituted l_2
     assert not np.allclose(rows[:-1, 5], l[lrn.rng.integers(0, 1, 1), 1] / 100.0)
+
+
+def test_extend_store_carries_samples_without_an_update(
+    fresh: RmaeModel, rng: np.random.Generator
+) -> None:
+    first = OnlineLearner(fresh.copy())
+    theta, f, l = standin.sample(12, rng)
+    for i in range(12):
+        first.add_sample(theta[i], f[i], l[i])
+    carried = OnlineLearner(fresh)
+    assert carried.extend_store(*first.samples()) == 12
+    assert fresh.version == 0  # carrying is not learning
+    for a, b in zip(carried.samples(), first.samples(), strict=True):
+        np.testing.assert_allclose(a, b, atol=1e-6)
+    assert carried.add_sample(theta[0], f[0], l[0]).updated  # above N_thre at once
+    with pytest.raises(RmaeInputError, match="shape"):
+        carried.extend_store(theta[:, 0], f, l)
+    with pytest.raises(RmaeInputError, match="length"):
+        carried.extend_store(theta[:3], f, l)
+    assert carried.n_samples == 13
 
 
 def test_online_learning_lowers_estimation_error(
