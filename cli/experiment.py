@@ -42,15 +42,25 @@ def elbow1(
             "run's samples, as a system that never verified the rupture would)",
         ),
     ] = False,
+    a_prime_start: Annotated[
+        str,
+        typer.Option(
+            "--a-prime-start",
+            help="where A' starts its z-search: substituted (method A's substitution of the "
+            "cut muscle's f and l, as the estimator service does) or reading (the paper's)",
+        ),
+    ] = "substituted",
 ) -> None:
     """The 1-DOF protocol: both tables of the paper, detection and verification."""
     from experiments.run import run_elbow1
-    from rmae.params import ANCHORS
+    from rmae.params import A_PRIME_STARTS, ANCHORS
 
     if tension_floor not in ("zero", "bias"):
         raise typer.BadParameter("zero or bias", param_hint="--tension-floor")
     if anchor not in ANCHORS:
         raise typer.BadParameter(" or ".join(ANCHORS), param_hint="--anchor")
+    if a_prime_start not in A_PRIME_STARTS:
+        raise typer.BadParameter(" or ".join(A_PRIME_STARTS), param_hint="--a-prime-start")
     res = run_elbow1(
         out,
         seeds,
@@ -61,6 +71,7 @@ def elbow1(
         hold_mm=rupture_hold_mm,
         anchor=anchor,
         keep_store=not empty_store_without_r,
+        a_prime_start=a_prime_start,
     )
     typer.echo((out / "report.md").read_text())
     typer.echo(f"wrote {out / 'results.json'} in {res['elapsed_s']:.0f} s")

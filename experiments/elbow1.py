@@ -33,6 +33,7 @@ from rmae import (
     Controller,
     ControlParams,
     DetectParams,
+    EstimateParams,
     Estimator,
     InitParams,
     OnlineLearner,
@@ -78,6 +79,11 @@ class Config:
     anchor: str = "calibration"
     detect: DetectParams = field(default_factory=DetectParams)
     control: ControlParams = field(default_factory=ControlParams)
+    # A' from method A's substitution (the estimator service's default): from the raw reading
+    # of the cut muscle the search ends in another basin on whole stretches of motion
+    estimate: EstimateParams = field(
+        default_factory=lambda: EstimateParams(a_prime_start="substituted")
+    )
     # the ruptured #2's reading: None holds it at its value at the rupture; the paper's 1-DOF
     # run held it at a constant 100 mm
     rupture_hold_mm: float | None = None
@@ -111,6 +117,7 @@ class Elbow1:
         self.targets = random_targets(self.rig, cfg.n_targets, np.random.default_rng(seed + 1000))
         self.online = online_params(cfg, self.plant)
         self.out: dict[str, Any] = {"estimator": {}, "controller": {}, "curves": {}}
+        self.out["a_prime_start"] = cfg.estimate.a_prime_start
         self.out["anchor"] = {
             "kind": self.online.anchor_kind,
             "theta_rad": list(self.online.anchor_theta_rad),
@@ -153,11 +160,17 @@ class Elbow1:
         def err(est: np.ndarray) -> float:
             return float(np.mean(np.linalg.norm(est - th, axis=1)))
 
+        def sequential(method: str) -> np.ndarray:
+            est = Estimator(model, method, r=self.r, params=self.cfg.estimate)  # type: ignore[arg-type]
+            return np.array([est.estimate(f[k], l[k]) for k in range(len(f))])
+
         res = {"plain": err(estimate_plain(model, f, l))}
         if rupture:
-            est = Estimator(model, "A", r=self.r)
-            res["A"] = err(np.array([est.estimate(f[k], l[k]) for k in range(len(f))]))
-            res["A_prime"] = err(estimate_a_prime(model, f, l, self.r))
+            res["A"] = err(sequential("A"))
+            if self.cfg.estimate.a_prime_start == "substituted":  # needs the previous estimate
+                res["A_prime"] = err(sequential("A_prime"))
+            else:
+                res["A_prime"] = err(estimate_a_prime(model, f, l, self.r, self.cfg.estimate))
         return res
 
     def learn(
@@ -387,6 +400,7 @@ def run_seed(
     hold_mm: float | None = None,
     anchor: str = "calibration",
     keep_store: bool = True,
+    a_prime_start: str = "substituted",
 ) -> dict[str, Any]:
     cfg = Config.quick() if quick else Config()
     cfg = replace(
@@ -395,5 +409,6 @@ def run_seed(
         rupture_hold_mm=hold_mm,
         anchor=anchor,
         without_r_keeps_store=keep_store,
+        estimate=EstimateParams(a_prime_start=a_prime_start),
     )
     return Elbow1(seed, cfg).run()

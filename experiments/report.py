@@ -39,11 +39,18 @@ NOTES = """## How it was run
   |θ_est − θ_true|; the three estimators read the same frames (of the controller-without-r run).
   RMSE_control: |θ_ref − θ_true| at the end of each 0.5 s rest, mean over the 5 targets.
 - z-search: the paper's 10 γ candidates plus 3 Gauss-Newton candidates per epoch (rmae.zsearch).
+{a_prime}
 - Detection: the detector takes the learner's samples during the intact learning run (it is
   silent there), then #2 is cut (a) or its wire end comes off by 57 mm (b) half way through a
   motion; the flagged muscle gets the pull test, and (b) the L_verify re-initialisation.
 """
 CTL_METHODS = ("without_r", "with_r")
+A_PRIME_NOTES = {
+    "substituted": "- A' starts its z-search from method A's substitution (the cut muscle's f set "
+    "to 0, its l\n  predicted from the previous estimate), as the estimator service does; "
+    "`--a-prime-start reading`\n  is the paper's start from the raw readings.",
+    "reading": "- A' starts its z-search from the raw readings (the paper's start).",
+}
 ANCHOR_NOTES = {
     "none": "- Online learning: the paper's parameters; the (0, 0, 0) row is left out because "
     "elbow1's length\n  encoders read 0 near θ = 1.2 rad, so (0, 0, 0) is not a state of this "
@@ -80,6 +87,7 @@ def aggregate(seeds: list[dict[str, Any]]) -> dict[str, Any]:
     out["orderings"] = orderings(seeds)
     out["initial_training"] = [s["initial_training"] for s in seeds]
     out["anchor"] = seeds[0].get("anchor", {"kind": "none", "theta_rad": [], "l_mm": []})
+    out["a_prime_start"] = seeds[0].get("a_prime_start", "reading")
     out["carried_samples"] = [
         s["curves"].get("ol_rupture_without_r", {}).get("carried_samples", 0) for s in seeds
     ]
@@ -195,12 +203,14 @@ def _markdown(res: dict[str, Any], n: int, elapsed_s: float, quick: bool) -> str
         "",
         "Plots: learning_curve.png, control_errors.png.",
         "",
-        _notes(res["anchor"], res["carried_samples"]),
+        _notes(res),
     ]
     return "\n".join(lines) + "\n"
 
 
-def _notes(anchor: dict[str, Any], carried: list[int]) -> str:
+def _notes(res: dict[str, Any]) -> str:
+    anchor, carried = res["anchor"], res["carried_samples"]
+
     def mm(values: list[float], unit: str) -> str:
         return "(" + ", ".join(f"{v:.2f}" for v in values) + f") {unit}"
 
@@ -215,7 +225,8 @@ def _notes(anchor: dict[str, Any], carried: list[int]) -> str:
         )
     else:
         store = "- Learning with #2 ruptured: with and without r, each from an empty store."
-    return NOTES.format(anchor=line, store=store)
+    start = A_PRIME_NOTES[res["a_prime_start"]]
+    return NOTES.format(anchor=line, store=store, a_prime=start)
 
 
 def _plots(out_dir: Path, seeds: list[dict[str, Any]]) -> None:

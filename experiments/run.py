@@ -11,7 +11,7 @@ from experiments.elbow1 import run_seed
 from experiments.report import write_report
 
 
-def _one(args: tuple[int, bool, str, float | None, str, bool]) -> dict[str, Any]:
+def _one(args: tuple[int, bool, str, float | None, str, bool, str]) -> dict[str, Any]:
     from rmae import blas_threads
 
     blas_threads(1)
@@ -28,9 +28,12 @@ def run_elbow1(
     hold_mm: float | None = None,
     anchor: str = "calibration",
     keep_store: bool = True,
+    a_prime_start: str = "substituted",
 ) -> dict[str, Any]:
     t0 = time.perf_counter()
-    args = [(s, quick, tension_floor, hold_mm, anchor, keep_store) for s in range(seeds)]
+    args = [
+        (s, quick, tension_floor, hold_mm, anchor, keep_store, a_prime_start) for s in range(seeds)
+    ]
     results: list[dict[str, Any]] = []
     if jobs > 1:
         with ProcessPoolExecutor(max_workers=jobs) as pool:

@@ -35,6 +35,9 @@ class InitParams:
     weights: PartWeights = PartWeights()
 
 
+# where method A' starts its z-search (EstimateParams.a_prime_start)
+A_PRIME_STARTS = ("reading", "substituted")
+
 # the extra row of every online update (OnlineParams.anchor)
 ANCHORS = ("zero", "none", "calibration")
 
@@ -146,7 +149,7 @@ class EstimateParams:
     a_prime_start: str = "reading"
 
     def __post_init__(self) -> None:
-        if self.a_prime_start not in ("reading", "substituted"):
+        if self.a_prime_start not in A_PRIME_STARTS:
             raise ValueError(
                 f"a_prime_start must be 'reading' or 'substituted', got {self.a_prime_start!r}"
             )

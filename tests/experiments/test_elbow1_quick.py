@@ -39,7 +39,9 @@ def test_files_and_structure(results: tuple[Path, dict]) -> None:
     # learning without r never verified, so it kept the intact run's store; with r it was deleted
     (carried,) = res["carried_samples"]
     assert carried > 20
-    assert f"the intact run's {carried}–{carried} samples" in (out / "report.md").read_text()
+    report = (out / "report.md").read_text()
+    assert f"the intact run's {carried}–{carried} samples" in report
+    assert res["a_prime_start"] == "substituted" and "A's substitution" in report
 
 
 @pytest.mark.slow
