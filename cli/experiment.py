@@ -17,7 +17,12 @@ def elbow1(
     quick: Annotated[bool, typer.Option("--quick", help="shorter runs (1-2 min per seed)")] = False,
     jobs: Annotated[int, typer.Option("--jobs", min=1, help="seeds run in parallel")] = 2,
     tension_floor: Annotated[
-        str, typer.Option("--tension-floor", help="controller tension term: zero (paper) or bias")
+        str,
+        typer.Option(
+            "--tension-floor",
+            help="tensions below f_bias: zero (the paper's w1‖f‖), bias (w1‖f − f_bias‖) or "
+            "command (the paper's loss, l_ref sent for at least f_bias)",
+        ),
     ] = "zero",
     rupture_hold_mm: Annotated[
         float | None,
@@ -53,10 +58,10 @@ def elbow1(
 ) -> None:
     """The 1-DOF protocol: both tables of the paper, detection and verification."""
     from experiments.run import run_elbow1
-    from rmae.params import A_PRIME_STARTS, ANCHORS
+    from rmae.params import A_PRIME_STARTS, ANCHORS, TENSION_FLOORS
 
-    if tension_floor not in ("zero", "bias"):
-        raise typer.BadParameter("zero or bias", param_hint="--tension-floor")
+    if tension_floor not in TENSION_FLOORS:
+        raise typer.BadParameter(" or ".join(TENSION_FLOORS), param_hint="--tension-floor")
     if anchor not in ANCHORS:
         raise typer.BadParameter(" or ".join(ANCHORS), param_hint="--anchor")
     if a_prime_start not in A_PRIME_STARTS:

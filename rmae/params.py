@@ -35,6 +35,9 @@ class InitParams:
     weights: PartWeights = PartWeights()
 
 
+# how the controller treats tensions below f_bias (ControlParams.tension_floor)
+TENSION_FLOORS = ("zero", "bias", "command")
+
 # where method A' starts its z-search (EstimateParams.a_prime_start)
 A_PRIME_STARTS = ("reading", "substituted")
 
@@ -131,8 +134,16 @@ class ControlParams:
     # "zero": w1‖f‖ as in the paper; "bias": w1‖f − f_bias‖. Stiffness control never holds less
     # than f_bias, and once online learning has only seen f ≥ f_bias the network extrapolates
     # ‖f‖ → 0 into negative tensions (elbow1: −7 N planned for #3, the arm stops 0.23 rad short).
+    # "command": the paper's w1‖f‖, but l_ref = l_pred + l_comp(max(f_pred, f_bias)): a planned
+    # tension below what the stiffness control can hold is sent as f_bias, not as slack.
     tension_floor: str = "zero"
     search: ZSearchParams = ZSEARCH_DEFAULT
+
+    def __post_init__(self) -> None:
+        if self.tension_floor not in TENSION_FLOORS:
+            raise ValueError(
+                f"tension_floor must be one of {TENSION_FLOORS}, got {self.tension_floor!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -178,6 +189,9 @@ class VerifyParams:
     dl_thre_mm: float = 30.0
     dl_max_mm: float = 100.0
     settle_frames: int = 100  # frames to wait for the tension rise before calling it (a)
+    # after the flagged muscles, the other intact muscles with d_j > backup_ratio · C at the
+    # alarm are tested too, until one reads (a) or (b) (rmae.verifier.verification_order)
+    backup_ratio: float = 1.0
     w8: float = 1.0
     w9: float = 1.0
     w10: float = 1.0
