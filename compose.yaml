@@ -134,6 +134,7 @@ services:
       test: ["CMD", "python", "-m", "services.runtime.health", "verifier"]
     environment:
       <<: *env
+      RMAE_VERIFIER_BACKUP_RATIO: ${RMAE_VERIFIER_BACKUP_RATIO:-0.5}
 
 volumes:
   model-store-data: {}

@@ -88,17 +88,26 @@ class PullTest:
 
 
 def verification_order(
-    d: object, flagged: list[int], r: object, c_thre: float, cleared: set[int] | frozenset[int]
+    d: object,
+    flagged: list[int],
+    r: object,
+    c_thre: float,
+    cleared: set[int] | frozenset[int],
+    backup_ratio: float = 1.0,
 ) -> tuple[list[int], list[int]]:
     """Which muscles (0-based) an alarm sends to the pull test: (to test, backups).
 
-    The flagged muscles come first. The other intact muscles over ``c_thre`` are backups, most
-    anomalous first, to be tested only until one reads (a) or (b): with few muscles one broken
-    muscle drags its synergists' reconstruction over the threshold too, and the detector's
-    isolation may pick a working synergist. Muscles in ``cleared`` (just found working) are not
-    tested again; if every flagged muscle is cleared, the most anomalous other intact muscle is
-    tested instead, since the alarm that persists is not theirs.
+    The flagged muscles come first. The other intact muscles over ``backup_ratio · c_thre`` are
+    backups, most anomalous first, to be tested only until one reads (a) or (b): with few
+    muscles one broken muscle drags its synergists' reconstruction up with its own, and the
+    working synergist may cross the threshold first (elbow1, #2's end off: d = (30.5, 29.5,
+    4.1), #1 flagged, and the alarm need not come back once #1 reads (c)). Muscles in
+    ``cleared`` (just found working) are not tested again; if every flagged muscle is cleared,
+    the most anomalous other intact muscle is tested instead, since the alarm that persists is
+    not theirs.
     """
+    if not 0.0 < backup_ratio <= 1.0:
+        raise RmaeInputError(f"backup_ratio must be in (0, 1], got {backup_ratio}")
     dd = np.asarray(d, dtype=np.float64)
     rr = validate.rupture(r, dd.shape[0])
     ranked = [int(j) for j in np.argsort(-dd, kind="stable") if rr[j] > 0 and int(j) not in cleared]
@@ -106,7 +115,7 @@ def verification_order(
     if not todo:
         flagged_intact = [j for j in flagged if rr[j] > 0]
         return (ranked[:1] if flagged_intact else []), []
-    return todo, [j for j in ranked if dd[j] > c_thre and j not in todo]
+    return todo, [j for j in ranked if dd[j] > backup_ratio * c_thre and j not in todo]
 
 
 class PlantLike(Protocol):

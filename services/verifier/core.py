@@ -13,7 +13,8 @@ robot into its anomaly model and falls silent. Instead, an alarm that names only
 working within ``recheck_s`` is put on the most anomalous intact muscle not yet cleared.
 
 Backups (beyond the paper, which tests every muscle with d_j > C): the detector's isolation flags
-the one muscle whose exclusion best explains the frame, but the others over C are muscles with an
+the one muscle whose exclusion best explains the frame, but the others near C (over
+``VerifyParams.backup_ratio`` · C, the service's ``backup_ratio`` setting) are muscles with an
 anomaly too. They are queued after the flagged ones as backups, most anomalous first, and tested
 only while no break has been found: once a muscle reads (a) or (b) it explains the alarm, and a
 working synergist dragged along is not pulled. If the flagged muscle is a working synergist, its
@@ -63,7 +64,7 @@ class VerifierCore:
     model: RmaeModel | None = None
     last_l_ref_mm: np.ndarray | None = None
     queue: list[int] = field(default_factory=list)  # muscle numbers still to test
-    backups: set[int] = field(default_factory=set)  # queued only because d_j > C
+    backups: set[int] = field(default_factory=set)  # queued only as near C (backup_ratio)
     test: PullTest | None = None
     hold_mm: np.ndarray | None = None
     phase: Literal["idle", "acquiring", "testing"] = "idle"
@@ -112,6 +113,7 @@ class VerifierCore:
             self.state.r,
             report.threshold,
             {idx(n) for n in recent},
+            self.params.backup_ratio,
         )
         if not todo:
             return []  # nothing intact flagged

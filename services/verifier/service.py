@@ -19,6 +19,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from dataclasses import replace
 from typing import Any
 
 from pydantic import Field
@@ -51,6 +52,13 @@ class VerifierSettings(ServiceSettings):
     fresh_wait_s: float = Field(
         1.0, gt=0.0, description="wait for the first frame (and command) of a verification [s]"
     )
+    backup_ratio: float = Field(
+        0.5,
+        gt=0.0,
+        le=1.0,
+        description="muscles with d_j over this fraction of C at the alarm are tested after the "
+        "flagged ones until one reads (a) or (b)",
+    )
 
 
 class NoFreshDataError(RuntimeError):
@@ -74,6 +82,7 @@ class VerifierService(ServiceBase):
 
     def setup(self) -> None:
         self.core = VerifierCore.for_spec(wait_spec(self, SPEC_WAIT_S))
+        self.core.params = replace(self.core.params, backup_ratio=self.vs.backup_ratio)
         r = self.robot
         self.state_out = self.latched(keys.rupture(r), RuptureState)
         self.cmd_out = self.publisher(keys.command(r), LengthCommand)

@@ -148,6 +148,12 @@ def test_verification_order_flagged_first_then_the_others_over_threshold():
     assert verification_order([30.27, 30.04, 11.7], [0], [1, 1, 1], 30.0, set()) == ([0], [1])
     # a ruptured muscle is never tested again, nor a backup under C
     assert verification_order([99.0, 50.0, 40.0], [0], [1, 0, 1], 30.0, set()) == ([0], [2])
+    # backups from a fraction of C: #2 just under C joins, #3 far under does not
+    d = [30.5, 29.5, 4.1]
+    assert verification_order(d, [0], [1, 1, 1], 30.0, set()) == ([0], [])
+    assert verification_order(d, [0], [1, 1, 1], 30.0, set(), backup_ratio=0.5) == ([0], [1])
+    with pytest.raises(RmaeInputError, match="backup_ratio"):
+        verification_order(d, [0], [1, 1, 1], 30.0, set(), backup_ratio=0.0)
     assert verification_order([99.0, 20.0, 10.0], [0], [1, 1, 1], 30.0, set()) == ([0], [])
 
 

@@ -101,9 +101,11 @@ def test_manual_verify_takes_authority_classifies_and_hands_back():
 
 
 def _msgs_in_steady(svc, for_s: float = 0.3) -> bool:
+    """Not following the gateway's ~100 frames/s: at most a stray message or two (the echo of a
+    latched rupture state, a late reject) in ``for_s``, where frames would bring ~30."""
     before = svc.counters.snapshot()["msgs_in"]
     time.sleep(for_s)
-    return svc.counters.snapshot()["msgs_in"] == before
+    return svc.counters.snapshot()["msgs_in"] - before <= 2
 
 
 def test_no_fresh_frame_abandons_the_verification_with_a_named_error():

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -30,9 +32,10 @@ def _gateway(spec):
     return g, cmd
 
 
-def _run(spec, kind: str | None, d=(0.0, 99.0, 0.0), flagged=(2,)):
+def _run(spec, kind: str | None, d=(0.0, 99.0, 0.0), flagged=(2,), backup_ratio=1.0):
     gw, cmd = _gateway(spec)
     core = VerifierCore.for_spec(spec)
+    core.params = replace(core.params, backup_ratio=backup_ratio)
     model = RmaeModel.new(spec.name, spec.D, spec.M)
     core.model = model
     core.on_command(cmd)
@@ -137,6 +140,18 @@ def test_a_break_found_first_skips_the_backups(spec):
     """#2 flagged and found (a): #1, over C only because #2 drags it along, is not pulled."""
     core, _, _ = _run(spec, "a", d=(35.0, 99.0, 0.0), flagged=(2,))
     assert core.verdicts == {2: "a"}
+
+
+def test_a_broken_muscle_just_under_threshold_is_a_backup_below_the_ratio(spec):
+    """#2 broken, #1 dragged just over C and flagged, #2 just under (a system run of elbow1's
+    (b): d = (30.5, 29.5, 4.1)): #2 is tested after #1's (c) only where the backups reach under
+    C, and the alarm need not come back on its own."""
+    d = (30.5, 29.5, 4.1)
+    core, _, _ = _run(spec, "a", d=d, flagged=(1,))
+    assert core.verdicts == {1: "c"}
+    core, done, _ = _run(spec, "a", d=d, flagged=(1,), backup_ratio=0.5)
+    assert core.verdicts == {1: "c", 2: "a"}
+    assert [a.state.r for a in done if a.kind == "publish"] == [[1, 0, 1]]
 
 
 def test_no_break_tests_every_muscle_over_threshold(spec):
