@@ -20,8 +20,7 @@ def elbow1(
         str,
         typer.Option(
             "--tension-floor",
-            help="tensions below f_bias: zero (the paper's w1‖f‖), bias (w1‖f − f_bias‖) or "
-            "command (the paper's loss, l_ref sent for at least f_bias)",
+            help="the controller's tension term: zero (the paper's w1‖f‖) or bias (w1‖f − f_bias‖)",
         ),
     ] = "zero",
     rupture_hold_mm: Annotated[

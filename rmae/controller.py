@@ -68,7 +68,7 @@ class Controller:
         """Target of the tension term: 0 (the paper) or f_bias, the lowest tension the
         stiffness control holds (f_send = f_bias + max(0, ·) never goes below it); a ruptured
         muscle holds nothing, so its floor is 0 either way."""
-        if self.params.tension_floor != "bias":
+        if self.params.tension_floor == "zero":
             return None
         floor = np.float32(self.f_bias_n * units.F_NET_PER_N) * r.astype(np.float32)
         return np.broadcast_to(floor, (P, self.model.M)).copy()
@@ -101,10 +101,7 @@ class Controller:
         tau_loss = (tau * units.TORQUE_LOSS_PER_NM).astype(np.float32)
         res = search(net, z0, self.terms(th, f, tau_loss, rr), self.params.search)
         th_p, f_p, l_p = units.state_from_net(*net.split(res.out))
-        f_cmd = f_p
-        if self.params.tension_floor == "command":
-            f_cmd = np.maximum(f_p, self.f_bias_n)
-        l_ref = l_p - (f_cmd - self.f_bias_n) / self.k_stiff_n_per_mm
+        l_ref = l_p - (f_p - self.f_bias_n) / self.k_stiff_n_per_mm
         out = ControlResult(
             l_ref, th_p, f_p, l_p, res.loss.astype(np.float64), res.loss_start.astype(np.float64)
         )

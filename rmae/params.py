@@ -36,7 +36,7 @@ class InitParams:
 
 
 # how the controller treats tensions below f_bias (ControlParams.tension_floor)
-TENSION_FLOORS = ("zero", "bias", "command")
+TENSION_FLOORS = ("zero", "bias")
 
 # where method A' starts its z-search (EstimateParams.a_prime_start)
 A_PRIME_STARTS = ("reading", "substituted")
@@ -134,8 +134,6 @@ class ControlParams:
     # "zero": w1‖f‖ as in the paper; "bias": w1‖f − f_bias‖. Stiffness control never holds less
     # than f_bias, and once online learning has only seen f ≥ f_bias the network extrapolates
     # ‖f‖ → 0 into negative tensions (elbow1: −7 N planned for #3, the arm stops 0.23 rad short).
-    # "command": the paper's w1‖f‖, but l_ref = l_pred + l_comp(max(f_pred, f_bias)): a planned
-    # tension below what the stiffness control can hold is sent as f_bias, not as slack.
     tension_floor: str = "zero"
     search: ZSearchParams = ZSEARCH_DEFAULT
 

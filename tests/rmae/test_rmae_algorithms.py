@@ -179,17 +179,7 @@ def test_controller_tension_floor_is_zero_for_a_ruptured_muscle(model: RmaeModel
     assert b.f_pred_n[1] < a.f_pred_n[1] - 3.0  # pulled down once it is cut
 
 
-def test_controller_sends_at_least_f_bias_with_the_command_floor(model: RmaeModel) -> None:
-    paper = Controller(model, 5.0, 2.0)
-    sent = Controller(model, 5.0, 2.0, ControlParams(tension_floor="command"))
-    a = paper.solve([0.5], [30.0, 30.0, 30.0], [0.2])
-    b = sent.solve([0.5], [30.0, 30.0, 30.0], [0.2])
-    np.testing.assert_allclose(b.f_pred_n, a.f_pred_n)  # the same z-search
-    low = a.f_pred_n < 2.0
-    assert low.any() and (~low).any(), a.f_pred_n  # the case this test is about
-    np.testing.assert_allclose(b.l_ref_mm[low], a.l_pred_mm[low], atol=1e-4)  # held at f_bias
-    np.testing.assert_allclose(b.l_ref_mm[~low], a.l_ref_mm[~low], atol=1e-4)
-    assert np.all(a.l_ref_mm[low] > a.l_pred_mm[low])  # the paper's l_comp sends slack there
+def test_controller_refuses_an_unknown_tension_floor() -> None:
     with pytest.raises(ValueError, match="tension_floor"):
         ControlParams(tension_floor="none")
 
