@@ -172,7 +172,7 @@ def test_rupture_b_classified_and_offset_reinitialised(tmp_path, elbow1_update):
     spec = load_robot("elbow1")
     # the rupture at 150 s, after ~135 s of learning, not the earliest moment the detector is
     # ready (~63 s): from the coarser model the end coming off stayed under C on every frame in
-    # 3 of 14 runs (60 or 80 mm) while the learner and the detector took in the broken robot's
+    # 3 of 15 runs (60 or 80 mm) while the learner and the detector took in the broken robot's
     # samples; at 150 s 4 of 4 runs on a loaded machine flagged it within 0.8 s
     plan = build_plan(spec, RuptureSpec(2, "b", at_s=150.0), seed=2, relearn_s=3.0)
     with _launch(tmp_path, elbow1_update) as up:
