@@ -108,17 +108,12 @@ class OnlineLearner:
         learner) without an update: a store carried over, as a learner that never heard of a
         rupture would keep it. Returns the number of samples now held."""
         D, M = self.model.D, self.model.M
-        parts = []
-        for name, a, n in (("theta_rad", theta_rad, D), ("f_n", f_n, M), ("l_mm", l_mm, M)):
-            arr = np.asarray(a, dtype=float)
-            if arr.ndim != 2 or arr.shape[1] != n:
-                raise RmaeInputError(
-                    f"extend_store: {name} must have shape (k, {n}), got {arr.shape}"
-                )
-            parts.append(arr)
-        if not parts[0].shape[0] == parts[1].shape[0] == parts[2].shape[0]:
+        th, _ = validate.batch("extend_store: theta_rad", theta_rad, D)
+        f, _ = validate.batch("extend_store: f_n", f_n, M)
+        l, _ = validate.batch("extend_store: l_mm", l_mm, M)
+        if not th.shape[0] == f.shape[0] == l.shape[0]:
             raise RmaeInputError("extend_store: theta_rad, f_n and l_mm differ in length")
-        rows = [self._row(th, f, l) for th, f, l in zip(*parts, strict=True)]
+        rows = np.concatenate((units.theta_to_net(th), units.f_to_net(f), units.l_to_net(l)), 1)
         self._data.extend(rows)
         del self._data[: max(0, len(self._data) - self.params.max_samples)]
         return len(self._data)

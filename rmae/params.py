@@ -160,7 +160,7 @@ class EstimateParams:
     def __post_init__(self) -> None:
         if self.a_prime_start not in A_PRIME_STARTS:
             raise ValueError(
-                f"a_prime_start must be 'reading' or 'substituted', got {self.a_prime_start!r}"
+                f"a_prime_start must be one of {A_PRIME_STARTS}, got {self.a_prime_start!r}"
             )
 
 
