@@ -80,8 +80,10 @@ class VerifierCore:
     counts: Counter[str] = field(default_factory=Counter)
 
     @classmethod
-    def for_spec(cls, spec: RobotSpec) -> VerifierCore:
-        return cls(spec, VerifyParams.from_control(spec.control), RuptureState.all_intact(spec))
+    def for_spec(cls, spec: RobotSpec, **overrides: object) -> VerifierCore:
+        """The core for ``spec``'s thresholds; ``overrides`` are further VerifyParams fields."""
+        params = VerifyParams.from_control(spec.control, **overrides)
+        return cls(spec, params, RuptureState.all_intact(spec))
 
     @property
     def busy(self) -> bool:

@@ -19,7 +19,6 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from dataclasses import replace
 from typing import Any
 
 from pydantic import Field
@@ -81,8 +80,8 @@ class VerifierService(ServiceBase):
         self._fresh_command = threading.Event()
 
     def setup(self) -> None:
-        self.core = VerifierCore.for_spec(wait_spec(self, SPEC_WAIT_S))
-        self.core.params = replace(self.core.params, backup_ratio=self.vs.backup_ratio)
+        spec = wait_spec(self, SPEC_WAIT_S)
+        self.core = VerifierCore.for_spec(spec, backup_ratio=self.vs.backup_ratio)
         r = self.robot
         self.state_out = self.latched(keys.rupture(r), RuptureState)
         self.cmd_out = self.publisher(keys.command(r), LengthCommand)
