@@ -94,6 +94,7 @@ services:
       test: ["CMD", "python", "-m", "services.runtime.health", "learner"]
     environment:
       <<: *env
+      RMAE_LEARNER_CHECK_WAIT_S: ${RMAE_LEARNER_CHECK_WAIT_S:-5.0}
 
   controller:
     <<: *service

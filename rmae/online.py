@@ -51,6 +51,7 @@ class OnlineLearner:
         self._grad = np.empty(model.net.flat.size, dtype=F32)
         self.paused = False
         self._data: list[np.ndarray] = []  # rows (θ, f, l) in network units
+        self._last: np.ndarray | None = None  # the latest candidate, stored or not yet
         self._window: deque[np.ndarray] = deque(maxlen=params.still_frames)
         self._w = np.array([params.weights.w_theta, params.weights.w_f, params.weights.w_l], F32)
         self._anchor = self._anchor_row(params)
@@ -80,6 +81,7 @@ class OnlineLearner:
         """Drops every accumulated sample (rupture protocol); the model is kept."""
         self._data.clear()
         self._window.clear()
+        self._last = None
 
     def pause(self) -> None:
         self.paused = True
@@ -90,9 +92,25 @@ class OnlineLearner:
     # ----------------------------------------------------------------- frames
     def observe(self, theta_rad: object, f_n: object, l_mm: object) -> ObserveResult:
         """Feed one sensor frame; takes a sample and updates when the rule says so."""
+        row = self.select(theta_rad, f_n, l_mm)
+        return ObserveResult() if row is None else self._take(row)
+
+    def select(self, theta_rad: object, f_n: object, l_mm: object) -> np.ndarray | None:
+        """Feed one sensor frame; the sample row the rule picks from it, not yet stored.
+
+        ``commit`` stores it, e.g. once the frame was checked for anomalies. The next candidate
+        must be far enough from this one whether it was committed or not.
+        """
         row = self._row(theta_rad, f_n, l_mm)
         self._window.append(row)
         if self.paused or not self._stationary() or not self._far(row):
+            return None
+        self._last = row
+        return row
+
+    def commit(self, row: np.ndarray) -> ObserveResult:
+        """Store a row ``select`` picked, and update as usual (nothing while paused)."""
+        if self.paused:
             return ObserveResult()
         return self._take(row)
 
@@ -101,6 +119,7 @@ class OnlineLearner:
         row = self._row(theta_rad, f_n, l_mm)
         if self.paused:
             return ObserveResult()
+        self._last = row
         return self._take(row)
 
     def extend_store(self, theta_rad: object, f_n: object, l_mm: object) -> int:
@@ -116,6 +135,7 @@ class OnlineLearner:
         rows = np.concatenate((units.theta_to_net(th), units.f_to_net(f), units.l_to_net(l)), 1)
         self._data.extend(rows)
         del self._data[: max(0, len(self._data) - self.params.max_samples)]
+        self._last = None
         return len(self._data)
 
     def _row(self, theta_rad: object, f_n: object, l_mm: object) -> np.ndarray:
@@ -158,10 +178,10 @@ class OnlineLearner:
         return bool(dth < p.still_theta_rad and dl < p.still_l_mm)
 
     def _far(self, row: np.ndarray) -> bool:
-        if not self._data:
+        last = self._last if self._last is not None else (self._data[-1] if self._data else None)
+        if last is None:
             return True
         p, D, M = self.params, self.model.D, self.model.M
-        last = self._data[-1]
         dth = np.abs(row[:D] - last[:D]).max() / units.THETA_NET_PER_RAD
         df = np.abs(row[D : D + M] - last[D : D + M]).max() / units.F_NET_PER_N
         return bool(dth > p.theta_thre_rad or df > p.f_thre_n)

@@ -1,15 +1,20 @@
 """The learner's core: online learning from sensor frames, and what pauses or resets it.
 
-It owns the one model every other service follows; ``on_frame`` returns True when an update
-changed it (the shell then publishes it, so versions only grow). An anomaly pauses learning; a
-new rupture state resumes it, switching to L'_online with the new r, and a new (a) or (b) first
-drops every accumulated sample (they describe a robot that no longer exists).
+It owns the one model every other service follows; ``on_frame`` and ``on_anomaly`` return True
+when an update changed it (the shell then publishes it, so versions only grow). A sample the rule
+picks waits for the detector's report on its frame: stored once that report is clean, dropped if
+it flags (check, then learn, as in the paper; a broken robot's frames must not reach the model
+before the detector has looked at them). An anomaly pauses learning; a new rupture state resumes
+it, switching to L'_online with the new r, and a new (a) or (b) first drops every accumulated
+sample (they describe a robot that no longer exists).
 """
 
 from __future__ import annotations
 
 import logging
+import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -37,6 +42,12 @@ class LearnerCore:
     # (t_ns, learning allowed) of recent targets: targets marked "evaluation" hold learning off,
     # as the paper's evaluation runs do
     target_modes: list[tuple[int, bool]] = field(default_factory=list)
+    # how long [s] a sample waits for the detector's report on its frame before it is stored
+    # unchecked (no detector running, or one far behind); 0 stores it at once
+    check_wait_s: float = 5.0
+    clock: Callable[[], float] = time.monotonic
+    pending: list[tuple[int, float, np.ndarray]] = field(default_factory=list)  # seq, since, row
+    checked_seq: int = -1  # the latest frame the detector reported clean
 
     @property
     def model(self) -> RmaeModel | None:
@@ -55,12 +66,39 @@ class LearnerCore:
                 self.learner.set_rupture(np.asarray(r, dtype=np.float32))
         return model
 
-    def on_anomaly(self, report: AnomalyReport) -> None:
-        if report.flagged and self.learner is not None and not self.learner.paused:
+    def on_anomaly(self, report: AnomalyReport) -> bool:
+        """A flag pauses learning and drops the waiting samples; a clean report stores those up
+        to its frame. Reports come in frame order, so a clean one vouches for earlier frames."""
+        if not report.flagged:
+            # a frame counter that went back is a restarted gateway: its count starts anew
+            self.checked_seq = report.answers_seq
+            return self._commit(lambda seq, _since: seq <= report.answers_seq, "samples")
+        if self.pending:
+            self.counts["samples_dropped"] += len(self.pending)
+            self.pending.clear()
+        if self.learner is not None and not self.learner.paused:
             self.learner.pause()
             self.paused_at_s = report.t_ns * 1e-9
             self.counts["pauses"] += 1
             log.info("anomaly on %s: online learning paused", report.flagged)
+        return False
+
+    def _commit(self, ready: Callable[[int, float], bool], kind: str) -> bool:
+        """Store the waiting samples ``ready`` picks, in frame order; True if one updated."""
+        lrn, keep, updated = self.learner, [], False
+        for seq, since, row in self.pending:
+            if lrn is None or not ready(seq, since):
+                keep.append((seq, since, row))
+                continue
+            res = lrn.commit(row)
+            if res.taken:
+                self.counts[kind] += 1
+            if res.updated:
+                self.counts["updates"] += 1
+                self.last_loss = res.loss
+                updated = True
+        self.pending = keep
+        return updated
 
     def on_rupture(self, state: RuptureState) -> bool:
         if self.state is not None and state.version <= self.state.version:
@@ -70,6 +108,7 @@ class LearnerCore:
         if self.learner is not None:
             if broke:
                 self.learner.reset()
+                self.pending.clear()
                 self.counts["resets"] += 1
             self.learner.set_rupture(np.asarray(state.r, dtype=np.float32))
             self.learner.resume()
@@ -106,19 +145,29 @@ class LearnerCore:
             lrn.resume()
             self.paused_at_s = None
             self.counts["verify_timeouts"] += 1
-        res = lrn.observe(frame.theta_rad, frame.tension_n, frame.length_mm)
-        if res.taken:
-            self.counts["samples"] += 1
-        if res.updated:
-            self.counts["updates"] += 1
-            self.last_loss = res.loss
-        return res.updated
+        row = lrn.select(frame.theta_rad, frame.tension_n, frame.length_mm)
+        now = self.clock()
+        if row is not None:
+            self.pending.append((frame.seq, now, row))
+        checked = self.checked_seq
+        updated = self._commit(
+            lambda seq, _since: self.check_wait_s <= 0 or seq <= checked, "samples"
+        )
+        stale = now - self.check_wait_s
+        if any(since < stale for _seq, since, _row in self.pending):
+            if not self.counts["samples_unchecked"]:
+                log.warning(
+                    "no anomaly report %.1f s after a sample: stored unchecked", self.check_wait_s
+                )
+            updated |= self._commit(lambda _seq, since: since < stale, "samples_unchecked")
+        return updated
 
     def detail(self) -> dict[str, object]:
         lrn = self.learner
         return {
             "paused": bool(lrn is not None and lrn.paused),
             "n_samples": 0 if lrn is None else lrn.n_samples,
+            "samples_waiting": len(self.pending),
             "anchor": self.params.anchor_kind,
             "rupture_aware": bool(lrn is not None and not lrn.r.all()),
             "last_loss": self.last_loss,

@@ -2,8 +2,9 @@
 
 At start it asks the model-store for the latest model; if there is none it trains the initial
 model from the geometric model (progress on its status) and publishes it as version 1. Then it
-learns online from sensor frames and publishes every update with the next version. It pauses on
-an anomaly and, on a new rupture state, drops its data and switches to L'_online.
+learns online from sensor frames, each sample once the detector reported its frame clean, and
+publishes every update with the next version. It pauses on an anomaly and, on a new rupture
+state, drops its data and switches to L'_online.
 """
 
 from __future__ import annotations
@@ -52,6 +53,9 @@ class LearnerSettings(ServiceSettings):
     store_wait_s: float = Field(3.0, ge=0.0, description="how long to ask the model-store [s]")
     online_n_thre: int = Field(10, ge=1, description="N_online_thre")
     verify_timeout_s: float = Field(15.0, gt=0.0, description="resume without a verdict [s]")
+    check_wait_s: float = Field(
+        5.0, ge=0.0, description="a sample waits this long for its anomaly report [s]; 0: none"
+    )
     # The extra row of every online update. The paper's (0, 0, 0) row is its robot's calibration
     # state (encoders zeroed at θ = 0 with slack wires); the shipped descriptions zero them at
     # the nominal posture under f_bias, where (0, 0, 0) contradicts the data (online learning then
@@ -97,7 +101,12 @@ class LearnerService(ServiceBase):
             n_data=min(OnlineParams().n_data, self.ls.online_n_thre),
             **anchor_params(spec, self.ls.online_anchor),
         )
-        self.core = LearnerCore(spec, params, verify_timeout_s=self.ls.verify_timeout_s)
+        self.core = LearnerCore(
+            spec,
+            params,
+            verify_timeout_s=self.ls.verify_timeout_s,
+            check_wait_s=self.ls.check_wait_s,
+        )
         r = self.robot
         self.out = self.latched(keys.model(r), ModelUpdate)
         follow(self, None, self.on_rupture)
@@ -198,7 +207,8 @@ class LearnerService(ServiceBase):
     def on_anomaly(self, report: AnomalyReport) -> None:
         with self.lock:
             assert self.core is not None
-            self.core.on_anomaly(report)
+            if self.core.on_anomaly(report):
+                self._publish(report.t_ns)
 
     def on_rupture(self, state: RuptureState) -> None:
         with self.lock:
@@ -209,10 +219,13 @@ class LearnerService(ServiceBase):
         with self.lock:
             assert self.core is not None
             if self.core.on_frame(frame):
-                model = self.core.model
-                assert model is not None
-                self.out.put(encode_model(model, frame.t_ns, "online"))
-                self.model_version = model.version
+                self._publish(frame.t_ns)
+
+    def _publish(self, t_ns: int) -> None:
+        """Publish the core's updated model (the caller holds the lock)."""
+        assert self.core is not None and self.core.model is not None
+        self.out.put(encode_model(self.core.model, t_ns, "online"))
+        self.model_version = self.core.model.version
 
     def status_detail(self) -> dict[str, Any]:
         core = {} if self.core is None else self.core.detail()

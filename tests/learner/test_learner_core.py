@@ -11,24 +11,42 @@ from tests.system.busutil import frame, rupture
 SPEC = load_robot("elbow1")
 
 
-def test_updates_pause_and_reset():
-    core = LearnerCore(SPEC)
+def _core(**kw) -> LearnerCore:
+    core = LearnerCore(SPEC, **kw)
     m = RmaeModel.new(SPEC.name, SPEC.D, SPEC.M)
     m.version = 1
     core.set_model(m)
+    return core
+
+
+def _report(seq: int, flagged: list[int] | None = None) -> AnomalyReport:
+    d = [50.0 if flagged else 0.0] * SPEC.M
+    return AnomalyReport(
+        answers_seq=seq, t_ns=seq * 10_000_000, d=d, flagged=flagged or [], threshold=30.0
+    )
+
+
+def _hold(core: LearnerCore, seq: int, theta: float, f: float, n: int = 25) -> int:
+    """``n`` still frames at one posture; returns the next seq."""
+    for _ in range(n):
+        core.on_frame(frame(SPEC, seq, theta=theta, f=f))
+        seq += 1
+    return seq
+
+
+def test_updates_pause_and_reset():
+    core = _core()
     seq, versions = 0, []
     for k in range(14):
         for _ in range(25):
             if core.on_frame(frame(SPEC, seq, theta=0.2 + 0.15 * k, f=20.0 + k)):
                 versions.append(core.model.version)
+            if core.on_anomaly(_report(seq)):  # the detector answers every frame
+                versions.append(core.model.version)
             seq += 1
     assert core.detail()["n_samples"] == 14
     assert versions == list(range(2, 2 + len(versions))) and len(versions) == 14 - 10
-    core.on_anomaly(
-        AnomalyReport(
-            answers_seq=1, t_ns=seq * 10_000_000, d=[0.0, 50.0, 0.0], flagged=[2], threshold=30.0
-        )
-    )
+    core.on_anomaly(_report(seq, flagged=[2]))
     assert core.detail()["paused"]
     assert not any(core.on_frame(frame(SPEC, seq + i, theta=2.3, f=90.0)) for i in range(30))
     assert core.on_rupture(rupture(SPEC, 1, broken=2))
@@ -36,11 +54,47 @@ def test_updates_pause_and_reset():
     assert not d["paused"] and d["n_samples"] == 0 and d["rupture_aware"]
 
 
+def test_a_sample_waits_for_its_frame_s_report():
+    now = [0.0]
+    core = _core(clock=lambda: now[0])
+    seq = _hold(core, 0, theta=0.5, f=20.0)
+    assert core.detail()["samples_waiting"] == 1 and core.detail()["n_samples"] == 0
+    core.on_anomaly(_report(3))  # a clean report on an earlier frame vouches for nothing later
+    assert core.detail()["n_samples"] == 0
+    core.on_anomaly(_report(seq - 1))
+    assert core.detail()["n_samples"] == 1 and core.detail()["samples_waiting"] == 0
+    # the report came first (the detector ran ahead): the sample is stored with its frame
+    core.on_anomaly(_report(seq + 40))
+    seq = _hold(core, seq, theta=0.9, f=20.0)
+    assert core.detail()["n_samples"] == 2
+    # the next posture's frame is flagged: its waiting sample is dropped, learning pauses
+    seq = _hold(core, seq, theta=1.3, f=20.0)
+    assert core.detail()["samples_waiting"] == 1
+    core.on_anomaly(_report(seq - 1, flagged=[2]))
+    d = core.detail()
+    assert d["paused"] and d["n_samples"] == 2 and d["samples_waiting"] == 0
+    assert d["samples_dropped"] == 1
+    # no report at all (no detector): after check_wait_s the sample is stored unchecked
+    core.on_rupture(rupture(SPEC, 1))
+    seq = _hold(core, seq, theta=1.8, f=20.0)
+    assert core.detail()["samples_waiting"] == 1
+    now[0] = 4.9
+    core.on_frame(frame(SPEC, seq, theta=1.8, f=20.0))
+    assert core.detail()["n_samples"] == 2
+    now[0] = 5.1
+    core.on_frame(frame(SPEC, seq + 1, theta=1.8, f=20.0))
+    d = core.detail()
+    assert d["n_samples"] == 3 and d["samples_unchecked"] == 1 and d["samples_waiting"] == 0
+
+
+def test_check_wait_zero_stores_at_once():
+    core = _core(check_wait_s=0.0)
+    _hold(core, 0, theta=0.5, f=20.0)
+    assert core.detail()["n_samples"] == 1
+
+
 def test_evaluation_targets_hold_learning_off():
-    core = LearnerCore(SPEC)
-    m = RmaeModel.new(SPEC.name, SPEC.D, SPEC.M)
-    m.version = 1
-    core.set_model(m)
+    core = _core(check_wait_s=0.0)
     core.on_target(JointTarget(seq=1, t_ns=0, theta_ref_rad=[1.0], source="evaluation"))
     core.on_target(JointTarget(seq=2, t_ns=10_000_000_000, theta_ref_rad=[1.0]))
     for k in range(30):

@@ -40,6 +40,19 @@ def test_sample_rule_needs_rest_and_distance(fresh: RmaeModel) -> None:
     assert lrn.n_samples == 0
 
 
+def test_select_picks_once_and_commit_stores(fresh: RmaeModel) -> None:
+    lrn = OnlineLearner(fresh, OnlineParams(still_frames=5))
+    th, f = np.array([0.3]), np.array([40.0, 40.0, 40.0])
+    l = standin.lengths_mm(th, f)
+    rows = [lrn.select(th, f, l) for _ in range(12)]
+    picked = [r for r in rows if r is not None]
+    # one candidate per still posture, even while it waits: later frames are too close to it
+    assert len(picked) == 1 and lrn.n_samples == 0
+    assert lrn.commit(picked[0]).taken and lrn.n_samples == 1
+    lrn.pause()
+    assert not lrn.commit(picked[0]).taken and lrn.n_samples == 1
+
+
 def test_update_rows_and_rupture_substitution(fresh: RmaeModel, rng: np.random.Generator) -> None:
     lrn = OnlineLearner(fresh, r=[1, 0, 1])
     theta, f, l = standin.sample(11, rng)
