@@ -11,11 +11,12 @@ from experiments.elbow1 import run_seed
 from experiments.report import write_report
 
 
-def _one(args: tuple[int, bool, str, float | None, str, bool, str]) -> dict[str, Any]:
+def _one(args: tuple[int, bool, dict[str, Any]]) -> dict[str, Any]:
     from rmae import blas_threads
 
     blas_threads(1)
-    return run_seed(*args)
+    seed, quick, options = args
+    return run_seed(seed, quick, **options)
 
 
 def run_elbow1(
@@ -24,16 +25,12 @@ def run_elbow1(
     quick: bool = False,
     jobs: int = 1,
     progress: Any = None,
-    tension_floor: str = "zero",
-    hold_mm: float | None = None,
-    anchor: str = "calibration",
-    keep_store: bool = True,
-    a_prime_start: str = "substituted",
+    **options: Any,
 ) -> dict[str, Any]:
+    """``options``: ``run_seed``'s keywords (tension_floor, hold_mm, anchor, keep_store,
+    a_prime_start), the same for every seed."""
     t0 = time.perf_counter()
-    args = [
-        (s, quick, tension_floor, hold_mm, anchor, keep_store, a_prime_start) for s in range(seeds)
-    ]
+    args = [(s, quick, options) for s in range(seeds)]
     results: list[dict[str, Any]] = []
     if jobs > 1:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
