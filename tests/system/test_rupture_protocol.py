@@ -173,10 +173,10 @@ def test_rupture_b_classified_and_offset_reinitialised(tmp_path, elbow1_update):
     # the rupture at 150 s, after ~135 s of learning, not the earliest moment the detector is
     # ready (~63 s): from the coarser model the end coming off stayed under C on every frame in
     # 3 of 15 runs (60 or 80 mm) while the learner and the detector took in the broken robot's
-    # samples; at 150 s 3 of 31 runs still did (2 of 15 with this 20-sample anomaly model, 1 of
-    # 16 with 40), all on a machine loaded by a busy loop. The likely cause: the
-    # detector (low priority) lags the plant, and the learner's models, already trained on
-    # post-rupture samples, reach it before it looks at those frames
+    # samples. At 150 s 3 of 31 runs still did, all on a machine loaded by a busy loop: the
+    # detector (low priority) lagged the plant, and the learner's models, trained on
+    # post-rupture samples, reached it before it looked at those frames. The learner now keeps
+    # a sample only once the detector reported its frame clean (8 of 8 runs under that load)
     plan = build_plan(spec, RuptureSpec(2, "b", at_s=150.0), seed=2, relearn_s=3.0)
     with _launch(tmp_path, elbow1_update) as up:
         s = _run(up, plan, tmp_path / "out")
