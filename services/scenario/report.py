@@ -6,6 +6,10 @@ summary.json has exactly the structure the project documents for ``rmae demo``::
      "timeline": [{"t_s", "service", "event", "detail"}], "rupture_state_version_seen",
      "rmse_control_rad": {"before_rupture", "after_rupture", "after_relearning"},
      "rmse_est_rad": {same keys}, "false_alarms_before_rupture"}
+
+and beyond it "control_errors_rad" (each target's error per phase) and "learner" (its sample
+counts at the end: learned after a clean anomaly report, learned unchecked, dropped because
+their frame was flagged, still waiting; updates; resets), null when the learner did not answer.
 """
 
 from __future__ import annotations
@@ -18,6 +22,14 @@ from schemas.messages import SnapshotList, Status
 from services.scenario.plan import EVAL_PHASES
 
 KEYS = EVAL_PHASES
+LEARNER_COUNTS = (
+    "samples",
+    "samples_unchecked",
+    "samples_dropped",
+    "samples_waiting",
+    "updates",
+    "resets",
+)
 
 
 def build_summary(
@@ -59,7 +71,14 @@ def build_summary(
         "rmse_est_rad": _rounded(runner.book.rmse("est", KEYS)),
         "control_errors_rad": runner.book.per_target(KEYS),
         "false_alarms_before_rupture": runner.false_alarms,
+        "learner": _learner_counts(statuses.get("learner")),
     }
+
+
+def _learner_counts(status: Status | None) -> dict[str, int] | None:
+    if status is None:
+        return None
+    return {k: int(status.detail.get(k) or 0) for k in LEARNER_COUNTS}
 
 
 def _learning_events(runner: Any) -> list[dict[str, Any]]:
@@ -138,6 +157,13 @@ def metrics_text(summary: dict[str, Any]) -> str:
         "rupture-state version seen: "
         + ", ".join(f"{k}={v}" for k, v in summary["rupture_state_version_seen"].items())
     )
+    n = summary.get("learner")
+    if n is not None:
+        rows.append(
+            f"learner: {n['samples']} samples learned after a clean anomaly report, "
+            f"{n['samples_unchecked']} unchecked, {n['samples_dropped']} dropped (frame "
+            f"flagged); {n['updates']} updates"
+        )
     return "\n".join(rows)
 
 

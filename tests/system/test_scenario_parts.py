@@ -7,10 +7,11 @@ import json
 import numpy as np
 import pytest
 
+from schemas.messages import Status
 from schemas.robots import load_robot
 from services.scenario.metrics import ErrorBook, Timeline
 from services.scenario.plan import RuptureSpec, RuptureSpecError, build_plan
-from services.scenario.report import build_summary, write_outputs
+from services.scenario.report import build_summary, metrics_text, write_outputs
 from services.scenario.runner import Series
 
 SPEC = load_robot("elbow1")
@@ -80,7 +81,20 @@ class _Runner:
 
 
 def test_summary_has_exactly_the_documented_structure(tmp_path):
-    s = build_summary(_Runner(), {"verifier": None}, None)
+    learner = Status(service="learner", detail={"samples": 40, "samples_dropped": 2, "updates": 30})
+    s = build_summary(_Runner(), {"verifier": None, "learner": learner}, None)
+    assert s["learner"] == {
+        "samples": 40,
+        "samples_unchecked": 0,
+        "samples_dropped": 2,
+        "samples_waiting": 0,
+        "updates": 30,
+        "resets": 0,
+    }
+    assert "40 samples learned after a clean anomaly report, 0 unchecked, 2 dropped" in (
+        metrics_text(s)
+    )
+    assert build_summary(_Runner(), {"learner": None}, None)["learner"] is None
     assert set(s) == {
         "robot",
         "rupture",
@@ -90,6 +104,7 @@ def test_summary_has_exactly_the_documented_structure(tmp_path):
         "rmse_est_rad",
         "control_errors_rad",  # beyond the structure: each target's error
         "false_alarms_before_rupture",
+        "learner",  # beyond it too: the learner's sample counts
     }
     assert set(s["rupture"]) == {"muscle", "injected", "verdict", "detected_at_s", "verified_at_s"}
     keys = {"before_rupture", "after_rupture", "after_relearning"}
