@@ -118,6 +118,8 @@ class Elbow1:
         self.online = online_params(cfg, self.plant)
         self.out: dict[str, Any] = {"estimator": {}, "controller": {}, "curves": {}}
         self.out["a_prime_start"] = cfg.estimate.a_prime_start
+        self.out["tension_floor"] = cfg.control.tension_floor
+        self.out["rupture_hold_mm"] = cfg.rupture_hold_mm
         self.out["anchor"] = {
             "kind": self.online.anchor_kind,
             "theta_rad": list(self.online.anchor_theta_rad),

@@ -33,18 +33,24 @@ NOTES = """## How it was run
 - Initial training: rmae defaults (40 000 geometric samples with f in [0, 200] N, minibatches of
   100, 100 epochs, lr 3e-3 → 3e-5, best test epoch kept).
 {anchor}
-- Rupture: #2 transmits no force and its length reading stays at its value at the rupture.
+{rupture}
 {store}
 - RMSE_est: mean over every frame of the evaluation run (5 targets × 2.5 s = 12.5 s) of
   |θ_est − θ_true|; the three estimators read the same frames (of the controller-without-r run).
   RMSE_control: |θ_ref − θ_true| at the end of each 0.5 s rest, mean over the 5 targets.
 - z-search: the paper's 10 γ candidates plus 3 Gauss-Newton candidates per epoch (rmae.zsearch).
+{floor}
 {a_prime}
 - Detection: the detector takes the learner's samples during the intact learning run (it is
   silent there), then #2 is cut (a) or its wire end comes off by 57 mm (b) half way through a
   motion; the flagged muscle gets the pull test, and (b) the L_verify re-initialisation.
 """
 CTL_METHODS = ("without_r", "with_r")
+FLOOR_NOTES = {
+    "zero": "- The controller's tension term is the paper's w1‖f‖ (`--tension-floor zero`).",
+    "bias": "- The controller's tension term is w1‖f − f_bias‖ (`--tension-floor bias`; the "
+    "paper's is w1‖f‖),\n  0 for the ruptured muscle.",
+}
 A_PRIME_NOTES = {
     "substituted": "- A' starts its z-search from method A's substitution (the cut muscle's f set "
     "to 0, its l\n  predicted from the previous estimate), as the estimator service does; "
@@ -88,6 +94,8 @@ def aggregate(seeds: list[dict[str, Any]]) -> dict[str, Any]:
     out["initial_training"] = [s["initial_training"] for s in seeds]
     out["anchor"] = seeds[0].get("anchor", {"kind": "none", "theta_rad": [], "l_mm": []})
     out["a_prime_start"] = seeds[0].get("a_prime_start", "reading")
+    out["tension_floor"] = seeds[0].get("tension_floor", "zero")
+    out["rupture_hold_mm"] = seeds[0].get("rupture_hold_mm")
     out["carried_samples"] = [
         s["curves"].get("ol_rupture_without_r", {}).get("carried_samples", 0) for s in seeds
     ]
@@ -226,7 +234,12 @@ def _notes(res: dict[str, Any]) -> str:
     else:
         store = "- Learning with #2 ruptured: with and without r, each from an empty store."
     start = A_PRIME_NOTES[res["a_prime_start"]]
-    return NOTES.format(anchor=line, store=store, a_prime=start)
+    hold = res.get("rupture_hold_mm")
+    rupture = "- Rupture: #2 transmits no force and its length reading stays " + (
+        "at its value at the rupture." if hold is None else f"at {hold:g} mm."
+    )
+    floor = FLOOR_NOTES[res.get("tension_floor", "zero")]
+    return NOTES.format(anchor=line, store=store, a_prime=start, rupture=rupture, floor=floor)
 
 
 def _plots(out_dir: Path, seeds: list[dict[str, Any]]) -> None:

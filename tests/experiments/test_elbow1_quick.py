@@ -42,6 +42,7 @@ def test_files_and_structure(results: tuple[Path, dict]) -> None:
     report = (out / "report.md").read_text()
     assert f"the intact run's {carried}–{carried} samples" in report
     assert res["a_prime_start"] == "substituted" and "A's substitution" in report
+    assert res["tension_floor"] == "zero" and "`--tension-floor zero`" in report
 
 
 @pytest.mark.slow
