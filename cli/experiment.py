@@ -23,6 +23,14 @@ def elbow1(
             help="the controller's tension term: zero (the paper's w1‖f‖) or bias (w1‖f − f_bias‖)",
         ),
     ] = "zero",
+    tension_bound: Annotated[
+        str,
+        typer.Option(
+            "--tension-bound",
+            help="none (the paper's L_control) or bias: no planned tension under f_bias, "
+            "the least stiffness control holds (a one-sided term, w1‖f‖ kept)",
+        ),
+    ] = "none",
     rupture_hold_mm: Annotated[
         float | None,
         typer.Option(
@@ -57,10 +65,12 @@ def elbow1(
 ) -> None:
     """The 1-DOF protocol: both tables of the paper, detection and verification."""
     from experiments.run import run_elbow1
-    from rmae.params import A_PRIME_STARTS, ANCHORS, TENSION_FLOORS
+    from rmae.params import A_PRIME_STARTS, ANCHORS, TENSION_BOUNDS, TENSION_FLOORS
 
     if tension_floor not in TENSION_FLOORS:
         raise typer.BadParameter(" or ".join(TENSION_FLOORS), param_hint="--tension-floor")
+    if tension_bound not in TENSION_BOUNDS:
+        raise typer.BadParameter(" or ".join(TENSION_BOUNDS), param_hint="--tension-bound")
     if anchor not in ANCHORS:
         raise typer.BadParameter(" or ".join(ANCHORS), param_hint="--anchor")
     if a_prime_start not in A_PRIME_STARTS:
@@ -72,6 +82,7 @@ def elbow1(
         jobs,
         progress=lambda k, n: typer.echo(f"seed {k}/{n} done", err=True),
         tension_floor=tension_floor,
+        tension_bound=tension_bound,
         hold_mm=rupture_hold_mm,
         anchor=anchor,
         keep_store=not empty_store_without_r,

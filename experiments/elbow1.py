@@ -119,6 +119,7 @@ class Elbow1:
         self.out: dict[str, Any] = {"estimator": {}, "controller": {}, "curves": {}}
         self.out["a_prime_start"] = cfg.estimate.a_prime_start
         self.out["tension_floor"] = cfg.control.tension_floor
+        self.out["tension_bound"] = cfg.control.tension_bound
         self.out["rupture_hold_mm"] = cfg.rupture_hold_mm
         self.out["anchor"] = {
             "kind": self.online.anchor_kind,
@@ -399,6 +400,7 @@ def run_seed(
     seed: int,
     quick: bool = False,
     tension_floor: str = "zero",
+    tension_bound: str = "none",
     hold_mm: float | None = None,
     anchor: str = "calibration",
     keep_store: bool = True,
@@ -407,7 +409,7 @@ def run_seed(
     cfg = Config.quick() if quick else Config()
     cfg = replace(
         cfg,
-        control=ControlParams(tension_floor=tension_floor),
+        control=ControlParams(tension_floor=tension_floor, tension_bound=tension_bound),
         rupture_hold_mm=hold_mm,
         anchor=anchor,
         without_r_keeps_store=keep_store,

@@ -95,6 +95,7 @@ def aggregate(seeds: list[dict[str, Any]]) -> dict[str, Any]:
     out["anchor"] = seeds[0].get("anchor", {"kind": "none", "theta_rad": [], "l_mm": []})
     out["a_prime_start"] = seeds[0].get("a_prime_start", "reading")
     out["tension_floor"] = seeds[0].get("tension_floor", "zero")
+    out["tension_bound"] = seeds[0].get("tension_bound", "none")
     out["rupture_hold_mm"] = seeds[0].get("rupture_hold_mm")
     out["carried_samples"] = [
         s["curves"].get("ol_rupture_without_r", {}).get("carried_samples", 0) for s in seeds
@@ -239,6 +240,12 @@ def _notes(res: dict[str, Any]) -> str:
         "at its value at the rupture." if hold is None else f"at {hold:g} mm."
     )
     floor = FLOOR_NOTES[res.get("tension_floor", "zero")]
+    if res.get("tension_bound", "none") == "bias":
+        floor += (
+            "\n- No planned tension under f_bias, the least stiffness control holds "
+            "(`--tension-bound bias`:\n  + w_bound‖min(0, f − f_bias)‖ over the intact "
+            "muscles, w_bound = 10; not in the paper)."
+        )
     return NOTES.format(anchor=line, store=store, a_prime=start, rupture=rupture, floor=floor)
 
 

@@ -81,12 +81,17 @@ class Controller:
         D, M = net.D, net.M
         G = jacobian_net(net, theta_ref, f_cur, p.dtheta_rad)  # (P, M, D)
         fs = (D, D + M)
-        return [
+        terms = [
             NormTerm(*fs, p.w1, target=self._f_floor(f_cur.shape[0], r)),
             NormTerm(0, D, p.w2, target=theta_ref),
             NormTerm(*fs, p.w3, target=-tau_ref, mat=G * np.float32(units.GTF_LOSS_PER_NET)),
             NormTerm(*fs, p.w4, mask=(1.0 - r).astype(np.float32)),
         ]
+        if p.tension_bound == "bias":
+            bias = np.full((f_cur.shape[0], M), self.f_bias_n * units.F_NET_PER_N, np.float32)
+            mask = r.astype(np.float32)
+            terms.append(NormTerm(*fs, p.w_bound, target=bias, mask=mask, below_only=True))
+        return terms
 
     def solve(
         self, theta_ref_rad: object, f_cur_n: object, tau_ref_nm: object, r: object = None

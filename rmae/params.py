@@ -38,6 +38,9 @@ class InitParams:
 # how the controller treats tensions below f_bias (ControlParams.tension_floor)
 TENSION_FLOORS = ("zero", "bias")
 
+# a bound on the planned tensions (ControlParams.tension_bound)
+TENSION_BOUNDS = ("none", "bias")
+
 # where method A' starts its z-search (EstimateParams.a_prime_start)
 A_PRIME_STARTS = ("reading", "substituted")
 
@@ -135,12 +138,21 @@ class ControlParams:
     # than f_bias, and once online learning has only seen f ≥ f_bias the network extrapolates
     # ‖f‖ → 0 into negative tensions (elbow1: −7 N planned for #3, the arm stops 0.23 rad short).
     tension_floor: str = "zero"
+    # "none": the paper's L_control. "bias": + w_bound‖min(0, f − f_bias)‖ over the intact
+    # muscles, a one-sided bound that keeps the plan where stiffness control can hold it while
+    # w1‖f‖ stays the paper's (a plan under f_bias is torque-balanced but cannot be sent)
+    tension_bound: str = "none"
+    w_bound: float = 10.0
     search: ZSearchParams = ZSEARCH_DEFAULT
 
     def __post_init__(self) -> None:
         if self.tension_floor not in TENSION_FLOORS:
             raise ValueError(
                 f"tension_floor must be one of {TENSION_FLOORS}, got {self.tension_floor!r}"
+            )
+        if self.tension_bound not in TENSION_BOUNDS:
+            raise ValueError(
+                f"tension_bound must be one of {TENSION_BOUNDS}, got {self.tension_bound!r}"
             )
 
 

@@ -44,7 +44,8 @@ class NormTerm:
     """weight · ‖mask ⊗ (x·mat − target)‖ with x = out[..., lo:hi].
 
     ``target`` (P, q) or None (zero); ``mask`` (q,) or (P, q) or None; ``mat`` (P, hi−lo, q)
-    or None.
+    or None. ``below_only``: only entries under their target count (a one-sided bound,
+    weight · ‖min(0, x − target)‖), e.g. no planned tension under what the muscle can hold.
     """
 
     lo: int
@@ -53,6 +54,7 @@ class NormTerm:
     target: np.ndarray | None = None
     mask: np.ndarray | None = None
     mat: np.ndarray | None = None
+    below_only: bool = False
 
     def residual(self, out: np.ndarray) -> np.ndarray:
         """(P, K, q) residual for decoder outputs ``out`` (P, K, n_out)."""
@@ -63,6 +65,8 @@ class NormTerm:
             x = x - self.target[:, None, :]
         if self.mask is not None:
             x = x * (self.mask if self.mask.ndim == 1 else self.mask[:, None, :])
+        if self.below_only:
+            x = np.minimum(x, 0.0)
         return x
 
     def value(self, out: np.ndarray) -> np.ndarray:
@@ -149,11 +153,28 @@ class FoldedLoss:
             lo += q
         self.S, self.ST = _segments(sizes)
         self.w = np.asarray([t.weight for t in terms], dtype=F32)
+        # entries of one-sided terms: clipped at 0 from above, so they count only when negative
+        flags = [np.full(q, t.below_only) for t, q in zip(terms, sizes, strict=True)]
+        self.below = np.flatnonzero(np.concatenate(flags)) if flags else np.zeros(0, np.intp)
 
     def residual(self, h2: np.ndarray) -> np.ndarray:
         """R (P, K, Q) for last hidden activations ``h2`` (P, K, h)."""
         R: np.ndarray = h2 @ self.A + self.d[:, None, :]
+        return self.clip(R)
+
+    def clip(self, R: np.ndarray) -> np.ndarray:
+        """One-sided entries of R (…, Q) set to min(·, 0), in place."""
+        if self.below.size:
+            R[..., self.below] = np.minimum(R[..., self.below], 0.0)
         return R
+
+    def inactive_t(self, JT: np.ndarray, R: np.ndarray) -> np.ndarray:
+        """Zeroes, in place, the columns of (∂R/∂z)ᵀ (…, n_z, Q) whose one-sided entry of R
+        (…, Q) is inactive (at 0): the Gauss-Newton system must not see a bound that holds."""
+        if self.below.size:
+            live = (R[..., self.below] < 0.0).astype(F32)
+            JT[..., self.below] *= live[..., None, :]
+        return JT
 
     def norms(self, R: np.ndarray) -> np.ndarray:
         """Each term's norm (…, T), before its weight, from residuals (…, Q)."""
@@ -266,7 +287,7 @@ def search(
     flat = cand.reshape(P * K, nz)
     g_norm = np.empty((P, 1), dtype=F32)
     for _ in range(params.epochs):
-        JT = residual_jacobian_t(net, h1, h2, loss_fn.A)  # (P, nz, Q)
+        JT = loss_fn.inactive_t(residual_jacobian_t(net, h1, h2, loss_fn.A), R)  # (P, nz, Q)
         JA = JT * loss_fn.irls_weights(n)[:, None, :]
         g = (JA @ R[:, :, None])[:, :, 0]  # ∂L/∂z
         dirs[:, 0] = g
@@ -312,13 +333,13 @@ def _search_one(
     z = z0[0].astype(F32, copy=True)
     h1 = np.tanh(z @ W3 + b3)
     h2 = np.tanh(h1 @ W4 + b4)
-    R = h2 @ A + d
+    R = loss_fn.clip(h2 @ A + d)
     n = np.sqrt((R * R) @ S + F32(NORM_EPS))
     loss_start = loss = n @ w
     for _ in range(params.epochs):
         B = W3 * (1.0 - h1 * h1)  # (nz, 30)
         B = (B @ W4) * (1.0 - h2 * h2)  # (nz, 200)
-        JT = B @ A  # (nz, Q) = (∂R/∂z)ᵀ
+        JT = loss_fn.inactive_t(B @ A, R)  # (nz, Q) = (∂R/∂z)ᵀ
         JA = JT * ((w / n) @ ST)
         g = JA @ R  # ∂L/∂z
         dirs[0] = g
@@ -329,7 +350,7 @@ def _search_one(
         cand += z
         H1 = np.tanh(cand @ W3 + b3)
         H2 = np.tanh(H1 @ W4 + b4)
-        RR = H2 @ A + d  # (K, Q)
+        RR = loss_fn.clip(H2 @ A + d)  # (K, Q)
         NN = np.sqrt((RR * RR) @ S + F32(NORM_EPS))
         vals = NN @ w
         b = int(vals.argmin())

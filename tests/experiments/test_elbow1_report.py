@@ -11,12 +11,15 @@ BASE = {
 }
 
 
-def test_notes_name_the_tension_floor_and_the_rupture_hold() -> None:
+def test_notes_name_the_tension_terms_and_the_rupture_hold() -> None:
     plain = _notes({**BASE, "tension_floor": "zero", "rupture_hold_mm": None})
     assert "w1‖f‖ (`--tension-floor zero`)" in plain
     assert "stays at its value at the rupture" in plain
     held = _notes({**BASE, "tension_floor": "bias", "rupture_hold_mm": 100.0})
     assert "w1‖f − f_bias‖ (`--tension-floor bias`" in held
     assert "stays at 100 mm." in held and "at its value" not in held
+    assert "--tension-bound" not in held
+    bound = _notes({**BASE, "tension_bound": "bias"})
+    assert "No planned tension under f_bias" in bound and "`--tension-bound bias`" in bound
     # results written before these options were recorded read as the defaults
     assert _notes(BASE) == plain

@@ -182,6 +182,27 @@ def test_controller_tension_floor_is_zero_for_a_ruptured_muscle(model: RmaeModel
 def test_controller_refuses_an_unknown_tension_floor() -> None:
     with pytest.raises(ValueError, match="tension_floor"):
         ControlParams(tension_floor="none")
+    with pytest.raises(ValueError, match="tension_bound"):
+        ControlParams(tension_bound="zero")
+
+
+def test_controller_tension_bound_lifts_the_plan_towards_f_bias(model: RmaeModel) -> None:
+    # f_bias 30 N: the paper's w1‖f‖ plans 8–16 N on this stand-in, under what could be held
+    paper = Controller(model, k_stiff_n_per_mm=5.0, f_bias_n=30.0)
+    bound = Controller(model, 5.0, 30.0, ControlParams(tension_bound="bias"))
+    for theta_ref in (0.2, 0.5, 0.8):
+        low = paper.solve([theta_ref], [30.0, 30.0, 30.0], [0.2])
+        res = bound.solve([theta_ref], [30.0, 30.0, 30.0], [0.2])
+        assert low.f_pred_n.max() < 30.0 - 10.0
+        assert res.f_pred_n.min() > low.f_pred_n.max() + 5.0
+        assert abs(res.theta_pred_rad[0] - theta_ref) < 0.02
+    # a ruptured muscle is not bound: w4 still takes its planned tension to ~0. (Where the two
+    # intact muscles cannot balance the torque at f_bias or more, here at θ_ref = 0.2 with f_bias
+    # 30 N, the bound and w4 trade: the cut muscle's plan then keeps ~14 N.)
+    cut = Controller(model, 5.0, 30.0, ControlParams(tension_bound="bias"), r=[1, 0, 1])
+    for theta_ref in (0.5, 0.8):
+        res = cut.solve([theta_ref], [30.0, 0.0, 30.0], [0.2])
+        assert abs(res.f_pred_n[1]) < 2.0 and abs(res.theta_pred_rad[0] - theta_ref) < 0.02
 
 
 def test_a_prime_substituted_start_recovers_theta_from_a_wound_up_motor(

@@ -28,6 +28,8 @@ def _problem(D: int, M: int, P: int, seed: int) -> tuple[RmaeNet, np.ndarray, li
         NormTerm(D, D + M, 0.5, target=tgt, mat=G),
         NormTerm(D, D + M, 3.0, mask=(rng.random(M) > 0.5).astype(np.float32)),
         NormTerm(D + M, D + 2 * M, 0.7, target=f_tgt, mask=rng.random((P, M)) > 0.3),
+        # a one-sided bound through the middle of the outputs: some entries active, some not
+        NormTerm(D, D + M, 2.0, target=near[:, D : D + M], below_only=True),
     ]
     return net, z, terms
 
@@ -41,7 +43,7 @@ def test_folded_loss_gradient_and_jacobian_match_the_reference(D: int, M: int) -
     R = loss.residual(h2[:, None, :])[:, 0, :]
     n = loss.norms(R)
     np.testing.assert_allclose(n @ loss.w, total(terms, out[:, None, :])[:, 0], rtol=2e-5)
-    JT = residual_jacobian_t(net, h1, h2, loss.A)
+    JT = loss.inactive_t(residual_jacobian_t(net, h1, h2, loss.A), R)
     g = (JT * loss.irls_weights(n)[:, None, :]) @ R[:, :, None]
     g_ref = net.decode_vjp(h1, h2, gradient(terms, out))
     np.testing.assert_allclose(g[:, :, 0], g_ref, rtol=1e-4, atol=1e-5)
@@ -117,6 +119,7 @@ def test_one_problem_path_matches_the_batched_loop(D: int, M: int, epochs: int) 
                 target=None if t.target is None else t.target[p : p + 1],
                 mask=t.mask if t.mask is None or t.mask.ndim == 1 else t.mask[p : p + 1],
                 mat=None if t.mat is None else t.mat[p : p + 1],
+                below_only=t.below_only,
             )
             for t in terms
         ]
@@ -126,3 +129,21 @@ def test_one_problem_path_matches_the_batched_loop(D: int, M: int, epochs: int) 
         np.testing.assert_allclose(one.loss[0], batch.loss[p], rtol=1e-5)
         np.testing.assert_allclose(one.loss_start[0], batch.loss_start[p], rtol=1e-6)
         assert one.loss[0] <= one.loss_start[0]
+
+
+def test_a_one_sided_term_counts_only_entries_below_its_target() -> None:
+    net, z, _ = _problem(1, 3, 2, seed=5)
+    out = net.decode(z)
+    f = out[:, 1:4]
+    bound = NormTerm(1, 4, 1.0, target=f + np.float32([-0.1, 0.0, 0.1]), below_only=True)
+    res = bound.residual(out[:, None, :])[:, 0, :]
+    np.testing.assert_allclose(res, np.broadcast_to([0.0, 0.0, -0.1], res.shape), atol=1e-6)
+    loss = FoldedLoss([bound], net.W[5], net.b[5], 2)
+    h1, h2, _ = net.decode_acts(z)
+    R = loss.residual(h2[:, None, :])[:, 0, :]
+    JT = loss.inactive_t(residual_jacobian_t(net, h1, h2, loss.A), R)
+    # the entries above their target (or on it) give the Gauss-Newton system nothing
+    assert not JT[:, :, :2].any() and JT[:, :, 2].any()
+    # the search lifts the entry under its target and leaves the others free
+    found = search(net, z, [bound])
+    assert found.loss.max() < 0.5 * loss.norms(R).max()
