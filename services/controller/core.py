@@ -20,6 +20,7 @@ import numpy as np
 
 from rmae.controller import Controller
 from rmae.model import RmaeModel
+from rmae.params import ControlParams
 from schemas.messages import JointTarget, LengthCommand, RuptureState, SensorFrame
 from schemas.robot import RobotSpec
 
@@ -34,6 +35,7 @@ def _nominal(spec: RobotSpec) -> np.ndarray:
 class ControllerCore:
     spec: RobotSpec
     use_rupture: bool = True  # False runs the paper's "controller w/o r"
+    params: ControlParams = field(default_factory=ControlParams)
     controller: Controller | None = None
     model_version: int | None = None
     r: np.ndarray | None = None
@@ -54,7 +56,7 @@ class ControllerCore:
             self.ignored["stale_model"] += 1
             return False
         if self.controller is None:
-            self.controller = Controller.from_spec(model, self.spec)
+            self.controller = Controller.from_spec(model, self.spec, params=self.params)
         else:
             self.controller.set_model(model)
         if self.r is not None:

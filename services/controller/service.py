@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import logging
 import threading
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import Field
 
+from rmae.params import ControlParams
 from schemas import keys
 from schemas.messages import JointTarget, LengthCommand, RuptureState, SensorFrame
 from services.controller.core import ControllerCore
@@ -22,6 +23,9 @@ class ControllerSettings(ServiceSettings):
     model_config = service_config("controller")
     move_s: float = Field(2.0, ge=0.0, description="a new target's l_ref is sent over this [s]")
     use_rupture: bool = Field(True, description="False: the paper's controller w/o r")
+    tension_bound: Literal["none", "bias"] = Field(
+        "none", description="bias: no planned tension under f_bias (not in the paper)"
+    )
 
 
 class ControllerService(CoreShell, ServiceBase):
@@ -35,7 +39,12 @@ class ControllerService(CoreShell, ServiceBase):
 
     def setup(self) -> None:
         spec = wait_spec(self, SPEC_WAIT_S)
-        self.core = ControllerCore(spec, use_rupture=self.cs.use_rupture, move_s=self.cs.move_s)
+        self.core = ControllerCore(
+            spec,
+            use_rupture=self.cs.use_rupture,
+            move_s=self.cs.move_s,
+            params=ControlParams(tension_bound=self.cs.tension_bound),
+        )
         r = self.robot
         self.out = self.publisher(keys.command(r), LengthCommand)
         follow(self, self.on_model, self.on_rupture)

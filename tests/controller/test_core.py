@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from pydantic import ValidationError
 
 from rmae.model import RmaeModel
+from rmae.params import ControlParams
 from schemas import load_robot
 from schemas.messages import JointTarget, RuptureState, SensorFrame
 from services.controller.core import ControllerCore
+from services.controller.service import ControllerSettings
 
 
 @pytest.fixture(scope="module")
@@ -96,3 +99,15 @@ def test_one_solve_per_target_sent_over_move_s(spec):
     core.on_rupture(st)
     core.on_frame(_frame(spec, 150, 150 * period))
     assert core.solves == 2, "a new r re-solves at once"
+
+
+def test_the_tension_bound_setting_reaches_the_controller(spec, monkeypatch):
+    monkeypatch.setenv("RMAE_CONTROLLER_TENSION_BOUND", "bias")
+    assert ControllerSettings.load().tension_bound == "bias"
+    monkeypatch.setenv("RMAE_CONTROLLER_TENSION_BOUND", "hard")
+    with pytest.raises(ValidationError, match="tension_bound"):
+        ControllerSettings.load()
+    core = ControllerCore(spec, params=ControlParams(tension_bound="bias"))
+    core.on_model(_model(spec, 1))
+    assert core.controller.params.tension_bound == "bias"
+    assert ControllerCore(spec).params.tension_bound == "none"  # the paper's by default
