@@ -149,10 +149,10 @@ class LearnerCore:
         now = self.clock()
         if row is not None:
             self.pending.append((frame.seq, now, row))
+        if self.check_wait_s <= 0:
+            return self._commit(lambda _seq, _since: True, "samples_unchecked")
         checked = self.checked_seq
-        updated = self._commit(
-            lambda seq, _since: self.check_wait_s <= 0 or seq <= checked, "samples"
-        )
+        updated = self._commit(lambda seq, _since: seq <= checked, "samples")
         stale = now - self.check_wait_s
         if any(since < stale for _seq, since, _row in self.pending):
             if not self.counts["samples_unchecked"]:

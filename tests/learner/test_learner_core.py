@@ -90,7 +90,7 @@ def test_a_sample_waits_for_its_frame_s_report():
 def test_check_wait_zero_stores_at_once():
     core = _core(check_wait_s=0.0)
     _hold(core, 0, theta=0.5, f=20.0)
-    assert core.detail()["n_samples"] == 1
+    assert core.detail()["n_samples"] == 1 and core.detail()["samples_unchecked"] == 1
 
 
 def test_evaluation_targets_hold_learning_off():
