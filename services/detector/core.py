@@ -3,8 +3,8 @@
 Samples are chosen by the online learner's own rule (stationary, far enough from the previous
 sample), run here on the same frames, so detector and learner see the same samples without a
 side channel. On a flag the model stops updating until a new rupture state arrives (or, so a lost
-verdict cannot blind it forever, ``verify_timeout_s`` of plant time passes). A new (a) or (b)
-drops every sample; the model is rebuilt from new ones.
+verdict cannot blind it forever, ``verify_timeout_s`` of plant time passes). A new (a) or (b),
+or a muscle repaired, drops every sample; the model is rebuilt from new ones.
 """
 
 from __future__ import annotations
@@ -41,6 +41,22 @@ def new_breaks(old: RuptureState | None, new: RuptureState) -> list[int]:
     ]
 
 
+def repairs(old: RuptureState | None, new: RuptureState) -> list[int]:
+    """Indices that were (a) or (b) in ``old`` and are intact in ``new`` (a muscle repaired)."""
+    if old is None:
+        return []
+    return [
+        i
+        for i, (a, b) in enumerate(zip(old.states, new.states, strict=True))
+        if a in ("a", "b") and b == "intact"
+    ]
+
+
+def robot_changed(old: RuptureState | None, new: RuptureState) -> bool:
+    """A muscle broke or was repaired: samples taken before describe another robot."""
+    return bool(new_breaks(old, new) or repairs(old, new))
+
+
 @dataclass
 class DetectorCore:
     spec: RobotSpec
@@ -69,10 +85,10 @@ class DetectorCore:
     def on_rupture(self, state: RuptureState) -> bool:
         if self.state is not None and state.version <= self.state.version:
             return False
-        broke = new_breaks(self.state, state)
+        changed = robot_changed(self.state, state)
         self.state = state
         if self.detector is not None:
-            if broke:
+            if changed:
                 self.detector.reset()
                 assert self.rule is not None
                 self.rule.reset()

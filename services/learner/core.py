@@ -5,8 +5,8 @@ when an update changed it (the shell then publishes it, so versions only grow). 
 picks waits for the detector's report on its frame: stored once that report is clean, dropped if
 it flags (check, then learn, as in the paper; a broken robot's frames must not reach the model
 before the detector has looked at them). An anomaly pauses learning; a new rupture state resumes
-it, switching to L'_online with the new r, and a new (a) or (b) first drops every accumulated
-sample (they describe a robot that no longer exists).
+it, switching to L'_online with the new r, and a new (a) or (b), or a muscle repaired, first
+drops every accumulated sample (they describe a robot that no longer exists).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from rmae.online import OnlineLearner
 from rmae.params import OnlineParams
 from schemas.messages import AnomalyReport, JointTarget, RuptureState, SensorFrame
 from schemas.robot import RobotSpec
-from services.detector.core import new_breaks
+from services.detector.core import robot_changed
 
 log = logging.getLogger("services.learner")
 
@@ -103,10 +103,10 @@ class LearnerCore:
     def on_rupture(self, state: RuptureState) -> bool:
         if self.state is not None and state.version <= self.state.version:
             return False
-        broke = new_breaks(self.state, state)
+        changed = robot_changed(self.state, state)
         self.state = state
         if self.learner is not None:
-            if broke:
+            if changed:
                 self.learner.reset()
                 self.pending.clear()
                 self.counts["resets"] += 1

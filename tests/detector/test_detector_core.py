@@ -7,7 +7,7 @@ import numpy as np
 from rmae.model import RmaeModel
 from rmae.params import DetectParams
 from schemas.robots import load_robot
-from services.detector.core import DetectorCore, new_breaks
+from services.detector.core import DetectorCore, new_breaks, repairs, robot_changed
 from tests.system.busutil import frame, rupture
 
 SPEC = load_robot("elbow1")
@@ -46,9 +46,30 @@ def test_ready_after_samples_then_flags_one_muscle_and_pauses():
     assert not core.detail()["paused"] and core.detail()["n_samples"] == 0
 
 
-def test_new_breaks():
+def test_new_breaks_and_repairs():
     assert new_breaks(None, rupture(SPEC, 1, broken=2)) == [1]
     assert new_breaks(rupture(SPEC, 1, broken=2), rupture(SPEC, 2, broken=2)) == []
+    assert repairs(rupture(SPEC, 1, broken=2), rupture(SPEC, 2)) == [1]
+    assert (
+        repairs(None, rupture(SPEC, 1)) == [] and repairs(rupture(SPEC, 1), rupture(SPEC, 2)) == []
+    )
+    assert robot_changed(rupture(SPEC, 1, broken=2), rupture(SPEC, 2))
+    assert not robot_changed(rupture(SPEC, 1), rupture(SPEC, 2))
+
+
+def test_a_repair_drops_the_samples_of_the_broken_robot():
+    core = _ready_core(DetectParams(n_data=6, min_samples=6))
+    core.on_rupture(rupture(SPEC, 1))  # a (c) verdict: the same robot, the samples stay
+    kept = core.detail()["n_samples"]
+    assert kept > 0
+    core.on_rupture(rupture(SPEC, 2, broken=2))
+    seq = 1000
+    for k, th in enumerate(np.linspace(0.3, 2.0, 6)):
+        _rest(core, seq + 25 * k, float(th), 30.0 + k)
+    assert core.detail()["n_samples"] > 0
+    # #2 repaired: every sample describes the cut muscle, so the anomaly model starts again
+    assert core.on_rupture(rupture(SPEC, 3))
+    assert core.detail()["n_samples"] == 0 and not core.detail()["ready"]
 
 
 def _ready_core(params):

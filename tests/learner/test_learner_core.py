@@ -52,6 +52,14 @@ def test_updates_pause_and_reset():
     assert core.on_rupture(rupture(SPEC, 1, broken=2))
     d = core.detail()
     assert not d["paused"] and d["n_samples"] == 0 and d["rupture_aware"]
+    for k in range(3):
+        seq = _hold(core, seq, theta=0.4 + 0.3 * k, f=25.0)
+        core.on_anomaly(_report(seq - 1))
+    assert core.detail()["n_samples"] == 3
+    # #2 repaired: the samples of the cut robot go, and learning is r-free again
+    assert core.on_rupture(rupture(SPEC, 2))
+    d = core.detail()
+    assert d["n_samples"] == 0 and not d["rupture_aware"] and d["resets"] == 2
 
 
 def test_a_sample_waits_for_its_frame_s_report():
