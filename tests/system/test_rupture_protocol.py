@@ -167,7 +167,7 @@ def _check_rupture_a(s: dict[str, Any], up: Launcher) -> None:
         states = _status(session, "verifier").detail["states"]
         assert states[1] == "intact" and set(states) <= {"intact", "c"}, states
         # the detector dropped the cut robot's samples on the repair: had it kept them it would
-        # flag the repaired #2 at once, and a pull on the still slack wire would read (a)
+        # flag the repaired #2 at once, and its pull test read (a) again
         time.sleep(1.5)
         assert _status(session, "verifier").rupture_version == version + 1
         assert _status(session, "detector").detail["resets"] == 2
