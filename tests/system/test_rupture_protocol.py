@@ -15,9 +15,11 @@ from cli.main import app as cli_app
 from launcher.core import Launcher
 from schemas import keys
 from schemas.messages import (
+    Reply,
     SnapshotList,
     SnapshotRequest,
     Status,
+    VerifyRequest,
 )
 from schemas.robots import load_robot
 from services.runtime import RequestError, request
@@ -171,6 +173,17 @@ def _check_rupture_a(s: dict[str, Any], up: Launcher) -> None:
         time.sleep(1.5)
         assert _status(session, "verifier").rupture_version == version + 1
         assert _status(session, "detector").detail["resets"] == 2
+        # asked to, the verifier pulls the repaired #2 and finds it working
+        rep = request(
+            session,
+            keys.svc("elbow1", "verifier", "verify"),
+            VerifyRequest(muscles=[2]),
+            Reply,
+            timeout_s=5.0,
+        )
+        assert rep.ok, rep.error
+        assert _wait(lambda: _status(session, "verifier").rupture_version == version + 2, 5.0)
+        assert _status(session, "verifier").detail["states"][1] == "c"
 
 
 def test_rupture_b_classified_and_offset_reinitialised(tmp_path, elbow1_update):
