@@ -70,7 +70,7 @@ class LearnerCore:
         """A flag pauses learning and drops the waiting samples; a clean report stores those up
         to its frame. Reports come in frame order, so a clean one vouches for earlier frames."""
         if not report.flagged:
-            # a frame counter that went back is a restarted gateway: its count starts anew
+            # assigned, not maxed: after a gateway restart the frame count starts anew
             self.checked_seq = report.answers_seq
             return self._commit(lambda seq, _since: seq <= report.answers_seq, "samples")
         if self.pending:
@@ -85,20 +85,28 @@ class LearnerCore:
 
     def _commit(self, ready: Callable[[int, float], bool], kind: str) -> bool:
         """Store the waiting samples ``ready`` picks, in frame order; True if one updated."""
-        lrn, keep, updated = self.learner, [], False
+        if not self.pending:
+            return False
+        keep, updated = [], False
         for seq, since, row in self.pending:
-            if lrn is None or not ready(seq, since):
+            if ready(seq, since):
+                updated |= self._store(row, kind)
+            else:
                 keep.append((seq, since, row))
-                continue
-            res = lrn.commit(row)
-            if res.taken:
-                self.counts[kind] += 1
-            if res.updated:
-                self.counts["updates"] += 1
-                self.last_loss = res.loss
-                updated = True
         self.pending = keep
         return updated
+
+    def _store(self, row: np.ndarray, kind: str) -> bool:
+        """Commit one sample row, counted as ``kind``; True if it updated the model."""
+        if self.learner is None:
+            return False
+        res = self.learner.commit(row)
+        if res.taken:
+            self.counts[kind] += 1
+        if res.updated:
+            self.counts["updates"] += 1
+            self.last_loss = res.loss
+        return res.updated
 
     def on_rupture(self, state: RuptureState) -> bool:
         if self.state is not None and state.version <= self.state.version:
@@ -146,11 +154,13 @@ class LearnerCore:
             self.paused_at_s = None
             self.counts["verify_timeouts"] += 1
         row = lrn.select(frame.theta_rad, frame.tension_n, frame.length_mm)
-        now = self.clock()
+        if row is not None and self.check_wait_s <= 0:
+            return self._store(row, "samples_unchecked")
         if row is not None:
-            self.pending.append((frame.seq, now, row))
-        if self.check_wait_s <= 0:
-            return self._commit(lambda _seq, _since: True, "samples_unchecked")
+            self.pending.append((frame.seq, self.clock(), row))
+        if not self.pending:
+            return False
+        now = self.clock()
         checked = self.checked_seq
         updated = self._commit(lambda seq, _since: seq <= checked, "samples")
         stale = now - self.check_wait_s
