@@ -38,6 +38,14 @@ def elbow1(
             help="ruptured #2's length reading [mm] (default: its value at the rupture)",
         ),
     ] = None,
+    rupture_wind: Annotated[
+        bool,
+        typer.Option(
+            "--rupture-wind",
+            help="no held reading: ruptured #2's motor winds the slack wire to its over-wind "
+            "stop (l_ref − 100 mm), as the plant does by itself",
+        ),
+    ] = False,
     anchor: Annotated[
         str,
         typer.Option(
@@ -71,6 +79,11 @@ def elbow1(
         raise typer.BadParameter(" or ".join(TENSION_FLOORS), param_hint="--tension-floor")
     if tension_bound not in TENSION_BOUNDS:
         raise typer.BadParameter(" or ".join(TENSION_BOUNDS), param_hint="--tension-bound")
+    if rupture_wind and rupture_hold_mm is not None:
+        raise typer.BadParameter(
+            "a wound wire's reading follows its command; leave out --rupture-hold-mm",
+            param_hint="--rupture-wind",
+        )
     if anchor not in ANCHORS:
         raise typer.BadParameter(" or ".join(ANCHORS), param_hint="--anchor")
     if a_prime_start not in A_PRIME_STARTS:
@@ -84,6 +97,7 @@ def elbow1(
         tension_floor=tension_floor,
         tension_bound=tension_bound,
         hold_mm=rupture_hold_mm,
+        wind=rupture_wind,
         anchor=anchor,
         keep_store=not empty_store_without_r,
         a_prime_start=a_prime_start,

@@ -87,6 +87,10 @@ class Config:
     # the ruptured #2's reading: None holds it at its value at the rupture; the paper's 1-DOF
     # run held it at a constant 100 mm
     rupture_hold_mm: float | None = None
+    # True: no held reading; the slack wire's motor winds under f_bias to the over-wind stop
+    # (l_ref − Δl_verify_max), so the reading follows the command, as the plant does by itself,
+    # in the running system and on the paper's real arm (its #9: "shortens until Δl_max")
+    rupture_wind: bool = False
     detect_offset_mm: float = 57.0  # the paper's #8 end point came off and shortened 57 mm
     # learning without r is learning by a system that never verified the rupture, so it never
     # deleted its samples: that run starts with the intact run's store. False starts it empty
@@ -106,6 +110,8 @@ class Elbow1:
     """One seed of the experiment; ``run()`` returns its metrics."""
 
     def __init__(self, seed: int, cfg: Config) -> None:
+        if cfg.rupture_wind and cfg.rupture_hold_mm is not None:
+            raise ValueError("rupture_wind and rupture_hold_mm exclude each other")
         self.seed, self.cfg = seed, cfg
         self.spec = load_robot("elbow1")
         self.geo = GeometricModel(self.spec)
@@ -121,6 +127,7 @@ class Elbow1:
         self.out["tension_floor"] = cfg.control.tension_floor
         self.out["tension_bound"] = cfg.control.tension_bound
         self.out["rupture_hold_mm"] = cfg.rupture_hold_mm
+        self.out["rupture_wind"] = cfg.rupture_wind
         self.out["anchor"] = {
             "kind": self.online.anchor_kind,
             "theta_rad": list(self.online.anchor_theta_rad),
@@ -130,7 +137,9 @@ class Elbow1:
     # ----------------------------------------------------------------- pieces
     def _reset(self, rupture: bool) -> None:
         self.plant.reset()
-        if rupture:
+        if rupture and self.cfg.rupture_wind:
+            self.plant.rupture(self.cfg.rupture_number, "a")
+        elif rupture:
             hold = self.cfg.rupture_hold_mm
             if hold is None:
                 hold = float(self.plant.read().length_mm[self.i])
@@ -402,6 +411,7 @@ def run_seed(
     tension_floor: str = "zero",
     tension_bound: str = "none",
     hold_mm: float | None = None,
+    wind: bool = False,
     anchor: str = "calibration",
     keep_store: bool = True,
     a_prime_start: str = "substituted",
@@ -411,6 +421,7 @@ def run_seed(
         cfg,
         control=ControlParams(tension_floor=tension_floor, tension_bound=tension_bound),
         rupture_hold_mm=hold_mm,
+        rupture_wind=wind,
         anchor=anchor,
         without_r_keeps_store=keep_store,
         estimate=EstimateParams(a_prime_start=a_prime_start),

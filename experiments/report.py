@@ -97,6 +97,7 @@ def aggregate(seeds: list[dict[str, Any]]) -> dict[str, Any]:
     out["tension_floor"] = seeds[0].get("tension_floor", "zero")
     out["tension_bound"] = seeds[0].get("tension_bound", "none")
     out["rupture_hold_mm"] = seeds[0].get("rupture_hold_mm")
+    out["rupture_wind"] = seeds[0].get("rupture_wind", False)
     out["carried_samples"] = [
         s["curves"].get("ol_rupture_without_r", {}).get("carried_samples", 0) for s in seeds
     ]
@@ -236,8 +237,13 @@ def _notes(res: dict[str, Any]) -> str:
         store = "- Learning with #2 ruptured: with and without r, each from an empty store."
     start = A_PRIME_NOTES[res["a_prime_start"]]
     hold = res.get("rupture_hold_mm")
-    rupture = "- Rupture: #2 transmits no force and its length reading stays " + (
-        "at its value at the rupture." if hold is None else f"at {hold:g} mm."
+    rupture = "- Rupture: #2 transmits no force and its length reading " + (
+        "follows its command: the slack wire's motor winds\n  under f_bias to the over-wind "
+        "stop, l_ref − 100 mm (`--rupture-wind`)."
+        if res.get("rupture_wind", False)
+        else "stays at its value at the rupture."
+        if hold is None
+        else f"stays at {hold:g} mm."
     )
     floor = FLOOR_NOTES[res.get("tension_floor", "zero")]
     if res.get("tension_bound", "none") == "bias":

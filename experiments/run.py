@@ -27,8 +27,8 @@ def run_elbow1(
     progress: Any = None,
     **options: Any,
 ) -> dict[str, Any]:
-    """``options``: ``run_seed``'s keywords (tension_floor, hold_mm, anchor, keep_store,
-    a_prime_start), the same for every seed."""
+    """``options``: ``run_seed``'s keywords (tension_floor, tension_bound, hold_mm,
+    wind, anchor, keep_store, a_prime_start), the same for every seed."""
     t0 = time.perf_counter()
     args = [(s, quick, options) for s in range(seeds)]
     results: list[dict[str, Any]] = []
