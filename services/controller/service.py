@@ -23,8 +23,11 @@ class ControllerSettings(ServiceSettings):
     model_config = service_config("controller")
     move_s: float = Field(2.0, ge=0.0, description="a new target's l_ref is sent over this [s]")
     use_rupture: bool = Field(True, description="False: the paper's controller w/o r")
+    # "bias" adds w_bound‖min(0, f − f_bias)‖ to the paper's L_control, so no plan asks for less
+    # than stiffness control holds. On elbow1's demo it lowered RMSE_control from 0.02–0.08 to
+    # 0.003–0.04 rad per phase (README, "Running the system"); "none" is the paper's L_control
     tension_bound: Literal["none", "bias"] = Field(
-        "none", description="bias: no planned tension under f_bias (not in the paper)"
+        "bias", description="bias: no planned tension under f_bias (not in the paper); none"
     )
 
 

@@ -102,12 +102,14 @@ def test_one_solve_per_target_sent_over_move_s(spec):
 
 
 def test_the_tension_bound_setting_reaches_the_controller(spec, monkeypatch):
-    monkeypatch.setenv("RMAE_CONTROLLER_TENSION_BOUND", "bias")
-    assert ControllerSettings.load().tension_bound == "bias"
+    monkeypatch.delenv("RMAE_CONTROLLER_TENSION_BOUND", raising=False)
+    assert ControllerSettings.load().tension_bound == "bias"  # the service's default
+    monkeypatch.setenv("RMAE_CONTROLLER_TENSION_BOUND", "none")
+    assert ControllerSettings.load().tension_bound == "none"
     monkeypatch.setenv("RMAE_CONTROLLER_TENSION_BOUND", "hard")
     with pytest.raises(ValidationError, match="tension_bound"):
         ControllerSettings.load()
     core = ControllerCore(spec, params=ControlParams(tension_bound="bias"))
     core.on_model(_model(spec, 1))
     assert core.controller.params.tension_bound == "bias"
-    assert ControllerCore(spec).params.tension_bound == "none"  # the paper's by default
+    assert ControllerCore(spec).params.tension_bound == "none"  # the library: the paper's
