@@ -41,6 +41,7 @@ from rmae import (
     PullTest,
     RmaeModel,
     VerifyParams,
+    estimate_a,
     estimate_a_prime,
     estimate_plain,
     reinit_length,
@@ -164,9 +165,9 @@ class Elbow1:
             self.out["controller"][cell][method] = float(errs.mean())
             self.out["controller"][cell][method + "_per_target"] = errs.tolist()
             if method == "without_r":
-                self.out["estimator"][cell] = self._estimates(model, log, rupture)
+                self.out["estimator"][cell] = self._estimates(cell, model, log, rupture)
 
-    def _estimates(self, model: RmaeModel, log: Log, rupture: bool) -> dict[str, float]:
+    def _estimates(self, cell: str, model: RmaeModel, log: Log, rupture: bool) -> dict[str, float]:
         f, l, th = log.array("f_n"), log.array("l_mm"), log.array("theta_true_rad")
 
         def err(est: np.ndarray) -> float:
@@ -179,6 +180,7 @@ class Elbow1:
         res = {"plain": err(estimate_plain(model, f, l))}
         if rupture:
             res["A"] = err(sequential("A"))
+            self.out.setdefault("a_gain", {})[cell] = a_gain(model, f, l, th, self.r)
             if self.cfg.estimate.a_prime_start == "substituted":  # needs the previous estimate
                 res["A_prime"] = err(sequential("A_prime"))
             else:
@@ -385,6 +387,28 @@ class Elbow1:
         self.out["detection"]["b"] = self.detect_and_verify(model1, det, "b")
         self.out["seed"] = self.seed
         return self.out
+
+
+def a_gain(
+    model: RmaeModel,
+    f_n: np.ndarray,
+    l_mm: np.ndarray,
+    theta_rad: np.ndarray,
+    r: np.ndarray,
+    every: int = 25,
+    step_rad: float = 0.05,
+) -> float:
+    """Method A's dependence on its own previous estimate, ∂θ_est/∂θ_prev (mean over joints),
+    by central differences at θ_prev = θ ± step on every ``every``-th frame; the median.
+
+    Near 0 the estimate comes from the intact muscles' readings; near 1 it mostly repeats the
+    previous one, and the intact muscles' errors reach the fixed point 1/(1 − gain) times larger.
+    """
+    k = np.arange(0, len(f_n), every)
+    f, l, th = f_n[k], l_mm[k], theta_rad[k]
+    up = estimate_a(model, f, l, r, th + step_rad)
+    down = estimate_a(model, f, l, r, th - step_rad)
+    return float(np.median(np.mean((up - down) / (2.0 * step_rad), axis=1)))
 
 
 def calibration_state(plant: SimPlant) -> tuple[np.ndarray, np.ndarray]:

@@ -91,6 +91,10 @@ def aggregate(seeds: list[dict[str, Any]]) -> dict[str, Any]:
         "b": [d["b"] for d in det],
     }
     out["orderings"] = orderings(seeds)
+    gains = [s.get("a_gain", {}) for s in seeds]
+    out["a_gain"] = {
+        cell: _stats([g[cell] for g in gains]) for cell in CELLS if all(cell in g for g in gains)
+    }
     out["initial_training"] = [s["initial_training"] for s in seeds]
     out["anchor"] = seeds[0].get("anchor", {"kind": "none", "theta_rad": [], "l_mm": []})
     out["a_prime_start"] = seeds[0].get("a_prime_start", "reading")
@@ -188,6 +192,16 @@ def _markdown(res: dict[str, Any], n: int, elapsed_s: float, quick: bool) -> str
     lines += ["", "## Orderings (per seed)", ""]
     for name, oks in res["orderings"].items():
         lines.append(f"- {name}: {sum(oks)}/{len(oks)}")
+    if res.get("a_gain"):
+        lines += [
+            "",
+            "Method A's ∂θ_est/∂θ_prev (median over the evaluation frames; mean ± std over seeds): "
+            "near 0 it reads the intact muscles, near 1 it repeats its previous estimate.",
+            "",
+        ]
+        for cell, st in res["a_gain"].items():
+            seeds_txt = ", ".join(f"{v:.2f}" for v in st["per_seed"])
+            lines.append(f"- {cell}: {st['mean']:.2f} ± {st['std']:.2f} ({seeds_txt})")
     det = res["detection"]
     lines += [
         "",
