@@ -72,6 +72,7 @@ class ControllerService(CoreShell, ServiceBase):
         return {
             "solves": c.solves,
             "use_rupture": c.use_rupture,
+            "tension_bound": c.params.tension_bound,
             **dict(c.ignored),
             "core_model_version": c.model_version,
             "core_rupture_version": c.rupture_version,

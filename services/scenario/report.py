@@ -9,7 +9,8 @@ summary.json has exactly the structure the project documents for ``rmae demo``::
 
 and beyond it "control_errors_rad" (each target's error per phase) and "learner" (its sample
 counts at the end: learned after a clean anomaly report, learned unchecked, dropped because
-their frame was flagged, still waiting; updates; resets), null when the learner did not answer.
+their frame was flagged, still waiting; updates; resets), null when the learner did not answer,
+and "controller" (``use_rupture`` and ``tension_bound`` from its status; null without one).
 """
 
 from __future__ import annotations
@@ -72,7 +73,15 @@ def build_summary(
         "control_errors_rad": runner.book.per_target(KEYS),
         "false_alarms_before_rupture": runner.false_alarms,
         "learner": _learner_counts(statuses.get("learner")),
+        "controller": _controller_setup(statuses.get("controller")),
     }
+
+
+def _controller_setup(status: Status | None) -> dict[str, Any] | None:
+    """Which L_control the controller ran: r-aware or not, and its tension bound."""
+    if status is None:
+        return None
+    return {k: status.detail.get(k) for k in ("use_rupture", "tension_bound")}
 
 
 def _learner_counts(status: Status | None) -> dict[str, int] | None:
@@ -163,6 +172,14 @@ def metrics_text(summary: dict[str, Any]) -> str:
             f"learner: {n['samples']} samples learned after a clean anomaly report, "
             f"{n['samples_unchecked']} unchecked, {n['samples_dropped']} dropped (frame "
             f"flagged); {n['updates']} updates"
+        )
+    c = summary.get("controller")
+    if c is not None:
+        bound = {"bias": "plans kept at f_bias or more", "none": "the paper's L_control"}
+        rows.append(
+            f"controller: {'with' if c['use_rupture'] else 'without'} r, tension bound "
+            f"{c['tension_bound']} ({bound.get(c['tension_bound'], 'unknown')}; "
+            "RMAE_CONTROLLER_TENSION_BOUND)"
         )
     return "\n".join(rows)
 

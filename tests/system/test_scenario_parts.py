@@ -82,7 +82,8 @@ class _Runner:
 
 def test_summary_has_exactly_the_documented_structure(tmp_path):
     learner = Status(service="learner", detail={"samples": 40, "samples_dropped": 2, "updates": 30})
-    s = build_summary(_Runner(), {"verifier": None, "learner": learner}, None)
+    ctl = Status(service="controller", detail={"use_rupture": True, "tension_bound": "bias"})
+    s = build_summary(_Runner(), {"verifier": None, "learner": learner, "controller": ctl}, None)
     assert s["learner"] == {
         "samples": 40,
         "samples_unchecked": 0,
@@ -94,7 +95,11 @@ def test_summary_has_exactly_the_documented_structure(tmp_path):
     assert "40 samples learned after a clean anomaly report, 0 unchecked, 2 dropped" in (
         metrics_text(s)
     )
-    assert build_summary(_Runner(), {"learner": None}, None)["learner"] is None
+    assert s["controller"] == {"use_rupture": True, "tension_bound": "bias"}
+    assert "controller: with r, tension bound bias (plans kept at f_bias or more" in metrics_text(s)
+    bare = build_summary(_Runner(), {"learner": None}, None)
+    assert bare["learner"] is None and bare["controller"] is None
+    assert "controller:" not in metrics_text(bare)
     assert set(s) == {
         "robot",
         "rupture",
@@ -105,6 +110,7 @@ def test_summary_has_exactly_the_documented_structure(tmp_path):
         "control_errors_rad",  # beyond the structure: each target's error
         "false_alarms_before_rupture",
         "learner",  # beyond it too: the learner's sample counts
+        "controller",  # and the controller's L_control (r-aware, tension bound)
     }
     assert set(s["rupture"]) == {"muscle", "injected", "verdict", "detected_at_s", "verified_at_s"}
     keys = {"before_rupture", "after_rupture", "after_relearning"}
