@@ -24,8 +24,9 @@ class ControllerSettings(ServiceSettings):
     move_s: float = Field(2.0, ge=0.0, description="a new target's l_ref is sent over this [s]")
     use_rupture: bool = Field(True, description="False: the paper's controller w/o r")
     # "bias" adds w_bound‖min(0, f − f_bias)‖ to the paper's L_control, so no plan asks for less
-    # than stiffness control holds. On elbow1's demo it lowered RMSE_control from 0.02–0.08 to
-    # 0.003–0.04 rad per phase (README, "Running the system"); "none" is the paper's L_control
+    # than stiffness control holds. On elbow1's demo it took the phase means of RMSE_control from
+    # 0.030 / 0.044 / 0.051 to 0.016 / 0.026 / 0.016 rad (README, "Running the system"); "none"
+    # is the paper's L_control
     tension_bound: Literal["none", "bias"] = Field(
         "bias", description="bias: no planned tension under f_bias (not in the paper); none"
     )

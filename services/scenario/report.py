@@ -176,10 +176,10 @@ def metrics_text(summary: dict[str, Any]) -> str:
     c = summary.get("controller")
     if c is not None:
         bound = {"bias": "plans kept at f_bias or more", "none": "the paper's L_control"}
+        uses_r = {True: "with r", False: "without r"}.get(c["use_rupture"], "r use not reported")
         rows.append(
-            f"controller: {'with' if c['use_rupture'] else 'without'} r, tension bound "
-            f"{c['tension_bound']} ({bound.get(c['tension_bound'], 'unknown')}; "
-            "RMAE_CONTROLLER_TENSION_BOUND)"
+            f"controller: {uses_r}, tension bound {c['tension_bound']} "
+            f"({bound.get(c['tension_bound'], 'not reported')}; RMAE_CONTROLLER_TENSION_BOUND)"
         )
     return "\n".join(rows)
 

@@ -100,6 +100,10 @@ def test_summary_has_exactly_the_documented_structure(tmp_path):
     bare = build_summary(_Runner(), {"learner": None}, None)
     assert bare["learner"] is None and bare["controller"] is None
     assert "controller:" not in metrics_text(bare)
+    older = build_summary(_Runner(), {"controller": Status(service="controller", detail={})}, None)
+    assert "controller: r use not reported, tension bound None (not reported" in (
+        metrics_text(older)
+    )
     assert set(s) == {
         "robot",
         "rupture",
