@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
-from contextlib import contextmanager, nullcontext
+from contextlib import AbstractContextManager, contextmanager, nullcontext
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -45,7 +45,9 @@ def demo(
         raise typer.BadParameter(str(exc)) from None
     if gateway not in ("sim", "ros2"):
         raise typer.BadParameter(f"{gateway!r} is not sim or ros2", param_hint="--gateway")
-    robot_side = _ros2_robot(robot, lockstep, seed) if gateway == "ros2" else nullcontext({})
+    robot_side: AbstractContextManager[dict[str, Any]] = (
+        _ros2_robot(robot, lockstep, seed) if gateway == "ros2" else nullcontext({})
+    )
     try:
         with robot_side as hw:
             run_demo(

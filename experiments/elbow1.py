@@ -244,7 +244,9 @@ class Elbow1:
         return learned
 
     # ----------------------------------------------------------------- detection
-    def detect_and_verify(self, model: RmaeModel, det: AnomalyDetector, kind: str) -> dict:
+    def detect_and_verify(
+        self, model: RmaeModel, det: AnomalyDetector, kind: str
+    ) -> dict[str, Any]:
         """A motion with #2 breaking half way; detection, pull test, (b) re-initialisation."""
         self._reset(False)
         ctl = self._controller(model, False)
@@ -319,7 +321,9 @@ class Elbow1:
             res["time_to_detect_s"] = t_detect - t_rupture
         return res
 
-    def _verify(self, model: RmaeModel, order: list[int], vp: VerifyParams, res: dict) -> bool:
+    def _verify(
+        self, model: RmaeModel, order: list[int], vp: VerifyParams, res: dict[str, Any]
+    ) -> bool:
         """Pull tests in ``order`` until one muscle reads (a) or (b); True if one did."""
         for j in order:
             verdict = self._pull(j, vp)
@@ -425,7 +429,12 @@ def online_params(cfg: Config, plant: SimPlant) -> OnlineParams:
     """cfg.online with the anchor row cfg.anchor asks for."""
     if cfg.anchor == "calibration":
         theta, l_mm = calibration_state(plant)
-        return replace(cfg.online, anchor="calibration", anchor_theta_rad=theta, anchor_l_mm=l_mm)
+        return replace(
+            cfg.online,
+            anchor="calibration",
+            anchor_theta_rad=tuple(theta.tolist()),
+            anchor_l_mm=tuple(l_mm.tolist()),
+        )
     return replace(cfg.online, anchor=cfg.anchor)
 
 

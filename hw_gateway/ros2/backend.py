@@ -123,7 +123,7 @@ class Ros2Plant(Plant):
         if self._node is not None:
             self._node.close()
         if self._session is not None:
-            self._session.close()
+            self._session.close()  # type: ignore[no-untyped-call]
         self._node = self._session = None
 
     def _topic(self, name: str) -> str:

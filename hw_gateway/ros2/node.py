@@ -95,8 +95,8 @@ class RosPublisher:
         return bool(getattr(status, "matching", False))
 
     def close(self) -> None:
-        self._pub.undeclare()
-        self._token.undeclare()
+        self._pub.undeclare()  # type: ignore[no-untyped-call]
+        self._token.undeclare()  # type: ignore[no-untyped-call]
 
 
 class RosSubscription:
@@ -129,8 +129,8 @@ class RosSubscription:
         self._callback(RosSample(str(sample.key_expr), sample.payload.to_bytes(), att, now))
 
     def close(self) -> None:
-        self._sub.undeclare()
-        self._token.undeclare()
+        self._sub.undeclare()  # type: ignore[no-untyped-call]
+        self._token.undeclare()  # type: ignore[no-untyped-call]
 
 
 class RosNode:
@@ -209,7 +209,7 @@ class RosNode:
         for child in reversed(self._children):
             child.close()
         self._children.clear()
-        self._token.undeclare()
+        self._token.undeclare()  # type: ignore[no-untyped-call]
 
 
 def ros_graph(session: zenoh.Session, domain_id: int = 0, timeout_s: float = 1.0) -> list[Entity]:
@@ -247,7 +247,7 @@ def zenoh_config(
 
 def watch_departure(
     session: zenoh.Session, token: str, on_gone: Callable[[str], None]
-) -> zenoh.Subscriber:
+) -> zenoh.Subscriber[None]:
     """Call ``on_gone(token)`` when that liveliness token is withdrawn (its owner left or died)."""
 
     def _on(sample: zenoh.Sample) -> None:

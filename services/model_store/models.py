@@ -75,8 +75,8 @@ def wait_spec(service: Any, timeout_s: float = SPEC_WAIT_S) -> RobotSpec:
 
 def follow(
     service: Any,
-    on_model: Callable[[RmaeModel], None] | None,
-    on_rupture: Callable[[RuptureState], None] | None,
+    on_model: Callable[[RmaeModel], object] | None,
+    on_rupture: Callable[[RuptureState], object] | None,
 ) -> None:
     """Subscribe ``service`` (a ServiceBase) to the latched model and rupture keys.
 

@@ -108,7 +108,11 @@ class VerifierCore:
             self.counts["alarms_held"] += 1
             return []
         recent = {n for n, t in self.cleared.items() if 0.0 <= t_s - t <= self.recheck_s}
-        idx, num = self.spec.muscle_index, lambda j: self.spec.muscles[j].number
+        idx = self.spec.muscle_index
+
+        def num(j: int) -> int:
+            return self.spec.muscles[j].number
+
         todo, backups = verification_order(
             report.d,
             [idx(n) for n in report.flagged],

@@ -61,6 +61,7 @@ class ElasticHysteresis(Effect):
     summary = "Bouc-Wen hysteresis of the elastic element (F_h z, z from the stretch history)"
     Params = HysteresisParams
     per_muscle = True
+    _z: np.ndarray  # the Bouc-Wen state per muscle, set on the first model
 
     def on_model(self, model: mujoco.MjModel, plant: SimPlant) -> None:
         self._idx = self.muscle_indices(plant.spec)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -60,7 +61,12 @@ class Measured:
         return list(zip(self.starts, ends, strict=True))
 
 
-def write_measured(path: str | Path, spec: RobotSpec, m: Measured, source: str = "sim") -> None:
+def write_measured(
+    path: str | Path,
+    spec: RobotSpec,
+    m: Measured,
+    source: Literal["sim", "hw", "replay"] = "sim",
+) -> None:
     meta = {**m.meta, "robot": spec.name, "trajectory_starts": json.dumps(m.starts)}
     with BusRecorder(path, metadata=meta) as rec:
         for k in range(m.n_frames):

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -85,9 +86,9 @@ class TwinEngine:
         self.evaluations = 0
         self.log: list[tuple[str, int, float]] = []  # (what, evaluations, seconds)
         self._estimates: dict[str, dict[str, float]] = {}
-        self._r_cache: dict[tuple, np.ndarray] = {}
-        self._pred_cache: dict[tuple, dict] = {}
-        self._base: tuple[tuple, sc.Base] | None = None
+        self._r_cache: dict[tuple[Any, ...], np.ndarray] = {}
+        self._pred_cache: dict[tuple[Any, ...], dict[int, np.ndarray]] = {}
+        self._base: tuple[tuple[Any, ...], sc.Base] | None = None
 
     # -- residuals ------------------------------------------------------------------------
     def scored(self, k: int) -> slice:
@@ -97,16 +98,20 @@ class TwinEngine:
     def whitened(self, pred: dict[int, np.ndarray], k: int) -> np.ndarray:
         s, _ = self.m.bounds()[k]
         sl = self.scored(k)
-        return (pred[k][sl.start - s :] - self.Y[sl]) / self.sigma
+        return np.asarray((pred[k][sl.start - s :] - self.Y[sl]) / self.sigma, dtype=float)
 
-    def predict(self, cands: tuple[Candidate, ...], params: Params, trajs: list[int]) -> dict:
+    def predict(
+        self, cands: tuple[Candidate, ...], params: Params, trajs: list[int]
+    ) -> dict[int, np.ndarray]:
         self.evaluations += 1
         return replay(self.spec, build_effects(cands, params), self.m, trajs)
 
-    def _params_key(self, cands: tuple[Candidate, ...], params: Params) -> tuple:
+    def _params_key(self, cands: tuple[Candidate, ...], params: Params) -> tuple[Any, ...]:
         return (cands, tuple(sorted((k, tuple(sorted(v.items()))) for k, v in params.items())))
 
-    def _predicted(self, cands: tuple[Candidate, ...], params: Params, trajs: list[int]) -> dict:
+    def _predicted(
+        self, cands: tuple[Candidate, ...], params: Params, trajs: list[int]
+    ) -> dict[int, np.ndarray]:
         key = (self._params_key(cands, params), tuple(trajs))
         if key not in self._pred_cache:
             self._pred_cache[key] = self.predict(cands, params, trajs)

@@ -67,18 +67,18 @@ class Excitation:
         need = -1000.0 * tau - G.T @ f_want
         df = G @ np.linalg.lstsq(G.T @ G, need, rcond=None)[0]
         f_min = self.spec.control.f_bias_n + 3.0
-        return np.maximum(f_want + df, f_min)
+        return np.asarray(np.maximum(f_want + df, f_min), dtype=float)
 
     def lengths_mm(self, theta: np.ndarray, tension_n: np.ndarray) -> np.ndarray:
         c = self.spec.control
         route = self.probe.route_lengths_mm(theta)
         l = route - self.origin_mm - self.geo.stretch_mm(tension_n)
-        return l - (tension_n - c.f_bias_n) / c.k_stiff_n_per_mm
+        return np.asarray(l - (tension_n - c.f_bias_n) / c.k_stiff_n_per_mm, dtype=float)
 
     def _posture(self, rng: np.random.Generator) -> np.ndarray:
         lo, hi = np.array(self.spec.joint_ranges_rad()).T
         mid, half = (lo + hi) / 2, (hi - lo) / 2 * self.cfg.range_fraction
-        return rng.uniform(mid - half, mid + half)
+        return np.asarray(rng.uniform(mid - half, mid + half), dtype=float)
 
     def _tension(self, rng: np.random.Generator) -> np.ndarray:
         level = rng.uniform(*self.cfg.tension_n)
@@ -91,7 +91,9 @@ class Excitation:
     def program(self, seed: int) -> Program:
         rng = np.random.default_rng(seed)
         cfg = self.cfg
-        thetas, tensions, starts = [], [], []
+        thetas: list[np.ndarray] = []
+        tensions: list[np.ndarray] = []
+        starts: list[int] = []
         for _ in range(cfg.trajectories):
             starts.append(len(thetas))
             q, f = self._posture(rng), self._tension(rng)
@@ -118,4 +120,4 @@ class Excitation:
         for k in range(1, len(out)):
             out[k] = out[k - 1] + np.clip(out[k] - out[k - 1], -step, step)
         lo, hi = self.spec.control.length_range_mm
-        return np.clip(out, lo, hi)
+        return np.asarray(np.clip(out, lo, hi), dtype=float)

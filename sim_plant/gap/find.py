@@ -73,7 +73,9 @@ def _add_route_equivalents(
                 e.setdefault("equivalent", []).append(eq)
 
 
-def _stack(engine: TwinEngine, pred: dict[int, np.ndarray], trajs: list[int]) -> tuple:
+def _stack(
+    engine: TwinEngine, pred: dict[int, np.ndarray], trajs: list[int]
+) -> tuple[np.ndarray, np.ndarray]:
     """Scored frames of ``trajs``: raw residual, measured values (both (N, C))."""
     res, meas = [], []
     for k in trajs:
@@ -189,7 +191,9 @@ _VELOCITY_EFFECTS = {"joint_damping", "joint_friction", "sensor_delay"}
 _SLIDING_EFFECTS = {"routing_friction", "capstan_friction"}
 
 
-def _signature_axes(spec: RobotSpec, c: Candidate, Y: np.ndarray, period_s: float) -> tuple:
+def _signature_axes(
+    spec: RobotSpec, c: Candidate, Y: np.ndarray, period_s: float
+) -> tuple[np.ndarray, int, str]:
     """What to plot an effect's residual against: a muscle's tension against its sliding speed
     (route friction), against its length (hysteresis and elastic loops, loadcell errors), its
     length against the joint angle (encoder), the joint angle against its velocity (damping, dry
@@ -210,7 +214,8 @@ def _signature_axes(spec: RobotSpec, c: Candidate, Y: np.ndarray, period_s: floa
 
 
 def _write(out: Path, spec: RobotSpec, doc: dict[str, Any], sel: Selection, channels: list[str],
-           engine: TwinEngine, nominal_pred: dict, final_pred: dict) -> None:  # fmt: skip
+           engine: TwinEngine, nominal_pred: dict[int, np.ndarray],
+           final_pred: dict[int, np.ndarray]) -> None:  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
     rep.write_json(out / "report.json", doc)
     rep.write_json(out / "model.json", rep.model_document(spec, doc["effects"]))

@@ -79,7 +79,9 @@ class _Tracked:
             self.best_x, self.best_cost = x.copy(), cost
         return r
 
-    def __call__(self, x: np.ndarray, _params: sysid.ParameterDict) -> tuple:
+    def __call__(
+        self, x: np.ndarray, _params: sysid.ParameterDict
+    ) -> tuple[list[np.ndarray], None, None]:
         if x.ndim == 1:
             return [self.one(x)], None, None
         return [np.stack([self.one(x[:, i]) for i in range(x.shape[1])], axis=1)], None, None

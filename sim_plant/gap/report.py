@@ -182,7 +182,7 @@ def markdown(
     return "\n".join(lines) + "\n"
 
 
-def _screen_lines(rows: list[dict], top: int = 8) -> list[str]:
+def _screen_lines(rows: list[dict[str, Any]], top: int = 8) -> list[str]:
     """The best ``top`` of each round's screen (all of it is in report.json["screening"])."""
     lines = ["", "## Screen (one-step linearised fit of every candidate)", "",
              "| round | rank | candidate | screened drop | of the best | estimate | fitted |",

@@ -56,7 +56,7 @@ def sensor_columns(base: Base, cand: Candidate, muscle_index: int | None) -> np.
     else:
         f = base.D + muscle_index
         col[:, f] = 1.0 if cand.effect == "loadcell_bias" else base.pred[:, f]
-    return (col / base.sigma).reshape(-1, 1)
+    return np.asarray(col / base.sigma, dtype=float).reshape(-1, 1)
 
 
 def linear_step(cand: Candidate, r0: np.ndarray, J: np.ndarray) -> tuple[float, dict[str, float]]:

@@ -57,19 +57,19 @@ def sigma_at_rest(values: np.ndarray, mask: np.ndarray, floor: float = 1e-9) -> 
     diffs = np.diff(values, axis=0)[pair]
     med = np.median(diffs, axis=0)
     sigma = _MAD_TO_SIGMA * np.median(np.abs(diffs - med), axis=0) / math.sqrt(2.0)
-    return np.maximum(sigma, floor)
+    return np.asarray(np.maximum(sigma, floor), dtype=float)
 
 
 def chi2n(residual: np.ndarray, sigma: np.ndarray) -> np.ndarray:
     """χ²/N per channel of a residual whitened by ``sigma``."""
     z = np.asarray(residual, dtype=float) / np.asarray(sigma, dtype=float)
-    return np.mean(z * z, axis=0)
+    return np.asarray(np.mean(z * z, axis=0), dtype=float)
 
 
 def rmse(residual: np.ndarray) -> np.ndarray:
     """Root-mean-square residual per channel, in the channel's physical unit."""
     r = np.asarray(residual, dtype=float)
-    return np.sqrt(np.mean(r * r, axis=0))
+    return np.asarray(np.sqrt(np.mean(r * r, axis=0)), dtype=float)
 
 
 def pooled_chi2n(residual: np.ndarray, sigma: np.ndarray) -> float:
@@ -120,7 +120,7 @@ def localise(
     dq = np.gradient(q)
     v_lab = np.where(dq > vel_tol_rad_per_frame, 0, np.where(dq < -vel_tol_rad_per_frame, 1, 2))
     load = np.mean(np.asarray(tension_n, dtype=float), axis=1)
-    l_lab = np.searchsorted(np.quantile(load, [1 / 3, 2 / 3]), load)
+    l_lab = np.searchsorted(np.quantile(load, [1 / 3, 2 / 3]), np.atleast_1d(load))
     lo, mid, hi = (float(np.degrees(x)) for x in (q.min(), q_edges[0], q_edges[1]))
     q_names = [f"{lo:.0f}..{mid:.0f}deg", f"{mid:.0f}..{hi:.0f}deg", f">{hi:.0f}deg"]
     worst = []

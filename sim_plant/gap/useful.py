@@ -43,7 +43,11 @@ def twin_samples(
 
 
 def _theta_rmse(
-    spec: RobotSpec, samples: tuple, m: Measured, params: InitParams, seed: int
+    spec: RobotSpec,
+    samples: tuple[np.ndarray, np.ndarray, np.ndarray],
+    m: Measured,
+    params: InitParams,
+    seed: int,
 ) -> float:
     data = samples
 
