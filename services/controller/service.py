@@ -25,7 +25,7 @@ class ControllerSettings(ServiceSettings):
     use_rupture: bool = Field(True, description="False: the paper's controller w/o r")
     # "bias" adds w_bound‖min(0, f − f_bias)‖ to the paper's L_control, so no plan asks for less
     # than stiffness control holds. On elbow1's demo it took the phase means of RMSE_control from
-    # 0.030 / 0.044 / 0.051 to 0.016 / 0.028 / 0.017 rad, but in 1 of 9 runs of the system's
+    # 0.030 / 0.044 / 0.051 to 0.016 / 0.028 / 0.017 rad, but in 2 of 17 runs of the system's
     # rupture (a) test the cut muscle's d peaked under C and the rupture went unverified
     # (README, "Running the system"), so the paper's L_control stays the default
     tension_bound: Literal["none", "bias"] = Field(
