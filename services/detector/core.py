@@ -31,25 +31,20 @@ def sample_rule(model: RmaeModel, params: OnlineParams) -> OnlineLearner:
     return OnlineLearner(model.copy(), never)
 
 
+def _transitions(old: RuptureState | None, new: RuptureState) -> list[tuple[int, str, str]]:
+    """(index, state before, state after) per muscle; no ``old`` reads as all intact."""
+    before = old.states if old is not None else ["intact"] * len(new.states)
+    return [(i, a, b) for i, (a, b) in enumerate(zip(before, new.states, strict=True))]
+
+
 def new_breaks(old: RuptureState | None, new: RuptureState) -> list[int]:
     """Indices whose state became (a) or (b) from ``old`` to ``new``."""
-    before = old.states if old is not None else ["intact"] * len(new.states)
-    return [
-        i
-        for i, (a, b) in enumerate(zip(before, new.states, strict=True))
-        if b in ("a", "b") and a != b
-    ]
+    return [i for i, a, b in _transitions(old, new) if b in ("a", "b") and a != b]
 
 
 def repairs(old: RuptureState | None, new: RuptureState) -> list[int]:
     """Indices that were (a) or (b) in ``old`` and are intact in ``new`` (a muscle repaired)."""
-    if old is None:
-        return []
-    return [
-        i
-        for i, (a, b) in enumerate(zip(old.states, new.states, strict=True))
-        if a in ("a", "b") and b == "intact"
-    ]
+    return [i for i, a, b in _transitions(old, new) if a in ("a", "b") and b == "intact"]
 
 
 def robot_changed(old: RuptureState | None, new: RuptureState) -> bool:
