@@ -2,7 +2,9 @@
 
 RMSE_control is ‖θ_ref − θ_cur‖₂ at the end of each target's rest, averaged over the targets;
 RMSE_est is ‖θ_est − θ_cur‖₂ averaged over every frame of the phase (estimates are matched to
-the sensor frame they answer, so a slow estimator is judged on the frame it saw).
+the sensor frame they answer, so a slow estimator is judged on the frame it saw). The detection
+margin is each muscle's highest d_j before the rupture and in the window after it, from every
+anomaly report (the plotted series is thinned; a peak must not be).
 """
 
 from __future__ import annotations
@@ -101,3 +103,45 @@ class ErrorBook:
         book = self.control if which == "control" else self.est
         with self.lock:
             return {p: (float(np.mean(book[p])) if book.get(p) else None) for p in phases}
+
+
+@dataclass
+class Margin:
+    """Per muscle, the highest d_j before the rupture and within ``window_s`` after it."""
+
+    window_s: float = 5.0
+    before: list[float] = field(default_factory=list)
+    after: list[float] = field(default_factory=list)
+    at_alarm: list[float] | None = None  # d at the first flag after the rupture
+    threshold: float | None = None
+
+    def report(
+        self, t_s: float, d: list[float], threshold: float, injected_at_s: float | None
+    ) -> None:
+        """One anomaly report at plant time ``t_s``; ``injected_at_s`` None: before the cut."""
+        self.threshold = threshold
+        if injected_at_s is None:
+            self.before = _top(self.before, d)
+        elif 0.0 <= t_s - injected_at_s <= self.window_s:
+            self.after = _top(self.after, d)
+
+    def alarm(self, d: list[float]) -> None:
+        if self.at_alarm is None:
+            self.at_alarm = list(d)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "threshold": self.threshold,
+            "window_s": self.window_s,
+            "d_peak_before_rupture": _rounded(self.before),
+            "d_peak_after_rupture": _rounded(self.after),
+            "d_at_first_alarm": _rounded(self.at_alarm or []),
+        }
+
+
+def _rounded(d: list[float]) -> list[float] | None:
+    return [round(x, 2) for x in d] or None
+
+
+def _top(peak: list[float], d: list[float]) -> list[float]:
+    return list(d) if not peak else [max(p, x) for p, x in zip(peak, d, strict=True)]

@@ -10,11 +10,16 @@ summary.json has exactly the structure the project documents for ``rmae demo``::
 and beyond it "control_errors_rad" (each target's error per phase) and "learner" (its sample
 counts at the end: learned after a clean anomaly report, learned unchecked, dropped because
 their frame was flagged, still waiting; updates; resets), null when the learner did not answer,
-and "controller" (``use_rupture`` and ``tension_bound`` from its status; null without one).
+and "controller" (``use_rupture`` and ``tension_bound`` from its status; null without one),
+and "detection": the margin, each muscle's highest d_j before the rupture and from it until the
+cut muscle's alarm (at most ``window_s``), d_j at the first alarm, the threshold and the muscle
+numbers in d's order. DIR/series.json holds the plotted traces (thinned to 20 Hz, except every
+anomaly report in the window after the rupture, drawn in anomaly_rupture.png).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 from typing import Any
@@ -74,6 +79,16 @@ def build_summary(
         "false_alarms_before_rupture": runner.false_alarms,
         "learner": _learner_counts(statuses.get("learner")),
         "controller": _controller_setup(statuses.get("controller")),
+        "detection": _detection(runner),
+    }
+
+
+def _detection(runner: Any) -> dict[str, Any]:
+    """The detection margin: d_j's peaks per muscle (in ``muscles`` order) around the rupture."""
+    spec = getattr(runner, "spec", None)
+    return {
+        "muscles": None if spec is None else list(spec.muscle_numbers),
+        **runner.margin.as_dict(),
     }
 
 
@@ -173,6 +188,7 @@ def metrics_text(summary: dict[str, Any]) -> str:
             f"{n['samples_unchecked']} unchecked, {n['samples_dropped']} dropped (frame "
             f"flagged); {n['updates']} updates"
         )
+    rows += _margin_text(summary)
     c = summary.get("controller")
     if c is not None:
         bound = {"bias": "plans kept at f_bias or more", "none": "the paper's L_control"}
@@ -182,6 +198,25 @@ def metrics_text(summary: dict[str, Any]) -> str:
             f"({bound.get(c['tension_bound'], 'not reported')}; RMAE_CONTROLLER_TENSION_BOUND)"
         )
     return "\n".join(rows)
+
+
+def _margin_text(summary: dict[str, Any]) -> list[str]:
+    """How far the cut muscle's d went past the threshold, and how quiet the others were."""
+    m, r = summary.get("detection"), summary["rupture"]
+    if not m or not m.get("muscles") or m.get("threshold") is None:
+        return []
+    before, after = m.get("d_peak_before_rupture"), m.get("d_peak_after_rupture")
+    c, muscles = m["threshold"], m["muscles"]
+    parts = []
+    if after is not None and r.get("muscle") in muscles:
+        d = after[muscles.index(r["muscle"])]
+        parts.append(
+            f"#{r['muscle']}'s d peaked at {d:.1f} within {m['window_s']:.0f} s of the rupture "
+            f"(or until its alarm) against C = {c:g}"
+        )
+    if before is not None:
+        parts.append(f"before it every d stayed at or under {max(before):.1f}")
+    return ["detection margin: " + "; ".join(parts)] if parts else []
 
 
 def _per_target_md(summary: dict[str, Any]) -> list[str]:
@@ -205,6 +240,8 @@ def _per_target_md(summary: dict[str, Any]) -> list[str]:
 def write_outputs(out: Path, summary: dict[str, Any], series: Any, extra: dict[str, Any]) -> None:
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    # the plotted traces, for replotting or a closer look (20 Hz; every report after the rupture)
+    (out / "series.json").write_text(json.dumps(dataclasses.asdict(series)))
     plots = _plots(out, summary, series)
     md = [
         "# RMAE bus run",
@@ -263,19 +300,36 @@ def _plots(out: Path, summary: dict[str, Any], s: Any) -> list[Path]:
         ax.set_ylabel("joint angle [rad]")
         ax.legend(fontsize=7, ncol=3)
         paths.append(_save(fig, out / "joints.png"))
-    if s.d_t_s:
+    det = summary.get("detection") or {}
+    numbers = det.get("muscles")
+    c = det.get("threshold") or 30.0
+    for name, t_s, d_rows, zoom in (
+        ("anomaly.png", s.d_t_s, s.d, False),
+        ("anomaly_rupture.png", s.cut_t_s, s.cut_d, True),
+    ):
+        if not t_s:
+            continue
         fig, ax = plt.subplots(figsize=(11, 3))
-        d = np.asarray(s.d)
+        d = np.asarray(d_rows)
         for j in range(d.shape[1]):
-            ax.plot(s.d_t_s, d[:, j], lw=0.8, label=f"d #{j + 1}")
-        ax.axhline(30.0, color="k", lw=0.6, ls=":")
+            label = f"d #{numbers[j] if numbers else j + 1}"
+            ax.plot(t_s, d[:, j], lw=0.8, marker="." if zoom else None, ms=2, label=label)
+        ax.axhline(c, color="k", lw=0.6, ls=":")
         ax.set_yscale("symlog", linthresh=10.0)
         ax.set_ylim(bottom=0.0)
-        _marks(ax, marks)
+        ticks = [
+            x for x in (0, 5, 10, c, 100, 300, 1000, 3000) if x <= max(float(d.max()), c) * 1.5
+        ]
+        ax.set_yticks(ticks, [f"{x:g}" for x in ticks])
+        if zoom:
+            ax.set_xlim(t_s[0], t_s[-1])
+        _marks(ax, [m for m in marks if not zoom or t_s[0] <= m[0] <= t_s[-1]])
         ax.set_xlabel("plant time [s]")
         ax.set_ylabel("anomaly score d_j")
+        if zoom:
+            ax.set_title("every anomaly report after the rupture", fontsize=8)
         ax.legend(fontsize=7, ncol=5)
-        paths.append(_save(fig, out / "anomaly.png"))
+        paths.append(_save(fig, out / name))
     return paths
 
 

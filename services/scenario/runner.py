@@ -34,7 +34,7 @@ from schemas.messages import (
 )
 from services.model_store.models import wait_spec
 from services.runtime import RequestError, ServiceBase, ServiceSettings, service_config
-from services.scenario.metrics import ErrorBook, Timeline
+from services.scenario.metrics import ErrorBook, Margin, Timeline
 from services.scenario.plan import EVAL_PHASES, ScenarioPlan, Target
 
 log = logging.getLogger("services.scenario")
@@ -68,6 +68,9 @@ class Series:
     d: list[list[float]] = field(default_factory=list)
     est_t_s: list[float] = field(default_factory=list)
     est: list[list[float]] = field(default_factory=list)
+    # every anomaly report within the margin's window after the rupture, unthinned
+    cut_t_s: list[float] = field(default_factory=list)
+    cut_d: list[list[float]] = field(default_factory=list)
 
 
 class ScenarioRunner(ServiceBase):
@@ -86,6 +89,7 @@ class ScenarioRunner(ServiceBase):
         self.timeline = Timeline()
         self.book = ErrorBook()
         self.series = Series()
+        self.margin = Margin()  # d_j's peaks before the rupture and until it is detected
         self.cur = Cursor()
         self.t0_ns: int | None = None
         self.done = threading.Event()
@@ -180,6 +184,12 @@ class ScenarioRunner(ServiceBase):
             if len(self.series.d_t_s) == 0 or t - self.series.d_t_s[-1] >= 0.05:
                 self.series.d_t_s.append(t)
                 self.series.d.append(list(report.d))
+            inj = self.injected_at_s
+            if inj is not None and 0.0 <= t - inj <= self.margin.window_s:
+                self.series.cut_t_s.append(t)
+                self.series.cut_d.append(list(report.d))
+            if self.detected_at_s is None:
+                self.margin.report(t, report.d, report.threshold, inj)
             if not report.flagged:
                 return
             if self.injected_at_s is None:
@@ -189,6 +199,7 @@ class ScenarioRunner(ServiceBase):
             rup = self.plan.rupture
             if self.first_alarm_s is None:
                 self.first_alarm_s = t
+                self.margin.alarm(report.d)
             if self.detected_at_s is None and (rup is None or rup.muscle in report.flagged):
                 self.detected_at_s = t
             self.timeline.add(

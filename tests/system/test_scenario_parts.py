@@ -9,7 +9,7 @@ import pytest
 
 from schemas.messages import Status
 from schemas.robots import load_robot
-from services.scenario.metrics import ErrorBook, Timeline
+from services.scenario.metrics import ErrorBook, Margin, Timeline
 from services.scenario.plan import RuptureSpec, RuptureSpecError, build_plan
 from services.scenario.report import build_summary, metrics_text, write_outputs
 from services.scenario.runner import Series
@@ -65,6 +65,22 @@ def test_error_book():
     }
 
 
+def test_margin_keeps_each_muscles_peak_around_the_rupture():
+    m = Margin(window_s=2.0)
+    assert m.as_dict()["d_peak_before_rupture"] is None  # no report yet: nothing to claim
+    m.report(1.0, [1.0, 5.0, 2.0], 30.0, None)
+    m.report(2.0, [3.0, 1.0, 2.5], 30.0, None)
+    m.report(10.5, [2.0, 40.0, 1.0], 30.0, 10.0)  # 0.5 s after the cut
+    m.report(13.0, [99.0, 99.0, 99.0], 30.0, 10.0)  # past the window: not counted
+    m.alarm([2.0, 40.0, 1.0])
+    m.alarm([5.0, 5.0, 5.0])  # only the first alarm is kept
+    out = m.as_dict()
+    assert out["d_peak_before_rupture"] == [3.0, 5.0, 2.5]
+    assert out["d_peak_after_rupture"] == [2.0, 40.0, 1.0]
+    assert out["d_at_first_alarm"] == [2.0, 40.0, 1.0]
+    assert out["threshold"] == 30.0 and out["window_s"] == 2.0
+
+
 class _Runner:
     robot = "elbow1"
     plan = build_plan(SPEC, RuptureSpec(2, "a"))
@@ -75,6 +91,10 @@ class _Runner:
         self.timeline = Timeline()
         self.timeline.add(1.0, "scenario", "start")
         self.book = ErrorBook()
+        self.spec = SPEC
+        self.margin = Margin()
+        self.margin.report(10.0, [1.0, 4.5, 2.0], 30.0, None)
+        self.margin.report(50.0, [3.0, 84.0, 2.5], 30.0, 49.9)
 
     def t_s(self, t_ns):
         return t_ns * 1e-9
@@ -115,7 +135,11 @@ def test_summary_has_exactly_the_documented_structure(tmp_path):
         "false_alarms_before_rupture",
         "learner",  # beyond it too: the learner's sample counts
         "controller",  # and the controller's L_control (r-aware, tension bound)
+        "detection",  # and the detection margin
     }
+    assert s["detection"]["muscles"] == [1, 2, 3]
+    assert "detection margin: #2's d peaked at 84.0 within 5 s" in metrics_text(s)
+    assert "before it every d stayed at or under 4.5" in metrics_text(s)
     assert set(s["rupture"]) == {"muscle", "injected", "verdict", "detected_at_s", "verified_at_s"}
     keys = {"before_rupture", "after_rupture", "after_relearning"}
     assert set(s["rmse_control_rad"]) == keys and set(s["rmse_est_rad"]) == keys
