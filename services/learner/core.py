@@ -4,7 +4,11 @@ It owns the one model every other service follows; ``on_frame`` and ``on_anomaly
 when an update changed it (the shell then publishes it, so versions only grow). A sample the rule
 picks waits for the detector's report on its frame: stored once that report is clean, dropped if
 it flags (check, then learn, as in the paper; a broken robot's frames must not reach the model
-before the detector has looked at them). An anomaly pauses learning; a new rupture state resumes
+before the detector has looked at them). A clean report whose d_j of an intact muscle is over
+``gate_frac`` · C (the detector's gate, beyond the paper) drops the sample of its own frame too:
+the detector keeps such a sample out of its anomaly model, and a model that learned it would move
+towards the broken robot before d_j reached C (a cut muscle whose d_j rose to 20–30 was absorbed
+that way and never flagged). An anomaly pauses learning; a new rupture state resumes
 it, switching to L'_online with the new r, and a new (a) or (b), or a muscle repaired, first
 drops every accumulated sample (they describe a robot that no longer exists).
 """
@@ -13,7 +17,7 @@ from __future__ import annotations
 
 import logging
 import time
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -47,6 +51,10 @@ class LearnerCore:
     check_wait_s: float = 5.0
     clock: Callable[[], float] = time.monotonic
     pending: list[tuple[int, float, np.ndarray]] = field(default_factory=list)  # seq, since, row
+    # a sample whose own frame's report has an intact muscle's d_j over gate_frac · threshold is
+    # dropped (the detector's DetectParams.gate_frac); None learns every clean sample
+    gate_frac: float | None = 0.5
+    over_gate: deque[int] = field(default_factory=lambda: deque(maxlen=256))  # recent such frames
     checked_seq: int = -1  # the latest frame the detector reported clean
 
     @property
@@ -70,6 +78,8 @@ class LearnerCore:
         """A flag pauses learning and drops the waiting samples; a clean report stores those up
         to its frame. Reports come in frame order, so a clean one vouches for earlier frames."""
         if not report.flagged:
+            if self._over_gate(report):
+                self._drop_own_frame(report.answers_seq)
             # assigned, not maxed: after a gateway restart the frame count starts anew
             self.checked_seq = report.answers_seq
             return self._commit(lambda seq, _since: seq <= report.answers_seq, "samples")
@@ -82,6 +92,20 @@ class LearnerCore:
             self.counts["pauses"] += 1
             log.info("anomaly on %s: online learning paused", report.flagged)
         return False
+
+    def _over_gate(self, report: AnomalyReport) -> bool:
+        """An intact muscle's d_j over the gate (a ruptured one's d is not about this robot)."""
+        if self.gate_frac is None:
+            return False
+        r = self.state.r if self.state is not None else [1] * len(report.d)
+        gate = self.gate_frac * report.threshold
+        return any(d > gate and ok for d, ok in zip(report.d, r, strict=True))
+
+    def _drop_own_frame(self, seq: int) -> None:
+        self.over_gate.append(seq)  # a report ahead of its frame's sample: dropped on arrival
+        keep = [p for p in self.pending if p[0] != seq]
+        self.counts["samples_gated"] += len(self.pending) - len(keep)
+        self.pending = keep
 
     def _commit(self, ready: Callable[[int, float], bool], kind: str) -> bool:
         """Store the waiting samples ``ready`` picks, in frame order; True if one updated."""
@@ -156,6 +180,9 @@ class LearnerCore:
         row = lrn.select(frame.theta_rad, frame.tension_n, frame.length_mm)
         if row is not None and self.check_wait_s <= 0:
             return self._store(row, "samples_unchecked")
+        if row is not None and frame.seq in self.over_gate:
+            self.counts["samples_gated"] += 1
+            row = None
         if row is not None:
             self.pending.append((frame.seq, self.clock(), row))
         if not self.pending:

@@ -56,6 +56,12 @@ class LearnerSettings(ServiceSettings):
     check_wait_s: float = Field(
         5.0, ge=0.0, description="a sample waits this long for its anomaly report [s]; 0: none"
     )
+    gate_frac: float | None = Field(
+        0.5,
+        gt=0.0,
+        description="drop a sample whose frame has an intact muscle's d_j over this · C "
+        "(the detector's gate); unset: learn every clean sample",
+    )
     # The extra row of every online update. The paper's (0, 0, 0) row is its robot's calibration
     # state (encoders zeroed at θ = 0 with slack wires); the shipped descriptions zero them at
     # the nominal posture under f_bias, where (0, 0, 0) contradicts the data (online learning then
@@ -106,6 +112,7 @@ class LearnerService(ServiceBase):
             params,
             verify_timeout_s=self.ls.verify_timeout_s,
             check_wait_s=self.ls.check_wait_s,
+            gate_frac=self.ls.gate_frac,
         )
         r = self.robot
         self.out = self.latched(keys.model(r), ModelUpdate)

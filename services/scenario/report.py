@@ -7,14 +7,15 @@ summary.json has exactly the structure the project documents for ``rmae demo``::
      "rmse_control_rad": {"before_rupture", "after_rupture", "after_relearning"},
      "rmse_est_rad": {same keys}, "false_alarms_before_rupture"}
 
-and beyond it "control_errors_rad" (each target's error per phase) and "learner" (its sample
+and beyond it "control_errors_rad" (each target's error per phase); "learner" (its sample
 counts at the end: learned after a clean anomaly report, learned unchecked, dropped because
-their frame was flagged, still waiting; updates; resets), null when the learner did not answer,
-and "controller" (``use_rupture`` and ``tension_bound`` from its status; null without one),
-and "detection": the margin, each muscle's highest d_j before the rupture and from it until the
-cut muscle's alarm (at most ``window_s``), d_j at the first alarm, the threshold and the muscle
-numbers in d's order. DIR/series.json holds the plotted traces (thinned to 20 Hz, except every
-anomaly report in the window after the rupture, drawn in anomaly_rupture.png).
+their frame was flagged or over the detector's gate, still waiting; updates; resets), null when
+the learner did not answer; "controller" (``use_rupture`` and ``tension_bound`` from its
+status; null without one); "detection", the margin: each muscle's highest d_j before the
+rupture and from it until the cut muscle's alarm (at most ``window_s``), d_j at the first
+alarm, the threshold and the muscle numbers in d's order. DIR/series.json holds the plotted
+traces (thinned to 20 Hz, except every anomaly report in the window after the rupture, drawn in
+anomaly_rupture.png).
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ LEARNER_COUNTS = (
     "samples",
     "samples_unchecked",
     "samples_dropped",
+    "samples_gated",
     "samples_waiting",
     "updates",
     "resets",
@@ -186,7 +188,7 @@ def metrics_text(summary: dict[str, Any]) -> str:
         rows.append(
             f"learner: {n['samples']} samples learned after a clean anomaly report, "
             f"{n['samples_unchecked']} unchecked, {n['samples_dropped']} dropped (frame "
-            f"flagged); {n['updates']} updates"
+            f"flagged), {n['samples_gated']} over the gate; {n['updates']} updates"
         )
     rows += _margin_text(summary)
     c = summary.get("controller")

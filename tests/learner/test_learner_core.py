@@ -19,8 +19,10 @@ def _core(**kw) -> LearnerCore:
     return core
 
 
-def _report(seq: int, flagged: list[int] | None = None) -> AnomalyReport:
-    d = [50.0 if flagged else 0.0] * SPEC.M
+def _report(
+    seq: int, flagged: list[int] | None = None, d: list[float] | None = None
+) -> AnomalyReport:
+    d = d if d is not None else [50.0 if flagged else 0.0] * SPEC.M
     return AnomalyReport(
         answers_seq=seq, t_ns=seq * 10_000_000, d=d, flagged=flagged or [], threshold=30.0
     )
@@ -93,6 +95,37 @@ def test_a_sample_waits_for_its_frame_s_report():
     core.on_frame(frame(SPEC, seq + 1, theta=1.8, f=20.0))
     d = core.detail()
     assert d["n_samples"] == 3 and d["samples_unchecked"] == 1 and d["samples_waiting"] == 0
+
+
+def test_a_sample_over_the_detectors_gate_is_not_learned():
+    core = _core()
+    seq = _hold(core, 0, theta=0.5, f=20.0)
+    assert core.detail()["samples_waiting"] == 1
+    taken = core.pending[0][0]  # the frame the sample was picked from
+    # clean (every d under C = 30) but #2 over the gate 0.5 · C: the sample of that frame goes
+    core.on_anomaly(_report(taken, d=[3.0, 22.0, 2.0]))
+    d = core.detail()
+    assert d["n_samples"] == 0 and d["samples_waiting"] == 0 and d["samples_gated"] == 1
+    assert not d["paused"]  # not an alarm: learning goes on
+    # the same when the report comes before its frame's sample is picked
+    for k in range(25):
+        core.on_anomaly(_report(seq + k, d=[16.0, 2.0, 2.0]))
+    seq = _hold(core, seq, theta=0.9, f=20.0)
+    assert core.detail()["n_samples"] == 0 and core.detail()["samples_gated"] == 2
+    # under the gate: learned
+    seq = _hold(core, seq, theta=1.3, f=20.0)
+    core.on_anomaly(_report(core.pending[0][0], d=[14.0, 14.0, 14.0]))
+    assert core.detail()["n_samples"] == 1
+    # a ruptured muscle's d does not gate: it describes the robot before the break
+    core.on_rupture(rupture(SPEC, 1, broken=2))
+    seq = _hold(core, seq, theta=1.7, f=20.0)
+    core.on_anomaly(_report(core.pending[0][0], d=[2.0, 80.0, 2.0]))
+    assert core.detail()["n_samples"] == 1  # the store was reset by the rupture; this one is in
+    # no gate: every clean sample is learned
+    open_core = _core(gate_frac=None)
+    _hold(open_core, 0, theta=0.5, f=20.0)
+    open_core.on_anomaly(_report(open_core.pending[0][0], d=[3.0, 29.0, 2.0]))
+    assert open_core.detail()["n_samples"] == 1
 
 
 def test_check_wait_zero_stores_at_once():

@@ -108,6 +108,7 @@ def test_summary_has_exactly_the_documented_structure(tmp_path):
         "samples": 40,
         "samples_unchecked": 0,
         "samples_dropped": 2,
+        "samples_gated": 0,
         "samples_waiting": 0,
         "updates": 30,
         "resets": 0,
@@ -115,6 +116,7 @@ def test_summary_has_exactly_the_documented_structure(tmp_path):
     assert "40 samples learned after a clean anomaly report, 0 unchecked, 2 dropped" in (
         metrics_text(s)
     )
+    assert "0 over the gate; 30 updates" in metrics_text(s)
     assert s["controller"] == {"use_rupture": True, "tension_bound": "bias"}
     assert "controller: with r, tension bound bias (plans kept at f_bias or more" in metrics_text(s)
     bare = build_summary(_Runner(), {"learner": None}, None)
