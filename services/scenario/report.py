@@ -213,12 +213,12 @@ def _margin_text(summary: dict[str, Any]) -> list[str]:
     if after is not None and r.get("muscle") in muscles:
         d = after[muscles.index(r["muscle"])]
         parts.append(
-            f"#{r['muscle']}'s d peaked at {d:.1f} within {m['window_s']:.0f} s of the rupture "
-            f"(or until its alarm) against C = {c:g}"
+            f"#{r['muscle']}'s d reached {d:.1f} against C = {c:g} by its alarm "
+            f"(within {m['window_s']:g} s of the rupture)"
         )
     if before is not None:
-        parts.append(f"before it every d stayed at or under {max(before):.1f}")
-    return ["detection margin: " + "; ".join(parts)] if parts else []
+        parts.append(f"before the rupture every d stayed at or under {max(before):.1f}")
+    return ["detection: " + "; ".join(parts)] if parts else []
 
 
 def _per_target_md(summary: dict[str, Any]) -> list[str]:

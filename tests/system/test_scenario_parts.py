@@ -140,8 +140,8 @@ def test_summary_has_exactly_the_documented_structure(tmp_path):
         "detection",  # and the detection margin
     }
     assert s["detection"]["muscles"] == [1, 2, 3]
-    assert "detection margin: #2's d peaked at 84.0 within 5 s" in metrics_text(s)
-    assert "before it every d stayed at or under 4.5" in metrics_text(s)
+    assert "detection: #2's d reached 84.0 against C = 30 by its alarm" in metrics_text(s)
+    assert "before the rupture every d stayed at or under 4.5" in metrics_text(s)
     assert set(s["rupture"]) == {"muscle", "injected", "verdict", "detected_at_s", "verified_at_s"}
     keys = {"before_rupture", "after_rupture", "after_relearning"}
     assert set(s["rmse_control_rad"]) == keys and set(s["rmse_est_rad"]) == keys
