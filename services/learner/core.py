@@ -7,8 +7,8 @@ it flags (check, then learn, as in the paper; a broken robot's frames must not r
 before the detector has looked at them). A clean report whose d_j of an intact muscle is over
 ``gate_frac`` · C (the detector's gate, beyond the paper) drops the sample of its own frame too:
 the detector keeps such a sample out of its anomaly model, and a model that learned it would move
-towards the broken robot before d_j reached C (a cut muscle whose d_j rose to 20–30 was absorbed
-that way and never flagged). An anomaly pauses learning; a new rupture state resumes
+towards the broken robot while d_j is still under C (a cut muscle whose d_j stops at 20–30 could
+then fall back and never be flagged). An anomaly pauses learning; a new rupture state resumes
 it, switching to L'_online with the new r, and a new (a) or (b), or a muscle repaired, first
 drops every accumulated sample (they describe a robot that no longer exists).
 """
