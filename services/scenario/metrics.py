@@ -3,8 +3,8 @@
 RMSE_control is ‖θ_ref − θ_cur‖₂ at the end of each target's rest, averaged over the targets;
 RMSE_est is ‖θ_est − θ_cur‖₂ averaged over every frame of the phase (estimates are matched to
 the sensor frame they answer, so a slow estimator is judged on the frame it saw). The detection
-margin is each muscle's highest d_j before the rupture and in the window after it, from every
-anomaly report (the plotted series is thinned; a peak must not be).
+margin is each muscle's highest d_j before the rupture and from it until the cut muscle's alarm,
+from every anomaly report (the plotted series is thinned; a peak must not be).
 """
 
 from __future__ import annotations
@@ -107,35 +107,42 @@ class ErrorBook:
 
 @dataclass
 class Margin:
-    """Per muscle, the highest d_j before the rupture and within ``window_s`` after it."""
+    """Per muscle, the highest d_j before the rupture and from it until the cut muscle's alarm."""
 
-    window_s: float = 5.0
     before: list[float] = field(default_factory=list)
     after: list[float] = field(default_factory=list)
     at_alarm: list[float] | None = None  # d at the first flag after the rupture
     threshold: float | None = None
+    detected_after_s: float | None = None  # from the cut to the cut muscle's alarm
 
     def report(
         self, t_s: float, d: list[float], threshold: float, injected_at_s: float | None
     ) -> None:
-        """One anomaly report at plant time ``t_s``; ``injected_at_s`` None: before the cut."""
+        """One anomaly report at plant time ``t_s``; ``injected_at_s`` None: before the cut.
+        The caller stops reporting once the cut muscle is flagged (``detected``)."""
         self.threshold = threshold
         if injected_at_s is None:
             self.before = _top(self.before, d)
-        elif 0.0 <= t_s - injected_at_s <= self.window_s:
+        elif t_s >= injected_at_s:
             self.after = _top(self.after, d)
 
     def alarm(self, d: list[float]) -> None:
         if self.at_alarm is None:
             self.at_alarm = list(d)
 
+    def detected(self, after_s: float) -> None:
+        if self.detected_after_s is None:
+            self.detected_after_s = after_s
+
     def as_dict(self) -> dict[str, Any]:
         return {
             "threshold": self.threshold,
-            "window_s": self.window_s,
             "d_peak_before_rupture": _rounded(self.before),
             "d_peak_after_rupture": _rounded(self.after),
             "d_at_first_alarm": _rounded(self.at_alarm or []),
+            "detected_after_s": None
+            if self.detected_after_s is None
+            else round(self.detected_after_s, 3),
         }
 
 

@@ -42,6 +42,8 @@ log = logging.getLogger("services.scenario")
 # makes the planned rupture somewhere other than the sim gateway (e.g. inside a robot emulator)
 Injector = Callable[[SimRuptureRequest], Reply]
 
+CUT_WINDOW_S = 5.0  # the unthinned anomaly trace after the rupture (anomaly_rupture.png)
+
 SERVICES = ("gateway", "model_store", "learner", "controller", "estimator", "detector", "verifier")
 
 
@@ -68,7 +70,7 @@ class Series:
     d: list[list[float]] = field(default_factory=list)
     est_t_s: list[float] = field(default_factory=list)
     est: list[list[float]] = field(default_factory=list)
-    # every anomaly report within the margin's window after the rupture, unthinned
+    # every anomaly report in the CUT_WINDOW_S after the rupture, unthinned
     cut_t_s: list[float] = field(default_factory=list)
     cut_d: list[list[float]] = field(default_factory=list)
 
@@ -175,6 +177,8 @@ class ScenarioRunner(ServiceBase):
                         # the alarm named a working synergist first and the verifier moved on to
                         # the injected muscle: the rupture was detected by that first alarm
                         self.detected_at_s = self.first_alarm_s
+                        if self.first_alarm_s is not None:
+                            self.margin.detected(self.first_alarm_s - self.injected_at_s)
 
     def on_anomaly(self, report: AnomalyReport) -> None:
         if self.t0_ns is None:
@@ -185,7 +189,7 @@ class ScenarioRunner(ServiceBase):
                 self.series.d_t_s.append(t)
                 self.series.d.append(list(report.d))
             inj = self.injected_at_s
-            if inj is not None and 0.0 <= t - inj <= self.margin.window_s:
+            if inj is not None and 0.0 <= t - inj <= CUT_WINDOW_S:
                 self.series.cut_t_s.append(t)
                 self.series.cut_d.append(list(report.d))
             if self.detected_at_s is None:
@@ -202,6 +206,7 @@ class ScenarioRunner(ServiceBase):
                 self.margin.alarm(report.d)
             if self.detected_at_s is None and (rup is None or rup.muscle in report.flagged):
                 self.detected_at_s = t
+                self.margin.detected(t - self.injected_at_s)
             self.timeline.add(
                 t,
                 "detector",

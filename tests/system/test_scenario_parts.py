@@ -66,19 +66,22 @@ def test_error_book():
 
 
 def test_margin_keeps_each_muscles_peak_around_the_rupture():
-    m = Margin(window_s=2.0)
+    m = Margin()
     assert m.as_dict()["d_peak_before_rupture"] is None  # no report yet: nothing to claim
     m.report(1.0, [1.0, 5.0, 2.0], 30.0, None)
     m.report(2.0, [3.0, 1.0, 2.5], 30.0, None)
-    m.report(10.5, [2.0, 40.0, 1.0], 30.0, 10.0)  # 0.5 s after the cut
-    m.report(13.0, [99.0, 99.0, 99.0], 30.0, 10.0)  # past the window: not counted
-    m.alarm([2.0, 40.0, 1.0])
+    m.report(9.99, [50.0, 50.0, 50.0], 30.0, 10.0)  # before the cut: not "after"
+    m.report(10.5, [2.0, 20.0, 1.0], 30.0, 10.0)
+    m.report(19.0, [1.0, 31.0, 1.0], 30.0, 10.0)  # a late alarm: counted, however late
+    m.alarm([1.0, 31.0, 1.0])
     m.alarm([5.0, 5.0, 5.0])  # only the first alarm is kept
+    m.detected(9.0)
+    m.detected(12.0)  # and the first detection
     out = m.as_dict()
     assert out["d_peak_before_rupture"] == [3.0, 5.0, 2.5]
-    assert out["d_peak_after_rupture"] == [2.0, 40.0, 1.0]
-    assert out["d_at_first_alarm"] == [2.0, 40.0, 1.0]
-    assert out["threshold"] == 30.0 and out["window_s"] == 2.0
+    assert out["d_peak_after_rupture"] == [2.0, 31.0, 1.0]
+    assert out["d_at_first_alarm"] == [1.0, 31.0, 1.0]
+    assert out["threshold"] == 30.0 and out["detected_after_s"] == 9.0
 
 
 class _Runner:
@@ -95,6 +98,7 @@ class _Runner:
         self.margin = Margin()
         self.margin.report(10.0, [1.0, 4.5, 2.0], 30.0, None)
         self.margin.report(50.0, [3.0, 84.0, 2.5], 30.0, 49.9)
+        self.margin.detected(0.1)
 
     def t_s(self, t_ns):
         return t_ns * 1e-9
@@ -140,7 +144,10 @@ def test_summary_has_exactly_the_documented_structure(tmp_path):
         "detection",  # and the detection margin
     }
     assert s["detection"]["muscles"] == [1, 2, 3]
-    assert "detection: #2's d reached 84.0 against C = 30 by its alarm" in metrics_text(s)
+    assert "detection: #2's d reached 84.0 against C = 30 (flagged 0.10 s after" in metrics_text(s)
+    s_missed = build_summary(_Runner(), {}, None)
+    s_missed["detection"]["detected_after_s"] = None
+    assert "(never flagged)" in metrics_text(s_missed)
     assert "before the rupture every d stayed at or under 4.5" in metrics_text(s)
     assert set(s["rupture"]) == {"muscle", "injected", "verdict", "detected_at_s", "verified_at_s"}
     keys = {"before_rupture", "after_rupture", "after_relearning"}
