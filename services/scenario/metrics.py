@@ -3,8 +3,8 @@
 RMSE_control is ‖θ_ref − θ_cur‖₂ at the end of each target's rest, averaged over the targets;
 RMSE_est is ‖θ_est − θ_cur‖₂ averaged over every frame of the phase (estimates are matched to
 the sensor frame they answer, so a slow estimator is judged on the frame it saw). The detection
-margin is each muscle's highest d_j before the rupture and from it until the cut muscle's alarm,
-from every anomaly report (the plotted series is thinned; a peak must not be).
+margin is each muscle's highest d_j before the rupture and from it until the first alarm after
+it, from every anomaly report (the plotted series is thinned; a peak must not be).
 """
 
 from __future__ import annotations
@@ -107,7 +107,7 @@ class ErrorBook:
 
 @dataclass
 class Margin:
-    """Per muscle, the highest d_j before the rupture and from it until the cut muscle's alarm."""
+    """Per muscle, the highest d_j before the rupture and from it until the first alarm."""
 
     before: list[float] = field(default_factory=list)
     after: list[float] = field(default_factory=list)
@@ -119,7 +119,7 @@ class Margin:
         self, t_s: float, d: list[float], threshold: float, injected_at_s: float | None
     ) -> None:
         """One anomaly report at plant time ``t_s``; ``injected_at_s`` None: before the cut.
-        The caller stops reporting once the cut muscle is flagged (``detected``)."""
+        The caller stops reporting after the first alarm (a pull test moves d after it)."""
         self.threshold = threshold
         if injected_at_s is None:
             self.before = _top(self.before, d)

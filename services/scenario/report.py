@@ -12,10 +12,11 @@ counts at the end: learned after a clean anomaly report, learned unchecked, drop
 their frame was flagged or over the detector's gate, still waiting; updates; resets), null when
 the learner did not answer; "controller" (``use_rupture`` and ``tension_bound`` from its
 status; null without one); "detection", the margin: each muscle's highest d_j before the
-rupture and from it until the cut muscle's alarm, d_j at the first alarm, how long after the
-rupture the cut muscle was flagged, the threshold and the muscle numbers in d's order.
-DIR/series.json holds the plotted traces (thinned to 20 Hz, except every anomaly report in the 5 s
-after the rupture, drawn in anomaly_rupture.png).
+rupture and from it until the first alarm, d_j at that alarm, how long after the rupture the
+cut muscle was flagged (by its own alarm, or by a first one on a synergist found working), the
+threshold and the muscle numbers in d's order. DIR/series.json holds the plotted traces
+(thinned to 20 Hz, except every anomaly report in the 5 s after the rupture, drawn in
+anomaly_rupture.png).
 """
 
 from __future__ import annotations
@@ -212,8 +213,8 @@ def _margin_text(summary: dict[str, Any]) -> list[str]:
     parts = []
     if after is not None and r.get("muscle") in muscles:
         d = after[muscles.index(r["muscle"])]
-        when = "never flagged" if late is None else f"flagged {late:.2f} s after the rupture"
-        parts.append(f"#{r['muscle']}'s d reached {d:.1f} against C = {c:g} ({when})")
+        when = "no alarm" if late is None else f"alarm {late:.2f} s after the rupture"
+        parts.append(f"#{r['muscle']}'s d reached {d:.1f} by the first alarm, C = {c:g} ({when})")
     if before is not None:
         parts.append(f"before the rupture every d stayed at or under {max(before):.1f}")
     return ["detection: " + "; ".join(parts)] if parts else []

@@ -91,7 +91,7 @@ class ScenarioRunner(ServiceBase):
         self.timeline = Timeline()
         self.book = ErrorBook()
         self.series = Series()
-        self.margin = Margin()  # d_j's peaks before the rupture and until it is detected
+        self.margin = Margin()  # d_j's peaks before the rupture and until the first alarm
         self.cur = Cursor()
         self.t0_ns: int | None = None
         self.done = threading.Event()
@@ -192,7 +192,7 @@ class ScenarioRunner(ServiceBase):
             if inj is not None and 0.0 <= t - inj <= CUT_WINDOW_S:
                 self.series.cut_t_s.append(t)
                 self.series.cut_d.append(list(report.d))
-            if self.detected_at_s is None:
+            if self.first_alarm_s is None:  # past the first alarm the pull test moves d
                 self.margin.report(t, report.d, report.threshold, inj)
             if not report.flagged:
                 return

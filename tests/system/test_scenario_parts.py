@@ -144,10 +144,12 @@ def test_summary_has_exactly_the_documented_structure(tmp_path):
         "detection",  # and the detection margin
     }
     assert s["detection"]["muscles"] == [1, 2, 3]
-    assert "detection: #2's d reached 84.0 against C = 30 (flagged 0.10 s after" in metrics_text(s)
+    assert "detection: #2's d reached 84.0 by the first alarm, C = 30 (alarm 0.10 s after" in (
+        metrics_text(s)
+    )
     s_missed = build_summary(_Runner(), {}, None)
     s_missed["detection"]["detected_after_s"] = None
-    assert "(never flagged)" in metrics_text(s_missed)
+    assert "(no alarm)" in metrics_text(s_missed)
     assert "before the rupture every d stayed at or under 4.5" in metrics_text(s)
     assert set(s["rupture"]) == {"muscle", "injected", "verdict", "detected_at_s", "verified_at_s"}
     keys = {"before_rupture", "after_rupture", "after_relearning"}
