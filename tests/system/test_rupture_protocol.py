@@ -117,6 +117,9 @@ def test_rupture_a_detected_classified_and_relearned(tmp_path, elbow1_update):
 def _check_rupture_a(s: dict[str, Any], up: Launcher) -> None:
     assert s["false_alarms_before_rupture"] == 0
     assert s["rupture"]["verdict"] == "a"
+    m = s["detection"]  # the margin, from the run's own anomaly reports
+    assert m["muscles"] == [1, 2, 3] and max(m["d_peak_before_rupture"]) <= m["threshold"]
+    assert max(m["d_at_first_alarm"]) > m["threshold"] and m["detected_after_s"] >= 0.0
     assert s["rupture"]["detected_at_s"] is not None
     assert s["rupture"]["verified_at_s"] >= s["rupture"]["detected_at_s"]
     # every service reports the same, new rupture-state version (more than one if another
