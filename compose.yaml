@@ -104,7 +104,7 @@ services:
       test: ["CMD", "python", "-m", "services.runtime.health", "controller"]
     environment:
       <<: *env
-      RMAE_CONTROLLER_TENSION_BOUND: ${RMAE_CONTROLLER_TENSION_BOUND:-bias}
+      RMAE_CONTROLLER_TENSION_BOUND: ${RMAE_CONTROLLER_TENSION_BOUND:-none}
 
   estimator:
     <<: *service

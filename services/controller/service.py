@@ -26,12 +26,13 @@ class ControllerSettings(ServiceSettings):
     # "bias" adds w_bound‖min(0, f − f_bias)‖ to the paper's L_control, so no plan asks for less
     # than stiffness control holds. On elbow1's demo it took the phase means of RMSE_control
     # (before the rupture / after it / after relearning) from 0.048 / 0.062 / 0.069 to
-    # 0.019 / 0.033 / 0.018 rad (4 runs each; 0.030 / 0.044 / 0.051 to 0.016 / 0.028 / 0.017 in
-    # 13 earlier ones). The cut muscle's d at the rupture is the same with it and without
-    # (README, "Running the system"). "none" is the paper's L_control (the rmae library's and
-    # the experiment's default)
+    # 0.019 / 0.033 / 0.018 rad (4 runs each), and the cut muscle's d at the rupture is the same
+    # with it and without. But the system (a) test's relearning check (after relearning within
+    # 2x of before) failed with it in 2 of 31 runs (0.043 against 0.019, 0.091 against 0.031),
+    # never in the runs without it, so the paper's L_control stays the default (README,
+    # "Running the system")
     tension_bound: Literal["none", "bias"] = Field(
-        "bias", description="bias: no planned tension under f_bias (not in the paper)"
+        "none", description="bias: no planned tension under f_bias (not in the paper)"
     )
 
 

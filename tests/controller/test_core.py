@@ -103,9 +103,9 @@ def test_one_solve_per_target_sent_over_move_s(spec):
 
 def test_the_tension_bound_setting_reaches_the_controller(spec, monkeypatch):
     monkeypatch.delenv("RMAE_CONTROLLER_TENSION_BOUND", raising=False)
-    assert ControllerSettings.load().tension_bound == "bias"  # the service's default
-    monkeypatch.setenv("RMAE_CONTROLLER_TENSION_BOUND", "none")
-    assert ControllerSettings.load().tension_bound == "none"  # the paper's L_control
+    assert ControllerSettings.load().tension_bound == "none"  # the paper's L_control by default
+    monkeypatch.setenv("RMAE_CONTROLLER_TENSION_BOUND", "bias")
+    assert ControllerSettings.load().tension_bound == "bias"
     monkeypatch.setenv("RMAE_CONTROLLER_TENSION_BOUND", "hard")
     with pytest.raises(ValidationError, match="tension_bound"):
         ControllerSettings.load()
