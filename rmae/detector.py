@@ -40,6 +40,14 @@ from rmae.zsearch import NormTerm, search
 _DETECTPARAMS = DetectParams()
 
 
+def over_gate(d: object, r: object, c_thre: float, gate_frac: float | None) -> bool:
+    """True when an intact muscle's d_j (r_j > 0) exceeds gate_frac · C: too anomalous a frame
+    to learn from, for the anomaly model and (services/learner) for the network alike."""
+    if gate_frac is None:
+        return False
+    return bool(((np.asarray(d) > gate_frac * c_thre) & (np.asarray(r) > 0)).any())
+
+
 @dataclass
 class Detection:
     d: np.ndarray  # (M,) Mahalanobis distances (0 while not ready)
@@ -112,11 +120,10 @@ class AnomalyDetector:
 
     def gated(self, f_n: object, l_mm: object) -> bool:
         """True when the frame is too anomalous to become part of the anomaly model."""
-        frac = self.params.gate_frac
-        if frac is None or self._mu is None:
+        p = self.params
+        if p.gate_frac is None or self._mu is None:
             return False
-        d = np.asarray(self.distances(f_n, l_mm))
-        return bool(((d > frac * self.params.c_thre) & (self.r > 0)).any())
+        return over_gate(self.distances(f_n, l_mm), self.r, p.c_thre, p.gate_frac)
 
     def _errors(self, f: np.ndarray, l: np.ndarray) -> np.ndarray:
         """e (B, M, 2) of (f, l) against h_dec(h_enc,ii(f, l)), network units."""

@@ -23,9 +23,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rmae.detector import over_gate
 from rmae.model import RmaeModel
 from rmae.online import OnlineLearner
-from rmae.params import OnlineParams
+from rmae.params import DetectParams, OnlineParams
 from schemas.messages import AnomalyReport, JointTarget, RuptureState, SensorFrame
 from schemas.robot import RobotSpec
 from services.detector.core import robot_changed
@@ -53,7 +54,7 @@ class LearnerCore:
     pending: list[tuple[int, float, np.ndarray]] = field(default_factory=list)  # seq, since, row
     # a sample whose own frame's report has an intact muscle's d_j over gate_frac · threshold is
     # dropped (the detector's DetectParams.gate_frac); None learns every clean sample
-    gate_frac: float | None = 0.5
+    gate_frac: float | None = DetectParams().gate_frac
     over_gate: deque[int] = field(default_factory=lambda: deque(maxlen=256))  # recent such frames
     checked_seq: int = -1  # the latest frame the detector reported clean
 
@@ -95,11 +96,8 @@ class LearnerCore:
 
     def _over_gate(self, report: AnomalyReport) -> bool:
         """An intact muscle's d_j over the gate (a ruptured one's d is not about this robot)."""
-        if self.gate_frac is None:
-            return False
         r = self.state.r if self.state is not None else [1] * len(report.d)
-        gate = self.gate_frac * report.threshold
-        return any(d > gate and ok for d, ok in zip(report.d, r, strict=True))
+        return over_gate(report.d, r, report.threshold, self.gate_frac)
 
     def _drop_own_frame(self, seq: int) -> None:
         self.over_gate.append(seq)  # a report ahead of its frame's sample: dropped on arrival

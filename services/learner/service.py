@@ -18,7 +18,7 @@ from typing import Any, Literal
 from pydantic import Field
 
 from rmae.model import RmaeModel
-from rmae.params import InitParams, OnlineParams
+from rmae.params import DetectParams, InitParams, OnlineParams
 from rmae.training import train_initial
 from schemas import keys
 from schemas.messages import (
@@ -57,7 +57,7 @@ class LearnerSettings(ServiceSettings):
         5.0, ge=0.0, description="a sample waits this long for its anomaly report [s]; 0: none"
     )
     gate_frac: float | None = Field(
-        0.5,
+        DetectParams().gate_frac,
         gt=0.0,
         description="drop a sample whose frame has an intact muscle's d_j over this · C "
         "(the detector's gate); unset: learn every clean sample",
