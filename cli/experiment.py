@@ -70,6 +70,14 @@ def elbow1(
             "cut muscle's f and l, as the estimator service does) or reading (the paper's)",
         ),
     ] = "substituted",
+    f_bias_n: Annotated[
+        float | None,
+        typer.Option(
+            "--f-bias-n",
+            help="the stiffness control's bias tension [N] (default: elbow1's 15 N); the "
+            "encoders are re-zeroed under it",
+        ),
+    ] = None,
 ) -> None:
     """The 1-DOF protocol: both tables of the paper, detection and verification."""
     from experiments.run import run_elbow1
@@ -88,6 +96,14 @@ def elbow1(
         raise typer.BadParameter(" or ".join(ANCHORS), param_hint="--anchor")
     if a_prime_start not in A_PRIME_STARTS:
         raise typer.BadParameter(" or ".join(A_PRIME_STARTS), param_hint="--a-prime-start")
+    if f_bias_n is not None:
+        from experiments.elbow1 import with_bias_tension
+        from schemas.robots import load_robot
+
+        try:
+            with_bias_tension(load_robot("elbow1"), f_bias_n)
+        except ValueError as e:
+            raise typer.BadParameter(str(e), param_hint="--f-bias-n") from e
     res = run_elbow1(
         out,
         seeds,
@@ -101,6 +117,7 @@ def elbow1(
         anchor=anchor,
         keep_store=not empty_store_without_r,
         a_prime_start=a_prime_start,
+        f_bias_n=f_bias_n,
     )
     typer.echo((out / "report.md").read_text())
     typer.echo(f"wrote {out / 'results.json'} in {res['elapsed_s']:.0f} s")

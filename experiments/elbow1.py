@@ -48,6 +48,7 @@ from rmae import (
     train_initial,
     verification_order,
 )
+from schemas.robot import RobotSpec
 from schemas.robots import load_robot
 from sim_plant.geometry import GeometricModel
 from sim_plant.plant import NoiseSpec, SimPlant
@@ -96,6 +97,10 @@ class Config:
     # learning without r is learning by a system that never verified the rupture, so it never
     # deleted its samples: that run starts with the intact run's store. False starts it empty
     without_r_keeps_store: bool = True
+    # the low-level control's bias tension [N]; None keeps elbow1's 15 N. Stiffness control holds
+    # no wire under it, so the paper's w1‖f‖ plans an infeasible slack antagonist where gravity
+    # helps (elbow1's extended end); the encoders are re-zeroed under the new bias
+    f_bias_n: float | None = None
 
     @classmethod
     def quick(cls) -> Config:
@@ -115,6 +120,8 @@ class Elbow1:
             raise ValueError("rupture_wind and rupture_hold_mm exclude each other")
         self.seed, self.cfg = seed, cfg
         self.spec = load_robot("elbow1")
+        if cfg.f_bias_n is not None:
+            self.spec = with_bias_tension(self.spec, cfg.f_bias_n)
         self.geo = GeometricModel(self.spec)
         self.plant = SimPlant(self.spec, noise=cfg.noise, seed=seed)
         self.rig = Rig(self.plant, self.geo)
@@ -129,6 +136,8 @@ class Elbow1:
         self.out["tension_bound"] = cfg.control.tension_bound
         self.out["rupture_hold_mm"] = cfg.rupture_hold_mm
         self.out["rupture_wind"] = cfg.rupture_wind
+        self.out["f_bias_n"] = self.spec.control.f_bias_n
+        self.out["targets_rad"] = self.targets.tolist()
         self.out["anchor"] = {
             "kind": self.online.anchor_kind,
             "theta_rad": list(self.online.anchor_theta_rad),
@@ -415,6 +424,24 @@ def a_gain(
     return float(np.median(np.mean((up - down) / (2.0 * step_rad), axis=1)))
 
 
+def with_bias_tension(spec: RobotSpec, f_bias_n: float) -> RobotSpec:
+    """``spec`` with the stiffness control's bias tension ``f_bias_n`` [N], its encoders zeroed
+    at the nominal posture under that bias (as the description's own are under its f_bias), so
+    its calibration state stays the robot's."""
+    if not (np.isfinite(f_bias_n) and 0.0 <= f_bias_n < spec.control.tension_max_n):
+        raise ValueError(
+            f"f_bias_n must be in [0, {spec.control.tension_max_n:g}) N, got {f_bias_n}"
+        )
+    old = spec.control.f_bias_n
+    data = spec.model_dump()
+    data["control"]["f_bias_n"] = float(f_bias_n)
+    for m, md in zip(spec.muscles, data["muscles"], strict=True):
+        md["length_origin_mm"] = m.length_origin_mm + 1000.0 * (
+            m.elastic.stretch_m(old) - m.elastic.stretch_m(f_bias_n)
+        )
+    return RobotSpec.model_validate(data)
+
+
 def calibration_state(plant: SimPlant) -> tuple[np.ndarray, np.ndarray]:
     """The robot's calibration state (θ_cal [rad], l_cal [mm]), its wires slack (f = 0): the
     description's own (``RobotSpec.calibration_state``, which equals the twin's wrapped route
@@ -448,6 +475,7 @@ def run_seed(
     anchor: str = "calibration",
     keep_store: bool = True,
     a_prime_start: str = "substituted",
+    f_bias_n: float | None = None,
 ) -> dict[str, Any]:
     cfg = Config.quick() if quick else Config()
     cfg = replace(
@@ -458,5 +486,6 @@ def run_seed(
         anchor=anchor,
         without_r_keeps_store=keep_store,
         estimate=EstimateParams(a_prime_start=a_prime_start),
+        f_bias_n=f_bias_n,
     )
     return Elbow1(seed, cfg).run()

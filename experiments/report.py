@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from experiments.elbow1 import CELLS
+from schemas.robots import load_robot
 
 PAPER_EST = {
     "no_rupture_before_ol": {"plain": 0.056},
@@ -25,11 +26,13 @@ PAPER_CTL = {
     "rupture_after_ol_with_r": {"without_r": 0.020, "with_r": 0.0089},
 }
 EST_METHODS = ("plain", "A", "A_prime")
+ELBOW1_F_BIAS_N = load_robot("elbow1").control.f_bias_n  # results without the field ran with it
 NOTES = """## How it was run
 
 - Twin: sim_plant's MuJoCo elbow1 (3 muscles, #3 wraps the elbow cylinder; the geometric model
   uses straight lines and is up to 74 mm off for #3 at full flexion). Sensor noise σ: θ 1 mrad,
   f 0.3 N, l 0.05 mm. Lock-step, one frame per 10 ms period.
+{bias}
 - Initial training: rmae defaults (40 000 geometric samples with f in [0, 200] N, minibatches of
   100, 100 epochs, lr 3e-3 → 3e-5, best test epoch kept).
 {anchor}
@@ -102,6 +105,7 @@ def aggregate(seeds: list[dict[str, Any]]) -> dict[str, Any]:
     out["tension_bound"] = seeds[0].get("tension_bound", "none")
     out["rupture_hold_mm"] = seeds[0].get("rupture_hold_mm")
     out["rupture_wind"] = seeds[0].get("rupture_wind", False)
+    out["f_bias_n"] = seeds[0].get("f_bias_n", ELBOW1_F_BIAS_N)
     out["carried_samples"] = [
         s["curves"].get("ol_rupture_without_r", {}).get("carried_samples", 0) for s in seeds
     ]
@@ -266,7 +270,16 @@ def _notes(res: dict[str, Any]) -> str:
             "(`--tension-bound bias`:\n  + w_bound‖min(0, f − f_bias)‖ over the intact "
             "muscles, w_bound = 10; not in the paper)."
         )
-    return NOTES.format(anchor=line, store=store, a_prime=start, rupture=rupture, floor=floor)
+    fb = res.get("f_bias_n", ELBOW1_F_BIAS_N)
+    bias = f"- Stiffness control: f_bias = {fb:g} N" + (
+        " (elbow1's)."
+        if fb == ELBOW1_F_BIAS_N
+        else f" (`--f-bias-n`; elbow1's is {ELBOW1_F_BIAS_N:g} N), the encoders\n"
+        "  zeroed at the nominal posture under it."
+    )
+    return NOTES.format(
+        anchor=line, store=store, a_prime=start, rupture=rupture, floor=floor, bias=bias
+    )
 
 
 def _plots(out_dir: Path, seeds: list[dict[str, Any]]) -> None:
@@ -291,18 +304,30 @@ def _plots(out_dir: Path, seeds: list[dict[str, Any]]) -> None:
     fig.savefig(out_dir / "learning_curve.png", dpi=120)
     plt.close(fig)
 
-    fig, axes = plt.subplots(1, len(CELLS), figsize=(16, 3.5), sharey=True)
+    fig, axes = plt.subplots(1, len(CELLS), figsize=(16, 3.8), sharey=True)
     for ax, cell in zip(axes, CELLS, strict=True):
         for m, mark in (("without_r", "o"), ("with_r", "s")):
             key = m + "_per_target"
             if key not in seeds[0]["controller"][cell]:
                 continue
-            errs = np.array([s["controller"][cell][key] for s in seeds])
-            ax.plot(np.arange(errs.shape[1]) + 1, errs.mean(0), marker=mark, label=m)
+            # each seed has its own targets: the error against the target's angle shows where
+            # in the range the controller misses (elbow1: the extended end)
+            th = np.concatenate([_target_angles(s) for s in seeds])
+            errs = np.concatenate([s["controller"][cell][key] for s in seeds])
+            mean = float(errs.mean())
+            ax.scatter(th, errs, marker=mark, s=18, alpha=0.7, label=f"{m} (mean {mean:.3f})")
         ax.set_title(cell, fontsize=8)
-        ax.set_xlabel("target")
-    axes[0].set_ylabel("RMSE_control [rad]")
-    axes[0].legend(fontsize=7)
+        ax.set_xlabel("target θ_ref [rad]" if seeds[0].get("targets_rad") else "target")
+        ax.legend(fontsize=7)
+    axes[0].set_ylabel("|θ_ref − θ| at rest [rad]")
+    fig.suptitle(f"Control error per evaluation target ({len(seeds)} seeds)", fontsize=9)
     fig.tight_layout()
     fig.savefig(out_dir / "control_errors.png", dpi=120)
     plt.close(fig)
+
+
+def _target_angles(seed: dict[str, Any]) -> np.ndarray:
+    """A seed's evaluation targets (first joint) [rad]; their index for results without them."""
+    targets = seed.get("targets_rad")
+    n = len(seed["controller"][CELLS[0]]["without_r_per_target"])
+    return np.asarray(targets, dtype=float)[:, 0] if targets else np.arange(n) + 1.0
