@@ -7,7 +7,8 @@ summary.json has exactly the structure the project documents for ``rmae demo``::
      "rmse_control_rad": {"before_rupture", "after_rupture", "after_relearning"},
      "rmse_est_rad": {same keys}, "false_alarms_before_rupture"}
 
-and beyond it "control_errors_rad" (each target's error per phase); "learner" (its sample
+and beyond it "control_errors_rad" (each target's error per phase) and "eval_targets_rad"
+(those targets' θ_ref, in the same order); "learner" (its sample
 counts at the end: learned after a clean anomaly report, learned unchecked, dropped because
 their frame was flagged or over the detector's gate, still waiting; updates; resets), null when
 the learner did not answer; "controller" (``use_rupture`` and ``tension_bound`` from its
@@ -79,11 +80,21 @@ def build_summary(
         "rmse_control_rad": _rounded(runner.book.rmse("control", KEYS)),
         "rmse_est_rad": _rounded(runner.book.rmse("est", KEYS)),
         "control_errors_rad": runner.book.per_target(KEYS),
+        "eval_targets_rad": _eval_targets(runner.plan),
         "false_alarms_before_rupture": runner.false_alarms,
         "learner": _learner_counts(statuses.get("learner")),
         "controller": _controller_setup(statuses.get("controller")),
         "detection": _detection(runner),
     }
+
+
+def _eval_targets(plan: Any) -> list[list[float]]:
+    """θ_ref [rad] of the evaluation targets, in the order driven (every evaluation phase
+    drives the same ones)."""
+    for phase in plan.phases:
+        if phase.name in KEYS:
+            return [[round(float(x), 4) for x in t.theta_ref_rad] for t in phase.targets]
+    return []
 
 
 def _detection(runner: Any) -> dict[str, Any]:
@@ -226,10 +237,17 @@ def _per_target_md(summary: dict[str, Any]) -> list[str]:
     n = max((len(v) for v in per.values()), default=0)
     if n == 0:
         return []
+    targets = summary.get("eval_targets_rad") or []
+
+    def head(k: int) -> str:
+        if k >= len(targets):
+            return str(k + 1)
+        return f"{k + 1}: θ_ref " + ", ".join(f"{x:.2f}" for x in targets[k])
+
     rows = [
         "Control error per evaluation target [rad]:",
         "",
-        "| phase | " + " | ".join(str(k + 1) for k in range(n)) + " |",
+        "| phase | " + " | ".join(head(k) for k in range(n)) + " |",
         "|---|" + "---|" * n,
     ]
     for phase, errs in per.items():

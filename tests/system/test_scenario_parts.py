@@ -138,6 +138,7 @@ def test_summary_has_exactly_the_documented_structure(tmp_path):
         "rmse_control_rad",
         "rmse_est_rad",
         "control_errors_rad",  # beyond the issue's structure: each target's error
+        "eval_targets_rad",  # and those targets' θ_ref
         "false_alarms_before_rupture",
         "learner",  # beyond it too: the learner's sample counts
         "controller",  # and the controller's L_control (r-aware, tension bound)
@@ -159,10 +160,18 @@ def test_summary_has_exactly_the_documented_structure(tmp_path):
     write_outputs(tmp_path, s, Series(), {})
     assert json.loads((tmp_path / "summary.json").read_text()) == s
     assert (tmp_path / "report.md").exists()
+    evals = next(p for p in _Runner.plan.phases if p.name == "before_rupture").targets
+    assert s["eval_targets_rad"] == [[round(x, 4) for x in t.theta_ref_rad] for t in evals]
+    assert len(s["eval_targets_rad"]) == 5
     s["control_errors_rad"] = {"before_rupture": [0.01, 0.25], "after_rupture": [0.03]}
+    s["eval_targets_rad"] = [[1.2345], [0.27]]
     write_outputs(tmp_path, s, Series(), {})
     md = (tmp_path / "report.md").read_text()
+    assert "| phase | 1: θ_ref 1.23 | 2: θ_ref 0.27 |" in md
     assert "| before_rupture | 0.010 | 0.250 |" in md and "| after_rupture | 0.030 |  |" in md
+    s["eval_targets_rad"] = []  # a summary without them numbers the targets
+    write_outputs(tmp_path, s, Series(), {})
+    assert "| phase | 1 | 2 |" in (tmp_path / "report.md").read_text()
 
 
 class _Outbox:
