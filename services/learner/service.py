@@ -48,7 +48,9 @@ log = logging.getLogger("services.learner")
 class LearnerSettings(ServiceSettings):
     model_config = service_config("learner")
     init_epochs: int = Field(100, ge=1, description="N_init_epoch")
-    init_samples: int = Field(20000, ge=100, description="geometric-model samples")
+    # rmae's default (as the 1-DOF experiment and the system tests' models): from 20 000 samples,
+    # relearning after a rupture ended worse (see the README's demo section)
+    init_samples: int = Field(InitParams().n_samples, ge=100, description="geometric-model samples")
     seed: int = Field(0, ge=0)
     store_wait_s: float = Field(3.0, ge=0.0, description="how long to ask the model-store [s]")
     online_n_thre: int = Field(10, ge=1, description="N_online_thre")

@@ -56,3 +56,12 @@ def test_trains_when_no_store_publishes_latched_and_rejects_bad_payloads():
             )
             put(session, keys.anomaly("elbow1"), anomaly)
             assert wait(lambda: get_status(session, "elbow1", "learner").detail["paused"])
+
+
+def test_initial_training_defaults_are_rmaes():
+    """The learner trains what the experiment and the system tests' models are trained with:
+    from fewer geometric samples, relearning after a rupture ended 3-5x worse in the demo."""
+    from rmae import InitParams
+
+    s = LearnerSettings(robot="elbow1")
+    assert (s.init_samples, s.init_epochs) == (InitParams().n_samples, InitParams().epochs)
