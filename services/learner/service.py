@@ -49,7 +49,7 @@ class LearnerSettings(ServiceSettings):
     model_config = service_config("learner")
     init_epochs: int = Field(100, ge=1, description="N_init_epoch")
     # rmae's default (as the 1-DOF experiment and the system tests' models): from 20 000 samples,
-    # relearning after a rupture ended worse (see the README's demo section)
+    # relearning after a rupture ended about 4x worse in the demo (README, "Running the system")
     init_samples: int = Field(InitParams().n_samples, ge=100, description="geometric-model samples")
     seed: int = Field(0, ge=0)
     store_wait_s: float = Field(3.0, ge=0.0, description="how long to ask the model-store [s]")

@@ -7,17 +7,16 @@ summary.json has exactly the structure the project documents for ``rmae demo``::
      "rmse_control_rad": {"before_rupture", "after_rupture", "after_relearning"},
      "rmse_est_rad": {same keys}, "false_alarms_before_rupture"}
 
-and beyond it "control_errors_rad" (each target's error per phase) and "eval_targets_rad"
-(those targets' θ_ref, in the same order); "learner" (its sample
-counts at the end: learned after a clean anomaly report, learned unchecked, dropped because
-their frame was flagged or over the detector's gate, still waiting; updates; resets), null when
-the learner did not answer; "controller" (``use_rupture`` and ``tension_bound`` from its
-status; null without one); "detection", the margin: each muscle's highest d_j before the
-rupture and from it until the first alarm, d_j at that alarm, how long after the rupture the
-cut muscle was flagged (by its own alarm, or by a first one on a synergist found working), the
-threshold and the muscle numbers in d's order. DIR/series.json holds the plotted traces
-(thinned to 20 Hz, except every anomaly report in the 5 s after the rupture, drawn in
-anomaly_rupture.png).
+and beyond it "control_errors_rad" (each target's error per phase) and "eval_targets_rad" (those
+targets' θ_ref, in the same order); "learner" (its sample counts at the end: learned after a
+clean anomaly report, learned unchecked, dropped because their frame was flagged or over the
+detector's gate, still waiting; updates; resets), null when the learner did not answer;
+"controller" (``use_rupture`` and ``tension_bound`` from its status; null without one);
+"detection", the margin: each muscle's highest d_j before the rupture and from it until the
+first alarm, d_j at that alarm, how long after the rupture the cut muscle was flagged (by its
+own alarm, or by a first one on a synergist found working), the threshold and the muscle numbers
+in d's order. DIR/series.json holds the plotted traces (thinned to 20 Hz, except every anomaly
+report in the 5 s after the rupture, drawn in anomaly_rupture.png).
 """
 
 from __future__ import annotations
