@@ -8,7 +8,7 @@ from typer.testing import CliRunner
 
 from cli.experiment import app
 from experiments.elbow1 import with_bias_tension
-from experiments.report import ELBOW1_F_BIAS_N, _notes, _target_angles
+from experiments.report import ELBOW1_F_BIAS_N, _target_angles
 from schemas.robots import load_robot
 from sim_plant.plant import SimPlant
 
@@ -56,18 +56,6 @@ def test_cli_refuses_an_impossible_bias(tmp_path) -> None:
     res = CliRunner().invoke(app, ["--out", str(tmp_path), "--f-bias-n", "-5"])
     assert res.exit_code != 0 and "--f-bias-n" in res.output
     assert not (tmp_path / "results.json").exists()
-
-
-def test_notes_name_the_bias() -> None:
-    base = {
-        "anchor": {"kind": "none", "theta_rad": [], "l_mm": []},
-        "carried_samples": [0],
-        "a_prime_start": "reading",
-    }
-    own = _notes(base)
-    assert f"f_bias = {ELBOW1_F_BIAS_N:g} N (elbow1's)." in own and "--f-bias-n" not in own
-    low = _notes({**base, "f_bias_n": 3.0})
-    assert "f_bias = 3 N (`--f-bias-n`" in low
 
 
 def test_targets_for_the_plot_fall_back_to_their_index() -> None:

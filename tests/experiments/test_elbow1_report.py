@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from experiments.report import _notes
+from experiments.report import ELBOW1_F_BIAS_N, _notes
 
 BASE = {
     "anchor": {"kind": "none", "theta_rad": [], "l_mm": []},
@@ -23,3 +23,9 @@ def test_notes_name_the_tension_terms_and_the_rupture_hold() -> None:
     assert "No planned tension under f_bias" in bound and "`--tension-bound bias`" in bound
     # results written before these options were recorded read as the defaults
     assert _notes(BASE) == plain
+
+
+def test_notes_name_the_bias() -> None:
+    own = _notes(BASE)
+    assert f"f_bias = {ELBOW1_F_BIAS_N:g} N (elbow1's)." in own and "--f-bias-n" not in own
+    assert "f_bias = 3 N (`--f-bias-n`" in _notes({**BASE, "f_bias_n": 3.0})
