@@ -352,9 +352,18 @@ def _plots(out: Path, summary: dict[str, Any], s: Any) -> list[Path]:
 
 
 def _marks(ax: Any, marks: list[tuple[float, str]]) -> None:
-    for t, name in marks:
+    """A line per event with its name beside it; names that would overlap (the rupture, its alarm
+    and verdict come within a second or two) are moved right just enough to stand side by side."""
+    lo, hi = ax.get_xlim()
+    width_pt = ax.get_position().width * ax.figure.get_figwidth() * 72.0
+    step = (hi - lo) * 7.5 / width_pt  # one rotated 6-pt label, in time units
+    top = ax.get_ylim()[1]
+    prev = -float("inf")
+    for t, name in sorted(marks):
         ax.axvline(t, color="grey", lw=0.5, alpha=0.6)
-        ax.text(t, ax.get_ylim()[1], name, rotation=90, fontsize=6, va="top", alpha=0.8)
+        x = max(t, prev + step)
+        ax.text(x, top, name, rotation=90, fontsize=6, va="top", alpha=0.8)
+        prev = x
 
 
 def _save(fig: Any, path: Path) -> Path:
