@@ -218,3 +218,23 @@ def test_targets_are_sent_ahead_and_errors_taken_at_their_ends():
     refs = [t.theta_ref_rad[0] for t in plan.phases[1].targets]
     errs = runner.book.per_target(("before_rupture",))["before_rupture"]
     np.testing.assert_allclose(errs, [abs(r - 1.0) for r in refs], atol=1e-5)
+
+
+def test_event_names_that_would_overlap_stand_side_by_side():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from services.scenario.report import _marks
+
+    fig, ax = plt.subplots(figsize=(11, 3))
+    ax.plot([0.0, 300.0], [0.0, 1.0])
+    marks = [(171.6, "anomaly"), (171.5, "rupture_injected"), (100.0, "phase_x"), (174.0, "v")]
+    _marks(ax, marks)
+    xs = {t.get_text(): t.get_position()[0] for t in ax.texts}
+    plt.close(fig)
+    assert len(ax.lines) == 1 + 4  # a line per event
+    assert xs["phase_x"] == 100.0 and xs["rupture_injected"] == 171.5  # alone or first: at t
+    step = xs["anomaly"] - xs["rupture_injected"]
+    assert step > 0.1 and xs["v"] >= xs["anomaly"] + step - 1e-9  # moved right, in order
