@@ -50,6 +50,7 @@ def _launch(tmp_path, update):
 def _story(s: dict[str, Any]) -> str:
     """What a failed assertion prints: the run's rupture section, errors and timeline."""
     keys_ = ("rupture", "rmse_control_rad", "rmse_est_rad", "rupture_state_version_seen")
+    keys_ += ("control_errors_rad", "eval_targets_rad", "detection")
     head = {k: s.get(k) for k in (*keys_, "false_alarms_before_rupture", "_run")}
     return "\n--- the run ---\n" + json.dumps(head, indent=1, default=str) + "\n" + timeline_text(s)
 
@@ -94,11 +95,13 @@ def _wait(pred, timeout_s):
 def test_rupture_a_detected_classified_and_relearned(tmp_path, elbow1_update):
     spec = load_robot("elbow1")
     # relearning is sample-limited (one sample per learning target, N_online_thre of them before
-    # the first update): 150 s gives ~50 new samples, ~40 updates. Ten evaluation targets, not
-    # the paper's five: single targets' errors are heavy-tailed (0.003-0.15 rad in one phase), and
-    # with five the before/after ratio of one run exceeded 2 in 2 of 8 runs (CI: 0.016 -> 0.032)
+    # the first update): 150 s gives ~50 new samples, ~40 updates. Twenty evaluation targets, not
+    # the paper's five: single targets' errors are heavy-tailed (0.003-0.15 rad in one phase).
+    # With five the before/after ratio of one run exceeded 2 in 2 of 8 runs (CI: 0.016 -> 0.032);
+    # with ten it did once in a clean-clone CI run (0.0087 -> 0.0199, the lowest error before a
+    # rupture seen in this test)
     plan = build_plan(
-        spec, RuptureSpec(2, "a"), seed=1, learn_s=20.0, relearn_s=150.0, eval_targets=10
+        spec, RuptureSpec(2, "a"), seed=1, learn_s=20.0, relearn_s=150.0, eval_targets=20
     )
     with _launch(tmp_path, elbow1_update) as up:
         s = _run(up, plan, tmp_path / "out")
@@ -107,7 +110,8 @@ def test_rupture_a_detected_classified_and_relearned(tmp_path, elbow1_update):
     assert (tmp_path / "out" / "summary.json").exists()
     ctl = s["rmse_control_rad"]
     # the issue's target; with 10 targets and 150 s of relearning the ratio was 0.20-1.32 in
-    # ten runs (seed 1 six times: 0.20-0.69; five targets, 120 s: 0.19-2.28 in six)
+    # ten runs (seed 1 six times: 0.20-0.69; five targets, 120 s: 0.19-2.28 in six), and 2.28
+    # once in CI
     assert ctl["after_relearning"] <= 2.0 * ctl["before_rupture"], (
         f"RMSE_control after relearning {ctl['after_relearning']:.3f} rad is not "
         f"within 2x of {ctl['before_rupture']:.3f} rad before the rupture{_story(s)}"
