@@ -426,20 +426,17 @@ def a_gain(
 
 def with_bias_tension(spec: RobotSpec, f_bias_n: float) -> RobotSpec:
     """``spec`` with the stiffness control's bias tension ``f_bias_n`` [N], its encoders zeroed
-    at the nominal posture under that bias (as the description's own are under its f_bias), so
-    its calibration state stays the robot's."""
+    at the nominal posture under that bias as the description's own are under its f_bias
+    (schemas.robots' build-time calibration), so its calibration state stays the robot's."""
+    from schemas.robots._build import calibrate
+
     if not (np.isfinite(f_bias_n) and 0.0 <= f_bias_n < spec.control.tension_max_n):
         raise ValueError(
             f"f_bias_n must be in [0, {spec.control.tension_max_n:g}) N, got {f_bias_n}"
         )
-    old = spec.control.f_bias_n
     data = spec.model_dump()
     data["control"]["f_bias_n"] = float(f_bias_n)
-    for m, md in zip(spec.muscles, data["muscles"], strict=True):
-        md["length_origin_mm"] = m.length_origin_mm + 1000.0 * (
-            m.elastic.stretch_m(old) - m.elastic.stretch_m(f_bias_n)
-        )
-    return RobotSpec.model_validate(data)
+    return calibrate(data)
 
 
 def calibration_state(plant: SimPlant) -> tuple[np.ndarray, np.ndarray]:

@@ -304,15 +304,15 @@ def _plots(out_dir: Path, seeds: list[dict[str, Any]]) -> None:
     fig.savefig(out_dir / "learning_curve.png", dpi=120)
     plt.close(fig)
 
+    # each seed has its own targets: the error against the target's angle shows where in the
+    # range the controller misses (elbow1: the extended end)
+    th = np.concatenate([_target_angles(s) for s in seeds])
     fig, axes = plt.subplots(1, len(CELLS), figsize=(16, 3.8), sharey=True)
     for ax, cell in zip(axes, CELLS, strict=True):
         for m, mark in (("without_r", "o"), ("with_r", "s")):
             key = m + "_per_target"
             if key not in seeds[0]["controller"][cell]:
                 continue
-            # each seed has its own targets: the error against the target's angle shows where
-            # in the range the controller misses (elbow1: the extended end)
-            th = np.concatenate([_target_angles(s) for s in seeds])
             errs = np.concatenate([s["controller"][cell][key] for s in seeds])
             mean = float(errs.mean())
             ax.scatter(th, errs, marker=mark, s=18, alpha=0.7, label=f"{m} (mean {mean:.3f})")

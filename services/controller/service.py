@@ -24,13 +24,12 @@ class ControllerSettings(ServiceSettings):
     move_s: float = Field(2.0, ge=0.0, description="a new target's l_ref is sent over this [s]")
     use_rupture: bool = Field(True, description="False: the paper's controller w/o r")
     # "bias" adds w_bound‖min(0, f − f_bias)‖ to the paper's L_control, so no plan asks for less
-    # than stiffness control holds. On elbow1's demo it took the phase means of RMSE_control
-    # (before the rupture / after it / after relearning) from 0.048 / 0.062 / 0.069 to
-    # 0.019 / 0.033 / 0.018 rad (4 runs each), and the cut muscle's d at the rupture is the same
+    # than stiffness control holds. On elbow1's demo it takes the phase means of RMSE_control
+    # (before the rupture / after it / after relearning) from 0.031 / 0.032 / 0.012 to
+    # 0.014 / 0.017 / 0.009 rad (9 and 6 runs), and the cut muscle's d at the rupture is the same
     # with it and without. But the system (a) test's relearning check (after relearning within
-    # 2x of before) failed with it in 2 of 31 runs (0.043 against 0.019, 0.091 against 0.031),
-    # never in the runs without it, so the paper's L_control stays the default (README,
-    # "Running the system")
+    # 2x of before) failed with it in 2 of 31 runs of its ten-target plan, against once without
+    # it, so the paper's L_control stays the default (README, "Running the system")
     tension_bound: Literal["none", "bias"] = Field(
         "none", description="bias: no planned tension under f_bias (not in the paper)"
     )
