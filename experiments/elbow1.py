@@ -187,6 +187,7 @@ class Elbow1:
             return np.array([est.estimate(f[k], l[k]) for k in range(len(f))])
 
         res = {"plain": err(estimate_plain(model, f, l))}
+        self.out.setdefault("l_share", {})[cell] = l_share(model, self.geo, f, l, th, self.i)
         if rupture:
             res["A"] = err(sequential("A"))
             self.out.setdefault("a_gain", {})[cell] = a_gain(model, f, l, th, self.r)
@@ -422,6 +423,35 @@ def a_gain(
     up = estimate_a(model, f, l, r, th + step_rad)
     down = estimate_a(model, f, l, r, th - step_rad)
     return float(np.median(np.mean((up - down) / (2.0 * step_rad), axis=1)))
+
+
+def l_share(
+    model: RmaeModel,
+    geo: GeometricModel,
+    f_n: np.ndarray,
+    l_mm: np.ndarray,
+    theta_rad: np.ndarray,
+    i: int,
+    every: int = 25,
+    step_mm: float = 0.5,
+) -> float:
+    """How much of the plain estimate muscle ``i``'s length reading carries: ∂θ_est/∂l_i times
+    the twin's ∂l_i/∂θ (the geometric model's, exact for a straight route), trace over joints /
+    D, by central differences on every ``every``-th frame; the median.
+
+    Summed over every muscle it is about 1 for an estimator that follows θ. Near 0 the network
+    ignores l_i, so a frozen reading of it costs nothing; at s a frozen l_i holds each estimate
+    s times the distance moved since the rupture back, and method A's ∂θ_est/∂θ_prev, which
+    feeds l_i from its previous estimate, is about s as well.
+    """
+    k = np.arange(0, len(f_n), every)
+    f, l, th = f_n[k], l_mm[k], theta_rad[k]
+    up, down = l.copy(), l.copy()
+    up[:, i] += step_mm
+    down[:, i] -= step_mm
+    d = (estimate_plain(model, f, up) - estimate_plain(model, f, down)) / (2.0 * step_mm)
+    g = geo.jacobian(th)[:, i, :]  # (n, D) mm/rad
+    return float(np.median(np.einsum("nd,nd->n", d, g) / th.shape[1]))
 
 
 def with_bias_tension(spec: RobotSpec, f_bias_n: float) -> RobotSpec:

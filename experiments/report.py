@@ -94,10 +94,11 @@ def aggregate(seeds: list[dict[str, Any]]) -> dict[str, Any]:
         "b": [d["b"] for d in det],
     }
     out["orderings"] = orderings(seeds)
-    gains = [s.get("a_gain", {}) for s in seeds]
-    out["a_gain"] = {
-        cell: _stats([g[cell] for g in gains]) for cell in CELLS if all(cell in g for g in gains)
-    }
+    for name in ("a_gain", "l_share"):
+        per = [s.get(name, {}) for s in seeds]
+        out[name] = {
+            cell: _stats([g[cell] for g in per]) for cell in CELLS if all(cell in g for g in per)
+        }
     out["initial_training"] = [s["initial_training"] for s in seeds]
     out["anchor"] = seeds[0].get("anchor", {"kind": "none", "theta_rad": [], "l_mm": []})
     out["a_prime_start"] = seeds[0].get("a_prime_start", "reading")
@@ -147,6 +148,15 @@ def orderings(seeds: list[dict[str, Any]]) -> dict[str, list[bool]]:
             c["rupture_after_ol_with_r"]["with_r"] <= min(c[cell]["with_r"] for cell in CELLS[2:]),
         )
     return checks
+
+
+def _per_cell(stats: dict[str, Any]) -> list[str]:
+    """One line per cell: mean ± std over seeds, then each seed's value."""
+    lines = []
+    for cell, st in stats.items():
+        seeds_txt = ", ".join(f"{v:.2f}" for v in st["per_seed"])
+        lines.append(f"- {cell}: {st['mean']:.2f} ± {st['std']:.2f} ({seeds_txt})")
+    return lines
 
 
 def write_report(
@@ -203,9 +213,17 @@ def _markdown(res: dict[str, Any], n: int, elapsed_s: float, quick: bool) -> str
             "near 0 it reads the intact muscles, near 1 it repeats its previous estimate.",
             "",
         ]
-        for cell, st in res["a_gain"].items():
-            seeds_txt = ", ".join(f"{v:.2f}" for v in st["per_seed"])
-            lines.append(f"- {cell}: {st['mean']:.2f} ± {st['std']:.2f} ({seeds_txt})")
+        lines += _per_cell(res["a_gain"])
+    if res.get("l_share"):
+        lines += [
+            "",
+            "The cut muscle's share of the plain estimate, ∂θ_est/∂l_2 · ∂l_2/∂θ (median over the "
+            "evaluation frames; mean ± std over seeds): near 0 the network ignores #2's length "
+            "reading, so its frozen value costs nothing; method A's ∂θ_est/∂θ_prev is about the "
+            "same number.",
+            "",
+        ]
+        lines += _per_cell(res["l_share"])
     det = res["detection"]
     lines += [
         "",

@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from experiments.elbow1 import CELLS
@@ -36,6 +37,9 @@ def test_files_and_structure(results: tuple[Path, dict]) -> None:
     cell = res["controller"]["no_rupture_before_ol"]["without_r"]
     assert set(cell) == {"mean", "std", "per_seed"} and len(cell["per_seed"]) == 1
     assert "paper 0.0089" in (out / "report.md").read_text()
+    # the cut muscle's share of the plain estimate, in every cell, from the real models
+    assert set(res["l_share"]) == set(CELLS)
+    assert all(np.isfinite(v["mean"]) for v in res["l_share"].values())
     # learning without r never verified, so it kept the intact run's store; with r it was deleted
     (carried,) = res["carried_samples"]
     assert carried > 20

@@ -1,4 +1,5 @@
-"""Method A's gain on its previous estimate, the diagnostic the elbow1 report prints."""
+"""The elbow1 report's diagnostics: method A's gain on its previous estimate, and the cut
+muscle's share of the plain estimate."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import numpy as np
 import pytest
 
 import experiments.elbow1 as elbow1
-from experiments.elbow1 import a_gain
+from experiments.elbow1 import a_gain, l_share
 from experiments.report import _markdown, aggregate
 
 
@@ -59,6 +60,7 @@ def test_the_report_lists_the_gain_per_cell() -> None:
             "initial_training": {},
             "curves": {},
             "a_gain": {c: g for c in CELLS[2:]},
+            "l_share": {c: g / 2 for c in CELLS},
         }
 
     res = aggregate([seed(0.8), seed(0.6)])
@@ -70,3 +72,42 @@ def test_the_report_lists_the_gain_per_cell() -> None:
         False,
     )
     assert "- rupture_after_ol_with_r: 0.70 ± 0.10 (0.80, 0.60)" in md
+    assert res["l_share"]["no_rupture_before_ol"]["mean"] == pytest.approx(0.35)
+    share = md.split("The cut muscle's share")[1]
+    assert "- no_rupture_before_ol: 0.35 ± 0.05 (0.40, 0.30)" in share
+
+
+class _Geo:
+    """∂l/∂θ = (10, 20, 30) mm/rad everywhere."""
+
+    def jacobian(self, theta):
+        return np.tile(np.array([[10.0], [20.0], [30.0]]), (len(theta), 1, 1))
+
+
+def test_the_share_of_a_known_linear_estimator(monkeypatch: pytest.MonkeyPatch) -> None:
+    # θ_est = Σ_j c_j l_j with c = (0.01, 0.02, 0.01) rad/mm: l_j's share is c_j · G_j
+    c = np.array([0.01, 0.02, 0.01])
+
+    def fake_plain(model, f, l):
+        return (np.asarray(l) @ c)[:, None]
+
+    monkeypatch.setattr(elbow1, "estimate_plain", fake_plain)
+    rng = np.random.default_rng(0)
+    n = 100
+    theta = rng.uniform(0.3, 1.5, (n, 1))
+    f, l = rng.normal(size=(n, 3)), rng.normal(size=(n, 3))
+    shares = [l_share(None, _Geo(), f, l, theta, i) for i in range(3)]  # type: ignore[arg-type]
+    assert shares == pytest.approx([0.1, 0.4, 0.3])
+
+
+def test_a_network_that_ignores_a_reading_gives_it_no_share(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    def fake_plain(model, f, l):  # reads #1 and #3 only
+        return (np.asarray(l)[:, [0, 2]] @ np.array([0.02, 0.01]))[:, None]
+
+    monkeypatch.setattr(elbow1, "estimate_plain", fake_plain)
+    rng = np.random.default_rng(1)
+    theta = rng.uniform(0.3, 1.5, (50, 1))
+    f, l = rng.normal(size=(50, 3)), rng.normal(size=(50, 3))
+    assert l_share(None, _Geo(), f, l, theta, 1, every=5) == pytest.approx(0.0)  # type: ignore[arg-type]
