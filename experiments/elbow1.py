@@ -352,7 +352,7 @@ class Elbow1:
         before = float(self.plant.l_ref_mm[j])
         test = PullTest(j, before, vp)
         self.rig.observers = []
-        for _ in range(vp.settle_frames + 2):
+        for _ in range(vp.max_test_frames):
             rd = self.plant.read()
             st = test.step(rd.tension_n, rd.length_mm)
             if st.verdict is not None:

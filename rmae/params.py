@@ -199,6 +199,14 @@ class VerifyParams:
     dl_thre_mm: float = 30.0
     dl_max_mm: float = 100.0
     settle_frames: int = 100  # frames to wait for the tension rise before calling it (a)
+    # Beyond the paper: before pulling, wait (at most wind_in_frames) until the muscle's length
+    # moved less than wind_in_still_mm over wind_in_window frames. A wire whose end came off
+    # goes slack and its motor winds the slack in under f_bias; pulled while still slack it
+    # shows no tension and reads (a). elbow1 at f_bias 3 N winds 57 mm in ~2 s (15 N: ~0.5 s).
+    # 0 pulls at once, as the paper does.
+    wind_in_frames: int = 300
+    wind_in_window: int = 10
+    wind_in_still_mm: float = 0.5
     # after the flagged muscles, the other intact muscles with d_j > backup_ratio · C at the
     # alarm are tested too, until one reads (a) or (b) (rmae.verifier.verification_order)
     backup_ratio: float = 1.0
@@ -206,6 +214,20 @@ class VerifyParams:
     w9: float = 1.0
     w10: float = 1.0
     search: ZSearchParams = ZSEARCH_DEFAULT
+
+    def __post_init__(self) -> None:
+        for name in ("settle_frames", "wind_in_frames"):
+            if getattr(self, name) < 0:
+                raise RmaeInputError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.wind_in_window < 2:
+            raise RmaeInputError(f"wind_in_window must be >= 2, got {self.wind_in_window}")
+        if not (np.isfinite(self.wind_in_still_mm) and self.wind_in_still_mm > 0):
+            raise RmaeInputError(f"wind_in_still_mm must be > 0, got {self.wind_in_still_mm}")
+
+    @property
+    def max_test_frames(self) -> int:
+        """The most frames one pull test can take: the wind-in wait, the pull, two spare."""
+        return self.wind_in_frames + self.wind_in_window + self.settle_frames + 2
 
     @classmethod
     def from_control(cls, control: object, **overrides: object) -> VerifyParams:

@@ -2,10 +2,13 @@
 
 ``PullTest`` is driven one sensor frame at a time (``step``), so an in-process experiment and a bus
 service drive it the same way; ``run_pull_test`` drives it against any ``PlantLike``.
-Pull test for muscle i: command l_ref,i = l_cur,i − Δl_pull (never below the l_ref it had before
-the test minus Δl_max: the winding safety limit). If f_i rises by more than Δf_thre within
-``settle_frames`` the muscle works: (b) when |l_cur,i − l_ref,i| > Δl_thre, l_ref,i being the
-command the muscle had before the test (the wire end fell off and the motor wound it in), else (c).
+Pull test for muscle i: first wait, holding every command, until l_i has stopped moving
+(``VerifyParams.wind_in_*``; beyond the paper: a wire whose end came off is slack while its motor
+winds it in, and a pull then shows no tension), then command l_ref,i = l_cur,i − Δl_pull (never
+below the l_ref it had before the test minus Δl_max: the winding safety limit). If f_i rises by
+more than Δf_thre within ``settle_frames`` the muscle works: (b) when |l_cur,i − l_ref,i| >
+Δl_thre, l_ref,i being the command the muscle had before the test (the wire end fell off and the
+motor wound it in), else (c).
 No rise: (a), ruptured. ``reinit_length`` runs the z-update loop on
 L_verify = w8‖θ − θ_cur‖ + w9‖f − f_cur‖ + w10‖r_offset⊗(l − l_cur)‖ from z = h_enc,i(θ_cur, f_cur)
 and returns l_est = h_dec,l(z).
@@ -13,6 +16,7 @@ and returns l_est = h_dec,l(z).
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 from enum import StrEnum
 from typing import Protocol
@@ -56,6 +60,8 @@ class PullTest:
         self.f0_n: float | None = None
         self.l_pull_mm: float | None = None
         self.verdict: Verdict | None = None
+        self.wait_frames = 0  # frames held before the pull while l_i was still moving
+        self._recent: deque[float] = deque(maxlen=params.wind_in_window)
 
     @property
     def done(self) -> bool:
@@ -75,6 +81,8 @@ class PullTest:
         if self.done:
             return VerifyStep(None, self.verdict, 0.0, dl)
         if self.f0_n is None:
+            if self._winding(li):
+                return VerifyStep(None, None, 0.0, dl)
             self.f0_n = fi
             self.l_pull_mm = max(li - p.dl_pull_mm, self.l_ref_before_mm - p.dl_max_mm)
             return VerifyStep(self.l_pull_mm, None, 0.0, dl)
@@ -85,6 +93,21 @@ class PullTest:
         elif self.frames >= p.settle_frames:
             self.verdict = Verdict.RUPTURED
         return VerifyStep(self.l_pull_mm, self.verdict, df, dl)
+
+    def _winding(self, li: float) -> bool:
+        """True while l_i still moves (its motor winding in a slack wire) and the wait may last."""
+        p = self.params
+        if p.wind_in_frames == 0:
+            return False
+        self._recent.append(li)
+        full = len(self._recent) == self._recent.maxlen
+        if full and max(self._recent) - min(self._recent) < p.wind_in_still_mm:
+            return False
+        if full and self.wait_frames >= p.wind_in_frames:
+            return False  # it never settled: pull anyway
+        if full:
+            self.wait_frames += 1
+        return True
 
 
 def verification_order(
@@ -137,10 +160,10 @@ class PlantLike(Protocol):
 def run_pull_test(
     plant: PlantLike, i: int, l_ref_before_mm: float, params: VerifyParams = _VERIFYPARAMS
 ) -> tuple[Verdict, list[VerifyStep]]:
-    """Blocking driver: steps a PullTest until it has a verdict (bounded by settle_frames)."""
+    """Blocking driver: steps a PullTest until it has a verdict (bounded by max_test_frames)."""
     test = PullTest(i, l_ref_before_mm, params)
     log: list[VerifyStep] = []
-    for _ in range(params.settle_frames + 2):
+    for _ in range(params.max_test_frames):
         f, l = plant.read_sensors()
         st = test.step(f, l)
         log.append(st)
@@ -149,7 +172,7 @@ def run_pull_test(
         if st.l_ref_mm is not None:
             plant.send_length(i, st.l_ref_mm)
         plant.wait_period()
-    raise RuntimeError("pull test did not finish within settle_frames")  # unreachable by design
+    raise RuntimeError("pull test did not finish within max_test_frames")  # unreachable by design
 
 
 def reinit_length(

@@ -3,8 +3,10 @@
 It lets the controller, estimator and verifier be exercised over a real bus without MuJoCo. The
 lengths follow the last command exactly; the tension is ``f_bias`` plus an optional spring that
 pulls when a muscle is shortened below its resting length (its first command), so a pull test
-sees a tension rise on an intact muscle and none on a muscle marked ruptured. Joint angles stay
-at the nominal posture.
+sees a tension rise on an intact muscle and none on a muscle marked ruptured. A wire end that
+came off (rupture (b), s mm) leaves the reading s mm short of every command, as stiffness control
+leaves a real one once its motor has wound the slack in, until the length origin is set again.
+Joint angles stay at the nominal posture.
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ class MirrorPlant(Plant):
         self._t_ns = 0
         self._length = np.full(spec.M, self.config.rest_length_mm)
         self._offset = np.zeros(spec.M)
+        self._slip = np.zeros(spec.M)  # (b): mm the reading stays short of the command
         self._ruptured = np.zeros(spec.M, dtype=bool)
         self._rest = self._length.copy()
         self._written = False
@@ -55,7 +58,7 @@ class MirrorPlant(Plant):
         return Reading(self._t_ns, self._theta.copy(), tension, self._length + self._offset)
 
     def _do_write(self, l_ref_mm: np.ndarray) -> None:
-        self._length = l_ref_mm - self._offset
+        self._length = l_ref_mm - self._offset - self._slip
         if not self._written:
             self._rest, self._written = self._length.copy(), True
 
@@ -65,6 +68,7 @@ class MirrorPlant(Plant):
     def _do_set_length_offset(self, number: int, length_mm: float) -> None:
         i = self.spec.muscle_index(number)
         self._offset[i] = length_mm - self._length[i]
+        self._slip[i] = 0.0
 
     # --- sim controls (the mirror is a simulated backend) ----------------------------------
     def inject_rupture(
@@ -75,6 +79,7 @@ class MirrorPlant(Plant):
             self._ruptured[i] = True
         elif kind == "b":
             self._offset[i] -= offset_mm
+            self._slip[i] += offset_mm
         else:
             return Result(Code.INVALID, f"rupture kind {kind!r} is not 'a' or 'b'")
         return OK
@@ -83,6 +88,7 @@ class MirrorPlant(Plant):
         i = self.spec.muscle_index(number)
         self._ruptured[i] = False
         self._offset[i] = 0.0
+        self._slip[i] = 0.0
         return OK
 
     def set_effect(self, name: str, params: dict[str, Any], enable: bool = True) -> Result:

@@ -204,7 +204,12 @@ class VerifierCore:
             self.cleared[number] = frame.t_ns * 1e-9
         else:
             self.cleared.pop(number, None)
-        log.info("muscle #%d: verdict (%s)", number, verdict.value)
+        log.info(
+            "muscle #%d: verdict (%s), pulled after %d frames of winding in",
+            number,
+            verdict.value,
+            self.test.wait_frames,
+        )
         actions: list[Action] = []
         if verdict is Verdict.OFFSET:
             l_est = self._reinit(i, frame)

@@ -58,6 +58,13 @@ class VerifierSettings(ServiceSettings):
         description="muscles with d_j over this fraction of C at the alarm are tested after the "
         "flagged ones until one reads (a) or (b)",
     )
+    wind_in_frames: int = Field(
+        300,
+        ge=0,
+        description="frames to wait at most, holding the commands, for a flagged muscle's "
+        "length to stop moving before its pull (a slack wire winding in shows no tension); "
+        "0 pulls at once, as the paper does",
+    )
 
 
 class NoFreshDataError(RuntimeError):
@@ -81,7 +88,9 @@ class VerifierService(ServiceBase):
 
     def setup(self) -> None:
         spec = wait_spec(self, SPEC_WAIT_S)
-        self.core = VerifierCore.for_spec(spec, backup_ratio=self.vs.backup_ratio)
+        self.core = VerifierCore.for_spec(
+            spec, backup_ratio=self.vs.backup_ratio, wind_in_frames=self.vs.wind_in_frames
+        )
         r = self.robot
         self.state_out = self.latched(keys.rupture(r), RuptureState)
         self.cmd_out = self.publisher(keys.command(r), LengthCommand)

@@ -63,3 +63,46 @@ def test_targets_for_the_plot_fall_back_to_their_index() -> None:
     with_targets = {"controller": ctl, "targets_rad": [[0.5], [1.0], [1.5]]}
     assert _target_angles(with_targets).tolist() == [0.5, 1.0, 1.5]
     assert _target_angles({"controller": ctl}).tolist() == [1.0, 2.0, 3.0]
+
+
+class _Twin:
+    """The elbow1 twin as the pull test's PlantLike: one control period per frame."""
+
+    def __init__(self, plant: SimPlant) -> None:
+        self.plant = plant
+
+    def read_sensors(self) -> tuple[np.ndarray, np.ndarray]:
+        rd = self.plant.read()
+        return rd.tension_n, rd.length_mm
+
+    def send_length(self, i: int, l_ref_mm: float) -> None:
+        cmd = self.plant.l_ref_mm
+        cmd[i] = l_ref_mm
+        self.plant.set_length_command(cmd)
+
+    def wait_period(self) -> None:
+        self.plant.advance_period()
+
+
+@pytest.mark.parametrize(("wind_in_frames", "verdict"), [(300, "b"), (0, "a")])
+def test_under_a_low_bias_the_pull_waits_for_the_slack_to_wind_in(
+    wind_in_frames: int, verdict: str
+) -> None:
+    from rmae import VerifyParams, run_pull_test
+
+    spec = with_bias_tension(load_robot("elbow1"), 3.0)
+    plant = SimPlant(spec, seed=0)
+    i = spec.muscle_index(2)
+    for _ in range(100):  # at rest under the bias
+        plant.advance_period()
+    before = float(plant.l_ref_mm[i])
+    plant.rupture(2, "b", offset_mm=57.0)  # the wire end comes off; its motor winds ~2 s
+    for _ in range(10):  # the detector's 0.1 s
+        plant.advance_period()
+    params = VerifyParams.from_control(spec.control, wind_in_frames=wind_in_frames)
+    got, log = run_pull_test(_Twin(plant), i, before, params)
+    assert got.value == verdict
+    if verdict == "b":
+        first_pull = next(k for k, st in enumerate(log) if st.l_ref_mm is not None)
+        assert first_pull > 100  # it waited over a second for the wire to go taut
+        assert log[-1].dl_mm < -30.0

@@ -137,15 +137,73 @@ class _Muscle:
 )
 def test_pull_test_classifies(works: bool, l_now: float, expected: Verdict) -> None:
     plant = _Muscle(works, l_now, slack_to_mm=l_now)
-    verdict, log = run_pull_test(plant, 1, l_ref_before_mm=0.0, params=VerifyParams())
+    p = VerifyParams()
+    verdict, log = run_pull_test(plant, 1, l_ref_before_mm=0.0, params=p)
     assert verdict is expected
-    assert log[0].l_ref_mm == pytest.approx(max(l_now - 10.0, -100.0))
+    # a still muscle is pulled as soon as the wind-in window has seen it still
+    held = p.wind_in_window - 1
+    assert all(st.l_ref_mm is None for st in log[:held])
+    assert log[held].l_ref_mm == pytest.approx(max(l_now - 10.0, -100.0))
     if expected is Verdict.RUPTURED:
-        assert len(log) == VerifyParams().settle_frames + 1
+        assert len(log) == held + p.settle_frames + 1
+
+
+class _Winding(_Muscle):
+    """A wire end came off: the motor winds the slack in at ``speed`` mm per frame under f_bias
+    (no tension on the loadcell) until the wire is taut at ``slack_to_mm``."""
+
+    def __init__(self, slack_to_mm: float, speed_mm: float) -> None:
+        super().__init__(True, 0.0, slack_to_mm)
+        self.speed_mm = speed_mm
+
+    def read_sensors(self) -> tuple[np.ndarray, np.ndarray]:
+        if self.l_mm > self.slack_to_mm:  # still slack: the loadcell reads nothing
+            return np.array([20.0, 0.2, 20.0]), np.array([0.0, self.l_mm, 0.0])
+        return super().read_sensors()
+
+    def wait_period(self) -> None:
+        self.l_mm = max(self.slack_to_mm, self.l_mm - self.speed_mm)
+
+
+def test_a_wire_still_winding_in_is_pulled_once_taut() -> None:
+    # 57 mm at 0.3 mm per frame: about 2 s, as elbow1's 3 N bias winds it
+    verdict, log = run_pull_test(_Winding(-57.0, 0.3), 1, 0.0, VerifyParams())
+    assert verdict is Verdict.OFFSET
+    first_pull = next(k for k, st in enumerate(log) if st.l_ref_mm is not None)
+    assert first_pull >= 57.0 / 0.3 and log[first_pull].dl_mm == pytest.approx(-57.0)
+
+
+def test_pulling_at_once_calls_the_winding_wire_ruptured() -> None:
+    # the paper's order (no wait): the pull comes while the wire is slack and finds no tension
+    verdict, _ = run_pull_test(_Winding(-57.0, 0.3), 1, 0.0, VerifyParams(wind_in_frames=0))
+    assert verdict is Verdict.RUPTURED
+
+
+def test_a_length_that_never_settles_is_pulled_after_the_wait() -> None:
+    p = VerifyParams(wind_in_frames=50)
+    plant = _Winding(-1000.0, 1.0)  # winds on and on
+    verdict, log = run_pull_test(plant, 1, 0.0, p)
+    first_pull = next(k for k, st in enumerate(log) if st.l_ref_mm is not None)
+    assert first_pull == p.wind_in_window - 1 + p.wind_in_frames
+    assert verdict is Verdict.RUPTURED and len(log) <= p.max_test_frames
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"wind_in_frames": -1},
+        {"wind_in_window": 1},
+        {"wind_in_still_mm": 0.0},
+        {"settle_frames": -2},
+    ],
+)
+def test_bad_wind_in_settings_are_refused(bad: dict) -> None:
+    with pytest.raises(ValueError):
+        VerifyParams(**bad)
 
 
 def test_pull_test_is_non_blocking_and_checks_input() -> None:
-    test = PullTest(1, 0.0)
+    test = PullTest(1, 0.0, VerifyParams(wind_in_frames=0))  # the paper's order: pull at once
     step = test.step([20.0, 15.0, 20.0], [0.0, -1.0, 0.0])
     assert step.l_ref_mm == pytest.approx(-11.0) and step.verdict is None
     step = test.step([20.0, 40.0, 20.0], [0.0, -9.0, 0.0])
