@@ -168,3 +168,17 @@ def test_maintenance_holds_alarms_until_the_repair_is_declared(spec):
     assert state is not None and core.hold_reason is None
     assert [a.kind for a in core.on_anomaly(report, 3.0)] == ["take"]
     assert not core.hold(True, "busy"), "maintenance cannot start inside a verification"
+
+
+def test_the_wind_in_wait_is_a_setting(spec, monkeypatch):
+    from services.verifier.service import VerifierSettings
+
+    monkeypatch.setenv("RMAE_VERIFIER_WIND_IN_FRAMES", "0")
+    vs = VerifierSettings(robot="elbow1")
+    assert vs.wind_in_frames == 0
+    core = VerifierCore.for_spec(spec, wind_in_frames=vs.wind_in_frames)
+    assert core.params.wind_in_frames == 0
+    assert VerifierCore.for_spec(spec).params.wind_in_frames == 300
+    monkeypatch.setenv("RMAE_VERIFIER_WIND_IN_FRAMES", "-5")
+    with pytest.raises(ValueError):
+        VerifierSettings(robot="elbow1")
