@@ -38,13 +38,13 @@ from rmae import (
     InitParams,
     OnlineLearner,
     OnlineParams,
-    PullTest,
     RmaeModel,
     VerifyParams,
     estimate_a,
     estimate_a_prime,
     estimate_plain,
     reinit_length,
+    run_pull_test,
     train_initial,
     verification_order,
 )
@@ -350,23 +350,11 @@ class Elbow1:
 
     def _pull(self, j: int, vp: VerifyParams) -> str:
         before = float(self.plant.l_ref_mm[j])
-        test = PullTest(j, before, vp)
         self.rig.observers = []
-        for _ in range(vp.max_test_frames):
-            rd = self.plant.read()
-            st = test.step(rd.tension_n, rd.length_mm)
-            if st.verdict is not None:
-                if st.verdict.value == "c":  # a working muscle gets its command back
-                    cmd = self.plant.l_ref_mm
-                    cmd[j] = before
-                    self.plant.set_length_command(cmd)
-                return str(st.verdict.value)
-            if st.l_ref_mm is not None:
-                cmd = self.plant.l_ref_mm
-                cmd[j] = st.l_ref_mm
-                self.plant.set_length_command(cmd)
-            self.rig.frame("verify")
-        return "none"
+        verdict, _ = run_pull_test(self.rig, j, before, vp)
+        if verdict.value == "c":  # a working muscle gets its command back
+            self.rig.send_length(j, before)
+        return str(verdict.value)
 
     # ----------------------------------------------------------------- the whole seed
     def run(self) -> dict[str, Any]:

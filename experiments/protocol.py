@@ -74,6 +74,19 @@ class Rig:
             self.plant.set_length_command(start + (l_target_mm - start) * (k / n))
             self.frame(phase)
 
+    # rmae.PlantLike, so rmae.run_pull_test drives the twin frame by frame ("verify" frames)
+    def read_sensors(self) -> tuple[np.ndarray, np.ndarray]:
+        rd = self.plant.read()
+        return rd.tension_n, rd.length_mm
+
+    def send_length(self, i: int, l_ref_mm: float) -> None:
+        cmd = self.plant.l_ref_mm
+        cmd[i] = l_ref_mm
+        self.plant.set_length_command(cmd)
+
+    def wait_period(self) -> None:
+        self.frame("verify")
+
     def rest(self, duration_s: float, phase: str = "rest") -> None:
         for _ in range(max(1, round(duration_s / self.spec.control.period_s))):
             self.frame(phase)

@@ -65,30 +65,13 @@ def test_targets_for_the_plot_fall_back_to_their_index() -> None:
     assert _target_angles({"controller": ctl}).tolist() == [1.0, 2.0, 3.0]
 
 
-class _Twin:
-    """The elbow1 twin as the pull test's PlantLike: one control period per frame."""
-
-    def __init__(self, plant: SimPlant) -> None:
-        self.plant = plant
-
-    def read_sensors(self) -> tuple[np.ndarray, np.ndarray]:
-        rd = self.plant.read()
-        return rd.tension_n, rd.length_mm
-
-    def send_length(self, i: int, l_ref_mm: float) -> None:
-        cmd = self.plant.l_ref_mm
-        cmd[i] = l_ref_mm
-        self.plant.set_length_command(cmd)
-
-    def wait_period(self) -> None:
-        self.plant.advance_period()
-
-
 @pytest.mark.parametrize(("wind_in_frames", "verdict"), [(300, "b"), (0, "a")])
 def test_under_a_low_bias_the_pull_waits_for_the_slack_to_wind_in(
     wind_in_frames: int, verdict: str
 ) -> None:
+    from experiments.protocol import Rig
     from rmae import VerifyParams, run_pull_test
+    from sim_plant.geometry import GeometricModel
 
     spec = with_bias_tension(load_robot("elbow1"), 3.0)
     plant = SimPlant(spec, seed=0)
@@ -100,7 +83,7 @@ def test_under_a_low_bias_the_pull_waits_for_the_slack_to_wind_in(
     for _ in range(10):  # the detector's 0.1 s
         plant.advance_period()
     params = VerifyParams.from_control(spec.control, wind_in_frames=wind_in_frames)
-    got, log = run_pull_test(_Twin(plant), i, before, params)
+    got, log = run_pull_test(Rig(plant, GeometricModel(spec)), i, before, params)
     assert got.value == verdict
     if verdict == "b":
         first_pull = next(k for k, st in enumerate(log) if st.l_ref_mm is not None)
