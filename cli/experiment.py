@@ -78,6 +78,14 @@ def elbow1(
             "encoders are re-zeroed under it",
         ),
     ] = None,
+    online_lr: Annotated[
+        float | None,
+        typer.Option(
+            "--online-lr",
+            help="Adam's step size in the online updates (default: rmae's 1e-3; the paper gives "
+            "none)",
+        ),
+    ] = None,
 ) -> None:
     """The 1-DOF protocol: both tables of the paper, detection and verification."""
     from experiments.run import run_elbow1
@@ -96,6 +104,14 @@ def elbow1(
         raise typer.BadParameter(" or ".join(ANCHORS), param_hint="--anchor")
     if a_prime_start not in A_PRIME_STARTS:
         raise typer.BadParameter(" or ".join(A_PRIME_STARTS), param_hint="--a-prime-start")
+    if online_lr is not None:
+        from rmae.errors import RmaeInputError
+        from rmae.params import OnlineParams
+
+        try:
+            OnlineParams(lr=online_lr)
+        except RmaeInputError as e:
+            raise typer.BadParameter(str(e), param_hint="--online-lr") from e
     if f_bias_n is not None:
         from experiments.elbow1 import with_bias_tension
         from schemas.robots import load_robot
@@ -118,6 +134,7 @@ def elbow1(
         keep_store=not empty_store_without_r,
         a_prime_start=a_prime_start,
         f_bias_n=f_bias_n,
+        online_lr=online_lr,
     )
     typer.echo((out / "report.md").read_text())
     typer.echo(f"wrote {out / 'results.json'} in {res['elapsed_s']:.0f} s")

@@ -137,6 +137,7 @@ class Elbow1:
         self.out["rupture_hold_mm"] = cfg.rupture_hold_mm
         self.out["rupture_wind"] = cfg.rupture_wind
         self.out["f_bias_n"] = self.spec.control.f_bias_n
+        self.out["online_lr"] = self.online.lr
         self.out["targets_rad"] = self.targets.tolist()
         self.out["anchor"] = {
             "kind": self.online.anchor_kind,
@@ -491,10 +492,12 @@ def run_seed(
     keep_store: bool = True,
     a_prime_start: str = "substituted",
     f_bias_n: float | None = None,
+    online_lr: float | None = None,
 ) -> dict[str, Any]:
     cfg = Config.quick() if quick else Config()
     cfg = replace(
         cfg,
+        online=cfg.online if online_lr is None else replace(cfg.online, lr=online_lr),
         control=ControlParams(tension_floor=tension_floor, tension_bound=tension_bound),
         rupture_hold_mm=hold_mm,
         rupture_wind=wind,

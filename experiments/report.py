@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from experiments.elbow1 import CELLS
+from rmae.params import OnlineParams
 from schemas.robots import load_robot
 
 PAPER_EST = {
@@ -36,6 +37,7 @@ NOTES = """## How it was run
 - Initial training: rmae defaults (40 000 geometric samples with f in [0, 200] N, minibatches of
   100, 100 epochs, lr 3e-3 → 3e-5, best test epoch kept).
 {anchor}
+{lr}
 {rupture}
 {store}
 - RMSE_est: mean over every frame of the evaluation run (5 targets × 2.5 s = 12.5 s) of
@@ -94,6 +96,7 @@ def aggregate(seeds: list[dict[str, Any]]) -> dict[str, Any]:
         "b": [d["b"] for d in det],
     }
     out["orderings"] = orderings(seeds)
+    out["ordering_details"] = ordering_details(seeds)
     for name in ("a_gain", "l_share"):
         per = [s.get(name, {}) for s in seeds]
         out[name] = {
@@ -107,6 +110,7 @@ def aggregate(seeds: list[dict[str, Any]]) -> dict[str, Any]:
     out["rupture_hold_mm"] = seeds[0].get("rupture_hold_mm")
     out["rupture_wind"] = seeds[0].get("rupture_wind", False)
     out["f_bias_n"] = seeds[0].get("f_bias_n", ELBOW1_F_BIAS_N)
+    out["online_lr"] = seeds[0].get("online_lr", OnlineParams().lr)
     out["carried_samples"] = [
         s["curves"].get("ol_rupture_without_r", {}).get("carried_samples", 0) for s in seeds
     ]
@@ -148,6 +152,29 @@ def orderings(seeds: list[dict[str, Any]]) -> dict[str, list[bool]]:
             c["rupture_after_ol_with_r"]["with_r"] <= min(c[cell]["with_r"] for cell in CELLS[2:]),
         )
     return checks
+
+
+def ordering_details(seeds: list[dict[str, Any]]) -> dict[str, dict[str, int]]:
+    """Where two of the claims fail: the controller with r against without r column by column,
+    and how many seeds each other estimate beat A' after online learning with r."""
+    per_column = {
+        cell: sum(
+            s["controller"][cell]["with_r"] < s["controller"][cell]["without_r"] for s in seeds
+        )
+        for cell in CELLS[2:]
+    }
+    beaten: dict[str, int] = {}
+    for s in seeds:
+        e = s["estimator"]
+        best = e["rupture_after_ol_with_r"]["A_prime"]
+        for cell in CELLS[2:]:
+            for m, v in e[cell].items():
+                if (cell, m) != ("rupture_after_ol_with_r", "A_prime") and v < best:
+                    beaten[f"{cell}/{m}"] = beaten.get(f"{cell}/{m}", 0) + 1
+    return {
+        "controller_with_r_beats_without_r": per_column,
+        "Aprime_after_ol_with_r_beaten_by": beaten,
+    }
 
 
 def _per_cell(stats: dict[str, Any]) -> list[str]:
@@ -206,6 +233,18 @@ def _markdown(res: dict[str, Any], n: int, elapsed_s: float, quick: bool) -> str
     lines += ["", "## Orderings (per seed)", ""]
     for name, oks in res["orderings"].items():
         lines.append(f"- {name}: {sum(oks)}/{len(oks)}")
+    details = res.get("ordering_details")
+    if details:
+        cols = details["controller_with_r_beats_without_r"]
+        beaten = details["Aprime_after_ol_with_r_beaten_by"]
+        lines += [
+            "",
+            "The controller with r beats the one without r, per column (seeds): "
+            + ", ".join(f"{c} {k}" for c, k in cols.items())
+            + ". A' after online learning with r was beaten by (seeds): "
+            + (", ".join(f"{c} {k}" for c, k in sorted(beaten.items())) or "none")
+            + ".",
+        ]
     if res.get("a_gain"):
         lines += [
             "",
@@ -295,8 +334,20 @@ def _notes(res: dict[str, Any]) -> str:
         else f" (`--f-bias-n`; elbow1's is {ELBOW1_F_BIAS_N:g} N), the encoders\n"
         "  zeroed at the nominal posture under it."
     )
+    lr = res.get("online_lr", OnlineParams().lr)
+    lr_line = f"- Online updates: Adam, lr {lr:g}" + (
+        " (Adam's default; the paper gives none)."
+        if lr == OnlineParams().lr
+        else f" (`--online-lr`; the default is {OnlineParams().lr:g})."
+    )
     return NOTES.format(
-        anchor=line, store=store, a_prime=start, rupture=rupture, floor=floor, bias=bias
+        anchor=line,
+        lr=lr_line,
+        store=store,
+        a_prime=start,
+        rupture=rupture,
+        floor=floor,
+        bias=bias,
     )
 
 

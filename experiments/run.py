@@ -28,7 +28,7 @@ def run_elbow1(
     **options: Any,
 ) -> dict[str, Any]:
     """``options``: ``run_seed``'s keywords (tension_floor, tension_bound, hold_mm,
-    wind, anchor, keep_store, a_prime_start, f_bias_n), the same for every seed."""
+    wind, anchor, keep_store, a_prime_start, f_bias_n, online_lr), the same for every seed."""
     t0 = time.perf_counter()
     args = [(s, quick, options) for s in range(seeds)]
     results: list[dict[str, Any]] = []

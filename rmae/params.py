@@ -56,6 +56,8 @@ class OnlineParams:
     n_data: int = 10
     batch_size: int = 10
     epochs: int = 10
+    # Adam's step size; the paper gives none (1e-3 is Adam's own default). Lower learns the intact
+    # arm better in the 1-DOF experiment and relearns slower after a rupture (experiments/README)
     lr: float = 1e-3
     weights: PartWeights = PartWeights()
     # The paper adds one (θ, f, l) = (0, 0, 0) row per update. That row is a physical state only
@@ -80,6 +82,10 @@ class OnlineParams:
     max_samples: int = 10000
 
     def __post_init__(self) -> None:
+        if not (np.isfinite(self.lr) and 0.0 < self.lr <= 1.0):
+            raise RmaeInputError(f"lr must be in (0, 1], got {self.lr!r}")
+        if min(self.n_thre, self.n_data, self.batch_size, self.epochs) < 1:
+            raise RmaeInputError("n_thre, n_data, batch_size and epochs must be at least 1")
         if self.n_data > self.n_thre:
             raise RmaeInputError("n_data must be <= n_thre (paper: N_data <= N_thre)")
         if self.anchor not in ANCHORS:

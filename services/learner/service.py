@@ -54,6 +54,10 @@ class LearnerSettings(ServiceSettings):
     seed: int = Field(0, ge=0)
     store_wait_s: float = Field(3.0, ge=0.0, description="how long to ask the model-store [s]")
     online_n_thre: int = Field(10, ge=1, description="N_online_thre")
+    # lower learns the intact arm better and relearns slower after a rupture (experiments/README)
+    online_lr: float = Field(
+        OnlineParams().lr, gt=0.0, le=1.0, description="Adam's step size in the online updates"
+    )
     verify_timeout_s: float = Field(15.0, gt=0.0, description="resume without a verdict [s]")
     check_wait_s: float = Field(
         5.0, ge=0.0, description="a sample waits this long for its anomaly report [s]; 0: none"
@@ -107,6 +111,7 @@ class LearnerService(ServiceBase):
             OnlineParams(),
             n_thre=self.ls.online_n_thre,
             n_data=min(OnlineParams().n_data, self.ls.online_n_thre),
+            lr=self.ls.online_lr,
             **anchor_params(spec, self.ls.online_anchor),
         )
         self.core = LearnerCore(

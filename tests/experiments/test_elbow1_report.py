@@ -29,3 +29,55 @@ def test_notes_name_the_bias() -> None:
     own = _notes(BASE)
     assert f"f_bias = {ELBOW1_F_BIAS_N:g} N (elbow1's)." in own and "--f-bias-n" not in own
     assert "f_bias = 3 N (`--f-bias-n`" in _notes({**BASE, "f_bias_n": 3.0})
+
+
+def test_notes_name_the_online_step_size() -> None:
+    own = _notes(BASE)
+    assert "Adam, lr 0.001 (Adam's default; the paper gives none)." in own
+    assert "--online-lr" not in own
+    assert "lr 0.0003 (`--online-lr`; the default is 0.001)." in _notes({**BASE, "online_lr": 3e-4})
+
+
+def test_the_step_size_reaches_the_seed_and_a_bad_one_is_refused(monkeypatch, tmp_path) -> None:
+    from typer.testing import CliRunner
+
+    from cli.experiment import app
+    from experiments import elbow1
+
+    monkeypatch.setattr(elbow1.Elbow1, "run", lambda self: self.out)  # only the set-up
+    assert elbow1.run_seed(0, quick=True, online_lr=3e-4)["online_lr"] == 3e-4
+    assert elbow1.run_seed(0, quick=True)["online_lr"] == elbow1.Config().online.lr
+    res = CliRunner().invoke(app, ["--out", str(tmp_path), "--online-lr", "0"])
+    assert res.exit_code != 0 and "--online-lr" in res.output
+    assert not (tmp_path / "results.json").exists()
+
+
+def _seed(est: dict, ctl: dict) -> dict:
+    """A seed's cells: est {cell: {method: x}}, ctl {cell: (without_r, with_r)}."""
+    return {
+        "estimator": est,
+        "controller": {c: {"without_r": wo, "with_r": w} for c, (wo, w) in ctl.items()},
+    }
+
+
+def test_ordering_details_say_which_column_and_which_cell() -> None:
+    from experiments.report import ordering_details
+
+    est = {
+        "rupture_before_ol": {"plain": 0.3, "A": 0.05, "A_prime": 0.004},
+        "rupture_after_ol_without_r": {"plain": 0.02, "A": 0.02, "A_prime": 0.01},
+        "rupture_after_ol_with_r": {"plain": 0.2, "A": 0.03, "A_prime": 0.005},
+    }
+    ctl = {
+        "rupture_before_ol": (0.05, 0.02),
+        "rupture_after_ol_without_r": (0.04, 0.045),
+        "rupture_after_ol_with_r": (0.03, 0.01),
+    }
+    other = {**est, "rupture_before_ol": {"plain": 0.3, "A": 0.05, "A_prime": 0.04}}
+    d = ordering_details([_seed(est, ctl), _seed(other, ctl)])
+    assert d["controller_with_r_beats_without_r"] == {
+        "rupture_before_ol": 2,
+        "rupture_after_ol_without_r": 0,
+        "rupture_after_ol_with_r": 2,
+    }
+    assert d["Aprime_after_ol_with_r_beaten_by"] == {"rupture_before_ol/A_prime": 1}

@@ -26,7 +26,12 @@ def test_trains_when_no_store_publishes_latched_and_rejects_bad_payloads():
     with bus() as (ep, session):
         serve_spec(session, SPEC)
         settings = LearnerSettings(
-            robot="elbow1", zenoh_connect=[ep], init_epochs=2, init_samples=500, store_wait_s=0.5
+            robot="elbow1",
+            zenoh_connect=[ep],
+            init_epochs=2,
+            init_samples=500,
+            store_wait_s=0.5,
+            online_lr=5e-4,
         )
         svc = LearnerService(settings)
         with running(svc):
@@ -45,6 +50,7 @@ def test_trains_when_no_store_publishes_latched_and_rejects_bad_payloads():
                 {"sensors": SensorFrame, "anomaly": AnomalyReport, "rupture": RuptureState},
             )
             assert svc.core.model.version == 1
+            assert svc.core.learner.params.lr == 5e-4  # the setting reaches the online updates
             assert put_until(
                 session,
                 keys.rupture("elbow1"),
@@ -65,3 +71,15 @@ def test_initial_training_defaults_are_rmaes():
 
     s = LearnerSettings(robot="elbow1")
     assert (s.init_samples, s.init_epochs) == (InitParams().n_samples, InitParams().epochs)
+
+
+def test_online_step_size_comes_from_the_environment_and_bad_values_are_refused(monkeypatch):
+    import pydantic
+    import pytest
+
+    monkeypatch.setenv("RMAE_LEARNER_ONLINE_LR", "3e-4")
+    assert LearnerSettings(robot="elbow1").online_lr == 3e-4
+    for bad in ("0", "-1e-3", "nan", "2"):
+        monkeypatch.setenv("RMAE_LEARNER_ONLINE_LR", bad)
+        with pytest.raises(pydantic.ValidationError):
+            LearnerSettings(robot="elbow1")

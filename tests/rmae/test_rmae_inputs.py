@@ -70,3 +70,12 @@ def test_bad_input_is_refused(k: int) -> None:
     with pytest.raises(RmaeInputError):
         _cases(m)[k]()
     np.testing.assert_array_equal(m.net.flat, before)  # nothing was acted on
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [{"lr": 0.0}, {"lr": -1e-3}, {"lr": float("nan")}, {"lr": 2.0}, {"epochs": 0}, {"n_data": 0}],
+)
+def test_bad_online_params_are_refused(kwargs: dict) -> None:
+    with pytest.raises(RmaeInputError):
+        OnlineParams(**kwargs)
