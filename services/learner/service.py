@@ -114,6 +114,16 @@ class LearnerService(ServiceBase):
             lr=self.ls.online_lr,
             **anchor_params(spec, self.ls.online_anchor),
         )
+        log.info(
+            "online learning: N_thre %d, N_data %d, %d epochs of minibatches of %d, Adam lr %g, "
+            "extra row %s",
+            params.n_thre,
+            params.n_data,
+            params.epochs,
+            params.batch_size,
+            params.lr,
+            params.anchor_kind,
+        )
         self.core = LearnerCore(
             spec,
             params,

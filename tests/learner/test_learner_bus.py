@@ -22,7 +22,8 @@ from tests.system.busutil import (
 SPEC = load_robot("elbow1")
 
 
-def test_trains_when_no_store_publishes_latched_and_rejects_bad_payloads():
+def test_trains_when_no_store_publishes_latched_and_rejects_bad_payloads(caplog):
+    caplog.set_level("INFO", logger="services.learner")
     with bus() as (ep, session):
         serve_spec(session, SPEC)
         settings = LearnerSettings(
@@ -51,6 +52,7 @@ def test_trains_when_no_store_publishes_latched_and_rejects_bad_payloads():
             )
             assert svc.core.model.version == 1
             assert svc.core.learner.params.lr == 5e-4  # the setting reaches the online updates
+            assert "Adam lr 0.0005, extra row none" in caplog.text  # and the log says so
             assert put_until(
                 session,
                 keys.rupture("elbow1"),
