@@ -95,6 +95,7 @@ services:
     environment:
       <<: *env
       RMAE_LEARNER_CHECK_WAIT_S: ${RMAE_LEARNER_CHECK_WAIT_S:-5.0}
+      RMAE_LEARNER_ONLINE_LR: ${RMAE_LEARNER_ONLINE_LR:-0.001}
 
   controller:
     <<: *service

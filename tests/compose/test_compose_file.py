@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import importlib.util
 import json
 import re
@@ -130,3 +131,36 @@ def test_healthchecks_ask_each_service_by_its_bus_name(compose: dict) -> None:
         bus_name = _service_class_name(module)
         if bus_name is not None:
             assert test[4] == bus_name, f"{name}: healthcheck asks {test[4]}, service is {bus_name}"
+
+
+SETTINGS = {
+    "learner": "services.learner.service:LearnerSettings",
+    "controller": "services.controller.service:ControllerSettings",
+    "estimator": "services.estimator.service:EstimatorSettings",
+    "detector": "services.detector.service:DetectorSettings",
+    "verifier": "services.verifier.service:VerifierSettings",
+}
+
+
+@pytest.mark.parametrize("service", sorted(SETTINGS))
+def test_a_services_compose_defaults_are_its_own(
+    compose: dict, service: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """`${RMAE_<SERVICE>_X:-v}` in compose.yaml gives the service the value it has without it."""
+    module, cls = SETTINGS[service].split(":")
+    settings = getattr(importlib.import_module(module), cls)
+    prefix = f"RMAE_{service.upper()}_"
+    env = compose["services"][service].get("environment", {})
+    pinned = {
+        k: m.group(1)
+        for k, v in env.items()
+        if k.startswith(prefix) and (m := re.fullmatch(r"\$\{" + k + r":-(.*)\}", str(v)))
+    }
+    for k in env:
+        monkeypatch.delenv(k, raising=False)
+    own = settings(robot="elbow1")
+    for k, default in pinned.items():
+        monkeypatch.setenv(k, default)
+        field = k[len(prefix) :].lower()
+        assert getattr(settings(robot="elbow1"), field) == getattr(own, field), k
+        monkeypatch.delenv(k)
