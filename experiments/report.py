@@ -28,6 +28,7 @@ PAPER_CTL = {
 }
 EST_METHODS = ("plain", "A", "A_prime")
 ELBOW1_F_BIAS_N = load_robot("elbow1").control.f_bias_n  # results without the field ran with it
+DEFAULT_ONLINE_LR = OnlineParams().lr  # likewise for the online step size
 NOTES = """## How it was run
 
 - Twin: sim_plant's MuJoCo elbow1 (3 muscles, #3 wraps the elbow cylinder; the geometric model
@@ -110,7 +111,7 @@ def aggregate(seeds: list[dict[str, Any]]) -> dict[str, Any]:
     out["rupture_hold_mm"] = seeds[0].get("rupture_hold_mm")
     out["rupture_wind"] = seeds[0].get("rupture_wind", False)
     out["f_bias_n"] = seeds[0].get("f_bias_n", ELBOW1_F_BIAS_N)
-    out["online_lr"] = seeds[0].get("online_lr", OnlineParams().lr)
+    out["online_lr"] = seeds[0].get("online_lr", DEFAULT_ONLINE_LR)
     out["carried_samples"] = [
         s["curves"].get("ol_rupture_without_r", {}).get("carried_samples", 0) for s in seeds
     ]
@@ -334,11 +335,11 @@ def _notes(res: dict[str, Any]) -> str:
         else f" (`--f-bias-n`; elbow1's is {ELBOW1_F_BIAS_N:g} N), the encoders\n"
         "  zeroed at the nominal posture under it."
     )
-    lr = res.get("online_lr", OnlineParams().lr)
+    lr = res.get("online_lr", DEFAULT_ONLINE_LR)
     lr_line = f"- Online updates: Adam, lr {lr:g}" + (
         " (Adam's default; the paper gives none)."
-        if lr == OnlineParams().lr
-        else f" (`--online-lr`; the default is {OnlineParams().lr:g})."
+        if lr == DEFAULT_ONLINE_LR
+        else f" (`--online-lr`; the default is {DEFAULT_ONLINE_LR:g})."
     )
     return NOTES.format(
         anchor=line,
