@@ -19,15 +19,18 @@ RUN pip install --index-url https://download.pytorch.org/whl/cpu torch==2.13.0
 COPY pyproject.toml README.md ./
 COPY schemas/ schemas/
 COPY rmae/ rmae/
+COPY robot/ robot/
 COPY sim_plant/ sim_plant/
+COPY bus/ bus/
 COPY hw_gateway/ hw_gateway/
 COPY services/ services/
-COPY experiments/ experiments/
 COPY launcher/ launcher/
+COPY experiments/ experiments/
+COPY bench/ bench/
 COPY cli/ cli/
 # check the installed package (not the sources in /app): imports and the shipped robots
 RUN pip install . \
-    && cd / && python -c "import mujoco, sim_plant, hw_gateway, services.runtime, launcher; \
+    && cd / && python -c "import mujoco, sim_plant, hw_gateway, bus, launcher; \
 from schemas.robots import load_robot; load_robot('elbow1'); load_robot('arm5')"
 
 # run as a plain user; /data is the model-store's volume
@@ -35,4 +38,4 @@ RUN useradd --create-home --uid 1000 rmae && mkdir -p /data && chown rmae:rmae /
 USER rmae
 WORKDIR /home/rmae
 
-CMD ["python", "-m", "services.runtime.router", "--listen", "tcp/0.0.0.0:7447"]
+CMD ["python", "-m", "bus.router", "--listen", "tcp/0.0.0.0:7447"]

@@ -57,7 +57,7 @@ services:
     command: ["python", "-m", "hw_gateway"]
     healthcheck:
       <<: *health
-      test: ["CMD", "python", "-m", "services.runtime.health", "gateway"]
+      test: ["CMD", "python", "-m", "bus.health", "gateway"]
     environment:
       <<: *env
       RMAE_GATEWAY_BACKEND: '{"kind": "sim"}'
@@ -68,7 +68,7 @@ services:
     command: ["python", "-m", "hw_gateway"]
     healthcheck:
       <<: *health
-      test: ["CMD", "python", "-m", "services.runtime.health", "gateway"]
+      test: ["CMD", "python", "-m", "bus.health", "gateway"]
     environment:
       <<: *env
       RMAE_GATEWAY_BACKEND: '{"kind": "ros2"}'
@@ -78,7 +78,7 @@ services:
     command: ["python", "-m", "services.model_store"]
     healthcheck:
       <<: *health
-      test: ["CMD", "python", "-m", "services.runtime.health", "model_store"]
+      test: ["CMD", "python", "-m", "bus.health", "model_store"]
     environment:
       <<: *env
       RMAE_MODEL_STORE_ROOT: /data/models
@@ -91,7 +91,7 @@ services:
     cpu_shares: 128  # off the control path: the gateway, router and controller come first
     healthcheck:
       <<: *health
-      test: ["CMD", "python", "-m", "services.runtime.health", "learner"]
+      test: ["CMD", "python", "-m", "bus.health", "learner"]
     environment:
       <<: *env
       RMAE_LEARNER_CHECK_WAIT_S: ${RMAE_LEARNER_CHECK_WAIT_S:-5.0}
@@ -102,7 +102,7 @@ services:
     command: ["python", "-m", "services.controller"]
     healthcheck:
       <<: *health
-      test: ["CMD", "python", "-m", "services.runtime.health", "controller"]
+      test: ["CMD", "python", "-m", "bus.health", "controller"]
     environment:
       <<: *env
       RMAE_CONTROLLER_TENSION_BOUND: ${RMAE_CONTROLLER_TENSION_BOUND:-none}
@@ -113,7 +113,7 @@ services:
     cpu_shares: 128  # off the control path: the gateway, router and controller come first
     healthcheck:
       <<: *health
-      test: ["CMD", "python", "-m", "services.runtime.health", "estimator"]
+      test: ["CMD", "python", "-m", "bus.health", "estimator"]
     environment:
       <<: *env
       RMAE_ESTIMATOR_METHOD: ${RMAE_ESTIMATOR_METHOD:-A_prime}
@@ -125,7 +125,7 @@ services:
     cpu_shares: 128  # off the control path: the gateway, router and controller come first
     healthcheck:
       <<: *health
-      test: ["CMD", "python", "-m", "services.runtime.health", "detector"]
+      test: ["CMD", "python", "-m", "bus.health", "detector"]
     environment:
       <<: *env
 
@@ -134,7 +134,7 @@ services:
     command: ["python", "-m", "services.verifier"]
     healthcheck:
       <<: *health
-      test: ["CMD", "python", "-m", "services.runtime.health", "verifier"]
+      test: ["CMD", "python", "-m", "bus.health", "verifier"]
     environment:
       <<: *env
       RMAE_VERIFIER_BACKUP_RATIO: ${RMAE_VERIFIER_BACKUP_RATIO:-0.5}

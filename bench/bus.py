@@ -26,6 +26,7 @@ import psutil
 import zenoh
 
 from bench.core import make_setup
+from robot.postures import sample_postures
 from schemas import codec, keys
 from schemas.messages import JointTarget, LengthCommand, SensorFrame
 from schemas.robot import RobotSpec
@@ -54,8 +55,7 @@ class Probe:
         self.measuring = False
         self.next_target_ns = 0
         self.target_seq = 0
-        lo, hi = np.array(spec.joint_ranges_rad()).T
-        self._rng, self._lo, self._hi = np.random.default_rng(seed), lo, hi
+        self._spec, self._rng = spec, np.random.default_rng(seed)
         enc = codec.encoding_for(JointTarget)
         self._target = session.declare_publisher(
             keys.target(spec.name), encoding=zenoh.Encoding(enc)
@@ -85,8 +85,7 @@ class Probe:
             self._solve_after = frame.seq
 
     def _send_target(self, t_ns: int) -> None:
-        # inner 80 % of each joint's range, as the twin's own benchmark does
-        theta = self._rng.uniform(self._lo, self._hi) * 0.8 + 0.1 * (self._lo + self._hi)
+        theta = sample_postures(self._spec, 1, self._rng)[0]
         self.target_seq += 1
         msg = JointTarget(seq=self.target_seq, t_ns=t_ns, theta_ref_rad=theta.tolist())
         self._target.put(codec.encode(msg))
@@ -156,7 +155,7 @@ def _cpu_s(up: Any) -> dict[str, float]:
 
 
 def _run(up: Any, spec: RobotSpec, seconds: float) -> tuple[Probe, dict[str, Any]]:
-    from services.scenario.runner import SERVICES
+    from experiments.harness.runner import SERVICES
 
     missing = up.wait_alive(list(SERVICES), robot=spec.name, timeout_s=120.0)
     if missing:
@@ -190,7 +189,7 @@ def _launcher(state: Path, lockstep: bool, log: Any) -> Any:
 
 def _seed_store(up: Any, model: Any) -> None:
     """The model where the launcher's model-store volume keeps the latest one."""
-    from services.model_store.models import encode_model
+    from bus.model_codec import encode_model
     from services.model_store.store import ModelStore
 
     model.version = 1

@@ -31,9 +31,9 @@ from rmae import (
     units,
 )
 from rmae.params import ControlParams, DetectParams, EstimateParams, OnlineParams, ZSearchParams
+from robot.geometry import GeometricModel
 from schemas.robot import RobotSpec
 from schemas.robots import load_robot
-from sim_plant.geometry import GeometricModel
 
 # the paper ruptures #2 on the elbow and #9 on the arm
 RUPTURED = {"elbow1": 2, "arm5": 9}

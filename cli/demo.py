@@ -35,9 +35,9 @@ def demo(
     ] = "sim",
 ) -> None:
     """Initial training, online learning, a rupture, detection, verification, relearning."""
+    from experiments.harness.plan import RuptureSpec, RuptureSpecError
+    from experiments.harness.run import ScenarioFailedError, run_demo
     from schemas.robots import load_robot
-    from services.scenario.plan import RuptureSpec, RuptureSpecError
-    from services.scenario.run import ScenarioFailedError, run_demo
 
     try:
         RuptureSpec.parse(rupture, load_robot(robot))
@@ -74,11 +74,11 @@ def _ros2_robot(robot: str, lockstep: bool, seed: int) -> Iterator[dict[str, Any
     """
     import zenoh
 
+    from bus.router import free_tcp_endpoint, router
     from hw_gateway.ros2.emulator import EmulatorSettings, RobotEmulator
     from hw_gateway.ros2.node import zenoh_config
     from schemas.messages import Reply, SimRuptureRequest
     from schemas.robots import load_robot
-    from services.runtime.router import free_tcp_endpoint, router
 
     endpoint = free_tcp_endpoint()
     settings = EmulatorSettings(robot=robot, twin="sim", twin_fields={"seed": seed, **ROBOT_TWIN},

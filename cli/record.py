@@ -25,10 +25,10 @@ def record(
     """Record every sample on the given keys (default ``rmae/**``) with its encoding and times."""
     import zenoh
 
+    from bus.service import install_stop_signals
+    from bus.tap import BusTap
+    from bus.zconfig import build_config
     from schemas.recording import BusRecorder
-    from services.runtime.service import install_stop_signals
-    from services.runtime.tap import BusTap
-    from services.runtime.zconfig import build_config
 
     stop = threading.Event()
     install_stop_signals(stop)

@@ -25,9 +25,9 @@ class RepairStepError(RuntimeError):
 
 
 def _ask(session: Any, robot: str, service: str, op: str, msg: Any, timeout_s: float) -> Any:
+    from bus import RequestError, request
     from schemas import keys
     from schemas.messages import Reply
-    from services.runtime import RequestError, request
 
     try:
         reply = request(session, keys.svc(robot, service, op), msg, Reply, timeout_s=timeout_s)
@@ -57,8 +57,8 @@ def repair(
     """Maintenance on, repair, restore the model and declare the muscle intact."""
     import zenoh
 
+    from bus.zconfig import build_config
     from schemas.messages import MaintenanceRequest, RestoreRequest, SimRepairRequest
-    from services.runtime.zconfig import build_config
 
     with zenoh.open(build_config(connect=[connect])) as session:
         why = f"repairing #{muscle}"
@@ -97,10 +97,10 @@ def snapshots(robot: Robot = "elbow1", connect: Connect = "tcp/127.0.0.1:7447") 
     """The model-store's snapshots, oldest first."""
     import zenoh
 
+    from bus import RequestError, request
+    from bus.zconfig import build_config
     from schemas import keys
     from schemas.messages import SnapshotList, SnapshotRequest
-    from services.runtime import RequestError, request
-    from services.runtime.zconfig import build_config
 
     with zenoh.open(build_config(connect=[connect])) as session:
         key = keys.svc(robot, "model_store", "list")

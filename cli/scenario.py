@@ -25,10 +25,10 @@ def run(
     relearn_s: Annotated[float, typer.Option(help="plant time of relearning")] = 120.0,
 ) -> None:
     """Random motion for learning, evaluation, optional rupture, evaluation, relearning."""
+    from experiments.harness.plan import RuptureSpec, RuptureSpecError, build_plan
+    from experiments.harness.run import ScenarioFailedError, run_scenario
+    from experiments.harness.runner import ScenarioSettings
     from schemas.robots import load_robot
-    from services.scenario.plan import RuptureSpec, RuptureSpecError, build_plan
-    from services.scenario.run import ScenarioFailedError, run_scenario
-    from services.scenario.runner import ScenarioSettings
 
     spec = load_robot(robot)
     try:

@@ -28,9 +28,9 @@ def _parse_env(items: list[str]) -> dict[str, str]:
 
 def _print_statuses(launcher: Launcher) -> None:
     """One line per live service: counters and versions, as a record of the run."""
+    from bus import request
     from schemas import keys
     from schemas.messages import Status
-    from services.runtime import request
 
     robot = launcher.robot
     with launcher.session() as session:
@@ -69,8 +69,8 @@ def up(
     no_color: Annotated[bool, typer.Option("--no-color")] = False,
 ) -> None:
     """Start the router and every service of the profile; Ctrl-C stops them all."""
+    from bus.service import install_stop_signals
     from launcher import ComposeError, Launcher
-    from services.runtime.service import install_stop_signals
 
     try:
         launcher = Launcher(

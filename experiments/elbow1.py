@@ -48,9 +48,10 @@ from rmae import (
     train_initial,
     verification_order,
 )
+from robot.geometry import GeometricModel
 from schemas.robot import RobotSpec
 from schemas.robots import load_robot
-from sim_plant.geometry import GeometricModel
+from sim_plant.calibration import calibrate
 from sim_plant.plant import NoiseSpec, SimPlant
 
 CELLS = (
@@ -446,9 +447,7 @@ def l_share(
 def with_bias_tension(spec: RobotSpec, f_bias_n: float) -> RobotSpec:
     """``spec`` with the stiffness control's bias tension ``f_bias_n`` [N], its encoders zeroed
     at the nominal posture under that bias as the description's own are under its f_bias
-    (schemas.robots' build-time calibration), so its calibration state stays the robot's."""
-    from schemas.robots._build import calibrate
-
+    (sim_plant.calibration), so its calibration state stays the robot's."""
     if not (np.isfinite(f_bias_n) and 0.0 <= f_bias_n < spec.control.tension_max_n):
         raise ValueError(
             f"f_bias_n must be in [0, {spec.control.tension_max_n:g}) N, got {f_bias_n}"

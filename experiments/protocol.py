@@ -12,7 +12,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rmae import Controller, OnlineLearner, RmaeModel, predict
-from sim_plant.geometry import GeometricModel
+from robot.geometry import GeometricModel
+from robot.postures import sample_postures
 from sim_plant.plant import SimPlant
 
 Observer = Callable[["Frame"], None]
@@ -113,10 +114,9 @@ def online_learning_run(
 ) -> None:
     """The paper's learning motion: per random θ, controller 2 s, rest 0.5 s, random-tension
     command 1 s, rest 0.5 s; repeated for ``duration_s`` of plant time."""
-    lo, hi = _target_range(rig)
     t_end = rig.plant.time_s + duration_s
     while rig.plant.time_s < t_end:
-        theta = rng.uniform(lo, hi)
+        theta = sample_postures(rig.spec, 1, rng)[0]
         rig.control_to(ctl, theta, 2.0)
         rig.rest(0.5)
         f = rng.uniform(*f_range_n, size=rig.spec.M)
@@ -136,13 +136,7 @@ def evaluation_run(
     return np.array(errors)
 
 
-def _target_range(rig: Rig) -> tuple[np.ndarray, np.ndarray]:
-    """Joint ranges with a 10 % margin each side (the paper: 'within the joint angle range')."""
-    lo, hi = np.array(rig.spec.joint_ranges_rad()).T
-    pad = 0.1 * (hi - lo)
-    return lo + pad, hi - pad
-
-
 def random_targets(rig: Rig, n: int, rng: np.random.Generator) -> np.ndarray:
-    lo, hi = _target_range(rig)
-    return rng.uniform(lo, hi, size=(n, rig.spec.D))
+    """``n`` targets from the robot's posture sampler (the paper: 'within the joint angle
+    range')."""
+    return sample_postures(rig.spec, n, rng)

@@ -17,6 +17,7 @@ import numpy as np
 
 from hw_gateway.contract import Plant, Reading, Result, SimControls
 from hw_gateway.safety import Arbiter, Decision
+from robot.frames import sensor_frame
 from schemas.messages import LengthCommand, SensorFrame
 from schemas.robot import RobotSpec
 
@@ -66,15 +67,8 @@ class GatewayCore:
             assert r is not None, "start() first"
             self.seq += 1
             self.frames += 1
-            theta = None if r.theta_rad is None else [float(x) for x in r.theta_rad]
-            return SensorFrame(
-                robot=self.spec.name,
-                seq=self.seq,
-                t_ns=int(r.t_ns),
-                theta_rad=theta,
-                tension_n=[float(x) for x in r.tension_n],
-                length_mm=[float(x) for x in r.length_mm],
-                source=self.source,
+            return sensor_frame(
+                self.spec.name, self.seq, r.t_ns, r.theta_rad, r.tension_n, r.length_mm, self.source
             )
 
     def step(self) -> None:

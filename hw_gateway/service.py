@@ -16,6 +16,7 @@ import threading
 import time
 from typing import Any
 
+from bus.service import ServiceBase, install_stop_signals
 from hw_gateway.core import GatewayCore
 from hw_gateway.safety import Arbiter
 from hw_gateway.settings import GatewaySettings
@@ -33,7 +34,6 @@ from schemas.messages import (
     SimRuptureRequest,
 )
 from schemas.robots import load_robot
-from services.runtime.service import ServiceBase, install_stop_signals
 
 log = logging.getLogger("hw_gateway")
 

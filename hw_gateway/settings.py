@@ -7,8 +7,8 @@ from __future__ import annotations
 
 from pydantic import Field, field_validator
 
+from bus.settings import ServiceSettings, service_config
 from hw_gateway.backends import BackendConfig, SimConfig, parse_backend_config
-from services.runtime.settings import ServiceSettings, service_config
 
 
 class GatewaySettings(ServiceSettings):

@@ -26,10 +26,10 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import IO, Any
 
+from bus.router import free_tcp_endpoint
 from launcher.compose import ComposeError, ServiceDef, load, nice_for_shares, start_order
 from launcher.logs import LogSink
 from launcher.procs import Proc, renice, signal_group, spawn, terminate
-from services.runtime.router import free_tcp_endpoint
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -150,7 +150,7 @@ class Launcher:
         return proc
 
     def _start_router(self) -> None:
-        cmd = [sys.executable, "-m", "services.runtime.router", "--listen", self.endpoint]
+        cmd = [sys.executable, "-m", "bus.router", "--listen", self.endpoint]
         proc = self._spawn(ROUTER_NAME, cmd, {**self._base_env, "PYTHONUNBUFFERED": "1"})
         deadline = time.monotonic() + self.ready_timeout_s
         while time.monotonic() < deadline:
@@ -290,6 +290,6 @@ class Launcher:
         """A zenoh client session on the local router (the caller closes it)."""
         import zenoh
 
-        from services.runtime.zconfig import build_config
+        from bus.zconfig import build_config
 
         return zenoh.open(build_config(connect=[self.endpoint], overrides=overrides or None))

@@ -1,7 +1,7 @@
 """Initial training of RMAE from a geometric model (torch, Adam, best-test-loss epoch kept).
 
 ``sampler(n, rng) -> (theta_rad (n, D), f_n (n, M), l_mm (n, M))`` provides samples, e.g.
-sim_plant.geometry.GeometricModel(spec).sample. Each sample gets one of the masks (i), (ii), (iii)
+robot.geometry.GeometricModel(spec).sample. Each sample gets one of the masks (i), (ii), (iii)
 at random (drawn anew every epoch); the loss is L_initial = w_θ‖Δθ‖ + w_f‖Δf‖ + w_l‖Δl‖ in network
 units, averaged over the batch. Two backends compute the same steps: ``torch`` (the reference)
 and ``numpy`` (rmae.net's analytic gradients and Adam, tested equal to torch; about 3x faster on

@@ -5,7 +5,7 @@ cd "$(dirname "$0")/.."
 bash scripts/bootstrap.sh
 PY=.venv/bin/python
 echo "== ruff" && $PY -m ruff check . && $PY -m ruff format --check .
-echo "== mypy" && $PY -m mypy schemas rmae sim_plant hw_gateway services experiments launcher cli bench
+echo "== mypy" && $PY -m mypy schemas rmae robot sim_plant bus hw_gateway services launcher experiments bench cli
 echo "== pytest"
 set +e
 $PY -m pytest "$@"

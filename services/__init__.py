@@ -1,1 +1,1 @@
-"""One package per bus process; services.runtime holds what every process shares."""
+"""One package per bus process; bus holds what every process shares."""

@@ -13,6 +13,7 @@ import mujoco
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from robot.postures import rest_posture
 from schemas.robot import RobotSpec
 from sim_plant.driver import TUNABLE, Rupture, apply_ruptures, set_command, set_drives
 from sim_plant.effects import Effect, Reading, make_effect
@@ -160,8 +161,7 @@ class SimPlant:
 
     def _posture(self, theta_rad: np.ndarray | None) -> np.ndarray:
         if theta_rad is None:
-            nominal = self.spec.nominal_theta_rad
-            return np.array(nominal if nominal is not None else [0.0] * self.spec.D)
+            return rest_posture(self.spec)
         theta = self._vector(theta_rad, self.spec.D, "theta_rad")
         lo, hi = np.array(self.spec.joint_ranges_rad()).T
         if np.any(theta < lo) or np.any(theta > hi):

@@ -16,6 +16,8 @@ from typing import Any, Literal
 
 import numpy as np
 
+from robot.frames import sensor_frame
+from robot.postures import sample_postures
 from schemas import keys
 from schemas.messages import LengthCommand, SensorFrame
 from schemas.recording import BusRecorder
@@ -54,17 +56,11 @@ def random_targets(
     Holdable: the statics need no tension above 80 % of tension_max (on arm5 a few percent of
     the range, the arm raised forward and sideways and turned out, would need more).
     """
-    commander = commander or StaticsCommander(spec)
-    lo, hi = np.array(spec.joint_ranges_rad()).T
+    statics = commander or StaticsCommander(spec)
     f_max = 0.8 * spec.control.tension_max_n
-    out: list[np.ndarray] = []
-    for _ in range(50 * n):
-        theta = rng.uniform(lo + 0.1 * (hi - lo), hi - 0.1 * (hi - lo))
-        if commander.tensions_n(theta).max() <= f_max:
-            out.append(theta)
-            if len(out) == n:
-                return np.array(out)
-    raise ValueError(f"{spec.name}: found only {len(out)} holdable postures of {n}")
+    return sample_postures(
+        spec, n, rng, accept=lambda theta: bool(statics.tensions_n(theta).max() <= f_max)
+    )
 
 
 def _metadata(plant: SimPlant, events: list[RuptureEvent], seed: int) -> dict[str, str]:
@@ -135,12 +131,4 @@ def run_recording(
 
 
 def _frame(spec: RobotSpec, seq: int, r: Any) -> SensorFrame:
-    return SensorFrame(
-        robot=spec.name,
-        seq=seq,
-        t_ns=r.t_ns,
-        theta_rad=r.theta_rad.tolist(),
-        tension_n=r.tension_n.tolist(),
-        length_mm=r.length_mm.tolist(),
-        source="sim",
-    )
+    return sensor_frame(spec.name, seq, r.t_ns, r.theta_rad, r.tension_n, r.length_mm, "sim")

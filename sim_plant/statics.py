@@ -18,8 +18,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import nnls
 
+from robot.geometry import GeometricModel
 from schemas.robot import RobotSpec
-from sim_plant.geometry import GeometricModel
 from sim_plant.model import RouteProbe
 
 _REG = 1e-3  # weight on extra tension [1/N]: picks the least co-contraction among exact solutions

@@ -23,6 +23,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from bus.model_codec import ModelRejectedError, decode_model
 from experiments.analysis.log import AnalyzeInputError, RecordedLog
 from rmae.errors import RmaeError
 from rmae.model import RmaeModel
@@ -30,7 +31,6 @@ from rmae.params import DetectParams
 from schemas.messages import AnomalyReport, Estimate, ModelUpdate, RuptureState, SensorFrame
 from services.detector.core import DetectorCore
 from services.estimator.core import EstimatorCore, Method
-from services.model_store.models import ModelRejectedError, decode_model
 
 FrameChoice = Literal["auto", "all", "answered"]
 _DETECT_FIELDS = {f.name for f in fields(DetectParams)}

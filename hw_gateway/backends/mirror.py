@@ -17,6 +17,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from hw_gateway.contract import OK, Code, Plant, Reading, Result
+from robot.postures import rest_posture
 from schemas.robot import RobotSpec
 
 
@@ -47,8 +48,7 @@ class MirrorPlant(Plant):
         self._ruptured = np.zeros(spec.M, dtype=bool)
         self._rest = self._length.copy()
         self._written = False
-        theta = spec.nominal_theta_rad or [0.5 * (lo + hi) for lo, hi in spec.joint_ranges_rad()]
-        self._theta = np.asarray(theta, dtype=float)
+        self._theta = rest_posture(spec)
 
     def _do_read(self) -> Reading:
         c = self.spec.control

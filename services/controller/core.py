@@ -14,21 +14,16 @@ from __future__ import annotations
 import bisect
 from collections import Counter
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
 from rmae.controller import Controller
 from rmae.model import RmaeModel
 from rmae.params import ControlParams
+from robot.geometry import GeometricModel
+from robot.postures import rest_posture
 from schemas.messages import JointTarget, LengthCommand, RuptureState, SensorFrame
 from schemas.robot import RobotSpec
-
-
-def _nominal(spec: RobotSpec) -> np.ndarray:
-    if spec.nominal_theta_rad is not None:
-        return np.asarray(spec.nominal_theta_rad, dtype=float)
-    return np.asarray([0.5 * (lo + hi) for lo, hi in spec.joint_ranges_rad()])
 
 
 @dataclass
@@ -44,7 +39,7 @@ class ControllerCore:
     tau_cache: dict[tuple[float, ...], np.ndarray] = field(default_factory=dict)
     move_s: float = 2.0
     seq_out: int = 0
-    geo: Any = None
+    geo: GeometricModel | None = None  # τ_ref from the geometric model, built on first use
     solved_for: tuple[int, int] | None = None  # (t_ns, seq) of the target the plan is for
     plan: tuple[np.ndarray, np.ndarray, int] | None = None  # l_from, l_to, t_start_ns
     last_cmd_mm: np.ndarray | None = None
@@ -90,7 +85,7 @@ class ControllerCore:
                 break
             current = entry
         if current is None:
-            return (-1, -1), _nominal(self.spec), None
+            return (-1, -1), rest_posture(self.spec), None
         return (current[0], current[1]), current[2], current[3]
 
     def tau_ref(self, theta_ref: np.ndarray, given: np.ndarray | None) -> np.ndarray:
@@ -104,10 +99,8 @@ class ControllerCore:
             self.tau_cache[key] = np.asarray(tau, dtype=float)[0]
         return self.tau_cache[key]
 
-    def _geometric(self) -> Any:
+    def _geometric(self) -> GeometricModel:
         if self.geo is None:
-            from sim_plant.geometry import GeometricModel  # τ_ref from the geometric model
-
             self.geo = GeometricModel(self.spec)
         return self.geo
 

@@ -19,6 +19,7 @@ from rmae.detector import AnomalyDetector
 from rmae.model import RmaeModel
 from rmae.online import OnlineLearner
 from rmae.params import DetectParams, OnlineParams
+from robot.rupture import robot_changed
 from schemas.messages import AnomalyReport, RuptureState, SensorFrame
 from schemas.robot import RobotSpec
 
@@ -29,27 +30,6 @@ def sample_rule(model: RmaeModel, params: OnlineParams) -> OnlineLearner:
     """An online learner that only selects samples: its threshold is never reached."""
     never = replace(params, n_thre=2**62, max_samples=max(params.n_data + 2, 64))
     return OnlineLearner(model.copy(), never)
-
-
-def _transitions(old: RuptureState | None, new: RuptureState) -> list[tuple[int, str, str]]:
-    """(index, state before, state after) per muscle; no ``old`` reads as all intact."""
-    before = old.states if old is not None else ["intact"] * len(new.states)
-    return [(i, a, b) for i, (a, b) in enumerate(zip(before, new.states, strict=True))]
-
-
-def new_breaks(old: RuptureState | None, new: RuptureState) -> list[int]:
-    """Indices whose state became (a) or (b) from ``old`` to ``new``."""
-    return [i for i, a, b in _transitions(old, new) if b in ("a", "b") and a != b]
-
-
-def repairs(old: RuptureState | None, new: RuptureState) -> list[int]:
-    """Indices that were (a) or (b) in ``old`` and are intact in ``new`` (a muscle repaired)."""
-    return [i for i, a, b in _transitions(old, new) if a in ("a", "b") and b == "intact"]
-
-
-def robot_changed(old: RuptureState | None, new: RuptureState) -> bool:
-    """A muscle broke or was repaired: samples taken before describe another robot."""
-    return bool(new_breaks(old, new) or repairs(old, new))
 
 
 @dataclass

@@ -8,13 +8,13 @@ from typing import Any, Literal
 
 from pydantic import Field
 
+from bus import ServiceBase, ServiceSettings, service_config
+from bus.model_codec import SPEC_WAIT_S, follow, wait_spec
+from bus.shell import CoreShell
 from rmae.params import EstimateParams
 from schemas import keys
 from schemas.messages import Estimate, SensorFrame
 from services.estimator.core import EstimatorCore
-from services.model_store.models import SPEC_WAIT_S, follow, wait_spec
-from services.runtime import ServiceBase, ServiceSettings, service_config
-from services.runtime.shell import CoreShell
 
 log = logging.getLogger("services.estimator")
 

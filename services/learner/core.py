@@ -27,9 +27,9 @@ from rmae.detector import over_gate
 from rmae.model import RmaeModel
 from rmae.online import OnlineLearner
 from rmae.params import DetectParams, OnlineParams
+from robot.rupture import robot_changed
 from schemas.messages import AnomalyReport, JointTarget, RuptureState, SensorFrame
 from schemas.robot import RobotSpec
-from services.detector.core import robot_changed
 
 log = logging.getLogger("services.learner")
 

@@ -17,9 +17,19 @@ from typing import Any, Literal
 
 from pydantic import Field
 
+from bus import RequestError, ServiceBase, ServiceSettings, service_config
+from bus.model_codec import (
+    SPEC_WAIT_S,
+    ModelRejectedError,
+    decode_model,
+    encode_model,
+    follow,
+    wait_spec,
+)
 from rmae.model import RmaeModel
 from rmae.params import DetectParams, InitParams, OnlineParams
 from rmae.training import train_initial
+from robot.geometry import GeometricModel
 from schemas import keys
 from schemas.messages import (
     AnomalyReport,
@@ -32,15 +42,6 @@ from schemas.messages import (
 )
 from schemas.robot import RobotSpec
 from services.learner.core import LearnerCore
-from services.model_store.models import (
-    SPEC_WAIT_S,
-    ModelRejectedError,
-    decode_model,
-    encode_model,
-    follow,
-    wait_spec,
-)
-from services.runtime import RequestError, ServiceBase, ServiceSettings, service_config
 
 log = logging.getLogger("services.learner")
 
@@ -156,8 +157,6 @@ class LearnerService(ServiceBase):
                 log.warning("the model-store's model is unusable (%s): training anew", exc)
         self.phase = "training"
         params = replace(InitParams(), epochs=self.ls.init_epochs, n_samples=self.ls.init_samples)
-        from sim_plant.geometry import GeometricModel  # the initial model's teacher
-
         geo = GeometricModel(spec)
         t0 = time.monotonic()
 

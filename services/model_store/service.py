@@ -16,6 +16,9 @@ from typing import Any
 
 from pydantic import Field
 
+from bus import ServiceBase, ServiceSettings, service_config
+from bus.model_codec import SPEC_WAIT_S, wait_spec
+from robot.rupture import new_breaks
 from schemas import keys
 from schemas.codec import BusDecodeError, decode, encode
 from schemas.messages import (
@@ -27,15 +30,12 @@ from schemas.messages import (
     SnapshotList,
     SnapshotRequest,
 )
-from services.detector.core import new_breaks
-from services.model_store.models import SPEC_WAIT_S, wait_spec
 from services.model_store.store import (
     ModelStore,
     SnapshotNotFoundError,
     StoreCorruptError,
     atomic_write,
 )
-from services.runtime import ServiceBase, ServiceSettings, service_config
 
 log = logging.getLogger("services.model_store")
 

@@ -23,6 +23,8 @@ from typing import Any
 
 from pydantic import Field
 
+from bus import Inbox, RequestError, ServiceBase, ServiceSettings, service_config
+from bus.model_codec import SPEC_WAIT_S, follow, wait_spec
 from rmae.model import RmaeModel
 from schemas import keys
 from schemas.messages import (
@@ -38,8 +40,6 @@ from schemas.messages import (
     SnapshotRequest,
     VerifyRequest,
 )
-from services.model_store.models import SPEC_WAIT_S, follow, wait_spec
-from services.runtime import Inbox, RequestError, ServiceBase, ServiceSettings, service_config
 from services.verifier.core import Action, VerifierCore
 
 log = logging.getLogger("services.verifier")

@@ -17,6 +17,7 @@ from typing import Literal
 
 import numpy as np
 
+from robot.frames import sensor_frame
 from schemas import keys
 from schemas.messages import LengthCommand, SensorFrame
 from schemas.recording import BusReader, BusRecorder
@@ -71,11 +72,9 @@ def write_measured(
     with BusRecorder(path, metadata=meta) as rec:
         for k in range(m.n_frames):
             t = int(m.t_ns[k])
-            frame = SensorFrame(
-                robot=spec.name, seq=k, t_ns=t, theta_rad=m.theta_rad[k].tolist(),
-                tension_n=m.tension_n[k].tolist(), length_mm=m.length_mm[k].tolist(),
-                source=source,
-            )  # fmt: skip
+            frame = sensor_frame(
+                spec.name, k, t, m.theta_rad[k], m.tension_n[k], m.length_mm[k], source
+            )
             cmd = LengthCommand(
                 seq=k, answers_seq=k, t_ns=t, l_ref_mm=m.l_ref_mm[k].tolist(), source="scenario"
             )

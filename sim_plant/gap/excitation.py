@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from robot.geometry import GeometricModel
 from schemas.robot import RobotSpec
-from sim_plant.geometry import GeometricModel
 from sim_plant.model import RouteProbe
 
 

@@ -22,7 +22,7 @@ def elbow1() -> RobotSpec:
 
 @pytest.fixture(scope="session")
 def endpoint() -> Iterator[str]:
-    from services.runtime.router import free_tcp_endpoint, router
+    from bus.router import free_tcp_endpoint, router
 
     ep = free_tcp_endpoint()
     with router([ep]):

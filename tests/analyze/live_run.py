@@ -19,12 +19,12 @@ from typing import Any
 import numpy as np
 import zenoh
 
+from bus import ServiceBase, ServiceSettings, build_config, service_config
+from bus.tap import BusTap
 from schemas import keys
 from schemas.messages import AnomalyReport, LengthCommand, Reply, SensorFrame, SimRuptureRequest
 from schemas.recording import BusRecorder
 from schemas.robot import RobotSpec
-from services.runtime import ServiceBase, ServiceSettings, build_config, service_config
-from services.runtime.tap import BusTap
 
 HOLD_S, RAMP_S = 1.0, 0.3
 

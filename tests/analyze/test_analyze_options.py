@@ -9,11 +9,11 @@ from dataclasses import replace
 import pytest
 from typer.testing import CliRunner
 
+from bus.model_codec import decode_model
 from cli.main import app
 from experiments.analysis import AnalyzeInputError, RecordedLog, read_log, rerun
 from experiments.analysis.rerun import AnalysisParams, load_params_file
 from rmae.model import RmaeModel
-from services.model_store.models import decode_model
 from tests.analyze.conftest import LIVE_DETECTOR
 
 

@@ -103,7 +103,7 @@ def _runnable(module: str) -> bool:
 
 
 def test_every_service_module_is_runnable() -> None:
-    assert _runnable("services.runtime.router") and not _runnable("services.nonexistent")
+    assert _runnable("bus.router") and not _runnable("services.nonexistent")
     missing = sorted({m for m in SERVICES.values() if not _runnable(m)})
     if missing:
         pytest.skip(f"service entry points not written yet: {missing}")
@@ -113,7 +113,7 @@ def _service_class_name(module: str) -> str | None:
     """``ServiceBase.name`` of the service class in ``<module>.service``, if it exists yet."""
     if importlib.util.find_spec(module + ".service") is None:
         return None
-    from services.runtime import ServiceBase
+    from bus import ServiceBase
 
     mod = importlib.import_module(module + ".service")
     names = {
@@ -127,7 +127,7 @@ def _service_class_name(module: str) -> str | None:
 def test_healthchecks_ask_each_service_by_its_bus_name(compose: dict) -> None:
     for name, module in SERVICES.items():
         test = compose["services"][name]["healthcheck"]["test"]
-        assert test[:4] == ["CMD", "python", "-m", "services.runtime.health"], name
+        assert test[:4] == ["CMD", "python", "-m", "bus.health"], name
         bus_name = _service_class_name(module)
         if bus_name is not None:
             assert test[4] == bus_name, f"{name}: healthcheck asks {test[4]}, service is {bus_name}"

@@ -7,7 +7,7 @@ import numpy as np
 from rmae.model import RmaeModel
 from rmae.params import DetectParams
 from schemas.robots import load_robot
-from services.detector.core import DetectorCore, new_breaks, repairs, robot_changed
+from services.detector.core import DetectorCore
 from tests.system.busutil import frame, rupture
 
 SPEC = load_robot("elbow1")
@@ -44,17 +44,6 @@ def test_ready_after_samples_then_flags_one_muscle_and_pauses():
     assert core.on_frame(bad).flagged == [], "paused until a verdict"
     assert core.on_rupture(rupture(SPEC, 1, broken=2))
     assert not core.detail()["paused"] and core.detail()["n_samples"] == 0
-
-
-def test_new_breaks_and_repairs():
-    assert new_breaks(None, rupture(SPEC, 1, broken=2)) == [1]
-    assert new_breaks(rupture(SPEC, 1, broken=2), rupture(SPEC, 2, broken=2)) == []
-    assert repairs(rupture(SPEC, 1, broken=2), rupture(SPEC, 2)) == [1]
-    assert (
-        repairs(None, rupture(SPEC, 1)) == [] and repairs(rupture(SPEC, 1), rupture(SPEC, 2)) == []
-    )
-    assert robot_changed(rupture(SPEC, 1, broken=2), rupture(SPEC, 2))
-    assert not robot_changed(rupture(SPEC, 1), rupture(SPEC, 2))
 
 
 def test_a_repair_drops_the_samples_of_the_broken_robot():

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from rmae import Controller, EstimateParams, Estimator, RmaeModel
+from robot.geometry import GeometricModel
 from schemas.robots import load_robot
-from sim_plant.geometry import GeometricModel
 from sim_plant.plant import NoiseSpec, SimPlant
 
 MODEL = Path(__file__).parent / "data" / "elbow1_relearned_r101.rmae"

@@ -71,7 +71,7 @@ def test_under_a_low_bias_the_pull_waits_for_the_slack_to_wind_in(
 ) -> None:
     from experiments.protocol import Rig
     from rmae import VerifyParams, run_pull_test
-    from sim_plant.geometry import GeometricModel
+    from robot.geometry import GeometricModel
 
     spec = with_bias_tension(load_robot("elbow1"), 3.0)
     plant = SimPlant(spec, seed=0)

@@ -34,7 +34,7 @@ def make_plant(elbow1, backend_kind):
 
 @pytest.fixture
 def endpoint():
-    from services.runtime.router import free_tcp_endpoint, router
+    from bus.router import free_tcp_endpoint, router
 
     ep = free_tcp_endpoint()
     with router([ep]):

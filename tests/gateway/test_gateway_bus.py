@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import zenoh
 
+from bus import build_config, request
 from hw_gateway.service import GatewayService
 from hw_gateway.settings import GatewaySettings
 from schemas import codec, keys
@@ -25,7 +26,6 @@ from schemas.messages import (
     SimRuptureRequest,
     Status,
 )
-from services.runtime import build_config, request
 
 
 def _wait(pred, timeout_s=5.0):

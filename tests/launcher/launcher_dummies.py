@@ -8,7 +8,7 @@ from pathlib import Path
 # A bus service that reports what the launcher gave it on its status.
 ECHO = textwrap.dedent("""
     import os, sys
-    from services.runtime import ServiceBase, ServiceSettings
+    from bus import ServiceBase, ServiceSettings
     class Echo(ServiceBase):
         name = os.environ["ECHO_NAME"]
         spec_from_bus = False

@@ -14,11 +14,11 @@ from pathlib import Path
 import psutil
 import pytest
 
+from bus import request
 from launcher import ComposeError, Launcher, ServiceDiedError
 from launcher.compose import interpolate, nice_for_shares
 from schemas import keys
 from schemas import messages as m
-from services.runtime import request
 
 from .launcher_dummies import write_compose
 

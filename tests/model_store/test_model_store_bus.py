@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
+from bus import request
 from schemas import keys
 from schemas.messages import ModelUpdate, RuptureState, SnapshotList, SnapshotRequest
 from schemas.robots import load_robot
 from services.model_store.service import ModelStoreService, ModelStoreSettings
-from services.runtime import request
 from tests.system.busutil import (
     bus,
     model_update,

@@ -9,18 +9,18 @@ import numpy as np
 import pytest
 import zenoh
 
+from bus import build_config
+from bus.tap import BusTap
 from hw_gateway.backends.replay import load_frames
 from hw_gateway.service import GatewayService
 from hw_gateway.settings import GatewaySettings
 from schemas import keys
 from schemas.recording import BusReader, BusRecorder
-from services.runtime import build_config
-from services.runtime.tap import BusTap
 
 
 @pytest.fixture
 def endpoint():
-    from services.runtime.router import free_tcp_endpoint, router
+    from bus.router import free_tcp_endpoint, router
 
     ep = free_tcp_endpoint()
     with router([ep]):

@@ -6,10 +6,10 @@ from collections.abc import Callable, Iterator
 
 import pytest
 
+from bus.router import free_tcp_endpoint, router
+from bus.settings import ServiceSettings
 from schemas.robot import RobotSpec
 from schemas.testing import toy_robot
-from services.runtime.router import free_tcp_endpoint, router
-from services.runtime.settings import ServiceSettings
 
 
 @pytest.fixture

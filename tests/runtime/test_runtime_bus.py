@@ -12,9 +12,9 @@ import msgpack
 import numpy as np
 import zenoh
 
+from bus import RequestError, ServiceBase, build_config, request
 from schemas import codec, keys
 from schemas import messages as m
-from services.runtime import RequestError, ServiceBase, build_config, request
 
 
 class Probe(ServiceBase):

@@ -7,8 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from services.runtime import ServiceBase
-from services.runtime.router import free_tcp_endpoint
+from bus import ServiceBase
+from bus.router import free_tcp_endpoint
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -26,7 +26,7 @@ def _health(name: str, endpoint: str, timeout_s: str = "1") -> subprocess.Comple
         "RMAE_ZENOH_CONNECT": endpoint,
     }
     return subprocess.run(
-        [sys.executable, "-m", "services.runtime.health", name, "--timeout", timeout_s],
+        [sys.executable, "-m", "bus.health", name, "--timeout", timeout_s],
         env=env,
         capture_output=True,
         text=True,

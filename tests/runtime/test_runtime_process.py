@@ -12,17 +12,17 @@ from pathlib import Path
 
 import zenoh
 
+from bus import build_config, request
+from bus.router import free_tcp_endpoint
 from schemas import keys
 from schemas import messages as m
-from services.runtime import build_config, request
-from services.runtime.router import free_tcp_endpoint
 
 REPO = Path(__file__).resolve().parents[2]
 ENV = {**os.environ, "PYTHONPATH": str(REPO)}
 
 SERVICE = textwrap.dedent("""
     import sys
-    from services.runtime import ServiceBase, ServiceSettings
+    from bus import ServiceBase, ServiceSettings
     class Echo(ServiceBase):
         name = "echo"
         spec_from_bus = False
@@ -42,7 +42,7 @@ def _wait_line(proc: subprocess.Popen, prefix: str, timeout_s: float = 10.0) -> 
 def test_router_and_service_processes_stop_on_sigterm() -> None:
     ep = free_tcp_endpoint()
     router = subprocess.Popen(
-        [sys.executable, "-m", "services.runtime.router", "--listen", ep],
+        [sys.executable, "-m", "bus.router", "--listen", ep],
         env=ENV,
         stdout=subprocess.PIPE,
         text=True,
@@ -98,7 +98,7 @@ def test_a_service_waits_for_its_router_and_still_stops_on_sigterm() -> None:
         waiting.send_signal(signal.SIGTERM)
         assert waiting.wait(10) == 0
         router = subprocess.Popen(
-            [sys.executable, "-m", "services.runtime.router", "--listen", ep],
+            [sys.executable, "-m", "bus.router", "--listen", ep],
             env=ENV,
             stdout=subprocess.PIPE,
             text=True,
@@ -128,7 +128,7 @@ def test_a_service_waits_for_its_router_and_still_stops_on_sigterm() -> None:
 
 SPEC_WAITER = textwrap.dedent("""
     import sys
-    from services.runtime import ServiceBase, ServiceSettings
+    from bus import ServiceBase, ServiceSettings
     class Waiter(ServiceBase):
         name = "waiter"
         def setup(self):

@@ -6,10 +6,10 @@ import time
 
 import zenoh
 
+from bus import ServiceBase, ServiceSettings, build_config
+from bus.router import free_tcp_endpoint, router
 from schemas import codec, keys
 from schemas import messages as m
-from services.runtime import ServiceBase, ServiceSettings, build_config
-from services.runtime.router import free_tcp_endpoint, router
 
 
 class Listener(ServiceBase):

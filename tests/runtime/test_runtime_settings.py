@@ -7,8 +7,8 @@ import json
 import pytest
 from pydantic import ValidationError
 
-from services.runtime import ServiceSettings, SettingsError, ZenohConfigError, build_config
-from services.runtime.settings import service_config
+from bus import ServiceSettings, SettingsError, ZenohConfigError, build_config
+from bus.settings import service_config
 
 
 class GainSettings(ServiceSettings):

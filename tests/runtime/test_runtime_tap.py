@@ -8,12 +8,12 @@ import time
 import zenoh
 from typer.testing import CliRunner
 
+from bus import build_config
+from bus.tap import BusTap
 from cli.record import app as record_app
 from schemas import codec, keys
 from schemas import messages as m
 from schemas.recording import BusReader, BusRecorder
-from services.runtime import build_config
-from services.runtime.tap import BusTap
 
 
 def _frame(seq: int) -> m.SensorFrame:

@@ -12,10 +12,10 @@ from pathlib import Path
 import msgpack
 import pytest
 
+from bus import ServiceBase
+from bus.zenoh_cli_codec import decode_msgpack, decode_rmae, encode_msgpack
 from schemas import codec, keys
 from schemas import messages as m
-from services.runtime import ServiceBase
-from services.zenoh_cli_codec import decode_msgpack, decode_rmae, encode_msgpack
 
 BLOB = bytes(range(200))
 
@@ -60,8 +60,8 @@ def test_rmae_decoder_validates_by_key() -> None:
 
 def test_plugins_are_registered() -> None:
     names = {ep.name: ep.value for ep in entry_points(group="zenoh_cli.codecs.decoders")}
-    assert names.get("msgpack") == "services.zenoh_cli_codec:decode_msgpack"
-    assert names.get("rmae") == "services.zenoh_cli_codec:decode_rmae"
+    assert names.get("msgpack") == "bus.zenoh_cli_codec:decode_msgpack"
+    assert names.get("rmae") == "bus.zenoh_cli_codec:decode_rmae"
 
 
 class Holder(ServiceBase):

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from robot.geometry import GeometricModel
 from schemas.robot import RobotSpec
 from schemas.robots import load_robot
-from sim_plant.geometry import GeometricModel
 from sim_plant.plant import SimPlant
 from tests.sim_plant.conftest import hold, inner_targets
 

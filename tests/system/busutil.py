@@ -16,6 +16,9 @@ from typing import Any
 import msgpack
 import zenoh
 
+from bus import Counters, Latched, RequestError, build_config, request
+from bus.model_codec import encode_model
+from bus.router import free_tcp_endpoint, router
 from rmae.model import RmaeModel
 from schemas import codec, keys
 from schemas.messages import (
@@ -29,9 +32,6 @@ from schemas.messages import (
     Status,
 )
 from schemas.robot import RobotSpec
-from services.model_store.models import encode_model
-from services.runtime import Counters, Latched, RequestError, build_config, request
-from services.runtime.router import free_tcp_endpoint, router
 
 
 @contextlib.contextmanager

@@ -10,11 +10,11 @@ from pathlib import Path
 
 import pytest
 
+from bus.model_codec import encode_model
 from rmae.training import train_initial
+from robot.geometry import GeometricModel
 from schemas.robots import load_robot
-from services.model_store.models import encode_model
 from services.model_store.store import ModelStore
-from sim_plant.geometry import GeometricModel
 
 
 @pytest.fixture(scope="session")

@@ -11,7 +11,12 @@ from typing import Any
 import pytest
 from typer.testing import CliRunner
 
+from bus import RequestError, request
 from cli.main import app as cli_app
+from experiments.harness.plan import RuptureSpec, build_plan
+from experiments.harness.report import timeline_text
+from experiments.harness.run import run_scenario
+from experiments.harness.runner import SERVICES, ScenarioSettings
 from launcher.core import Launcher
 from schemas import keys
 from schemas.messages import (
@@ -22,11 +27,6 @@ from schemas.messages import (
     VerifyRequest,
 )
 from schemas.robots import load_robot
-from services.runtime import RequestError, request
-from services.scenario.plan import RuptureSpec, build_plan
-from services.scenario.report import timeline_text
-from services.scenario.run import run_scenario
-from services.scenario.runner import SERVICES, ScenarioSettings
 from tests.system.conftest import FAST_ENV, seed_store
 
 pytestmark = pytest.mark.slow

@@ -7,12 +7,12 @@ import json
 import numpy as np
 import pytest
 
+from experiments.harness.metrics import ErrorBook, Margin, Timeline
+from experiments.harness.plan import RuptureSpec, RuptureSpecError, build_plan
+from experiments.harness.report import build_summary, metrics_text, write_outputs
+from experiments.harness.runner import Series
 from schemas.messages import Status
 from schemas.robots import load_robot
-from services.scenario.metrics import ErrorBook, Margin, Timeline
-from services.scenario.plan import RuptureSpec, RuptureSpecError, build_plan
-from services.scenario.report import build_summary, metrics_text, write_outputs
-from services.scenario.runner import Series
 
 SPEC = load_robot("elbow1")
 
@@ -185,8 +185,8 @@ class _Outbox:
 def test_targets_are_sent_ahead_and_errors_taken_at_their_ends():
     """Each target reaches the bus lead_s of plant time before it starts, so a scenario that
     runs behind the plant (its frames queued) still gives every target its whole motion."""
+    from experiments.harness.runner import ScenarioRunner, ScenarioSettings
     from schemas.messages import SensorFrame
-    from services.scenario.runner import ScenarioRunner, ScenarioSettings
 
     plan = build_plan(SPEC, None, seed=2, learn_s=6.0, eval_targets=2)
     runner = ScenarioRunner(ScenarioSettings(robot="elbow1"), plan)
@@ -226,7 +226,7 @@ def test_event_names_that_would_overlap_stand_side_by_side():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from services.scenario.report import _marks
+    from experiments.harness.report import _marks
 
     fig, ax = plt.subplots(figsize=(11, 3))
     ax.plot([0.0, 300.0], [0.0, 1.0])

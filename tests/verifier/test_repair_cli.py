@@ -4,11 +4,11 @@ from __future__ import annotations
 
 from typer.testing import CliRunner
 
+from bus import request
 from cli.main import app
 from schemas import keys
 from schemas.messages import MaintenanceRequest, Reply
 from schemas.robots import load_robot
-from services.runtime import request
 from services.verifier.service import VerifierService, VerifierSettings
 from tests.system.busutil import bus, running, serve_spec, wait
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import threading
 import time
 
+from bus import request
 from hw_gateway.service import GatewayService
 from hw_gateway.settings import GatewaySettings
 from schemas import keys
@@ -20,7 +21,6 @@ from schemas.messages import (
     VerifyRequest,
 )
 from schemas.robots import load_robot
-from services.runtime import request
 from services.verifier.service import VerifierService, VerifierSettings
 from tests.system.busutil import (
     Collector,

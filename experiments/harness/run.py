@@ -12,12 +12,12 @@ import time
 from pathlib import Path
 from typing import Any
 
+from experiments.harness.plan import RuptureSpec, ScenarioPlan, build_plan
+from experiments.harness.report import build_summary, metrics_text, timeline_text, write_outputs
+from experiments.harness.runner import SERVICES, Injector, ScenarioRunner, ScenarioSettings
 from schemas.robots import load_robot
-from services.scenario.plan import RuptureSpec, ScenarioPlan, build_plan
-from services.scenario.report import build_summary, metrics_text, timeline_text, write_outputs
-from services.scenario.runner import SERVICES, Injector, ScenarioRunner, ScenarioSettings
 
-log = logging.getLogger("services.scenario")
+log = logging.getLogger("experiments.harness")
 
 
 class ScenarioFailedError(RuntimeError):

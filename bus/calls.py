@@ -10,11 +10,11 @@ from typing import Any, TypeVar
 
 import zenoh
 
+from bus.endpoints import first_ok, sample_parts
 from schemas._base import BusMessage
 from schemas.codec import BusDecodeError, decode, encode, encoding_for
 from schemas.messages import Reply
 from schemas.robot import RobotSpec
-from services.runtime.bus import first_ok, sample_parts
 
 log = logging.getLogger("rmae.runtime")
 R = TypeVar("R", bound=BusMessage)

@@ -1,6 +1,6 @@
 """Benchmark of the bus plumbing: codec costs and a sensor → command round trip between processes.
 
-    python -m services.runtime.bench [--robot arm5] [--n 2000] [--out bench.json]
+    python -m bus.bench [--robot arm5] [--n 2000] [--out bench.json]
 
 A Python router and an answering service run as separate processes; this process publishes
 ``SensorFrame``s through ``ServiceBase`` and times until the ``LengthCommand`` answering each one
@@ -22,13 +22,13 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from bus.router import free_tcp_endpoint
+from bus.service import ServiceBase
+from bus.settings import ServiceSettings
 from schemas import codec, keys
 from schemas.messages import LengthCommand, ModelUpdate, SensorFrame
 from schemas.robot import RobotSpec
 from schemas.robots import load_robot
-from services.runtime.router import free_tcp_endpoint
-from services.runtime.service import ServiceBase
-from services.runtime.settings import ServiceSettings
 
 
 def _frame(spec: RobotSpec, seq: int) -> SensorFrame:
@@ -147,7 +147,7 @@ def _pong_main(robot: str, endpoint: str) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m services.runtime.bench")
+    parser = argparse.ArgumentParser(prog="python -m bus.bench")
     parser.add_argument("--robot", default="elbow1")
     parser.add_argument("--n", type=int, default=2000)
     parser.add_argument("--out", type=Path, default=None)
@@ -161,10 +161,10 @@ def main(argv: list[str] | None = None) -> int:
     endpoint = free_tcp_endpoint()
     py = sys.executable
     router = subprocess.Popen(
-        [py, "-m", "services.runtime.router", "--listen", endpoint], stdout=subprocess.DEVNULL
+        [py, "-m", "bus.router", "--listen", endpoint], stdout=subprocess.DEVNULL
     )
     pong = subprocess.Popen(
-        [py, "-m", "services.runtime.bench", "--robot", spec.name, "--pong", endpoint],
+        [py, "-m", "bus.bench", "--robot", spec.name, "--pong", endpoint],
         stderr=subprocess.DEVNULL,
     )
     try:

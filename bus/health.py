@@ -1,6 +1,6 @@
 """Container healthcheck: exit 0 when a service answers its status query, else 1.
 
-    python -m services.runtime.health model_store [--timeout 2]
+    python -m bus.health model_store [--timeout 2]
 
 It connects like the service itself (``RMAE_ROBOT``, ``RMAE_ZENOH_CONNECT``, ...) and asks
 ``rmae/<robot>/svc/<service>/status``; the status must name that service.
@@ -15,11 +15,11 @@ from collections.abc import Sequence
 
 import zenoh
 
+from bus.service import RequestError, request
+from bus.settings import ServiceSettings
+from bus.zconfig import config_from_settings
 from schemas import keys
 from schemas.messages import Status
-from services.runtime.service import RequestError, request
-from services.runtime.settings import ServiceSettings
-from services.runtime.zconfig import config_from_settings
 
 
 def check(service: str, settings: ServiceSettings, timeout_s: float) -> str | None:
@@ -43,7 +43,7 @@ def check(service: str, settings: ServiceSettings, timeout_s: float) -> str | No
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m services.runtime.health")
+    parser = argparse.ArgumentParser(prog="python -m bus.health")
     parser.add_argument("service", help="the service's bus name (ServiceBase.name)")
     parser.add_argument("--timeout", type=float, default=2.0, help="seconds")
     args = parser.parse_args(argv)

@@ -13,9 +13,9 @@ from collections.abc import Sequence
 
 import zenoh
 
+from bus.worker import Counters, Worker
 from schemas.codec import BusDecodeError, decode_any
 from schemas.recording import BusRecorder
-from services.runtime.worker import Counters, Worker
 
 
 class BusTap:

@@ -1,16 +1,16 @@
 """What every bus process shares: settings, the zenoh config, the service skeleton, the router."""
 
-from services.runtime.bus import Inbox, Latched, LatchedInbox, Outbox
-from services.runtime.service import (
+from bus.endpoints import Inbox, Latched, LatchedInbox, Outbox
+from bus.service import (
     RequestError,
     ServiceBase,
     StopRequested,
     install_stop_signals,
     request,
 )
-from services.runtime.settings import ServiceSettings, SettingsError, service_config
-from services.runtime.worker import Counters, Worker
-from services.runtime.zconfig import ZenohConfigError, build_config, config_from_settings
+from bus.settings import ServiceSettings, SettingsError, service_config
+from bus.worker import Counters, Worker
+from bus.zconfig import ZenohConfigError, build_config, config_from_settings
 
 __all__ = [
     "Counters",

@@ -15,7 +15,12 @@ from typing import Literal
 
 import numpy as np
 
+from robot.postures import sample_postures
 from schemas.robot import RobotSpec
+
+# the demo's targets keep 15 % of every range from its limits, wider than the experiments' 10 %
+# (robot.postures): the extended end of elbow1 lies beyond what L_control reaches
+DEMO_MARGIN_FRAC = 0.15
 
 PhaseName = Literal[
     "learn", "before_rupture", "rupture", "after_rupture", "relearn", "after_relearning"
@@ -80,13 +85,10 @@ def random_targets(
     rng: np.random.Generator,
     move_s: float,
     rest_s: float,
-    margin_frac: float = 0.15,
+    margin_frac: float = DEMO_MARGIN_FRAC,
 ) -> list[Target]:
-    """``n`` targets uniform inside the joint ranges, kept ``margin_frac`` away from the limits."""
-    lo = np.array([r[0] for r in spec.joint_ranges_rad()])
-    hi = np.array([r[1] for r in spec.joint_ranges_rad()])
-    pad = margin_frac * (hi - lo)
-    thetas = rng.uniform(lo + pad, hi - pad, size=(n, spec.D))
+    """``n`` targets from the robot's posture sampler, ``margin_frac`` away from the limits."""
+    thetas = sample_postures(spec, n, rng, margin_frac)
     return [Target(tuple(float(x) for x in th), move_s, rest_s) for th in thetas]
 
 

@@ -25,19 +25,7 @@ from typing import Any, ClassVar, Self, TypeVar
 
 import zenoh
 
-from schemas import keys
-from schemas._base import BusMessage
-from schemas.messages import LatchedSpec, ModelUpdate, Reply, RuptureState, SensorFrame, Status
-from schemas.robot import RobotSpec
-from services.runtime.bus import (
-    Checked,
-    Inbox,
-    Latched,
-    LatchedInbox,
-    Outbox,
-    reply_with,
-)
-from services.runtime.calls import (
+from bus.calls import (
     RequestError,
     StopRequested,
     install_stop_signals,
@@ -45,9 +33,21 @@ from services.runtime.calls import (
     plain,
     request,
 )
-from services.runtime.settings import ServiceSettings
-from services.runtime.worker import Counters, Worker
-from services.runtime.zconfig import config_from_settings
+from bus.endpoints import (
+    Checked,
+    Inbox,
+    Latched,
+    LatchedInbox,
+    Outbox,
+    reply_with,
+)
+from bus.settings import ServiceSettings
+from bus.worker import Counters, Worker
+from bus.zconfig import config_from_settings
+from schemas import keys
+from schemas._base import BusMessage
+from schemas.messages import LatchedSpec, ModelUpdate, Reply, RuptureState, SensorFrame, Status
+from schemas.robot import RobotSpec
 
 log = logging.getLogger("rmae.runtime")
 M = TypeVar("M", bound=BusMessage)

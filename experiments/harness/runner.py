@@ -18,6 +18,10 @@ from typing import Any
 
 import numpy as np
 
+from bus import RequestError, ServiceBase, ServiceSettings, service_config
+from bus.model_codec import wait_spec
+from experiments.harness.metrics import ErrorBook, Margin, Timeline
+from experiments.harness.plan import EVAL_PHASES, ScenarioPlan, Target
 from schemas import keys
 from schemas.messages import (
     AnomalyReport,
@@ -32,12 +36,8 @@ from schemas.messages import (
     SnapshotRequest,
     Status,
 )
-from services.model_store.models import wait_spec
-from services.runtime import RequestError, ServiceBase, ServiceSettings, service_config
-from services.scenario.metrics import ErrorBook, Margin, Timeline
-from services.scenario.plan import EVAL_PHASES, ScenarioPlan, Target
 
-log = logging.getLogger("services.scenario")
+log = logging.getLogger("experiments.harness")
 
 # makes the planned rupture somewhere other than the sim gateway (e.g. inside a robot emulator)
 Injector = Callable[[SimRuptureRequest], Reply]

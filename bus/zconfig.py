@@ -14,7 +14,7 @@ from typing import Any
 
 import zenoh
 
-from services.runtime.settings import ServiceSettings
+from bus.settings import ServiceSettings
 
 CLIENT_DEFAULTS: dict[str, Any] = {
     "scouting/multicast/enabled": False,

@@ -11,12 +11,12 @@ import time
 from collections.abc import Callable
 from typing import Any, Literal
 
+from bus import RequestError
 from rmae.errors import RmaeError
 from rmae.model import RmaeModel
 from schemas import keys
 from schemas.messages import ModelUpdate, RuptureState
 from schemas.robot import RobotSpec
-from services.runtime import RequestError
 
 log = logging.getLogger("services.models")
 

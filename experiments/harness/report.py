@@ -26,8 +26,8 @@ import json
 from pathlib import Path
 from typing import Any
 
+from experiments.harness.plan import EVAL_PHASES
 from schemas.messages import SnapshotList, Status
-from services.scenario.plan import EVAL_PHASES
 
 KEYS = EVAL_PHASES
 LEARNER_COUNTS = (

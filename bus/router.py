@@ -1,6 +1,6 @@
 """A zenoh router in a Python process: what the launcher and tests use in place of zenohd.
 
-    python -m services.runtime.router --listen tcp/127.0.0.1:7447
+    python -m bus.router --listen tcp/127.0.0.1:7447
 
 It routes like zenohd (the wheel has no REST plugin and no storages). Multicast scouting is off
 and ``scouting.delay`` is 0. It prints ``ready <endpoints>`` once listening and exits cleanly on
@@ -19,8 +19,8 @@ from collections.abc import Iterator, Sequence
 
 import zenoh
 
-from services.runtime.service import install_stop_signals
-from services.runtime.zconfig import router_config
+from bus.service import install_stop_signals
+from bus.zconfig import router_config
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 
@@ -40,7 +40,7 @@ def router(listen: Sequence[str], config_file: str | None = None) -> Iterator[ze
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m services.runtime.router", description=__doc__)
+    parser = argparse.ArgumentParser(prog="python -m bus.router", description=__doc__)
     parser.add_argument("--listen", action="append", help=f"endpoint (default {DEFAULT_LISTEN})")
     parser.add_argument("--config", help="a zenoh JSON5 config file (mode is forced to router)")
     args = parser.parse_args(argv)

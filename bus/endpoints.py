@@ -18,11 +18,11 @@ from typing import Any, Generic, TypeVar
 
 import zenoh
 
+from bus.worker import Counters, Worker
 from schemas._base import BusMessage
 from schemas.codec import BusDecodeError, decode, encode, encoding_for
 from schemas.messages import LatchedSpec
 from schemas.robot import RobotSpec
-from services.runtime.worker import Counters, Worker
 
 log = logging.getLogger("rmae.runtime")
 M = TypeVar("M", bound=BusMessage)

@@ -1,4 +1,4 @@
-"""The arm5 description (Musashi-like left arm), authored for ``_build``.
+"""The arm5 description (Musashi-like left arm), authored for ``build``.
 
 Frames: world x forward, y left, z up; the shoulder centre is the world origin and the arm hangs
 along -z at theta = 0. S-p flexes forward, S-r abducts to the left, S-y turns about the upper-arm
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from schemas.robots._build import CONTROL, CONTROL_WHY, body, muscle
+from parts import CONTROL, CONTROL_WHY, body, muscle
 
 TORSO_Y = -0.17  # torso body origin in world y; torso points are written in world coordinates
 
