@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from experiments.elbow1 import CELLS
+from experiments.reporting import md_table, save_figure, subplots, write_json
 from rmae.params import OnlineParams
 from schemas.robots import load_robot
 
@@ -52,6 +52,7 @@ NOTES = """## How it was run
   motion; the flagged muscle gets the pull test, and (b) the L_verify re-initialisation.
 """
 CTL_METHODS = ("without_r", "with_r")
+PLOT_DPI = 120  # finer than the other writers' (reporting.DPI): the results' PNGs were taken at it
 FLOOR_NOTES = {
     "zero": "- The controller's tension term is the paper's w1‖f‖ (`--tension-floor zero`).",
     "bias": "- The controller's tension term is w1‖f − f_bias‖ (`--tension-floor bias`; the "
@@ -194,8 +195,8 @@ def write_report(
     res = aggregate(seeds)
     res["elapsed_s"] = elapsed_s
     res["quick"] = quick
-    (out_dir / "results.json").write_text(json.dumps(res, indent=1))
-    (out_dir / "seeds.json").write_text(json.dumps(seeds, indent=1))
+    write_json(out_dir / "results.json", res, indent=1)
+    write_json(out_dir / "seeds.json", seeds, indent=1)
     _plots(out_dir, seeds)
     (out_dir / "report.md").write_text(_markdown(res, len(seeds), elapsed_s, quick))
     return res
@@ -208,8 +209,15 @@ def _cell(res: dict[str, Any], paper: dict[str, Any], table: str, cell: str, m: 
     return f"{s['mean']:.4f} ± {s['std']:.4f} (paper {paper[cell][m]})"
 
 
+def _table(
+    res: dict[str, Any], paper: dict[str, Any], table: str, methods: tuple[str, ...]
+) -> list[str]:
+    """One row per method, one column per cell."""
+    rows = [[m, *(_cell(res, paper, table, c, m) for c in CELLS)] for m in methods]
+    return md_table(["", *CELLS], rows)
+
+
 def _markdown(res: dict[str, Any], n: int, elapsed_s: float, quick: bool) -> str:
-    head = "| | " + " | ".join(CELLS) + " |\n|---|" + "---|" * len(CELLS)
     lines = [
         f"# elbow1: the paper's 1-DOF experiments ({n} seeds{', quick' if quick else ''})",
         "",
@@ -218,19 +226,12 @@ def _markdown(res: dict[str, Any], n: int, elapsed_s: float, quick: bool) -> str
         "",
         "## State estimator, RMSE_est",
         "",
-        head,
+        *_table(res, PAPER_EST, "estimator", EST_METHODS),
+        "",
+        "## Controller, RMSE_control",
+        "",
+        *_table(res, PAPER_CTL, "controller", CTL_METHODS),
     ]
-    for m in EST_METHODS:
-        lines.append(
-            f"| {m} | " + " | ".join(_cell(res, PAPER_EST, "estimator", c, m) for c in CELLS) + " |"
-        )
-    lines += ["", "## Controller, RMSE_control", "", head]
-    for m in CTL_METHODS:
-        lines.append(
-            f"| {m} | "
-            + " | ".join(_cell(res, PAPER_CTL, "controller", c, m) for c in CELLS)
-            + " |"
-        )
     lines += ["", "## Orderings (per seed)", ""]
     for name, oks in res["orderings"].items():
         lines.append(f"- {name}: {sum(oks)}/{len(oks)}")
@@ -353,12 +354,7 @@ def _notes(res: dict[str, Any]) -> str:
 
 
 def _plots(out_dir: Path, seeds: list[dict[str, Any]]) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(8, 4))
+    fig, ax = subplots(figsize=(8, 4))
     for s in seeds:
         cur = s["curves"]["ol_intact"]
         t, e = np.asarray(cur["t_s"]), np.asarray(cur["rmse_est"])
@@ -370,14 +366,12 @@ def _plots(out_dir: Path, seeds: list[dict[str, Any]]) -> None:
     ax.set_ylabel("RMSE_est [rad]")
     ax.set_title("RMSE_est during online learning (intact)")
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out_dir / "learning_curve.png", dpi=120)
-    plt.close(fig)
+    save_figure(fig, out_dir / "learning_curve.png", dpi=PLOT_DPI)
 
     # each seed has its own targets: the error against the target's angle shows where in the
     # range the controller misses (elbow1: the extended end)
     th = np.concatenate([_target_angles(s) for s in seeds])
-    fig, axes = plt.subplots(1, len(CELLS), figsize=(16, 3.8), sharey=True)
+    fig, axes = subplots(1, len(CELLS), figsize=(16, 3.8), sharey=True)
     for ax, cell in zip(axes, CELLS, strict=True):
         for m, mark in (("without_r", "o"), ("with_r", "s")):
             key = m + "_per_target"
@@ -391,9 +385,7 @@ def _plots(out_dir: Path, seeds: list[dict[str, Any]]) -> None:
         ax.legend(fontsize=7)
     axes[0].set_ylabel("|θ_ref − θ| at rest [rad]")
     fig.suptitle(f"Control error per evaluation target ({len(seeds)} seeds)", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(out_dir / "control_errors.png", dpi=120)
-    plt.close(fig)
+    save_figure(fig, out_dir / "control_errors.png", dpi=PLOT_DPI)
 
 
 def _target_angles(seed: dict[str, Any]) -> np.ndarray:

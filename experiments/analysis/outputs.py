@@ -14,11 +14,11 @@
 from __future__ import annotations
 
 import csv
-import json
 from pathlib import Path
 from typing import Any
 
 from experiments.analysis.rerun import Analysis
+from experiments.reporting import save_figure, subplots, write_json
 from schemas.robot import RobotSpec
 
 
@@ -63,13 +63,8 @@ def timeline_dict(a: Analysis, spec: RobotSpec) -> dict[str, Any]:
 
 
 def plot_d(path: Path, a: Analysis, spec: RobotSpec) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     t = [a.t_s(x) for x in a.t_ns]
-    fig, ax = plt.subplots(figsize=(10, 4))
+    fig, ax = subplots(figsize=(10, 4))
     for i, m in enumerate(spec.muscles):
         ax.plot(t, [row[i] for row in a.d], lw=0.8, label=f"d #{m.number}")
     ax.axhline(a.params.detect.c_thre, color="k", ls="--", lw=0.8, label="threshold")
@@ -85,18 +80,11 @@ def plot_d(path: Path, a: Analysis, spec: RobotSpec) -> None:
     ax.set_ylabel("d_j")
     ax.set_title(f"{a.robot}: anomaly scores (red: flags, green: rupture states)")
     ax.legend(loc="upper left", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def plot_theta(path: Path, a: Analysis, spec: RobotSpec) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(spec.D, 1, figsize=(10, 2.2 * spec.D + 0.6), squeeze=False)
+    fig, axes = subplots(spec.D, 1, figsize=(10, 2.2 * spec.D + 0.6), squeeze=False)
     for j, name in enumerate(spec.joint_names):
         ax = axes[j][0]
         est = [(a.t_s(t), e[j]) for t, e in zip(a.t_ns, a.theta_est_rad, strict=True) if e]
@@ -108,9 +96,7 @@ def plot_theta(path: Path, a: Analysis, spec: RobotSpec) -> None:
         ax.set_ylabel(f"{name} [rad]")
         ax.legend(loc="upper left", fontsize=8)
     axes[-1][0].set_xlabel("plant time [s]")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def write_outputs(
@@ -121,9 +107,9 @@ def write_outputs(
     files = [out / "timeline.csv", out / "timeline.json", out / "analysis.json",
              out / "detector_params.json"]  # fmt: skip
     write_csv(files[0], a, spec)
-    files[1].write_text(json.dumps(timeline_dict(a, spec)))
-    files[2].write_text(json.dumps(summary, indent=2))
-    files[3].write_text(json.dumps(a.params.as_dict(), indent=2))
+    write_json(files[1], timeline_dict(a, spec))
+    write_json(files[2], summary, indent=2)
+    write_json(files[3], a.params.as_dict(), indent=2)
     if plots:
         files += [out / "d.png", out / "theta.png"]
         plot_d(files[4], a, spec)
