@@ -4,13 +4,47 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
-from cli.sim import RobotOpt, _effects, _spec
+from cli.sim import RobotOpt, _effects
 
 app = typer.Typer(help="Sim-vs-measured gap: record excitation data, find the missing effects.")
+
+
+def _spec(robot: str) -> Any:
+    """The robot description; a JSON file that fails validation is refused with every error
+    pydantic found (which field, why), not only its first line."""
+    from pydantic import ValidationError
+
+    from schemas.robots import available_robots, load_robot
+
+    try:
+        return load_robot(robot)
+    except KeyError:
+        msg = f"unknown robot {robot!r} (shipped: {', '.join(available_robots())})"
+        raise typer.BadParameter(msg, param_hint="--robot") from None
+    except ValidationError as exc:
+        lines = [f"{robot}: {exc.error_count()} validation error(s) for {exc.title}"]
+        for err in exc.errors(include_url=False):
+            where = ".".join(str(p) for p in err["loc"]) or "(top level)"
+            lines.append(f"  {where}: {err['msg']} (got {err.get('input')!r:.80})")
+        raise typer.BadParameter("\n".join(lines), param_hint="--robot") from None
+    except (OSError, ValueError) as exc:
+        raise typer.BadParameter(f"{robot}: {exc}", param_hint="--robot") from None
+
+
+def _names(values: list[str], option: str) -> tuple[str, ...]:
+    """Effect names given to ``option``, each checked against the registry."""
+    from sim_plant.effects import REGISTRY
+
+    names = tuple(n.strip() for v in values for n in v.split(",") if n.strip())
+    unknown = [n for n in names if n not in REGISTRY]
+    if unknown or not names:
+        msg = f"unknown effects {unknown}; known: {sorted(REGISTRY)}"
+        raise typer.BadParameter(msg, param_hint=option)
+    return names
 
 
 @app.command()
@@ -53,32 +87,32 @@ def find(
         str | None,
         typer.Option("--candidates", help="comma-separated effect names to try (default: all)"),
     ] = None,
+    exclude: Annotated[
+        list[str] | None,
+        typer.Option("--exclude", help="effect name left out of the candidates (repeatable)"),
+    ] = None,
     rmae_check: Annotated[
         bool, typer.Option("--rmae-check", help="also compare RMAE trained from both twins")
     ] = False,
 ) -> None:
     """Replay the measured commands through the nominal twin, name the missing effects, fit them
     and write the report and the corrected model."""
-    from sim_plant.effects import REGISTRY
     from sim_plant.gap.data import read_measured
     from sim_plant.gap.find import find as run_find
     from sim_plant.gap.stats import GapDataError
 
     spec = _spec(robot)
-    only = None
-    if candidates is not None:
-        only = tuple(n.strip() for n in candidates.split(",") if n.strip())
-        unknown = [n for n in only if n not in REGISTRY]
-        if unknown or not only:
-            msg = f"unknown effects {unknown}; known: {sorted(REGISTRY)}"
-            raise typer.BadParameter(msg, param_hint="--candidates")
+    only = None if candidates is None else _names([candidates], "--candidates")
+    skip = () if not exclude else _names(exclude, "--exclude")
     if not measured.is_file():
         raise typer.BadParameter(f"{measured}: no such file", param_hint="--measured")
     try:
-        doc = run_find(spec, read_measured(measured, spec), out, only=only, rmae_check=rmae_check)
+        doc = run_find(spec, read_measured(measured, spec), out, only=only, exclude=skip,
+                       rmae_check=rmae_check)  # fmt: skip
     except GapDataError as exc:
         raise typer.BadParameter(str(exc), param_hint="--measured") from None
-    keys = ("verdict", "effects", "held_out_gap_before", "held_out_gap_after", "not_tried",
-            "seconds", "rmae_check")  # fmt: skip
+    keys = ("verdict", "effects", "partial", "held_out_gap_before", "held_out_gap_after",
+            "look_alikes", "not_tried", "seconds", "rmae_check")  # fmt: skip
     summary = {k: doc[k] for k in keys if k in doc}
+    summary["remaining"] = doc["remaining"]["line"]
     typer.echo(json.dumps(summary, indent=1))

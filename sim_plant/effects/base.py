@@ -88,6 +88,9 @@ class Effect:
     per_muscle: ClassVar[bool] = False
     twins: ClassVar[tuple[str, ...]] = ("elbow1", "arm5")
     inputs: ClassVar[tuple[str, ...]] = ()  # exogenous channels the effect reads (set_input)
+    # True for a correction of the robot's own geometry or mass distribution (``on_spec`` only):
+    # a corrected model carries it in its robot description, where the geometric model reads it
+    geometry: ClassVar[bool] = False
 
     def __init__(self, muscle: int | None = None, **params: Any) -> None:
         if muscle is not None and not self.per_muscle:

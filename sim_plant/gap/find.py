@@ -20,6 +20,7 @@ from sim_plant.gap.library import (
     needs_missing_input,
     route_friction_as_joint_friction,
 )
+from sim_plant.gap.remaining import remaining
 from sim_plant.gap.select import Candidate, Rules, Selection, greedy
 from sim_plant.gap.stats import (
     GapDataError,
@@ -118,18 +119,32 @@ def find(
     if not cands:
         why = f"; {not_tried} need a temperature channel" if not_tried else ""
         raise GapDataError(f"no candidate effects left (only={only}, exclude={exclude}){why}")
+    rules = rules or Rules()
     sel = greedy(engine, cands, rules)
     final_pred = engine.predict(sel.final.candidates, sel.final.params, everything)
     r0, meas = _stack(engine, nominal_pred, everything)
     r1, _ = _stack(engine, final_pred, everything)
     channels = m.channels(spec)
+    left = _remaining(spec, engine, final_pred, sel, channels, rules)
     effects = rep.effect_entries(sel.final.candidates, sel.final.params, sel.final.ci)
     _add_route_equivalents(spec, effects, m.theta_rad[:: max(1, m.n_frames // 400)])
+    if sel.verdict != "effects":
+        # a model that does not fit leaves a residual correlated in time: its intervals, taken
+        # from the training residual as if the frames were independent, are widened by √τ
+        widen = float(np.sqrt(max(1.0, left["autocorrelation_time"])))
+        for e in effects:
+            e["ci"] = {k: None if v is None else v * widen for k, v in e["ci"].items()}
+            e["ci_note"] = (f"misfit model: widened by {widen:.3g} (sqrt of the residual's "
+                            "autocorrelation time); the model does not fit, so the interval "
+                            "is a lower bound on the uncertainty")  # fmt: skip
     elapsed = time.perf_counter() - t0
     doc: dict[str, Any] = {
         "robot": spec.name,
         "verdict": sel.verdict,
-        "effects": effects,
+        # named effects only when they close the gap; otherwise the best partial correction
+        "effects": effects if sel.verdict == "effects" else [],
+        "partial": effects if sel.verdict != "effects" else [],
+        "remaining": left,
         "gap_before": dict(zip(channels, map(float, chi2n(r0, sigma)), strict=True)),
         "gap_after": dict(zip(channels, map(float, chi2n(r1, sigma)), strict=True)),
         "held_out_gap_before": sel.baseline.held_chi2n,
@@ -140,7 +155,11 @@ def find(
         "localisation": localise(
             r0, sigma, channels, meas[:, : spec.D], meas[:, spec.D : spec.D + spec.M]
         ),  # fmt: skip
+        "localisation_after": localise(
+            r1, sigma, channels, meas[:, : spec.D], meas[:, spec.D : spec.D + spec.M]
+        ),  # fmt: skip
         "not_separable": {k: v for k, v in sel.ties.items() if v},
+        "excluded": sorted(exclude),
         "not_tried": {n: "the recording has no temperature channel" for n in not_tried},
         "trials": _trials(sel),
         "screening": _screening(sel),
@@ -158,6 +177,28 @@ def find(
     if out_dir is not None:
         _write(Path(out_dir), spec, doc, sel, channels, engine, nominal_pred, final_pred)
     return doc
+
+
+def _remaining(spec: RobotSpec, engine: TwinEngine, final_pred: dict[int, np.ndarray],
+               sel: Selection, channels: list[str], rules: Rules) -> dict[str, Any]:  # fmt: skip
+    """The held-out gap the final model leaves, where it lives, and the best rejected try."""
+    res, theta = [], []
+    for k in engine.held:
+        s, _ = engine.m.bounds()[k]
+        sl = engine.scored(k)
+        res.append(final_pred[k][sl.start - s :] - engine.Y[sl])
+        theta.append(engine.Y[sl][:, : spec.D])
+    left = remaining(spec, res, engine.sigma, channels, theta, engine.m.period_s,
+                     sel.final.held_chi2n, rules.floor_chi2n)  # fmt: skip
+    taken = {t.candidate.key for t in sel.trials if t.passed}
+    rejected = [t for t in sel.trials if not t.passed and t.candidate.key not in taken]
+    if rejected and sel.verdict != "effects":
+        best = min(rejected, key=lambda t: t.fit.held_chi2n)
+        left["best_rejected"] = {
+            "candidate": best.candidate.key, "held_out_chi2n": best.fit.held_chi2n,
+            "params": best.fit.params.get(best.candidate.key, {}), "why": best.reasons,
+        }  # fmt: skip
+    return left
 
 
 def _trials(sel: Selection) -> list[dict[str, Any]]:
@@ -218,7 +259,9 @@ def _write(out: Path, spec: RobotSpec, doc: dict[str, Any], sel: Selection, chan
            final_pred: dict[int, np.ndarray]) -> None:  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
     rep.write_json(out / "report.json", doc)
-    rep.write_json(out / "model.json", rep.model_document(spec, doc["effects"]))
+    rep.write_json(
+        out / "model.json", rep.model_document(spec, doc["effects"] or doc["partial"], sel.partial)
+    )
     plots = ["gap_per_channel.png"]
     rep._bar_plot(out / plots[0], channels, doc["gap_before"], doc["gap_after"])
     k = engine.held[0]

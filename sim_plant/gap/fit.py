@@ -122,9 +122,10 @@ def fit(
     lo = np.array([p.lo for p in free])
     hi = np.array([p.hi for p in free])
     scale = np.array([p.scale for p in free])
-    best_x, best_cost, best_jac = None, math.inf, None
+    best_x, best_cost, best_jac, best_x0 = None, math.inf, None, None
+    margin = 0.02 * (hi - lo)  # starts are kept this far inside the box (sysid's advice)
     for x0 in starts:
-        x0 = np.clip(np.asarray(x0, dtype=float), lo + 0.02 * (hi - lo), hi - 0.02 * (hi - lo))
+        x0 = np.clip(np.asarray(x0, dtype=float), lo + margin, hi - margin)
         tracked = _Tracked(free, residual, budget_per_start)
         jac = None
         try:
@@ -144,8 +145,8 @@ def fit(
         if tracked.best_x is not None and tracked.best_cost < cost:
             x, cost, jac = tracked.best_x, tracked.best_cost, None
         if cost < best_cost:
-            best_x, best_cost, best_jac = x, cost, jac
-    assert best_x is not None
+            best_x, best_cost, best_jac, best_x0 = x, cost, jac, x0
+    assert best_x is not None and best_x0 is not None
     r0 = residual(best_x)
     if best_jac is None or best_jac.shape != (r0.size, len(free)):
         best_jac = _jacobian(free, residual, best_x, r0, rel_step) * scale
@@ -158,4 +159,12 @@ def fit(
         for p, v in zip(free, best_x, strict=True)
         if v - p.lo <= bound_tol * p.scale or p.hi - v <= bound_tol * p.scale
     ]
+    # a parameter that ends where its start was put, next to a bound, was never moved from it
+    # (k2_scale of a stiffness law ended at exactly 0.10, 2 % inside its bound 0): the data
+    # pushes it against the bound as much as one sitting on it
+    for p, v, v0, m in zip(free, best_x, best_x0, margin, strict=True):
+        stuck = abs(v - v0) <= bound_tol * p.scale
+        near = min(v - p.lo, p.hi - v) <= m + bound_tol * p.scale
+        if stuck and near and p.label not in at_bound:
+            at_bound.append(f"{p.label} (never moved from its start next to a bound)")
     return FitOutput(best_x, best_cost, np.asarray(ci), at_bound, r0.size, len(starts))

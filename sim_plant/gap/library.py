@@ -41,9 +41,16 @@ _HOW: dict[str, How] = {
     "sensor_delay": How({"delay_ms": (5.0, 20.0, 0.0)}),
     "payload_mass": How({"mass_kg": (0.1, 0.5, 0.0)}),
     "temperature_drift": How({"beta_per_k": (0.002, -0.01, 0.0)}),
+    # geometry (sim_plant/effects/geometry.py)
+    "attachment_offset": How({f"d{a}_mm": (1.0, 5.0, 0.0) for a in "xyz"}),
+    "link_length": How({"scale": (0.05, 1.1, 1.0)}),
+    "link_mass": How({"scale": (0.05, 1.1, 1.0)}),
+    "joint_axis_tilt": How({"tilt_a_deg": (1.0, 3.0, 0.0), "tilt_b_deg": (1.0, 3.0, 0.0)}),
+    "joint_encoder_offset": How({"offset_deg": (0.2, 1.0, 0.0)}),
+    "backlash": How({"play_deg": (0.2, 1.0, 0.0)}),
 }
 
-_SELECTORS = {"joint", "wrap", "body"}
+_SELECTORS = {"joint", "wrap", "body", "point"}
 
 
 @dataclass(frozen=True)
@@ -140,6 +147,11 @@ def library(
         if needs_missing_input(name, inputs or set()):
             continue
         if name == "wrap_radius" and not spec.wraps:
+            continue
+        if info.per_muscle and "point" in info.params:
+            # a route point of a muscle: every point of every muscle is a candidate of its own
+            out += [Candidate(name, m.number, "point", k + 1)
+                    for m in spec.muscles for k in range(len(m.points))]  # fmt: skip
             continue
         if info.per_muscle:
             out += [Candidate(name, n) for n in spec.muscle_numbers]

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from schemas.robot import RobotSpec
-from sim_plant.effects import REGISTRY
+from sim_plant.effects import REGISTRY, effect_class, make_effect
 from sim_plant.gap import library as lib
 from sim_plant.gap.select import Candidate, Selection
 
@@ -41,14 +41,36 @@ def _finite(v: float) -> float | None:
     return float(v) if np.isfinite(v) else None
 
 
-def model_document(spec: RobotSpec, effects: list[dict[str, Any]]) -> dict[str, Any]:
-    """The nominal robot plus identified effects (``sim_plant.gap.model_file.load_model``)."""
-    return {
+def model_document(
+    spec: RobotSpec, effects: list[dict[str, Any]], partial: bool = False
+) -> dict[str, Any]:
+    """The robot plus identified effects (``sim_plant.gap.model_file.load_model``).
+
+    Effects that correct the robot's geometry (``Effect.geometry``: attachment points, link
+    lengths and masses, joint axes) are applied to ``robot`` itself, so that everything that reads
+    the description (the geometric model RMAE is trained from) gets the corrected geometry; they
+    are listed under ``geometry_applied`` and not again under ``effects``. ``partial`` marks a
+    correction that leaves a gap above the noise floor.
+    """
+    entries = [{"name": e["name"], "muscle": e.get("muscle"),
+                "params": {**e["params"], **e.get("where", {})}} for e in effects]  # fmt: skip
+    geo = [e for e in entries if effect_class(e["name"]).geometry]
+    corrected = spec
+    for e in geo:
+        kw = dict(e["params"])
+        if e["muscle"] is not None:
+            kw["muscle"] = e["muscle"]
+        corrected = make_effect(e["name"], **kw).on_spec(corrected)
+    doc: dict[str, Any] = {
         "kind": MODEL_KIND,
-        "robot": json.loads(spec.model_dump_json()),
-        "effects": [{"name": e["name"], "muscle": e.get("muscle"),
-                     "params": {**e["params"], **e.get("where", {})}} for e in effects],
-    }  # fmt: skip
+        "robot": json.loads(corrected.model_dump_json()),
+        "effects": [e for e in entries if e not in geo],
+    }
+    if geo:
+        doc["geometry_applied"] = geo
+    if partial:
+        doc["partial"] = True
+    return doc
 
 
 def _on(entry: dict[str, Any]) -> str:
@@ -129,15 +151,24 @@ def markdown(
     doc: dict[str, Any], sel: Selection, channels: list[str], plots: list[str], timing_s: float
 ) -> str:
     lines = [f"# Gap report: {doc['robot']}", "", f"Verdict: **{doc['verdict']}**", ""]
-    if doc["effects"]:
+    left = doc.get("remaining")
+    if left is not None:
+        lines += [left["line"], ""]
+    shown = doc["effects"] or doc.get("partial", [])
+    if doc.get("partial"):
+        lines += ["Partial correction (it lowers the gap but leaves it above the noise floor: "
+                  "the cause is not in the library, or not only there):", ""]  # fmt: skip
+    if shown:
         lines += ["| effect | on | parameter | value | 95 % CI (±) |", "|---|---|---|---|---|"]
-        for e in doc["effects"]:
+        for e in shown:
             for k, v in e["params"].items():
                 ci = e["ci"].get(k)
                 ci_s = "inf" if ci is None else f"{ci:.3g}"
                 lines.append(f"| {e['name']} | {_on(e)} | {k} | {v:.4g} | {ci_s} |")
         lines.append("")
-        for e in doc["effects"]:
+        notes = {e["ci_note"] for e in shown if "ci_note" in e}
+        lines += [f"Confidence intervals: {n}.\n" for n in notes]
+        for e in shown:
             for q in e.get("equivalent", []):
                 vals = ", ".join(f"{k} = {v:.4g}" for k, v in q["params"].items())
                 on = _on_equivalent(e, q)
@@ -155,6 +186,7 @@ def markdown(
             f"| {c} | {doc['gap_before'][c]:.3g} | {doc['gap_after'][c]:.3g} | "
             f"{doc['rmse_before'][c]:.3g} | {doc['rmse_after'][c]:.3g} |"
         )
+    lines += _localisation_lines(doc)
     if "rmae_check" in doc:
         rc = doc["rmae_check"]
         lines += ["", "RMAE initial training, then plain estimation of theta from (f, l) on the "
@@ -180,6 +212,31 @@ def markdown(
     lines += ["", f"Run time: {timing_s:.1f} s", ""]
     lines += [f"![{p}]({p})" for p in plots]
     return "\n".join(lines) + "\n"
+
+
+def _localisation_lines(doc: dict[str, Any]) -> list[str]:
+    """Where the gap lives before the correction and what is left after it."""
+    lines = ["", "## Where the gap lives", ""]
+    loc = doc.get("localisation", {})
+    for w in loc.get("worst_channels", []):
+        post = ", ".join(f"{k} {v:.3g}" for k, v in w["by_posture"].items())
+        vel = ", ".join(f"{k} {v:.3g}" for k, v in w["by_velocity_sign"].items())
+        lines.append(f"- before, {w['channel']}: chi2/N {w['chi2n']:.3g}; by posture {post}; "
+                     f"by velocity sign {vel}; mean residual {w['mean_residual']:.3g}")  # fmt: skip
+    left = doc.get("remaining")
+    if left is not None:
+        post = ", ".join(f"{b['from_deg']:.0f}..{b['to_deg']:.0f} deg {b['chi2n']:.3g}"
+                         for b in left["by_posture"])  # fmt: skip
+        bands = ", ".join(f"{k} {v:.0%}" for k, v in left["by_band"].items())
+        lines += [f"- after (held out), {left['channel']}: by {left['posture_joint']} posture "
+                  f"{post}; excess power by band {bands}; worst muscle #{left['worst_muscle']}, "
+                  f"worst joint {left['worst_joint_name']}"]  # fmt: skip
+        rej = left.get("best_rejected")
+        if rej is not None:
+            vals = ", ".join(f"{k} = {v:.4g}" for k, v in rej["params"].items())
+            lines.append(f"- best rejected try: {rej['candidate']} ({vals}), held-out chi2/N "
+                         f"{rej['held_out_chi2n']:.3g}: {'; '.join(rej['why'])}")  # fmt: skip
+    return lines
 
 
 def _screen_lines(rows: list[dict[str, Any]], top: int = 8) -> list[str]:

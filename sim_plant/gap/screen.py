@@ -26,7 +26,7 @@ from sim_plant.gap.select import Candidate
 
 # effects that leave the plant alone and transform its reading (sim_plant/effects/sensor.py):
 # screened from the current prediction
-SENSOR_ONLY = frozenset({"loadcell_bias", "loadcell_gain", "sensor_delay"})
+SENSOR_ONLY = frozenset({"loadcell_bias", "loadcell_gain", "sensor_delay", "joint_encoder_offset"})
 
 
 @dataclass
@@ -46,11 +46,15 @@ def sensor_columns(base: Base, cand: Candidate, muscle_index: int | None) -> np.
     """Whitened d r / d p of a sensor-only candidate, (N * C, n_params), from the prediction.
 
     loadcell bias b: f_i + b, so d f_i / d b = 1; loadcell gain g: g f_i, so d f_i / d g = f_i;
-    delay tau [ms]: y(t - tau) ≈ y(t) - tau y'(t), so d y / d tau = -y' / 1000 on every channel.
+    delay tau [ms]: y(t - tau) ≈ y(t) - tau y'(t), so d y / d tau = -y' / 1000 on every channel;
+    joint-angle encoder offset [deg]: d theta_j / d offset = pi / 180 on that joint's channel.
     """
     col = np.zeros_like(base.pred)
     if cand.effect == "sensor_delay":
         col = -base.rate * 1e-3
+    elif cand.effect == "joint_encoder_offset":  # theta_j + offset [deg]: d theta_j = pi/180
+        joints = [cand.at - 1] if cand.selector == "joint" and cand.at else list(range(base.D))
+        col[:, joints] = np.pi / 180.0
     elif muscle_index is None:
         raise ValueError(f"{cand.key}: a loadcell candidate needs a muscle")
     else:

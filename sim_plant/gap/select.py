@@ -103,6 +103,13 @@ class Rules:
     screen_margin: float = 1.1
     max_effects: int = 3
     floor_chi2n: float = 1.5  # a held-out gap at or below this is at the noise floor
+    # the suite's criterion for a closed gap (``at_floor``): where the gap starts clearly above
+    # the noise it must also fall by ``closed_drop``; where it starts small, that fraction of
+    # its excess over the floor 1 must be gone, or it must end within ``floor_tol`` of 1 (the
+    # error of the σ estimate: the hidden effects themselves score 0.91-1.05 held out)
+    clearly_above_noise: float = 5.0
+    closed_drop: float = 0.8
+    floor_tol: float = 1.1
     tie_rel: float = 0.01  # alternatives within this relative held-out margin are reported as ties
 
 
@@ -144,6 +151,22 @@ class Selection:
     screens: list[list[ScreenRow]]
     ties: dict[str, list[str]]
     accepted: list[str] = field(default_factory=list)  # key taken in each round, in order
+
+    @property
+    def partial(self) -> bool:
+        """Effects were taken but the gap they leave is above the floor."""
+        return self.verdict == "unexplained" and bool(self.final.candidates)
+
+
+def at_floor(before: float, after: float, rules: Rules) -> bool:
+    """True when a correction brings the held-out χ²/N from ``before`` to the noise floor by the
+    suite's criterion (``Rules``): ≤ ``floor_chi2n``, and ``closed_drop`` of the gap (above
+    ``clearly_above_noise``) or of its excess over 1 (below) gone."""
+    if after > rules.floor_chi2n:
+        return False
+    if before >= rules.clearly_above_noise:
+        return after <= (1.0 - rules.closed_drop) * before
+    return after <= rules.floor_tol or before - after >= rules.closed_drop * (before - 1.0)
 
 
 def judge(current: FitResult, new: FitResult, rules: Rules) -> list[str]:
@@ -227,7 +250,7 @@ def greedy(engine: Engine, library: list[Candidate], rules: Rules | None = None)
     ties: dict[str, list[str]] = {}
     accepted: list[str] = []
     for k in range(rules.max_effects):
-        if current.held_chi2n <= rules.floor_chi2n and k > 0:
+        if k > 0 and at_floor(base.held_chi2n, current.held_chi2n, rules):
             break
         rows, trials = _round(engine, current, library, rules, k)
         screens.append(rows)
@@ -244,9 +267,11 @@ def greedy(engine: Engine, library: list[Candidate], rules: Rules | None = None)
         ]
         current = best.fit
         accepted.append(best.candidate.key)
-    if current.candidates:
+    # "effects" only when the corrected model reaches the floor; accepted effects that leave a
+    # gap above it are a partial correction of something the library does not hold
+    if current.candidates and at_floor(base.held_chi2n, current.held_chi2n, rules):
         verdict = "effects"
-    elif base.held_chi2n <= rules.floor_chi2n:
+    elif not current.candidates and base.held_chi2n <= rules.floor_chi2n:
         verdict = "none"
     else:
         verdict = "unexplained"

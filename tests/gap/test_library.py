@@ -38,7 +38,10 @@ def test_a_single_joint_or_wrap_gives_no_extra_candidates() -> None:
     assert selector_choices(elbow, "joint_friction") is None
     assert selector_choices(elbow, "wrap_radius") is None
     assert selector_choices(elbow, "encoder_offset") is None
-    assert not any(c.selector for c in library(elbow))
+    assert not any(c.selector in ("joint", "wrap", "body") for c in library(elbow))
+    # a route point is always a placement of its own: every point of every muscle
+    points = sorted(c.key for c in library(elbow) if c.effect == "attachment_offset")
+    assert points == [f"attachment_offset#{m}@point={k}" for m in (1, 2, 3) for k in (1, 2)]
 
 
 def test_a_selected_candidate_acts_on_its_joint_only() -> None:
