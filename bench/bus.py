@@ -155,7 +155,7 @@ def _cpu_s(up: Any) -> dict[str, float]:
 
 
 def _run(up: Any, spec: RobotSpec, seconds: float) -> tuple[Probe, dict[str, Any]]:
-    from experiments.harness.runner import SERVICES
+    from experiments.harness.driver import SERVICES
 
     missing = up.wait_alive(list(SERVICES), robot=spec.name, timeout_s=120.0)
     if missing:

@@ -25,9 +25,9 @@ def run(
     relearn_s: Annotated[float, typer.Option(help="plant time of relearning")] = 120.0,
 ) -> None:
     """Random motion for learning, evaluation, optional rupture, evaluation, relearning."""
+    from experiments.harness.driver import ScenarioSettings
     from experiments.harness.plan import RuptureSpec, RuptureSpecError, build_plan
     from experiments.harness.run import ScenarioFailedError, run_scenario
-    from experiments.harness.runner import ScenarioSettings
     from schemas.robots import load_robot
 
     spec = load_robot(robot)

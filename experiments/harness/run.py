@@ -12,9 +12,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+from experiments.harness.driver import SERVICES, Injector, ScenarioDriver, ScenarioSettings
 from experiments.harness.plan import RuptureSpec, ScenarioPlan, build_plan
-from experiments.harness.report import build_summary, metrics_text, timeline_text, write_outputs
-from experiments.harness.runner import SERVICES, Injector, ScenarioRunner, ScenarioSettings
+from experiments.harness.report import metrics_text, timeline_text, write_outputs
+from experiments.harness.summary import build_summary
 from schemas.robots import load_robot
 
 log = logging.getLogger("experiments.harness")
@@ -36,25 +37,26 @@ def run_scenario(
 ) -> dict[str, Any]:
     """Drive ``plan`` on the bus of ``settings``; returns the summary (and writes ``out``)."""
     wall0 = time.monotonic()
-    with ScenarioRunner(settings, plan, inject=inject) as runner:
-        waited = runner.wait_ready(ready_timeout_s)
-        echo(f"system ready after {waited:.1f} s (model v{runner.model_versions[-1][1]})")
-        runner.start_driving()
+    with ScenarioDriver(settings, plan, inject=inject) as driver:
+        rec = driver.record
+        waited = driver.wait_ready(ready_timeout_s)
+        echo(f"system ready after {waited:.1f} s (model v{rec.model_versions[-1][1]})")
+        driver.start_driving()
         t_run = time.monotonic()
-        watch = _AnswerWatch(runner)
-        while not runner.done.wait(0.5):
+        watch = _AnswerWatch(driver)
+        while not driver.done.wait(0.5):
             if alive_check is not None:
                 alive_check()
             watch.check()
             if time.monotonic() - t_run > run_timeout_s:
                 raise ScenarioFailedError(f"the scenario did not finish in {run_timeout_s:.0f} s")
-        if runner.error is not None:
-            raise ScenarioFailedError(runner.error)
+        if driver.error is not None:
+            raise ScenarioFailedError(driver.error)
         wall = time.monotonic() - t_run
-        plant_s = runner.t_s(runner.last_frame.t_ns) if runner.last_frame is not None else 0.0
+        plant_s = rec.t_s(rec.last_frame.t_ns) if rec.last_frame is not None else 0.0
         time.sleep(0.3)  # let the last rupture state settle in every status
-        statuses = runner.statuses()
-        summary = build_summary(runner, statuses, runner.snapshots())
+        statuses = driver.statuses()
+        summary = build_summary(rec, statuses, driver.snapshots())
         extra = {
             "wall_s_total": round(time.monotonic() - wall0, 2),
             "wall_s_scenario": round(wall, 2),
@@ -63,14 +65,14 @@ def run_scenario(
             "statuses": {
                 k: (v.model_dump() if v is not None else None) for k, v in statuses.items()
             },
-            "model_versions_published": len(runner.model_versions),
+            "model_versions_published": len(rec.model_versions),
         }
-    # the runner is closed: no handler appends to its traces while they are plotted
+    # the driver is closed: no handler appends to its record's traces while they are plotted
     echo(timeline_text(summary))
     echo(metrics_text(summary))
     echo(f"plant {plant_s:.1f} s in {wall:.1f} s wall ({extra['real_time_factor']}x)")
     if out is not None:
-        write_outputs(out, summary, runner.series, extra)
+        write_outputs(out, summary, rec.series, extra)
         echo(f"wrote {out / 'summary.json'} and {out / 'report.md'}")
     summary["_run"] = {k: extra[k] for k in ("wall_s_total", "plant_s", "real_time_factor")}
     return summary
@@ -79,8 +81,8 @@ def run_scenario(
 class _AnswerWatch:
     """Fails the run when frames go on but no command answers them (a controller that errs)."""
 
-    def __init__(self, runner: ScenarioRunner, every_s: float = 5.0, limit_s: float = 20.0):
-        self.runner, self.every_s, self.limit_s = runner, every_s, limit_s
+    def __init__(self, driver: ScenarioDriver, every_s: float = 5.0, limit_s: float = 20.0):
+        self.driver, self.every_s, self.limit_s = driver, every_s, limit_s
         self.last_poll = time.monotonic()
         self.last_answer: tuple[int, float] | None = None
 
@@ -89,14 +91,14 @@ class _AnswerWatch:
         if now - self.last_poll < self.every_s:
             return
         self.last_poll = now
-        st = self.runner.statuses_of(["gateway"]).get("gateway")
+        st = self.driver.statuses_of(["gateway"]).get("gateway")
         if st is None:
             return
         answered = int(st.detail.get("answered_seq", -1))
         if self.last_answer is None or answered != self.last_answer[0]:
             self.last_answer = (answered, now)
         elif now - self.last_answer[1] > self.limit_s:
-            ctl = self.runner.statuses_of(["controller"]).get("controller")
+            ctl = self.driver.statuses_of(["controller"]).get("controller")
             errors = None if ctl is None else ctl.detail.get("errors")
             raise ScenarioFailedError(
                 f"no command has answered a frame for {self.limit_s:.0f} s "

@@ -13,10 +13,10 @@ from typer.testing import CliRunner
 
 from bus import RequestError, request
 from cli.main import app as cli_app
+from experiments.harness.driver import SERVICES, ScenarioSettings
 from experiments.harness.plan import RuptureSpec, build_plan
 from experiments.harness.report import timeline_text
 from experiments.harness.run import run_scenario
-from experiments.harness.runner import SERVICES, ScenarioSettings
 from launcher.core import Launcher
 from schemas import keys
 from schemas.messages import (

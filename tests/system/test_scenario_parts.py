@@ -9,8 +9,9 @@ import pytest
 
 from experiments.harness.metrics import ErrorBook, Margin, Timeline
 from experiments.harness.plan import RuptureSpec, RuptureSpecError, build_plan
-from experiments.harness.report import build_summary, metrics_text, write_outputs
-from experiments.harness.runner import Series
+from experiments.harness.recorder import Series
+from experiments.harness.report import metrics_text, write_outputs
+from experiments.harness.summary import build_summary
 from schemas.messages import Status
 from schemas.robots import load_robot
 
@@ -84,7 +85,7 @@ def test_margin_keeps_each_muscles_peak_around_the_rupture():
     assert out["threshold"] == 30.0 and out["detected_after_s"] == 9.0
 
 
-class _Runner:
+class _Record:
     robot = "elbow1"
     plan = build_plan(SPEC, RuptureSpec(2, "a"))
     verdict, detected_at_s, verified_at_s, false_alarms = "a", 50.0, 51.0, 0
@@ -107,7 +108,7 @@ class _Runner:
 def test_summary_has_exactly_the_documented_structure(tmp_path):
     learner = Status(service="learner", detail={"samples": 40, "samples_dropped": 2, "updates": 30})
     ctl = Status(service="controller", detail={"use_rupture": True, "tension_bound": "bias"})
-    s = build_summary(_Runner(), {"verifier": None, "learner": learner, "controller": ctl}, None)
+    s = build_summary(_Record(), {"verifier": None, "learner": learner, "controller": ctl}, None)
     assert s["learner"] == {
         "samples": 40,
         "samples_unchecked": 0,
@@ -123,10 +124,10 @@ def test_summary_has_exactly_the_documented_structure(tmp_path):
     assert "0 over the gate; 30 updates" in metrics_text(s)
     assert s["controller"] == {"use_rupture": True, "tension_bound": "bias"}
     assert "controller: with r, tension bound bias (plans kept at f_bias or more" in metrics_text(s)
-    bare = build_summary(_Runner(), {"learner": None}, None)
+    bare = build_summary(_Record(), {"learner": None}, None)
     assert bare["learner"] is None and bare["controller"] is None
     assert "controller:" not in metrics_text(bare)
-    older = build_summary(_Runner(), {"controller": Status(service="controller", detail={})}, None)
+    older = build_summary(_Record(), {"controller": Status(service="controller", detail={})}, None)
     assert "controller: r use not reported, tension bound None (not reported" in (
         metrics_text(older)
     )
@@ -148,7 +149,7 @@ def test_summary_has_exactly_the_documented_structure(tmp_path):
     assert "detection: #2's d reached 84.0 by the first alarm, C = 30 (alarm 0.10 s after" in (
         metrics_text(s)
     )
-    s_missed = build_summary(_Runner(), {}, None)
+    s_missed = build_summary(_Record(), {}, None)
     s_missed["detection"]["detected_after_s"] = None
     assert "(no alarm)" in metrics_text(s_missed)
     assert "before the rupture every d stayed at or under 4.5" in metrics_text(s)
@@ -160,7 +161,7 @@ def test_summary_has_exactly_the_documented_structure(tmp_path):
     write_outputs(tmp_path, s, Series(), {})
     assert json.loads((tmp_path / "summary.json").read_text()) == s
     assert (tmp_path / "report.md").exists()
-    evals = next(p for p in _Runner.plan.phases if p.name == "before_rupture").targets
+    evals = next(p for p in _Record.plan.phases if p.name == "before_rupture").targets
     assert s["eval_targets_rad"] == [[round(x, 4) for x in t.theta_ref_rad] for t in evals]
     assert len(s["eval_targets_rad"]) == 5
     s["control_errors_rad"] = {"before_rupture": [0.01, 0.25], "after_rupture": [0.03]}
@@ -185,11 +186,11 @@ class _Outbox:
 def test_targets_are_sent_ahead_and_errors_taken_at_their_ends():
     """Each target reaches the bus lead_s of plant time before it starts, so a scenario that
     runs behind the plant (its frames queued) still gives every target its whole motion."""
-    from experiments.harness.runner import ScenarioRunner, ScenarioSettings
+    from experiments.harness.driver import ScenarioDriver, ScenarioSettings
     from schemas.messages import SensorFrame
 
     plan = build_plan(SPEC, None, seed=2, learn_s=6.0, eval_targets=2)
-    runner = ScenarioRunner(ScenarioSettings(robot="elbow1"), plan)
+    runner = ScenarioDriver(ScenarioSettings(robot="elbow1"), plan)
     runner.targets = _Outbox()
     runner.detector_ready = True
     sent_at = []
@@ -216,7 +217,7 @@ def test_targets_are_sent_ahead_and_errors_taken_at_their_ends():
     assert [m.source for m in runner.targets.sent] == ["scenario"] * 2 + ["evaluation"] * 2
     # both evaluation targets were judged, at their ends, against θ = 1.0
     refs = [t.theta_ref_rad[0] for t in plan.phases[1].targets]
-    errs = runner.book.per_target(("before_rupture",))["before_rupture"]
+    errs = runner.record.book.per_target(("before_rupture",))["before_rupture"]
     np.testing.assert_allclose(errs, [abs(r - 1.0) for r in refs], atol=1e-5)
 
 
