@@ -14,7 +14,9 @@ app = typer.Typer(help="Reproduce the paper's experiments in-process (lock-step,
 def elbow1(
     out: Annotated[Path, typer.Option("--out", help="folder for results.json, report.md, PNGs")],
     seeds: Annotated[int, typer.Option("--seeds", min=1, help="number of seeds")] = 5,
-    quick: Annotated[bool, typer.Option("--quick", help="shorter runs (1-2 min per seed)")] = False,
+    quick: Annotated[
+        bool, typer.Option("--quick", help="shorter runs: 60 s of online learning, 3 targets")
+    ] = False,
     jobs: Annotated[int, typer.Option("--jobs", min=1, help="seeds run in parallel")] = 2,
     tension_floor: Annotated[
         str,
@@ -88,8 +90,13 @@ def elbow1(
     ] = None,
 ) -> None:
     """The 1-DOF protocol: both tables of the paper, detection and verification."""
+    from dataclasses import replace
+
+    from experiments.elbow1 import Config, with_bias_tension
     from experiments.run import run_elbow1
+    from rmae.errors import RmaeInputError
     from rmae.params import A_PRIME_STARTS, ANCHORS, TENSION_BOUNDS, TENSION_FLOORS
+    from schemas.robots import load_robot
 
     if tension_floor not in TENSION_FLOORS:
         raise typer.BadParameter(" or ".join(TENSION_FLOORS), param_hint="--tension-floor")
@@ -104,37 +111,33 @@ def elbow1(
         raise typer.BadParameter(" or ".join(ANCHORS), param_hint="--anchor")
     if a_prime_start not in A_PRIME_STARTS:
         raise typer.BadParameter(" or ".join(A_PRIME_STARTS), param_hint="--a-prime-start")
-    if online_lr is not None:
-        from rmae.errors import RmaeInputError
-        from rmae.params import OnlineParams
-
-        try:
-            OnlineParams(lr=online_lr)
-        except RmaeInputError as e:
-            raise typer.BadParameter(str(e), param_hint="--online-lr") from e
+    base = Config.quick() if quick else Config()
+    try:
+        online = base.online if online_lr is None else replace(base.online, lr=online_lr)
+    except RmaeInputError as e:
+        raise typer.BadParameter(str(e), param_hint="--online-lr") from e
     if f_bias_n is not None:
-        from experiments.elbow1 import with_bias_tension
-        from schemas.robots import load_robot
-
         try:
             with_bias_tension(load_robot("elbow1"), f_bias_n)
         except ValueError as e:
             raise typer.BadParameter(str(e), param_hint="--f-bias-n") from e
+    cfg = replace(
+        base,
+        online=online,
+        control=replace(base.control, tension_floor=tension_floor, tension_bound=tension_bound),
+        estimate=replace(base.estimate, a_prime_start=a_prime_start),
+        anchor=anchor,
+        rupture_hold_mm=rupture_hold_mm,
+        rupture_wind=rupture_wind,
+        without_r_keeps_store=not empty_store_without_r,
+        f_bias_n=f_bias_n,
+    )
     res = run_elbow1(
         out,
+        cfg,
         seeds,
-        quick,
         jobs,
         progress=lambda k, n: typer.echo(f"seed {k}/{n} done", err=True),
-        tension_floor=tension_floor,
-        tension_bound=tension_bound,
-        hold_mm=rupture_hold_mm,
-        wind=rupture_wind,
-        anchor=anchor,
-        keep_store=not empty_store_without_r,
-        a_prime_start=a_prime_start,
-        f_bias_n=f_bias_n,
-        online_lr=online_lr,
     )
     typer.echo((out / "report.md").read_text())
     typer.echo(f"wrote {out / 'results.json'} in {res['elapsed_s']:.0f} s")

@@ -102,15 +102,18 @@ class Config:
     # no wire under it, so the paper's w1‖f‖ plans an infeasible slack antagonist where gravity
     # helps (elbow1's extended end); the encoders are re-zeroed under the new bias
     f_bias_n: float | None = None
+    is_quick: bool = False  # made by Config.quick(): shorter runs (the report says so)
 
     @classmethod
     def quick(cls) -> Config:
         return cls(
+            is_quick=True,
             ol_duration_s=60.0,
             n_targets=3,
             init=InitParams(n_samples=20000, epochs=50),
+            # the short learning run must still fill the anomaly model (experiments/README.md)
             detect=DetectParams(min_samples=20),
-        )  # a 60 s run takes ~35 samples
+        )
 
 
 class Elbow1:
@@ -478,31 +481,3 @@ def online_params(cfg: Config, plant: SimPlant) -> OnlineParams:
             anchor_l_mm=tuple(l_mm.tolist()),
         )
     return replace(cfg.online, anchor=cfg.anchor)
-
-
-def run_seed(
-    seed: int,
-    quick: bool = False,
-    tension_floor: str = "zero",
-    tension_bound: str = "none",
-    hold_mm: float | None = None,
-    wind: bool = False,
-    anchor: str = "calibration",
-    keep_store: bool = True,
-    a_prime_start: str = "substituted",
-    f_bias_n: float | None = None,
-    online_lr: float | None = None,
-) -> dict[str, Any]:
-    cfg = Config.quick() if quick else Config()
-    cfg = replace(
-        cfg,
-        online=cfg.online if online_lr is None else replace(cfg.online, lr=online_lr),
-        control=ControlParams(tension_floor=tension_floor, tension_bound=tension_bound),
-        rupture_hold_mm=hold_mm,
-        rupture_wind=wind,
-        anchor=anchor,
-        without_r_keeps_store=keep_store,
-        estimate=EstimateParams(a_prime_start=a_prime_start),
-        f_bias_n=f_bias_n,
-    )
-    return Elbow1(seed, cfg).run()

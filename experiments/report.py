@@ -369,7 +369,7 @@ def _plots(out_dir: Path, seeds: list[dict[str, Any]]) -> None:
     save_figure(fig, out_dir / "learning_curve.png", dpi=PLOT_DPI)
 
     # each seed has its own targets: the error against the target's angle shows where in the
-    # range the controller misses (elbow1: the extended end)
+    # range the controller misses
     th = np.concatenate([_target_angles(s) for s in seeds])
     fig, axes = subplots(1, len(CELLS), figsize=(16, 3.8), sharey=True)
     for ax, cell in zip(axes, CELLS, strict=True):

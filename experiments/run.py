@@ -3,34 +3,33 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
-from experiments.elbow1 import run_seed
+from experiments.elbow1 import Config, Elbow1
 from experiments.report import write_report
 
 
-def _one(args: tuple[int, bool, dict[str, Any]]) -> dict[str, Any]:
+def _one(args: tuple[int, Config]) -> dict[str, Any]:
     from rmae import blas_threads
 
     blas_threads(1)
-    seed, quick, options = args
-    return run_seed(seed, quick, **options)
+    seed, cfg = args
+    return Elbow1(seed, cfg).run()
 
 
 def run_elbow1(
     out_dir: Path,
+    cfg: Config,
     seeds: int = 5,
-    quick: bool = False,
     jobs: int = 1,
-    progress: Any = None,
-    **options: Any,
+    progress: Callable[[int, int], object] | None = None,
 ) -> dict[str, Any]:
-    """``options``: ``run_seed``'s keywords (tension_floor, tension_bound, hold_mm,
-    wind, anchor, keep_store, a_prime_start, f_bias_n, online_lr), the same for every seed."""
+    """Seeds 0 … ``seeds`` − 1, each run with ``cfg``; writes and returns the report's results."""
     t0 = time.perf_counter()
-    args = [(s, quick, options) for s in range(seeds)]
+    args = [(s, cfg) for s in range(seeds)]
     results: list[dict[str, Any]] = []
     if jobs > 1:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
@@ -43,4 +42,4 @@ def run_elbow1(
             results.append(_one(a))
             if progress:
                 progress(len(results), seeds)
-    return write_report(out_dir, results, time.perf_counter() - t0, quick)
+    return write_report(out_dir, results, time.perf_counter() - t0, cfg.is_quick)

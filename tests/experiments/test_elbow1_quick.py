@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from experiments.elbow1 import CELLS
+from experiments.elbow1 import CELLS, Config
 from experiments.run import run_elbow1
 from rmae import blas_threads
 
@@ -20,7 +20,7 @@ from rmae import blas_threads
 def results(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
     blas_threads(1)
     out = tmp_path_factory.mktemp("elbow1")
-    run_elbow1(out, seeds=1, quick=True, jobs=1)
+    run_elbow1(out, Config.quick(), seeds=1, jobs=1)
     return out, json.loads((out / "results.json").read_text())
 
 

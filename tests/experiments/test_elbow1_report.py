@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from experiments.report import ELBOW1_F_BIAS_N, _notes
 
 BASE = {
@@ -42,11 +44,26 @@ def test_the_step_size_reaches_the_seed_and_a_bad_one_is_refused(monkeypatch, tm
     from typer.testing import CliRunner
 
     from cli.experiment import app
-    from experiments import elbow1
+    from experiments import elbow1, run
 
     monkeypatch.setattr(elbow1.Elbow1, "run", lambda self: self.out)  # only the set-up
-    assert elbow1.run_seed(0, quick=True, online_lr=3e-4)["online_lr"] == 3e-4
-    assert elbow1.run_seed(0, quick=True)["online_lr"] == elbow1.Config().online.lr
+    configs: list[elbow1.Config] = []
+
+    def fake_run(out, cfg, *args, **kw):  # the config the command built, no seeds run
+        configs.append(cfg)
+        (out / "report.md").write_text("")
+        return {"elapsed_s": 0.0}
+
+    monkeypatch.setattr(run, "run_elbow1", fake_run)
+    for extra in (["--online-lr", "3e-4"], []):
+        res = CliRunner().invoke(app, ["--out", str(tmp_path), "--quick", *extra])
+        assert res.exit_code == 0, res.output
+    with_lr, default = configs
+    # the defaults build the quick preset itself; --online-lr changes its step size alone
+    assert default == elbow1.Config.quick()
+    assert with_lr == replace(default, online=replace(default.online, lr=3e-4))
+    assert elbow1.Elbow1(0, with_lr).run()["online_lr"] == 3e-4
+    assert elbow1.Elbow1(0, default).run()["online_lr"] == elbow1.Config().online.lr
     res = CliRunner().invoke(app, ["--out", str(tmp_path), "--online-lr", "0"])
     assert res.exit_code != 0 and "--online-lr" in res.output
     assert not (tmp_path / "results.json").exists()
