@@ -60,6 +60,10 @@ def record(
         bool,
         typer.Option("--no-temperature", help="leave out the temperature channel (no sensor)"),
     ] = False,
+    program: Annotated[
+        str | None,
+        typer.Option("--program", help="separate:A,B = excitation that tells effects A, B apart"),
+    ] = None,
 ) -> None:
     """Drive the twin (with hidden effects, always with sensor noise) through the excitation
     program and record sensor frames, commands and the session's temperature (the elastic
@@ -71,7 +75,20 @@ def record(
     effects = _effects(effect or [], spec)
     if seed < 0:
         raise typer.BadParameter("seed must be >= 0", param_hint="--seed")
-    m = run_record(spec, effects, seed)
+    config = None
+    if program is not None:
+        from sim_plant.gap.excitation import separating_config
+
+        kind, _, names = program.partition(":")
+        pair = _names([names], "--program") if kind == "separate" else ()
+        if len(pair) != 2:
+            raise typer.BadParameter(
+                "expected separate:A,B (two effect names)", param_hint="--program"
+            )
+        config = separating_config(*pair)
+    m = run_record(spec, effects, seed, config=config)
+    if program is not None:
+        m.meta["program"] = program
     if no_temperature:
         m.temperature_c = None
     write_measured(out, spec, m)

@@ -38,6 +38,11 @@ def main() -> None:
         "--kinds", default="single,none,pair", help="which cases: single, none, pair (comma list)"
     )
     ap.add_argument("--out", default="", help="default sim_plant/gap/results/<robot>.json")
+    ap.add_argument(
+        "--exclude-hidden",
+        action="store_true",
+        help="hide each effect and leave it out of the library: the answer must be unexplained",
+    )
     args = ap.parse_args()
     out = Path(args.out or RESULTS / f"{args.robot}.json")
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -45,7 +50,10 @@ def main() -> None:
     todo = [
         c
         for c in cases(
-            args.robot, args.first_seed + args.seeds, args.only.split(",") if args.only else None
+            args.robot,
+            args.first_seed + args.seeds,
+            args.only.split(",") if args.only else None,
+            exclude_hidden=args.exclude_hidden,
         )
         if c["seed"] >= 100 + args.first_seed and _kind(c) in kinds
     ]
@@ -55,11 +63,25 @@ def main() -> None:
             results.append(r)
             ok = "OK " if r["identified"] else "BAD"
             closed = ("closed" if r["closed"] else "OPEN  ") if r["hidden"] else "-     "
+            if args.exclude_hidden:
+                ok = "OK " if r["identified"] and r["right_place"] is not False else "BAD"
+                closed = f"place {r['right_place']!s:5s}"
             print(f"{'+'.join(r['hidden']) or 'none':42s} seed {r['seed']}  {r['verdict']:11s} "
                   f"{ok} held {r['held_before']:8.2f} -> {r['held_after']:5.2f}  "
                   f"{closed} {r['cpu_find_s']:5.1f} CPU-s  {r['note']}", flush=True)  # fmt: skip
             with open(out, "w") as f:
                 json.dump({"robot": args.robot, "results": results}, f, indent=1)
+    if args.exclude_hidden:
+        placed = [r for r in results if r["right_place"] is not None]
+        print(json.dumps({
+            "cases": len(results),
+            "unexplained": sum(r["verdict"] == "unexplained" for r in results),
+            "effects_above_floor": sum(r["false_effects"] for r in results),
+            "right_place": [sum(r["right_place"] for r in placed), len(placed)],
+            "cpu_find_s_mean": sum(r["cpu_find_s"] for r in results) / max(1, len(results)),
+            "cpu_find_s_max": max((r["cpu_find_s"] for r in results), default=0.0),
+        }, indent=1))  # fmt: skip
+        return
     n_ok = sum(r["identified"] for r in results)
     single = [r for r in results if len(r["hidden"]) == 1]
     summary = {

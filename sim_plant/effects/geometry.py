@@ -234,19 +234,23 @@ class Backlash(HingeEffect):
     def on_reset(self, plant: SimPlant) -> None:
         self._y = None
 
-    def before_step(self, plant: SimPlant) -> None:
+    def _update(self, plant: SimPlant) -> tuple[list[int], np.ndarray]:
+        """Take up the play with the link's present angle; (joints, that angle)."""
         idx = self._joints(plant.spec.D)
-        q = plant.data.qpos[plant.ids.joint_qpos[idx]]
+        q = np.array(plant.data.qpos[plant.ids.joint_qpos[idx]], dtype=float)
         half = 0.5 * np.radians(float(self.params.play_deg))  # type: ignore[attr-defined]
         if self._y is None or len(self._y) != len(idx):
-            self._y = np.array(q, dtype=float)
+            self._y = q.copy()
         self._y = np.clip(self._y, q - half, q + half)
+        return idx, q
+
+    def before_step(self, plant: SimPlant) -> None:
+        self._update(plant)
 
     def on_reading(self, reading: Reading, plant: SimPlant) -> Reading:
-        if self._y is None:
-            return reading
-        idx = self._joints(plant.spec.D)
-        q = plant.data.qpos[plant.ids.joint_qpos[idx]]
+        # once more at the reading: the last step moved the link after its before_step
+        idx, q = self._update(plant)
+        assert self._y is not None
         th = reading.theta_rad.copy()
         th[idx] += self._y - q
         return reading.replace(theta_rad=th)

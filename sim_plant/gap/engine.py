@@ -196,7 +196,11 @@ class TwinEngine:
             x = []
             for p in free:
                 if g == 0 and cand.key in self._estimates:
-                    x.append(self._estimates[cand.key][p.name])
+                    est = self._estimates[cand.key][p.name]
+                    # a linearised step that ran into the box edge is no credible start (a
+                    # point moved along the hinge axis has a second-order column only)
+                    edge = 0.02 * (p.hi - p.lo)
+                    x.append(p.nominal if min(est - p.lo, p.hi - est) <= edge else est)
                 else:
                     far = p.nominal + (probe[p.name] - p.nominal) * (0.5 + g)
                     x.append(probe[p.name] if g == 1 else far)
@@ -221,7 +225,8 @@ class TwinEngine:
         def unpack(x: np.ndarray, which: list[FreeParam]) -> Params:
             out: Params = {k: dict(v) for k, v in base.items() if k != new.key}
             for p, v in zip(which, x, strict=True):
-                out.setdefault(p.key, {})[p.name] = float(v)
+                # the optimiser's finite-difference steps may cross a bound by round-off
+                out.setdefault(p.key, {})[p.name] = float(np.clip(v, p.lo, p.hi))
             return out
 
         kw = {"max_iters": self.cfg.max_iters, "budget_per_start": self.cfg.budget_per_start}
@@ -239,5 +244,10 @@ class TwinEngine:
             ci.setdefault(p.key, {})[p.name] = float(w)
             if abs(v - p.nominal) <= w:
                 insignificant.append(p.label)
+        for c in cands:  # a displacement is doubtful only when none of its components is seen
+            if lib.how(c.effect).vector:
+                labels = [p.label for p in free if p.key == c.key]
+                if not set(labels) <= set(insignificant):
+                    insignificant = [x for x in insignificant if x not in labels]
         return FitResult(cands, params, ci, res.cost, res.n_res, self.held_chi2n(cands, params),
                          res.at_bound, insignificant)  # fmt: skip

@@ -34,6 +34,26 @@ class ExcitationConfig:
     tension_spread: float = 0.3  # per-muscle factor in [1 - s, 1 + s]
 
 
+# ``gap record --program separate:A,B``: excitation aimed at what tells two look-alikes apart
+# (``library.SEPARATE_BY``). Pairs that differ in inertia at the same gravity torque get fast
+# moves, short holds and quick reversals over nearly the whole range; any other pair gets the
+# default program stretched: more moves, a wider range and more spread in the tensions.
+_FAST = ExcitationConfig(
+    trajectories=6, moves_per_trajectory=6, hold_s=(0.25, 0.5), move_s=(0.2, 0.5),
+    range_fraction=0.95,
+)  # fmt: skip
+_WIDE = ExcitationConfig(
+    trajectories=8, moves_per_trajectory=4, move_s=(0.25, 2.0), range_fraction=0.95,
+    tension_n=(20.0, 120.0), tension_spread=0.5,
+)  # fmt: skip
+_INERTIA = {"payload_mass", "link_length", "link_mass", "joint_damping", "sensor_delay"}
+
+
+def separating_config(a: str, b: str) -> ExcitationConfig:
+    """The excitation that separates effects ``a`` and ``b`` best of those the recorder has."""
+    return _FAST if {a, b} <= _INERTIA else _WIDE
+
+
 @dataclass
 class Program:
     """Commands at the control period; ``starts`` are the frame indices where trajectories begin."""

@@ -19,6 +19,7 @@ from sim_plant.gap.library import (
     library,
     needs_missing_input,
     route_friction_as_joint_friction,
+    separation,
 )
 from sim_plant.gap.remaining import remaining
 from sim_plant.gap.select import Candidate, Rules, Selection, greedy
@@ -159,6 +160,7 @@ def find(
             r1, sigma, channels, meas[:, : spec.D], meas[:, spec.D : spec.D + spec.M]
         ),  # fmt: skip
         "not_separable": {k: v for k, v in sel.ties.items() if v},
+        "look_alikes": _look_alikes(sel, effects),
         "excluded": sorted(exclude),
         "not_tried": {n: "the recording has no temperature channel" for n in not_tried},
         "trials": _trials(sel),
@@ -199,6 +201,32 @@ def _remaining(spec: RobotSpec, engine: TwinEngine, final_pred: dict[int, np.nda
             "params": best.fit.params.get(best.candidate.key, {}), "why": best.reasons,
         }  # fmt: skip
     return left
+
+
+def _effect_of(key: str) -> str:
+    return key.split("#")[0].split("@")[0]
+
+
+def _look_alikes(sel: Selection, effects: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Candidates that fit as well as the one taken (held-out within ``Rules.tie_rel``), and the
+    exact equivalents of a fitted effect: both named, what data would separate them, and the
+    recording that aims at it."""
+    held = {t.candidate.key: t.fit.held_chi2n for t in sel.trials}
+    out: list[dict[str, Any]] = []
+    for best, others in sel.ties.items():
+        for other in others:
+            a, b = _effect_of(best), _effect_of(other)
+            out.append({"taken": best, "alike": other, "held_out_chi2n": [held[best], held[other]],
+                        "separate_by": separation(a, b),
+                        "program": f"separate:{a},{b}"})  # fmt: skip
+    for e in effects:
+        for q in e.get("equivalent", []):
+            if q["name"] == e["name"]:
+                continue
+            out.append({"taken": e["name"], "alike": q["name"], "exact": True,
+                        "separate_by": separation(e["name"], q["name"]),
+                        "program": f"separate:{e['name']},{q['name']}"})  # fmt: skip
+    return out
 
 
 def _trials(sel: Selection) -> list[dict[str, Any]]:

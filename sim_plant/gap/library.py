@@ -22,9 +22,13 @@ from sim_plant.gap.select import Candidate
 
 @dataclass(frozen=True)
 class How:
-    """name -> (scale, probe value, nominal value meaning 'no effect')."""
+    """name -> (scale, probe value, nominal value meaning 'no effect'). ``vector``: the
+    parameters are the components of one displacement (a point's dx, dy, dz; an axis' two
+    tilts), judged together: a component the data does not see (a point moved along the hinge
+    axis changes lengths only to second order) does not make the whole displacement doubtful."""
 
     fit: dict[str, tuple[float, float, float]]
+    vector: bool = False
 
 
 _HOW: dict[str, How] = {
@@ -42,10 +46,12 @@ _HOW: dict[str, How] = {
     "payload_mass": How({"mass_kg": (0.1, 0.5, 0.0)}),
     "temperature_drift": How({"beta_per_k": (0.002, -0.01, 0.0)}),
     # geometry (sim_plant/effects/geometry.py)
-    "attachment_offset": How({f"d{a}_mm": (1.0, 5.0, 0.0) for a in "xyz"}),
+    "attachment_offset": How({f"d{a}_mm": (1.0, 5.0, 0.0) for a in "xyz"}, vector=True),
     "link_length": How({"scale": (0.05, 1.1, 1.0)}),
     "link_mass": How({"scale": (0.05, 1.1, 1.0)}),
-    "joint_axis_tilt": How({"tilt_a_deg": (1.0, 3.0, 0.0), "tilt_b_deg": (1.0, 3.0, 0.0)}),
+    "joint_axis_tilt": How(
+        {"tilt_a_deg": (1.0, 3.0, 0.0), "tilt_b_deg": (1.0, 3.0, 0.0)}, vector=True
+    ),
     "joint_encoder_offset": How({"offset_deg": (0.2, 1.0, 0.0)}),
     "backlash": How({"play_deg": (0.2, 1.0, 0.0)}),
 }
@@ -82,6 +88,52 @@ def equivalents(effect: str, params: dict[str, float]) -> list[dict[str, object]
         if (p.min is None or value >= p.min) and (p.max is None or value <= p.max):
             out.append({"name": eq.name, "params": {eq.param: value}})
     return out
+
+
+# what data tells two look-alikes apart, for the pairs that are known to fit alike (the report
+# says it and offers ``gap record --program separate:A,B``); any other tie gets the generic text
+SEPARATE_BY: dict[frozenset[str], str] = {
+    frozenset({"payload_mass", "link_length"}): (
+        "both add gravity torque in proportion to sin(theta); a payload at the tip adds more "
+        "inertia for the same torque than a longer link does, so fast moves and quick reversals "
+        "over the whole range (high joint acceleration at the same postures) separate them"
+    ),
+    frozenset({"payload_mass", "link_mass"}): (
+        "a payload sits at the tip, a heavier link at its centre of mass: the same static torque "
+        "needs different inertia, so fast moves and quick reversals separate them"
+    ),
+    frozenset({"link_length", "link_mass"}): (
+        "a longer link moves its centre of mass out (more torque, more inertia about the joint), "
+        "a heavier one scales both at the same place: fast moves and reversals separate them"
+    ),
+    frozenset({"encoder_offset", "slack"}): (
+        "identical in every sensor channel while the stiffness loop closes on the motor encoder: "
+        "no recording of this kind separates them; measure the slack with the loop open (wind "
+        "the motor at zero tension and note where the tension starts to rise)"
+    ),
+    frozenset({"encoder_offset", "joint_encoder_offset"}): (
+        "a muscle-length offset moves one muscle's length reading and its tension through the "
+        "loop, a joint-angle offset only the angle: postures over the whole range at several "
+        "co-contraction levels separate them"
+    ),
+    frozenset({"joint_friction", "routing_friction"}): (
+        "over a constant moment arm route friction F is joint friction F r exactly; only a muscle "
+        "whose moment arm changes with posture, or load changes at a fixed posture, separate them"
+    ),
+    frozenset({"sensor_delay", "joint_damping"}): (
+        "both lag fast motion; a delay shifts every channel in time, damping only slows the "
+        "joint: fast moves separate them"
+    ),
+}
+GENERIC_SEPARATION = (
+    "excitation that varies posture, speed and load independently over a wider range (longer "
+    "recordings with fast and slow moves) separates most look-alikes"
+)
+
+
+def separation(a: str, b: str) -> str:
+    """What data would tell effects ``a`` and ``b`` apart."""
+    return SEPARATE_BY.get(frozenset({a, b}), GENERIC_SEPARATION)
 
 
 _MIN_LINK_M = 0.05  # a body this short (a gimbal between two hinges) holds no payload

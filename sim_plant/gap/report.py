@@ -204,9 +204,14 @@ def markdown(
         lines.append(f"| {t.round} | {t.candidate.key} | {t.screen_chi2:.4g} | "
                      f"{t.fit.held_chi2n:.4g} | {t.fit.bic:.5g} | {res} |")  # fmt: skip
     lines += _screen_lines(doc.get("screening", []))
-    if any(sel.ties.values()):
-        lines += ["", "Not separable from this data (held-out within 1 %): "]
-        lines += [f"- {k}: {', '.join(v)}" for k, v in sel.ties.items() if v]
+    if doc.get("look_alikes"):
+        lines += ["", "## Look-alikes: said, not guessed", ""]
+        for la in doc["look_alikes"]:
+            how = ("the same data exactly" if la.get("exact") else
+                   "held-out chi2/N {:.4g} and {:.4g}".format(*la["held_out_chi2n"]))  # fmt: skip
+            rec = f"`rmae gap record --program {la['program']}`"
+            lines.append(f"- {la['taken']} or {la['alike']} ({how}): {la['separate_by']}. "
+                         f"Record that with {rec}.")  # fmt: skip
     for name, why in doc.get("not_tried", {}).items():
         lines += ["", f"Not tried: {name} ({why}; a slow drift it would cause stays in the gap)."]
     lines += ["", f"Run time: {timing_s:.1f} s", ""]

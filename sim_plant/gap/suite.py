@@ -50,7 +50,23 @@ TRUTH: dict[str, dict[str, float]] = {
     "payload_mass": {"mass_kg": 0.4},
     "slack": {"slack_mm": 4.0},
     "temperature_drift": {"beta_per_k": -0.015},  # over the session's 25 -> 40 degC warm-up
+    # geometry (sim_plant/effects/geometry.py): an insertion 15 mm distal and 4 mm out, a link
+    # 10 % longer, 10 % lighter (which no payload can explain), a hinge axis tilted 5 and 2 deg
+    "attachment_offset": {"dx_mm": 4.0, "dy_mm": 0.0, "dz_mm": -15.0},
+    "link_length": {"scale": 1.1},
+    "link_mass": {"scale": 0.9},
+    "joint_axis_tilt": {"tilt_a_deg": 5.0, "tilt_b_deg": 2.0},
+    "joint_encoder_offset": {"offset_deg": 2.0},
+    "backlash": {"play_deg": 2.0},
 }
+GEOMETRY = ("attachment_offset", "link_length", "link_mass", "joint_axis_tilt",
+            "joint_encoder_offset", "backlash")  # fmt: skip
+# how close a fitted parameter must be: 10 % of the hidden value, except where the value is a
+# deviation from nominal (scales of a link: 10 % of the deviation), a point (5 mm) or a tilt
+# (10 % of the tilt's size, per angle)
+ABS_TOL: dict[str, float] = {"attachment_offset": 5.0}
+DEVIATION = {"link_length": 1.0, "link_mass": 1.0}
+VECTOR = {"joint_axis_tilt"}
 PAIRS = [("joint_damping", "loadcell_bias"), ("payload_mass", "loadcell_gain")]
 
 # On elbow1 the extensor (#3) runs over the elbow cylinder along the whole range, so its moment
@@ -63,7 +79,7 @@ NOT_SEPARABLE: dict[str, set[frozenset[str]]] = {
         frozenset({"routing_friction#1", "routing_friction#2"}),
     },
 }
-_SELECTORS = ("joint", "wrap", "body")
+_SELECTORS = ("joint", "wrap", "body", "point")
 CLEARLY_ABOVE_NOISE = 5.0  # held-out χ²/N before from which the plain 80 % can be asked for
 
 
@@ -82,7 +98,10 @@ def _hidden(
     spec = load_robot(robot)
     params: dict[str, float] = dict(TRUTH[name])
     if REGISTRY[name].per_muscle:
-        return name, spec.muscle_numbers[k % spec.M], params
+        number = spec.muscle_numbers[k % spec.M]
+        if "point" in REGISTRY[name].params:  # the insertion, or every other case the origin
+            params["point"] = len(spec.muscles[k % spec.M].points) if k % 2 == 0 else 1
+        return name, number, params
     choice = selector_choices(spec, name)
     part_k = k if part_k is None else part_k
     if choice is not None and part_k % 2 == 1:  # every other case on one part, else the default
@@ -91,8 +110,33 @@ def _hidden(
     return name, None, params
 
 
-def cases(robot: str, seeds: int, effects: list[str] | None = None) -> list[dict[str, Any]]:
-    """Every effect alone on every seed, no effect, and the pairs."""
+def excluded_with(name: str, robot: str) -> list[str]:
+    """What a pass that hides ``name`` leaves out of the library with it: the effect, and those
+    that give the very same data (``library.EQUIVALENT``, both ways) or are declared not
+    separable from it on this robot (``NOT_SEPARABLE``); else the right answer would be those."""
+    out = {name}
+    for of, eqs in EQUIVALENT.items():
+        for eq in eqs:
+            if name in (of, eq.name):
+                out |= {of, eq.name}
+    for pair in NOT_SEPARABLE.get(robot, set()):
+        names = {k.split("#")[0].split("@")[0] for k in pair}
+        if name in names:
+            out |= names
+    return sorted(out)
+
+
+def cases(
+    robot: str, seeds: int, effects: list[str] | None = None, exclude_hidden: bool = False
+) -> list[dict[str, Any]]:
+    """Every effect alone on every seed, no effect, and the pairs. ``exclude_hidden``: the
+    pass where each hidden effect is also left out of the library (only effects alone), whose
+    right answer is "unexplained" with the gap localised on the right muscle or joint."""
+    if exclude_hidden:
+        single = [c for c in cases(robot, seeds, effects or list(TRUTH)) if len(c["hidden"]) == 1]
+        for c in single:
+            c["exclude"] = excluded_with(c["hidden"][0][0], robot)
+        return single
     spec = load_robot(robot)
     out: list[dict[str, Any]] = []
     for seed in range(seeds):
@@ -124,9 +168,19 @@ def _split(name: str, muscle: int | None, params: dict[str, float]) -> tuple[str
 
 
 def _close(params: dict[str, float], got: dict[str, float], where: str) -> str | None:
+    effect = where.split("#")[0].split("@")[0]
+    size = max(abs(v) for v in params.values()) if params else 0.0
     for p, v in params.items():
         g = got.get(p)
-        if g is None or abs(g - v) > 0.1 * abs(v):
+        if effect in ABS_TOL:
+            tol = ABS_TOL[effect]
+        elif effect in DEVIATION:
+            tol = 0.1 * abs(v - DEVIATION[effect])
+        elif effect in VECTOR:
+            tol = 0.1 * size
+        else:
+            tol = 0.1 * abs(v)
+        if g is None or abs(g - v) > tol:
             return f"{where}.{p} = {g} (hidden {v})"
     return None
 
@@ -219,13 +273,47 @@ def screen_ranks(case: dict[str, Any], doc: dict[str, Any]) -> dict[str, dict[st
     return out
 
 
+def placement(spec: RobotSpec, case: dict[str, Any], doc: dict[str, Any]) -> dict[str, Any]:
+    """Whether the gap the report localises (after the best correction, held out) sits on the
+    hidden effect's muscle or joint; None where the effect has no single place (every joint,
+    every channel)."""
+    name, muscle, p = case["hidden"][0]
+    left = doc["remaining"]
+    if muscle is not None:
+        want: dict[str, int] = {"muscle": muscle}
+        got = {"muscle": left["worst_muscle"]}
+    elif p.get("joint"):
+        want, got = {"joint": int(p["joint"])}, {"joint": left["worst_joint"]}
+    elif spec.D == 1 and "joint" in REGISTRY[name].params:
+        want, got = {"joint": 1}, {"joint": left["worst_joint"]}
+    else:
+        return {"right_place": None, "named": left["channel"]}
+    return {"right_place": want == got, "want": want, "got": got, "named": left["channel"]}
+
+
 def run_case(case: dict[str, Any]) -> dict[str, Any]:
     spec = load_robot(case["robot"])
     effects = [make_effect(n, **({"muscle": m} if m else {}), **p) for n, m, p in case["hidden"]]
     t0 = time.perf_counter()
     m = record(spec, effects, case["seed"])
     t1 = time.perf_counter()
-    doc = find(spec, m)
+    doc = find(spec, m, exclude=tuple(case.get("exclude", ())))
+    if case.get("exclude"):
+        before, after = doc["held_out_gap_before"], doc["held_out_gap_after"]
+        return {
+            "robot": case["robot"], "seed": case["seed"], "excluded": case["exclude"],
+            "hidden": [_split(n, mm, p)[0] for n, mm, p in case["hidden"]],
+            "verdict": doc["verdict"], "identified": doc["verdict"] == "unexplained",
+            "false_effects": doc["verdict"] == "effects" and after > 1.5,
+            "partial": [key(e["name"], e.get("muscle"), e.get("where")) for e in doc["partial"]],
+            "named": [key(e["name"], e.get("muscle"), e.get("where")) for e in doc["effects"]],
+            **placement(spec, case, doc), "remaining": doc["remaining"]["line"],
+            "note": doc["remaining"]["line"], "held_before": before, "held_after": after,
+            "closed": False, "at_floor": after <= 1.5, "drop": 1 - after / before,
+            "clearly_above_noise": before >= CLEARLY_ABOVE_NOISE, "find_s": doc["seconds"],
+            "record_s": t1 - t0, "cpu_find_s": doc.get("cpu_seconds"),
+            "full_fits": len(doc["fit_log"]), "evaluations": doc["evaluations"],
+        }  # fmt: skip
     ok, why = judge(case, doc)
     before, after = doc["held_out_gap_before"], doc["held_out_gap_after"]
     truth = truth_held_chi2n(spec, m, doc, case) if case["hidden"] else before
