@@ -1,5 +1,7 @@
-"""What every bus process shares: settings, the zenoh config, the service skeleton, the router."""
+"""The bus runtime every process shares: settings, the zenoh config, typed endpoints, the
+service skeleton and the one core/shell contract (``ServiceCore`` + ``CoreService``), the router."""
 
+from bus.core import ServiceCore
 from bus.endpoints import Inbox, Latched, LatchedInbox, Outbox
 from bus.service import (
     RequestError,
@@ -9,10 +11,12 @@ from bus.service import (
     request,
 )
 from bus.settings import ServiceSettings, SettingsError, service_config
+from bus.shell import CoreService
 from bus.worker import Counters, Worker
 from bus.zconfig import ZenohConfigError, build_config, config_from_settings
 
 __all__ = [
+    "CoreService",
     "Counters",
     "Inbox",
     "Latched",
@@ -20,6 +24,7 @@ __all__ = [
     "Outbox",
     "RequestError",
     "ServiceBase",
+    "ServiceCore",
     "ServiceSettings",
     "StopRequested",
     "SettingsError",

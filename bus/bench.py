@@ -80,7 +80,7 @@ def codec_costs(spec: RobotSpec, n: int = 2000) -> dict[str, float]:
     }
 
 
-class Pong(ServiceBase):
+class Pong(ServiceBase[ServiceSettings]):
     """Answers every frame with a command (the other process of the round trip)."""
 
     name = "bench-pong"
@@ -103,7 +103,7 @@ class Pong(ServiceBase):
         )
 
 
-class Ping(ServiceBase):
+class Ping(ServiceBase[ServiceSettings]):
     name = "bench-ping"
     spec_from_bus = False
 

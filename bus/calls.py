@@ -13,7 +13,7 @@ import zenoh
 from bus.endpoints import first_ok, sample_parts
 from schemas._base import BusMessage
 from schemas.codec import BusDecodeError, decode, encode, encoding_for
-from schemas.messages import Reply
+from schemas.messages import Reply, ReplyCode
 from schemas.robot import RobotSpec
 
 log = logging.getLogger("rmae.runtime")
@@ -21,7 +21,12 @@ R = TypeVar("R", bound=BusMessage)
 
 
 class RequestError(RuntimeError):
-    """A request got no (valid) reply in time."""
+    """A request got no valid reply in time (``code`` None), or was answered ``ok=False``
+    (``code`` says why: callers branch on it, never on the text)."""
+
+    def __init__(self, message: str, code: ReplyCode | None = None) -> None:
+        super().__init__(message)
+        self.code = code
 
 
 class StopRequested(RuntimeError):  # noqa: N818 - a signal, not a failure
@@ -47,7 +52,8 @@ def request(
     k, payload, encoding = sample_parts(sample)
     try:
         if reply_cls is not Reply and encoding == encoding_for(Reply):
-            raise RequestError(f"{key}: {decode(payload, Reply, key=k, encoding=encoding).error}")
+            refused = decode(payload, Reply, key=k, encoding=encoding)
+            raise RequestError(f"{key}: {refused.error}", refused.code)
         return decode(payload, reply_cls, key=k, spec=spec, encoding=encoding)
     except BusDecodeError as err:
         raise RequestError(str(err)) from err

@@ -21,7 +21,7 @@ import zenoh
 from bus.worker import Counters, Worker
 from schemas._base import BusMessage
 from schemas.codec import BusDecodeError, decode, encode, encoding_for
-from schemas.messages import LatchedSpec
+from schemas.messages import LatchedSpec, SensorFrame
 from schemas.robot import RobotSpec
 
 log = logging.getLogger("rmae.runtime")
@@ -72,6 +72,14 @@ class Checked(Generic[M]):
             return None
 
 
+def _counting_seq(handler: Callable[[Any], None], counters: Counters) -> Callable[[Any], None]:
+    def run(frame: SensorFrame) -> None:
+        handler(frame)
+        counters.last_seq = frame.seq
+
+    return run
+
+
 class Inbox(Generic[M]):
     """A checked subscription; ``handler(msg)`` runs on this inbox's worker thread."""
 
@@ -87,6 +95,8 @@ class Inbox(Generic[M]):
     ) -> None:
         self.key = key
         self._check = Checked(cls, counters, spec)
+        if cls is SensorFrame:  # the status reports the latest sensor frame handled
+            handler = _counting_seq(handler, counters)
         self.worker = Worker(key, handler, counters, capacity)
         self._sub = session.declare_subscriber(key, self._on_sample)
 

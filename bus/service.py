@@ -1,14 +1,16 @@
 """The skeleton every bus process shares: session, liveliness, status, checked I/O, shutdown.
 
-    class Controller(ServiceBase):
-        name = "controller"
+    class Probe(ServiceBase[ProbeSettings]):
+        name = "probe"
+        settings_class = ProbeSettings
 
         def setup(self) -> None:
             self.out = self.publisher(keys.command(self.robot), LengthCommand)
             self.subscribe(keys.sensors(self.robot), SensorFrame, self.on_frame)
 
-    def main() -> int:
-        return Controller(ControllerSettings.load()).run()   # SIGTERM/SIGINT stop it cleanly
+    sys.exit(Probe.main())   # settings from file/env; SIGTERM/SIGINT stop it cleanly
+
+A service with a pure core uses ``bus.shell.CoreService`` on top of this.
 
 ``open()`` opens the session, declares ``rmae/<robot>/alive/<service>`` and the status queryable
 ``rmae/<robot>/svc/<service>/status``, follows the latched robot spec (``spec_from_bus``), then
@@ -21,7 +23,7 @@ import logging
 import threading
 import time
 from collections.abc import Callable
-from typing import Any, ClassVar, Self, TypeVar
+from typing import Any, ClassVar, Generic, Self, TypeVar
 
 import zenoh
 
@@ -46,29 +48,29 @@ from bus.worker import Counters, Worker
 from bus.zconfig import config_from_settings
 from schemas import keys
 from schemas._base import BusMessage
-from schemas.messages import LatchedSpec, ModelUpdate, Reply, RuptureState, SensorFrame, Status
+from schemas.messages import LatchedSpec, Reply, ReplyCode, Status
 from schemas.robot import RobotSpec
 
 log = logging.getLogger("rmae.runtime")
 M = TypeVar("M", bound=BusMessage)
 R = TypeVar("R", bound=BusMessage)
+S = TypeVar("S", bound=ServiceSettings)
 
 
-class ServiceBase:
+class ServiceBase(Generic[S]):
     """Base of a bus process. Override ``setup``/``teardown``/``status_detail``."""
 
     name: ClassVar[str] = "service"
+    settings_class: ClassVar[type[ServiceSettings]] = ServiceSettings
     spec_from_bus: ClassVar[bool] = True
 
-    def __init__(self, settings: ServiceSettings, *, zenoh_overrides: dict[str, Any] | None = None):
-        self.settings = settings
+    def __init__(self, settings: S, *, zenoh_overrides: dict[str, Any] | None = None):
+        self.settings: S = settings
         self.robot = keys.check_chunk(settings.robot, "robot")
         keys.check_chunk(self.name, "service")
         self.counters = Counters()
         self.stop_event = threading.Event()
         self.spec: RobotSpec | None = None
-        self.model_version: int | None = None
-        self.rupture_version: int | None = None
         self.session: zenoh.Session | None = None
         self._zenoh_overrides = zenoh_overrides or {}
         self._closables: list[Any] = []
@@ -85,6 +87,10 @@ class ServiceBase:
     def status_detail(self) -> dict[str, Any]:
         """Service-specific fields of the status reply (progress, mode, ...)."""
         return {}
+
+    def versions(self) -> tuple[int | None, int | None]:
+        """(model, rupture-state) versions this process has taken, for its status."""
+        return None, None
 
     def _open_session(self) -> zenoh.Session | None:
         conf = config_from_settings(self.settings, self._zenoh_overrides)
@@ -149,21 +155,34 @@ class ServiceBase:
     def stop(self) -> None:
         self.stop_event.set()
 
+    @classmethod
+    def main(cls) -> int:
+        """The process entry point: settings from file and environment, logging, ``run()``."""
+        settings = cls.settings_class.load()
+        logging.basicConfig(
+            level=settings.log_level.upper(),
+            format=f"%(asctime)s %(levelname)s {cls.name}: %(message)s",
+        )
+        return cls(settings).run()
+
     def run(self) -> int:
         """Open, serve until SIGTERM/SIGINT or ``stop()``, close. Returns the exit code."""
-        logging.basicConfig(
-            level=self.settings.log_level.upper(),
-            format=f"%(asctime)s %(levelname)s {self.name}: %(message)s",
-        )
         install_stop_signals(self.stop_event)
         try:
             with self:
-                while self.session is not None and not self.stop_event.wait(0.5):
-                    pass
+                self.serve_forever()
         except StopRequested:
             pass
+        except Exception:
+            log.exception("%s failed", self.name)
+            return 1
         log.info("%s stopped", self.name)
         return 0
+
+    def serve_forever(self) -> None:
+        """What the process does once open: wait for a stop (the gateway runs its loop here)."""
+        while self.session is not None and not self.stop_event.wait(0.5):
+            pass
 
     # ------------------------------------------------------------------ bus helpers
     @property
@@ -191,12 +210,14 @@ class ServiceBase:
         """Use a locally known spec (the gateway, tests)."""
         self.spec = spec
 
-    def wait_for_spec(self, timeout_s: float = 5.0) -> RobotSpec:
-        """The robot spec, waiting for the latched value up to ``timeout_s``.
+    def wait_for_spec(self, timeout_s: float | None = None) -> RobotSpec:
+        """The robot spec, waiting for the latched value up to ``timeout_s`` (default: the
+        ``spec_wait_s`` setting).
 
         Raises ``RequestError`` at the deadline and ``StopRequested`` as soon as the service is
         asked to stop (so a SIGTERM during ``setup()`` is not stuck behind this wait)."""
-        deadline = time.monotonic() + timeout_s
+        wait_s = self.settings.spec_wait_s if timeout_s is None else timeout_s
+        deadline = time.monotonic() + wait_s
         while self.spec is None:
             if self.stop_event.is_set():
                 raise StopRequested(f"{self.name}: stopping")
@@ -206,25 +227,11 @@ class ServiceBase:
             self._spec_inbox.wait(min(0.1, left))
         return self.spec
 
-    def _wrap(self, handler: Callable[[M], None]) -> Callable[[M], None]:
-        def run(msg: M) -> None:
-            handler(msg)
-            if isinstance(msg, SensorFrame):
-                self.counters.last_seq = msg.seq
-            elif isinstance(msg, RuptureState):
-                self.rupture_version = msg.version
-            elif isinstance(msg, ModelUpdate):
-                self.model_version = msg.version
-
-        return run
-
     def subscribe(
         self, key: str, cls: type[M], handler: Callable[[M], None], capacity: int = 256
     ) -> Inbox[M]:
         """Checked subscription; ``handler`` gets only valid messages, on a worker thread."""
-        inbox = Inbox(
-            self._session, key, cls, self._wrap(handler), self.counters, self._get_spec, capacity
-        )
+        inbox = Inbox(self._session, key, cls, handler, self.counters, self._get_spec, capacity)
         return self._track(inbox)  # type: ignore[no-any-return]
 
     def unsubscribe(self, inbox: Inbox[Any]) -> None:
@@ -244,9 +251,7 @@ class ServiceBase:
         self, key: str, cls: type[M], handler: Callable[[M], None]
     ) -> LatchedInbox[M]:
         """Like ``subscribe``, and fetches the current value of a latched key at once."""
-        inbox = LatchedInbox(
-            self._session, key, cls, self._wrap(handler), self.counters, self._get_spec
-        )
+        inbox = LatchedInbox(self._session, key, cls, handler, self.counters, self._get_spec)
         return self._track(inbox)  # type: ignore[no-any-return]
 
     def publisher(self, key: str, cls: type[M]) -> Outbox[M]:
@@ -270,14 +275,15 @@ class ServiceBase:
         except Exception as exc:
             extra = {"status_error": f"{type(exc).__name__}: {exc}"}
         detail = {"errors": c["errors"], "dropped": c["dropped"], **extra}
+        model_version, rupture_version = self.versions()
         return Status(
             service=self.name,
             msgs_in=c["msgs_in"],
             msgs_out=c["msgs_out"],
             rejects=c["rejects"],
             last_seq=c["last_seq"],
-            model_version=self.model_version,
-            rupture_version=self.rupture_version,
+            model_version=model_version,
+            rupture_version=rupture_version,
             detail=detail,
         )
 
@@ -286,10 +292,10 @@ class ServiceBase:
     ) -> None:
         """Answer requests on ``svc/<service>/<op>``: ``handler(request) -> reply``, on a worker.
 
-        A malformed request is counted, logged and answered ``Reply(ok=False, error=...)``; an
-        exception in the handler is answered the same way. Only a get on exactly this key acts:
-        a wildcard get (``rmae/**`` from an inspection tool) is dropped unanswered, so looking at
-        the bus can never trigger a snapshot, restore or rupture.
+        A malformed request is counted, logged and answered ``Reply`` code MALFORMED; an
+        exception in the handler is answered code FAILED, with the exception's text. Only a get
+        on exactly this key acts: a wildcard get (``rmae/**`` from an inspection tool) is dropped
+        unanswered, so looking at the bus can never trigger a snapshot, restore or rupture.
         """
         key = keys.svc(self.robot, self.name, op)
         check = Checked(cls, self.counters, self._get_spec)
@@ -300,14 +306,16 @@ class ServiceBase:
                 encoding = str(query.encoding) if query.encoding is not None else None
                 request = check(key, payload, encoding)
                 if request is None:
-                    reply_with(query, key, Reply(ok=False, error=f"malformed {cls.SCHEMA} request"))
+                    bad = Reply.fail(ReplyCode.MALFORMED, f"malformed {cls.SCHEMA} request")
+                    reply_with(query, key, bad)
                     return
                 try:
                     reply_with(query, key, handler(request))
                 except Exception as exc:
                     self.counters.error(op)
                     log.exception("%s: %s failed", self.name, op)
-                    reply_with(query, key, Reply(ok=False, error=f"{type(exc).__name__}: {exc}"))
+                    failed = Reply.fail(ReplyCode.FAILED, f"{type(exc).__name__}: {exc}")
+                    reply_with(query, key, failed)
 
         worker = self._track(Worker(f"{self.name}/{op}", work, self.counters, capacity))
 

@@ -72,6 +72,11 @@ class ServiceSettings(BaseSettings):
     )
     lockstep: bool = _common("RMAE_LOCKSTEP", default=False, description="lock-step sim time")
     log_level: str = _common("RMAE_LOG_LEVEL", default="INFO")
+    # processes start together and the gateway (MuJoCo, torch imports) can take many seconds on
+    # a loaded machine before it serves the spec
+    spec_wait_s: float = _common(
+        "RMAE_SPEC_WAIT_S", default=60.0, gt=0.0, description="wait for the robot spec at start [s]"
+    )
 
     @field_validator("zenoh_connect", "zenoh_listen", mode="before")
     @classmethod

@@ -100,12 +100,12 @@ def snapshots(robot: Robot = "elbow1", connect: Connect = "tcp/127.0.0.1:7447") 
     from bus import RequestError, request
     from bus.zconfig import build_config
     from schemas import keys
-    from schemas.messages import SnapshotList, SnapshotRequest
+    from schemas.messages import SnapshotList, SnapshotListRequest
 
     with zenoh.open(build_config(connect=[connect])) as session:
         key = keys.svc(robot, "model_store", "list")
         try:
-            got = request(session, key, SnapshotRequest(reason="list"), SnapshotList, timeout_s=5)
+            got = request(session, key, SnapshotListRequest(), SnapshotList, timeout_s=5)
         except RequestError as exc:
             raise _fail(RepairStepError(f"model_store/list: no answer ({exc})")) from None
     if not got.snapshots:

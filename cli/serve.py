@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import importlib
+import runpy
 from typing import Annotated
 
 import typer
@@ -10,14 +10,14 @@ import typer
 app = typer.Typer(help="Run one bus process (settings from RMAE_* environment variables).")
 
 MODULES = {
-    "gateway": "hw_gateway.service",
-    "learner": "services.learner.service",
-    "controller": "services.controller.service",
-    "estimator": "services.estimator.service",
-    "detector": "services.detector.service",
-    "verifier": "services.verifier.service",
-    "model-store": "services.model_store.service",
-    "model_store": "services.model_store.service",
+    "gateway": "hw_gateway",
+    "learner": "services.learner",
+    "controller": "services.controller",
+    "estimator": "services.estimator",
+    "detector": "services.detector",
+    "verifier": "services.verifier",
+    "model-store": "services.model_store",
+    "model_store": "services.model_store",
 }
 
 
@@ -27,4 +27,4 @@ def serve(name: Annotated[str, typer.Argument(help="gateway, learner, controller
     module = MODULES.get(name)
     if module is None:
         raise typer.BadParameter(f"unknown service {name!r}; services: {sorted(MODULES)}")
-    raise typer.Exit(importlib.import_module(module).main())
+    runpy.run_module(module, run_name="__main__", alter_sys=True)  # exits with its code

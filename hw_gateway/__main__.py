@@ -1,7 +1,7 @@
-"""``python -m hw_gateway``: the gateway process (settings from ``RMAE_GATEWAY_*``, ``RMAE_*``)."""
+"""``python -m hw_gateway``."""
 
 import sys
 
-from hw_gateway.service import main
+from hw_gateway.service import GatewayService
 
-sys.exit(main())
+sys.exit(GatewayService.main())

@@ -15,6 +15,7 @@ from typing import Literal
 
 import numpy as np
 
+from bus.core import ServiceCore
 from hw_gateway.contract import Plant, Reading, Result, SimControls
 from hw_gateway.safety import Arbiter, Decision
 from robot.frames import sensor_frame
@@ -29,7 +30,7 @@ class GatewayStartError(RuntimeError):
 
 
 @dataclass
-class GatewayCore:
+class GatewayCore(ServiceCore):
     """One plant behind arbitration. Frames carry what the robot measures, nothing more."""
 
     spec: RobotSpec

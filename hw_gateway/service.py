@@ -16,7 +16,7 @@ import threading
 import time
 from typing import Any
 
-from bus.service import ServiceBase, install_stop_signals
+from bus import CoreService
 from hw_gateway.core import GatewayCore
 from hw_gateway.safety import Arbiter
 from hw_gateway.settings import GatewaySettings
@@ -26,150 +26,143 @@ from schemas.messages import (
     LatchedSpec,
     LengthCommand,
     Reply,
-    RuptureState,
+    ReplyCode,
     SensorFrame,
     SetOffsetRequest,
     SimEffectRequest,
     SimRepairRequest,
     SimRuptureRequest,
 )
+from schemas.robot import RobotSpec
 from schemas.robots import load_robot
 
 log = logging.getLogger("hw_gateway")
 
 
-class GatewayService(ServiceBase):
+class GatewayService(CoreService[GatewaySettings, GatewayCore]):
     name = "gateway"
+    settings_class = GatewaySettings
     spec_from_bus = False  # the gateway is where the spec comes from
+    follows = ("rupture",)  # for the status only: the rupture-state version it has seen
 
     def __init__(self, settings: GatewaySettings, **kw: Any) -> None:
         super().__init__(settings, **kw)
-        self.gs = settings
         spec = load_robot(settings.robot)
         self.set_spec(spec)
         plant = settings.backend.build(spec)
         arbiter = Arbiter.for_control(spec.control, settings.watchdog_timeout_s)
         source = "sim" if settings.backend.kind in ("sim", "mirror") else "hw"
-        self.core = GatewayCore(spec, plant, arbiter, source=source)  # type: ignore[arg-type]
+        # built before the session opens: the plant is configured from the settings alone
+        self.gw = GatewayCore(spec, plant, arbiter, source=source)  # type: ignore[arg-type]
+        self.core = self.gw
         self._answered = threading.Event()
         self.loop_error: str | None = None
 
     # --- setup ---------------------------------------------------------------------------------
-    def setup(self) -> None:
-        assert self.spec is not None
-        self.core.start()
+    def build_core(self, spec: RobotSpec) -> GatewayCore:
+        self.gw.start()
+        return self.gw
+
+    def bind(self) -> None:
         r = self.robot
-        self.spec_out = self.latched(keys.spec(r), LatchedSpec)
-        self.spec_out.put(LatchedSpec(spec=self.spec))
-        self.frames_out = self.publisher(keys.sensors(r), SensorFrame)
+        self.output(keys.spec(r), LatchedSpec, latched=True)
+        self.emit(LatchedSpec(spec=self.gw.spec))
+        self.output(keys.sensors(r), SensorFrame)
         self.subscribe(keys.command(r), LengthCommand, self.on_command)
-        # followed for the status only: the gateway reports the rupture-state version it has seen
-        self.subscribe_latched(keys.rupture(r), RuptureState, lambda _state: None)
         self.serve("authority", AuthorityRequest, self.on_authority)
         self.serve("set_offset", SetOffsetRequest, self.on_set_offset)
-        if self.core.sim_controls() is not None:
+        if self.gw.sim_controls() is not None:
             self.serve("sim_rupture", SimRuptureRequest, self.on_sim_rupture)
             self.serve("sim_repair", SimRepairRequest, self.on_sim_repair)
             self.serve("sim_effect", SimEffectRequest, self.on_sim_effect)
 
     def teardown(self) -> None:
-        self.core.stop()
+        self.gw.stop()
 
     def status_detail(self) -> dict[str, Any]:
         return {
-            **self.core.status(),
-            "lockstep": self.gs.lockstep,
-            "backend": self.gs.backend.kind,
+            **self.gw.status(),
+            "lockstep": self.settings.lockstep,
+            "backend": self.settings.backend.kind,
             "loop_error": self.loop_error,
         }
 
     # --- handlers (worker threads) -------------------------------------------------------------
     def on_command(self, cmd: LengthCommand) -> None:
-        d = self.core.on_command(cmd)
+        d = self.gw.on_command(cmd)
         if d.refused is not None:
             n = self.counters.reject(f"command:{d.refused.value}")
             if n <= 3 or n % 100 == 0:
                 log.warning("command from %s refused: %s (#%d)", cmd.source, d.refused.value, n)
-        elif self.core.answered():
+        elif self.gw.answered():
             self._answered.set()
 
     def on_authority(self, req: AuthorityRequest) -> Reply:
-        ok, holder = self.core.take_authority(req.source, req.take)
-        err = None if ok else f"authority is held by {holder}"
-        return Reply(ok=ok, error=err, detail={"holder": holder})
+        ok, holder = self.gw.take_authority(req.source, req.take)
+        if ok:
+            return Reply(ok=True, detail={"holder": holder})
+        return Reply.fail(ReplyCode.REFUSED, f"authority is held by {holder}", holder=holder)
 
     def on_set_offset(self, req: SetOffsetRequest) -> Reply:
-        return self._reply(self.core.set_offset(req.muscle, req.l_mm))
+        return self._reply(self.gw.set_offset(req.muscle, req.l_mm))
 
     def on_sim_rupture(self, req: SimRuptureRequest) -> Reply:
-        sim = self.core.sim_controls()
+        sim = self.gw.sim_controls()
         assert sim is not None
-        with self.core.lock:
+        with self.gw.lock:
             res = sim.inject_rupture(req.muscle, req.kind, offset_mm=req.offset_mm)
         log.info("sim: rupture (%s) of #%d: %s", req.kind, req.muscle, res.code.value)
-        return self._reply(res, t_s=self.core.t_s)
+        return self._reply(res, t_s=self.gw.t_s)
 
     def on_sim_repair(self, req: SimRepairRequest) -> Reply:
-        sim = self.core.sim_controls()
+        sim = self.gw.sim_controls()
         assert sim is not None
-        with self.core.lock:
+        with self.gw.lock:
             res = sim.repair(req.muscle)
-        return self._reply(res, t_s=self.core.t_s)
+        return self._reply(res, t_s=self.gw.t_s)
 
     def on_sim_effect(self, req: SimEffectRequest) -> Reply:
-        sim = self.core.sim_controls()
+        sim = self.gw.sim_controls()
         assert sim is not None
-        with self.core.lock:
+        with self.gw.lock:
             res = sim.set_effect(req.name, dict(req.params), enable=req.enable)
         return self._reply(res)
 
     @staticmethod
     def _reply(res: Any, **detail: Any) -> Reply:
-        return Reply(
-            ok=res.ok, error=None if res.ok else f"{res.code.value}: {res.reason}", detail=detail
-        )
+        if res.ok:
+            return Reply(ok=True, detail=detail)
+        return Reply.fail(ReplyCode.REFUSED, f"{res.code.value}: {res.reason}", **detail)
 
     # --- the loop ------------------------------------------------------------------------------
-    def run(self) -> int:
-        install_stop_signals(self.stop_event)
-        with self:
-            try:
-                self.loop()
-            except Exception as exc:
-                self.loop_error = repr(exc)
-                log.exception("gateway loop failed")
-                return 1
-        log.info("gateway stopped")
-        return 0
+    def serve_forever(self) -> None:
+        try:
+            self.loop()
+        except Exception as exc:
+            self.loop_error = repr(exc)
+            raise
 
     def loop(self, max_frames: int | None = None) -> None:
         """Publish, wait (answer or clock), step; until stopped or ``duration_s``/``max_frames``."""
-        period = self.core.plant.period_s
-        rate = self.gs.rate_hz or 1.0 / period
+        s = self.settings
+        period = self.gw.plant.period_s
+        rate = s.rate_hz or 1.0 / period
         next_tick = time.monotonic()
         n = 0
         while not self.stop_event.is_set():
             self._answered.clear()
-            self.frames_out.put(self.core.frame())
-            if self.gs.lockstep:
-                deadline = time.monotonic() + self.gs.step_timeout_s
+            self.emit(self.gw.frame())
+            if s.lockstep:
+                deadline = time.monotonic() + s.step_timeout_s
                 while not self._answered.wait(0.005):
                     if self.stop_event.is_set() or time.monotonic() >= deadline:
                         break
             else:
                 next_tick += 1.0 / rate
                 self.stop_event.wait(max(0.0, next_tick - time.monotonic()))
-            self.core.step()
+            self.gw.step()
             n += 1
             if max_frames is not None and n >= max_frames:
                 return
-            if self.gs.duration_s is not None and self.core.t_s >= self.gs.duration_s:
+            if s.duration_s is not None and self.gw.t_s >= s.duration_s:
                 return
-
-
-def main() -> int:
-    settings = GatewaySettings.load()
-    logging.basicConfig(
-        level=settings.log_level, format="%(asctime)s %(name)s %(levelname)s %(message)s"
-    )
-    return GatewayService(settings).run()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import enum
 from typing import Annotated, Any, ClassVar, Literal
 
 from pydantic import Field
@@ -43,17 +44,60 @@ class Status(BusMessage):
     detail: dict[str, Any] = Field(default_factory=dict)
 
 
+class ReplyCode(enum.StrEnum):
+    """Why a request was answered ``ok=False``: a caller acts on this, never on the text."""
+
+    OK = "ok"
+    NOT_FOUND = "not_found"  # nothing of the kind is there (no model, no snapshot, no state)
+    BUSY = "busy"  # the service is doing something that excludes this (a verification)
+    REFUSED = "refused"  # not allowed now (authority held by another, a plant refusing)
+    MALFORMED = "malformed"  # the request did not decode or does not fit the robot
+    NO_DATA = "no_data"  # no fresh data to act on
+    FAILED = "failed"  # the handler raised, or a call it depends on failed
+
+
 class Reply(BusMessage):
-    """Generic answer of a request: ``ok`` or an ``error`` saying why not."""
+    """Generic answer of a request: ``ok``, or a ``code`` and an ``error`` saying why not.
+
+    ``code`` defaults from ``ok`` (OK, else FAILED), so a reply without one still reads."""
 
     SCHEMA: ClassVar[str] = "rmae.Reply"
     ok: bool
+    code: Annotated[ReplyCode, Field(strict=False)] | None = None
     error: Text | None = None
     detail: dict[str, Any] = Field(default_factory=dict)
 
+    def model_post_init(self, context: Any, /) -> None:
+        if self.code is None:
+            object.__setattr__(self, "code", ReplyCode.OK if self.ok else ReplyCode.FAILED)
+        elif (self.code is ReplyCode.OK) != self.ok:
+            raise ValueError(f"code {self.code.value} contradicts ok={self.ok}")
+
+    @classmethod
+    def fail(cls, code: ReplyCode, error: str, **detail: Any) -> Reply:
+        return cls(ok=False, code=code, error=error, detail=detail)
+
+
+class LatestModelRequest(BusMessage):
+    """Ask the model-store for the latest model it keeps (a learner starting without one)."""
+
+    SCHEMA: ClassVar[str] = "rmae.LatestModelRequest"
+
+
+class KeptRuptureRequest(BusMessage):
+    """Ask the model-store for the rupture state it keeps (a verifier starting anew)."""
+
+    SCHEMA: ClassVar[str] = "rmae.KeptRuptureRequest"
+
+
+class SnapshotListRequest(BusMessage):
+    """Ask the model-store for its snapshots."""
+
+    SCHEMA: ClassVar[str] = "rmae.SnapshotListRequest"
+
 
 class SnapshotRequest(BusMessage):
-    """Ask the model-store to snapshot the current model."""
+    """Ask the model-store to snapshot the current model, saying why."""
 
     SCHEMA: ClassVar[str] = "rmae.SnapshotRequest"
     reason: Text = "manual"

@@ -2,6 +2,6 @@
 
 import sys
 
-from services.controller.service import main
+from services.controller.service import ControllerService
 
-sys.exit(main())
+sys.exit(ControllerService.main())

@@ -12,11 +12,12 @@ stay reproducible. Without a target the controller holds the robot's nominal pos
 from __future__ import annotations
 
 import bisect
-from collections import Counter
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
+from bus.core import ServiceCore
 from rmae.controller import Controller
 from rmae.model import RmaeModel
 from rmae.params import ControlParams
@@ -27,14 +28,12 @@ from schemas.robot import RobotSpec
 
 
 @dataclass
-class ControllerCore:
+class ControllerCore(ServiceCore):
     spec: RobotSpec
     use_rupture: bool = True  # False runs the paper's "controller w/o r"
     params: ControlParams = field(default_factory=ControlParams)
     controller: Controller | None = None
-    model_version: int | None = None
     r: np.ndarray | None = None
-    rupture_version: int | None = None
     targets: list[tuple[int, int, np.ndarray, np.ndarray | None]] = field(default_factory=list)
     tau_cache: dict[tuple[float, ...], np.ndarray] = field(default_factory=dict)
     move_s: float = 2.0
@@ -44,25 +43,16 @@ class ControllerCore:
     plan: tuple[np.ndarray, np.ndarray, int] | None = None  # l_from, l_to, t_start_ns
     last_cmd_mm: np.ndarray | None = None
     solves: int = 0
-    ignored: Counter[str] = field(default_factory=Counter)
 
-    def on_model(self, model: RmaeModel) -> bool:
-        if self.model_version is not None and model.version <= self.model_version:
-            self.ignored["stale_model"] += 1
-            return False
+    def apply_model(self, model: RmaeModel) -> None:
         if self.controller is None:
             self.controller = Controller.from_spec(model, self.spec, params=self.params)
         else:
             self.controller.set_model(model)
         if self.r is not None:
             self.controller.set_rupture(self.r)
-        self.model_version = model.version
-        return True
 
-    def on_rupture(self, state: RuptureState) -> bool:
-        if self.rupture_version is not None and state.version <= self.rupture_version:
-            return False
-        self.rupture_version = state.version
+    def apply_rupture(self, old: RuptureState | None, state: RuptureState) -> None:
         r = np.asarray(state.r if self.use_rupture else [1] * self.spec.M, dtype=np.float32)
         changed = self.r is None or not np.array_equal(r, self.r)
         self.r = r
@@ -70,7 +60,6 @@ class ControllerCore:
             self.controller.set_rupture(self.r)
         if changed:
             self.solved_for = None  # re-solve with the new r on the next frame
-        return True
 
     def on_target(self, target: JointTarget) -> None:
         tau = None if target.tau_ref_nm is None else np.asarray(target.tau_ref_nm)
@@ -103,6 +92,16 @@ class ControllerCore:
         if self.geo is None:
             self.geo = GeometricModel(self.spec)
         return self.geo
+
+    def detail(self) -> dict[str, Any]:
+        return {
+            "solves": self.solves,
+            "use_rupture": self.use_rupture,
+            "tension_bound": self.params.tension_bound,
+            **dict(self.ignored),
+            "core_model_version": self.model_version,
+            "core_rupture_version": self.rupture_version,
+        }
 
     def on_frame(self, frame: SensorFrame) -> LengthCommand | None:
         if self.controller is None:

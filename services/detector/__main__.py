@@ -2,6 +2,6 @@
 
 import sys
 
-from services.detector.service import main
+from services.detector.service import DetectorService
 
-sys.exit(main())
+sys.exit(DetectorService.main())

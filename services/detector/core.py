@@ -12,9 +12,11 @@ from __future__ import annotations
 import logging
 from collections import Counter
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
+from bus.core import ServiceCore
 from rmae.detector import AnomalyDetector
 from rmae.model import RmaeModel
 from rmae.online import OnlineLearner
@@ -33,35 +35,30 @@ def sample_rule(model: RmaeModel, params: OnlineParams) -> OnlineLearner:
 
 
 @dataclass
-class DetectorCore:
+class DetectorCore(ServiceCore):
     spec: RobotSpec
     params: DetectParams = field(default_factory=DetectParams)
     online: OnlineParams = field(default_factory=OnlineParams)
     verify_timeout_s: float = 15.0
     detector: AnomalyDetector | None = None
     rule: OnlineLearner | None = None
-    model_version: int | None = None
-    state: RuptureState | None = None
     flagged_at_s: float | None = None
     counts: Counter[str] = field(default_factory=Counter)
 
-    def on_model(self, model: RmaeModel) -> bool:
-        if self.model_version is not None and model.version <= self.model_version:
-            return False
-        r = None if self.state is None else self.state.r
+    @property
+    def state(self) -> RuptureState | None:
+        return self.rupture
+
+    def apply_model(self, model: RmaeModel) -> None:
+        r = None if self.rupture is None else self.rupture.r
         if self.detector is None:
             self.detector = AnomalyDetector(model, self.params, r=r)
             self.rule = sample_rule(model, self.online)
         else:
             self.detector.set_model(model)
-        self.model_version = model.version
-        return True
 
-    def on_rupture(self, state: RuptureState) -> bool:
-        if self.state is not None and state.version <= self.state.version:
-            return False
-        changed = robot_changed(self.state, state)
-        self.state = state
+    def apply_rupture(self, old: RuptureState | None, state: RuptureState) -> None:
+        changed = robot_changed(old, state)
         if self.detector is not None:
             if changed:
                 self.detector.reset()
@@ -71,7 +68,6 @@ class DetectorCore:
             self.detector.set_rupture(np.asarray(state.r, dtype=np.float32))
             self._resume()
         self.flagged_at_s = None
-        return True
 
     def _resume(self) -> None:
         assert self.detector is not None and self.rule is not None
@@ -112,7 +108,7 @@ class DetectorCore:
             threshold=self.params.c_thre,
         )
 
-    def detail(self) -> dict[str, object]:
+    def detail(self) -> dict[str, Any]:
         det = self.detector
         return {
             "ready": bool(det is not None and det.ready),

@@ -2,21 +2,14 @@
 
 from __future__ import annotations
 
-import logging
-import threading
-from typing import Any
-
 from pydantic import Field
 
-from bus import ServiceBase, ServiceSettings, service_config
-from bus.model_codec import SPEC_WAIT_S, follow, wait_spec
-from bus.shell import CoreShell
+from bus import CoreService, ServiceSettings, service_config
 from rmae.params import DetectParams
 from schemas import keys
 from schemas.messages import AnomalyReport, SensorFrame
+from schemas.robot import RobotSpec
 from services.detector.core import DetectorCore
-
-log = logging.getLogger("services.detector")
 
 
 class DetectorSettings(ServiceSettings):
@@ -27,31 +20,17 @@ class DetectorSettings(ServiceSettings):
     verify_timeout_s: float = Field(15.0, gt=0.0, description="resume without a verdict [s]")
 
 
-class DetectorService(CoreShell, ServiceBase):
+class DetectorService(CoreService[DetectorSettings, DetectorCore]):
     name = "detector"
+    settings_class = DetectorSettings
+    follows = ("model", "rupture")
 
-    def __init__(self, settings: DetectorSettings, **kw: Any) -> None:
-        super().__init__(settings, **kw)
-        self.ds = settings
-        self.lock = threading.Lock()
-        self.core: DetectorCore | None = None
-
-    def setup(self) -> None:
-        s = self.ds
+    def build_core(self, spec: RobotSpec) -> DetectorCore:
+        s = self.settings
         params = DetectParams(n_data=s.n_data, c_thre=s.c_thre, min_samples=s.min_samples)
-        self.core = DetectorCore(
-            wait_spec(self, SPEC_WAIT_S), params, verify_timeout_s=s.verify_timeout_s
-        )
-        self.out = self.publisher(keys.anomaly(self.robot), AnomalyReport)
-        follow(self, self.on_model, self.on_rupture)
+        return DetectorCore(spec, params, verify_timeout_s=s.verify_timeout_s)
+
+    def bind(self) -> None:
+        self.output(keys.anomaly(self.robot), AnomalyReport)
         # every frame counts (samples, a rupture's first frames): a deep queue, not the latest only
-        self.subscribe(keys.sensors(self.robot), SensorFrame, self.on_frame, capacity=512)
-
-    def status_detail(self) -> dict[str, Any]:
-        return {} if self.core is None else self.core.detail()
-
-
-def main() -> int:
-    settings = DetectorSettings.load()
-    logging.basicConfig(level=settings.log_level, format="%(asctime)s %(name)s %(message)s")
-    return DetectorService(settings).run()
+        self.feed(keys.sensors(self.robot), SensorFrame, "on_frame", capacity=512)

@@ -2,6 +2,6 @@
 
 import sys
 
-from services.estimator.service import main
+from services.estimator.service import EstimatorService
 
-sys.exit(main())
+sys.exit(EstimatorService.main())

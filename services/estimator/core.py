@@ -6,12 +6,12 @@ rupture state replaces the estimator's state; a stale version is ignored.
 
 from __future__ import annotations
 
-from collections import Counter
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
+from bus.core import ServiceCore
 from rmae.estimator import Estimator
 from rmae.model import RmaeModel
 from rmae.params import EstimateParams
@@ -22,36 +22,27 @@ Method = Literal["plain", "A", "A_prime"]
 
 
 @dataclass
-class EstimatorCore:
+class EstimatorCore(ServiceCore):
     spec: RobotSpec
     method: Method = "A_prime"
     params: EstimateParams = field(default_factory=EstimateParams)
     estimator: Estimator | None = None
-    model_version: int | None = None
     r: np.ndarray | None = None
-    rupture_version: int | None = None
-    ignored: Counter[str] = field(default_factory=Counter)
 
-    def on_model(self, model: RmaeModel) -> bool:
-        if self.model_version is not None and model.version <= self.model_version:
-            self.ignored["stale_model"] += 1
-            return False
+    def apply_model(self, model: RmaeModel) -> None:
         if self.estimator is None:
             self.estimator = Estimator(model, self.method, r=self.r, params=self.params)
         else:
             self.estimator.set_model(model)
-        self.model_version = model.version
-        return True
 
-    def on_rupture(self, state: RuptureState) -> bool:
-        if self.rupture_version is not None and state.version <= self.rupture_version:
-            return False
-        self.rupture_version = state.version
+    def apply_rupture(self, old: RuptureState | None, state: RuptureState) -> None:
         self.r = np.asarray(state.r, dtype=np.float32)
         if self.estimator is not None:
             self.estimator.set_rupture(self.r)
             self.estimator.reset()
-        return True
+
+    def detail(self) -> dict[str, Any]:
+        return {"method": self.method, "a_prime_start": self.params.a_prime_start, **self.ignored}
 
     def on_frame(self, frame: SensorFrame) -> Estimate | None:
         if self.estimator is None:

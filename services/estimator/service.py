@@ -2,21 +2,16 @@
 
 from __future__ import annotations
 
-import logging
-import threading
-from typing import Any, Literal
+from typing import Literal
 
 from pydantic import Field
 
-from bus import ServiceBase, ServiceSettings, service_config
-from bus.model_codec import SPEC_WAIT_S, follow, wait_spec
-from bus.shell import CoreShell
+from bus import CoreService, ServiceSettings, service_config
 from rmae.params import EstimateParams
 from schemas import keys
 from schemas.messages import Estimate, SensorFrame
+from schemas.robot import RobotSpec
 from services.estimator.core import EstimatorCore
-
-log = logging.getLogger("services.estimator")
 
 
 class EstimatorSettings(ServiceSettings):
@@ -29,33 +24,15 @@ class EstimatorSettings(ServiceSettings):
     )
 
 
-class EstimatorService(CoreShell, ServiceBase):
+class EstimatorService(CoreService[EstimatorSettings, EstimatorCore]):
     name = "estimator"
+    settings_class = EstimatorSettings
+    follows = ("model", "rupture")
 
-    def __init__(self, settings: EstimatorSettings, **kw: Any) -> None:
-        super().__init__(settings, **kw)
-        self.es = settings
-        self.lock = threading.Lock()
-        self.core: EstimatorCore | None = None
+    def build_core(self, spec: RobotSpec) -> EstimatorCore:
+        params = EstimateParams(a_prime_start=self.settings.a_prime_start)
+        return EstimatorCore(spec, method=self.settings.method, params=params)
 
-    def setup(self) -> None:
-        self.core = EstimatorCore(
-            wait_spec(self, SPEC_WAIT_S),
-            method=self.es.method,
-            params=EstimateParams(a_prime_start=self.es.a_prime_start),
-        )
-        self.out = self.publisher(keys.estimate(self.robot), Estimate)
-        follow(self, self.on_model, self.on_rupture)
-        self.subscribe(keys.sensors(self.robot), SensorFrame, self.on_frame, capacity=8)
-
-    def status_detail(self) -> dict[str, Any]:
-        c = self.core
-        if c is None:
-            return {}
-        return {"method": c.method, "a_prime_start": c.params.a_prime_start, **dict(c.ignored)}
-
-
-def main() -> int:
-    settings = EstimatorSettings.load()
-    logging.basicConfig(level=settings.log_level, format="%(asctime)s %(name)s %(message)s")
-    return EstimatorService(settings).run()
+    def bind(self) -> None:
+        self.output(keys.estimate(self.robot), Estimate)
+        self.feed(keys.sensors(self.robot), SensorFrame, "on_frame", capacity=8)

@@ -2,6 +2,6 @@
 
 import sys
 
-from services.learner.service import main
+from services.learner.service import LearnerService
 
-sys.exit(main())
+sys.exit(LearnerService.main())

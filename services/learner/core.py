@@ -20,27 +20,42 @@ import time
 from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any, Literal
 
 import numpy as np
 
+from bus.core import ServiceCore
+from bus.model_codec import decode_model, encode_model
 from rmae.detector import over_gate
 from rmae.model import RmaeModel
 from rmae.online import OnlineLearner
-from rmae.params import DetectParams, OnlineParams
+from rmae.params import DetectParams, InitParams, OnlineParams
+from rmae.training import train_initial
+from robot.geometry import GeometricModel
 from robot.rupture import robot_changed
-from schemas.messages import AnomalyReport, JointTarget, RuptureState, SensorFrame
+from schemas._base import BusMessage
+from schemas.messages import (
+    AnomalyReport,
+    JointTarget,
+    ModelUpdate,
+    Reply,
+    RuptureState,
+    SensorFrame,
+)
 from schemas.robot import RobotSpec
 
 log = logging.getLogger("services.learner")
 
 
+Origin = Literal["initial", "online", "restored"]
+
+
 @dataclass
-class LearnerCore:
+class LearnerCore(ServiceCore):
     spec: RobotSpec
     params: OnlineParams = field(default_factory=OnlineParams)
     verify_timeout_s: float = 15.0
     learner: OnlineLearner | None = None
-    state: RuptureState | None = None
     paused_at_s: float | None = None
     counts: Counter[str] = field(default_factory=Counter)
     last_loss: float | None = None
@@ -58,15 +73,78 @@ class LearnerCore:
     over_gate: deque[int] = field(default_factory=lambda: deque(maxlen=256))  # recent such frames
     checked_seq: int = -1  # the latest frame the detector reported clean
 
+    phase: Literal["starting", "training", "online"] = "starting"
+    progress: dict[str, Any] = field(default_factory=dict)
+
     @property
     def model(self) -> RmaeModel | None:
         return None if self.learner is None else self.learner.model
+
+    @property
+    def state(self) -> RuptureState | None:
+        return self.rupture
+
+    # --- the first model ---------------------------------------------------------------------
+    def train_initial(self, params: InitParams, seed: int = 0) -> RmaeModel:
+        """The initial model, trained from the geometric model (progress in ``progress``), as
+        version 1, to ``install``. Slow (minutes): the shell runs it off the bus threads and
+        without its lock; it touches nothing but ``phase`` and ``progress``."""
+        self.phase = "training"
+        t0 = time.monotonic()
+
+        def progress(epoch: int, epochs: int, train: float, test: float) -> None:
+            self.progress = {
+                "epoch": epoch,
+                "epochs": epochs,
+                "train_loss": train,
+                "test_loss": test,
+                "elapsed_s": round(time.monotonic() - t0, 2),
+            }
+
+        spec = self.spec
+        model, report = train_initial(
+            spec.name,
+            spec.D,
+            spec.M,
+            GeometricModel(spec).sample,
+            params,
+            seed=seed,
+            progress=progress,
+            show_bar=False,
+        )
+        self.progress["errors"] = report.errors
+        log.info("initial model trained in %.1f s: %s", time.monotonic() - t0, report.errors)
+        model.version = 1
+        return model
+
+    def install(
+        self, model: RmaeModel, origin: Origin, t_ns: int, version: int | None = None
+    ) -> ModelUpdate:
+        """Make ``model`` the current one (trained, kept by the model-store or restored) and
+        answer the update to publish."""
+        self.set_model(model, version)
+        self.phase = "online"
+        self.model_version = model.version
+        return encode_model(model, t_ns, origin)
+
+    def on_load_model(self, update: ModelUpdate) -> list[BusMessage]:
+        """A restored snapshot becomes the current model under the next version: the reply,
+        then the update to publish."""
+        model = decode_model(update, self.spec)
+        current = self.model.version if self.model is not None else 0
+        published = self.install(model, "restored", update.t_ns, max(current, update.version) + 1)
+        return [Reply(ok=True, detail={"model_version": published.version}), published]
+
+    def _update(self, t_ns: int) -> ModelUpdate:
+        assert self.model is not None
+        self.model_version = self.model.version
+        return encode_model(self.model, t_ns, "online")
 
     def set_model(self, model: RmaeModel, version: int | None = None) -> RmaeModel:
         """Start from ``model`` (trained, loaded or restored); ``version`` overrides its own."""
         if version is not None:
             model.version = version
-        r = None if self.state is None else self.state.r
+        r = None if self.rupture is None else self.rupture.r
         if self.learner is None:
             self.learner = OnlineLearner(model, self.params, r=r)
         else:
@@ -75,15 +153,18 @@ class LearnerCore:
                 self.learner.set_rupture(np.asarray(r, dtype=np.float32))
         return model
 
-    def on_anomaly(self, report: AnomalyReport) -> bool:
+    def on_anomaly(self, report: AnomalyReport) -> ModelUpdate | None:
         """A flag pauses learning and drops the waiting samples; a clean report stores those up
-        to its frame. Reports come in frame order, so a clean one vouches for earlier frames."""
+        to its frame. Reports come in frame order, so a clean one vouches for earlier frames.
+        Answers the updated model when a stored sample updated it."""
         if not report.flagged:
             if self._over_gate(report):
                 self._drop_own_frame(report.answers_seq)
             # assigned, not maxed: after a gateway restart the frame count starts anew
             self.checked_seq = report.answers_seq
-            return self._commit(lambda seq, _since: seq <= report.answers_seq, "samples")
+            if self._commit(lambda seq, _since: seq <= report.answers_seq, "samples"):
+                return self._update(report.t_ns)
+            return None
         if self.pending:
             self.counts["samples_dropped"] += len(self.pending)
             self.pending.clear()
@@ -92,11 +173,11 @@ class LearnerCore:
             self.paused_at_s = report.t_ns * 1e-9
             self.counts["pauses"] += 1
             log.info("anomaly on %s: online learning paused", report.flagged)
-        return False
+        return None
 
     def _over_gate(self, report: AnomalyReport) -> bool:
         """An intact muscle's d_j over the gate (a ruptured one's d is not about this robot)."""
-        r = self.state.r if self.state is not None else [1] * len(report.d)
+        r = self.rupture.r if self.rupture is not None else [1] * len(report.d)
         return over_gate(report.d, r, report.threshold, self.gate_frac)
 
     def _drop_own_frame(self, seq: int) -> None:
@@ -130,11 +211,8 @@ class LearnerCore:
             self.last_loss = res.loss
         return res.updated
 
-    def on_rupture(self, state: RuptureState) -> bool:
-        if self.state is not None and state.version <= self.state.version:
-            return False
-        changed = robot_changed(self.state, state)
-        self.state = state
+    def apply_rupture(self, old: RuptureState | None, state: RuptureState) -> None:
+        changed = robot_changed(old, state)
         if self.learner is not None:
             if changed:
                 self.learner.reset()
@@ -143,7 +221,6 @@ class LearnerCore:
             self.learner.set_rupture(np.asarray(state.r, dtype=np.float32))
             self.learner.resume()
         self.paused_at_s = None
-        return True
 
     def on_target(self, target: JointTarget) -> None:
         self.target_modes.append((target.t_ns, target.source != "evaluation"))
@@ -158,7 +235,12 @@ class LearnerCore:
             allowed = ok
         return allowed
 
-    def on_frame(self, frame: SensorFrame) -> bool:
+    def on_frame(self, frame: SensorFrame) -> ModelUpdate | None:
+        """Select a sample from ``frame`` and store the waiting samples that are checked (or
+        waited too long); answers the updated model when that updated it."""
+        return self._update(frame.t_ns) if self._learn(frame) else None
+
+    def _learn(self, frame: SensorFrame) -> bool:
         lrn = self.learner
         if lrn is None or frame.theta_rad is None:
             return False
@@ -197,9 +279,11 @@ class LearnerCore:
             updated |= self._commit(lambda _seq, since: since < stale, "samples_unchecked")
         return updated
 
-    def detail(self) -> dict[str, object]:
+    def detail(self) -> dict[str, Any]:
         lrn = self.learner
         return {
+            "phase": self.phase,
+            "progress": self.progress,
             "paused": bool(lrn is not None and lrn.paused),
             "n_samples": 0 if lrn is None else lrn.n_samples,
             "samples_waiting": len(self.pending),

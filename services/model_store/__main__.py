@@ -2,6 +2,6 @@
 
 import sys
 
-from services.model_store.service import main
+from services.model_store.service import ModelStoreService
 
-sys.exit(main())
+sys.exit(ModelStoreService.main())

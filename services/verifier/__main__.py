@@ -2,6 +2,6 @@
 
 import sys
 
-from services.verifier.service import main
+from services.verifier.service import VerifierService
 
-sys.exit(main())
+sys.exit(VerifierService.main())

@@ -1,9 +1,11 @@
 """The verifier's core: from an anomaly to a new rupture state, one sensor frame at a time.
 
-It turns the rupture protocol into actions for its shell to carry out: take authority at the
-gateway, send the pull-test commands (the other muscles keep the command they had), ask the gateway
-to re-initialise a length origin for (b), publish the new latched rupture state, hand authority
-back. The pull test itself and the L_verify re-initialisation are rmae.verifier's.
+It turns the rupture protocol into messages for its shell to send: ``AuthorityRequest``s to take
+authority at the gateway and hand it back, the pull test's ``LengthCommand``s (the other muscles
+keep the command they had), a ``SetOffsetRequest`` to re-initialise a length origin for (b), and
+the new latched ``RuptureState``. The gateway's replies come back through ``on_authority_reply``
+and ``on_offset_reply``. The pull test itself and the L_verify re-initialisation are
+rmae.verifier's.
 
 A persisting alarm (beyond the paper): one corrupted muscle drags the reconstruction of its
 synergists along, so the detector may flag a working muscle first (elbow1, #2 cut: d ≈ (31, 23, 6)
@@ -31,33 +33,43 @@ from typing import Any, Literal
 
 import numpy as np
 
+from bus.core import ServiceCore
 from rmae.model import RmaeModel
 from rmae.params import VerifyParams
 from rmae.verifier import PullTest, Verdict, reinit_length, verification_order
-from schemas.messages import AnomalyReport, LengthCommand, RuptureState, SensorFrame
+from schemas._base import BusMessage
+from schemas.messages import (
+    AnomalyReport,
+    AuthorityRequest,
+    LengthCommand,
+    Reply,
+    RuptureState,
+    SensorFrame,
+    SetOffsetRequest,
+)
 from schemas.robot import RobotSpec
 
 log = logging.getLogger("services.verifier")
 
 
-@dataclass(frozen=True)
-class Action:
-    """A bus step for the shell: ``take``/``release`` authority, ``offset``, ``publish``."""
+Step = AuthorityRequest | SetOffsetRequest | RuptureState | LengthCommand
+TAKE = AuthorityRequest(source="verifier", take=True)
+RELEASE = AuthorityRequest(source="verifier", take=False)
 
-    kind: Literal["take", "release", "offset", "publish"]
-    muscle: int | None = None
-    l_mm: float | None = None
-    state: RuptureState | None = None
+
+def step_kind(msg: BusMessage) -> str:
+    """What a step of the protocol is: take, release, offset, publish or command."""
+    if isinstance(msg, AuthorityRequest):
+        return "take" if msg.take else "release"
+    if isinstance(msg, SetOffsetRequest):
+        return "offset"
+    if isinstance(msg, RuptureState):
+        return "publish"
+    return "command"
 
 
 @dataclass
-class Outcome:
-    command: LengthCommand | None = None
-    actions: list[Action] = field(default_factory=list)
-
-
-@dataclass
-class VerifierCore:
+class VerifierCore(ServiceCore):
     spec: RobotSpec
     params: VerifyParams
     state: RuptureState
@@ -78,6 +90,8 @@ class VerifierCore:
     hold_reason: str | None = None
     seq_out: int = 0
     counts: Counter[str] = field(default_factory=Counter)
+    events: list[dict[str, Any]] = field(default_factory=list)  # the protocol's steps, recent
+    t_ns: int = 0  # plant time of the latest frame (or, while none are followed, report)
 
     @classmethod
     def for_spec(cls, spec: RobotSpec, **overrides: object) -> VerifierCore:
@@ -89,9 +103,21 @@ class VerifierCore:
     def busy(self) -> bool:
         return self.phase != "idle"
 
+    @property
+    def rupture_version(self) -> int | None:
+        return self.state.version  # the verifier writes the rupture state: its own is current
+
+    def apply_model(self, model: RmaeModel) -> None:
+        self.model = model
+
+    def event(self, event: str, **detail: Any) -> None:
+        """A step of the protocol, kept for the status (plant time of the latest frame)."""
+        self.events.append({"t_ns": self.t_ns, "event": event, "detail": detail})
+        del self.events[:-50]
+
     # --- inputs ------------------------------------------------------------------------------
-    def on_rupture(self, state: RuptureState) -> bool:
-        """Adopt a newer latched state (after a restart, or a restore by the model-store)."""
+    def adopt(self, state: RuptureState) -> bool:
+        """Adopt a newer state kept by the model-store (after a restart)."""
         if state.version <= self.state.version or self.busy:
             return False
         self.state = state
@@ -101,7 +127,8 @@ class VerifierCore:
         if cmd.source == "controller":
             self.last_l_ref_mm = np.asarray(cmd.l_ref_mm, dtype=float)
 
-    def on_anomaly(self, report: AnomalyReport, t_s: float) -> list[Action]:
+    def on_anomaly(self, report: AnomalyReport, t_s: float | None = None) -> list[Step]:
+        t_s = report.t_ns * 1e-9 if t_s is None else t_s
         if not report.flagged or self.busy:
             return []
         if self.hold_reason is not None:
@@ -133,7 +160,7 @@ class VerifierCore:
 
     def start(
         self, muscles: list[int], reason: str, backups: tuple[int, ...] | list[int] = ()
-    ) -> list[Action]:
+    ) -> list[Step]:
         if self.busy:
             return []
         self.queue, self.verdicts, self.offsets, self.reason = list(muscles), {}, {}, reason
@@ -142,7 +169,21 @@ class VerifierCore:
         self.phase = "acquiring"
         self.counts["verifications"] += 1
         log.info("verifying muscles %s (%s)", muscles, reason)
-        return [Action("take")]
+        return [TAKE]
+
+    def on_authority_reply(self, req: AuthorityRequest, reply: Reply) -> None:
+        if req.take:
+            self.authority_granted(reply.ok)
+        self.event(
+            "authority_taken" if req.take else "authority_released",
+            ok=reply.ok,
+            holder=reply.detail.get("holder"),
+        )
+
+    def on_offset_reply(self, req: SetOffsetRequest, reply: Reply) -> None:
+        self.event("offset_reinitialised", muscle=req.muscle, l_mm=round(req.l_mm, 2), ok=reply.ok)
+        if not reply.ok:
+            log.error("offset re-initialisation of #%d refused: %s", req.muscle, reply.error)
 
     def authority_granted(self, granted: bool) -> None:
         if self.phase != "acquiring":
@@ -165,9 +206,11 @@ class VerifierCore:
         return True
 
     # --- per frame ---------------------------------------------------------------------------
-    def on_frame(self, frame: SensorFrame) -> Outcome:
+    def on_frame(self, frame: SensorFrame) -> list[Step]:
+        """The pull test's command for this frame, after any conclusion it reached."""
+        self.t_ns = frame.t_ns
         if self.phase != "testing":
-            return Outcome()
+            return []
         f = np.asarray(frame.tension_n, dtype=float)
         l = np.asarray(frame.length_mm, dtype=float)
         if self.hold_mm is None:
@@ -177,24 +220,25 @@ class VerifierCore:
             i = self.spec.muscle_index(number)
             self.test = PullTest(i, float(self.hold_mm[i]), self.params)
         step = self.test.step(f, l)
-        out = Outcome()
-        if step.verdict is not None:
-            out.actions += self._conclude(step.verdict, frame)
+        concluded = [] if step.verdict is None else self._conclude(step.verdict, frame)
+        out: list[Step] = []
         if self.phase == "testing":
             l_ref = self.hold_mm.copy()
             if self.test is not None and step.l_ref_mm is not None and step.verdict is None:
                 l_ref[self.test.i] = step.l_ref_mm
             self.seq_out += 1
-            out.command = LengthCommand(
-                seq=self.seq_out,
-                answers_seq=frame.seq,
-                t_ns=frame.t_ns,
-                l_ref_mm=[float(x) for x in l_ref],
-                source="verifier",
+            out.append(
+                LengthCommand(
+                    seq=self.seq_out,
+                    answers_seq=frame.seq,
+                    t_ns=frame.t_ns,
+                    l_ref_mm=[float(x) for x in l_ref],
+                    source="verifier",
+                )
             )
-        return out
+        return out + concluded
 
-    def _conclude(self, verdict: Verdict, frame: SensorFrame) -> list[Action]:
+    def _conclude(self, verdict: Verdict, frame: SensorFrame) -> list[Step]:
         assert self.test is not None
         number = self.queue.pop(0)
         i = self.test.i
@@ -210,11 +254,11 @@ class VerifierCore:
             verdict.value,
             self.test.wait_frames,
         )
-        actions: list[Action] = []
+        actions: list[Step] = []
         if verdict is Verdict.OFFSET:
             l_est = self._reinit(i, frame)
             self.offsets[number] = l_est - float(frame.length_mm[i])  # the correction applied
-            actions.append(Action("offset", muscle=number, l_mm=l_est))
+            actions.append(SetOffsetRequest(muscle=number, l_mm=l_est))
             assert self.hold_mm is not None
             self.hold_mm[i] = l_est  # hold the muscle where its new origin says it is
         self.test = None
@@ -222,7 +266,7 @@ class VerifierCore:
             # a break explains the alarm: the backups were dragged along by it
             self.queue = [n for n in self.queue if n not in self.backups]
         if not self.queue:
-            actions += [Action("publish", state=self._new_state(frame.t_ns)), Action("release")]
+            actions += [self._new_state(frame.t_ns), RELEASE]
             self.phase, self.hold_mm = "idle", None
         return actions
 

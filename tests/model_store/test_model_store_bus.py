@@ -4,7 +4,14 @@ from __future__ import annotations
 
 from bus import request
 from schemas import keys
-from schemas.messages import ModelUpdate, RuptureState, SnapshotList, SnapshotRequest
+from schemas.messages import (
+    KeptRuptureRequest,
+    LatestModelRequest,
+    ModelUpdate,
+    RuptureState,
+    SnapshotList,
+    SnapshotListRequest,
+)
 from schemas.robots import load_robot
 from services.model_store.service import ModelStoreService, ModelStoreSettings
 from tests.system.busutil import (
@@ -38,9 +45,7 @@ def test_keeps_models_snapshots_on_rupture_and_survives_a_restart(tmp_path):
             )
             put(session, keys.rupture("elbow1"), rupture(SPEC, 1, broken=2))
             assert wait(lambda: svc.snapshots_taken == 1, 20.0)  # a snapshot is a write + fsync
-            snaps = request(
-                session, k("list"), SnapshotRequest(reason="list"), SnapshotList, timeout_s=10.0
-            )
+            snaps = request(session, k("list"), SnapshotListRequest(), SnapshotList, timeout_s=10.0)
             assert [s.r for s in snaps.snapshots] == [[1, 0, 1]]
             assert snaps.snapshots[0].model_version == 2
         with running(_svc(ep, tmp_path)):
@@ -49,7 +54,9 @@ def test_keeps_models_snapshots_on_rupture_and_survives_a_restart(tmp_path):
             assert wait(
                 lambda: (
                     got.append(
-                        request(session, k("latest"), SnapshotRequest(), ModelUpdate, timeout_s=0.5)
+                        request(
+                            session, k("latest"), LatestModelRequest(), ModelUpdate, timeout_s=0.5
+                        )
                     )
                     or got
                 ),
@@ -57,5 +64,7 @@ def test_keeps_models_snapshots_on_rupture_and_survives_a_restart(tmp_path):
             )
             latest = got[0]
             assert latest.version == 2 and latest == sent
-            kept = request(session, k("rupture"), SnapshotRequest(), RuptureState, timeout_s=10.0)
+            kept = request(
+                session, k("rupture"), KeptRuptureRequest(), RuptureState, timeout_s=10.0
+            )
             assert kept.version == 1 and kept.states[1] == "a"

@@ -6,15 +6,25 @@ import json
 import math
 import threading
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import msgpack
 import numpy as np
 import zenoh
 
-from bus import RequestError, ServiceBase, build_config, request
+from bus import (
+    CoreService,
+    RequestError,
+    ServiceBase,
+    ServiceCore,
+    ServiceSettings,
+    build_config,
+    request,
+)
 from schemas import codec, keys
 from schemas import messages as m
+from schemas.robot import RobotSpec
 
 
 class Probe(ServiceBase):
@@ -165,17 +175,38 @@ class Holder(ServiceBase):
         self.rupture = self.latched(keys.rupture(self.robot), m.RuptureState)
 
 
-class Follower(ServiceBase):
-    name = "follower"
+@dataclass
+class FollowerCore(ServiceCore):
+    seen: list[int] = field(default_factory=list)
+    arrived: threading.Event = field(default_factory=threading.Event)
 
-    def setup(self) -> None:
-        self.seen: list[int] = []
-        self.arrived = threading.Event()
-        self.subscribe_latched(keys.rupture(self.robot), m.RuptureState, self.on_rupture)
-
-    def on_rupture(self, msg: m.RuptureState) -> None:
-        self.seen.append(msg.version)
+    def apply_rupture(self, old: m.RuptureState | None, new: m.RuptureState) -> None:
+        self.seen.append(new.version)
         self.arrived.set()
+
+
+class Follower(CoreService[ServiceSettings, FollowerCore]):
+    """A service on the core/shell contract that follows the latched rupture state."""
+
+    name = "follower"
+    follows = ("rupture",)
+
+    def build_core(self, spec: RobotSpec) -> FollowerCore:
+        return FollowerCore()
+
+    @property
+    def seen(self) -> list[int]:
+        assert self.core is not None
+        return self.core.seen
+
+    @property
+    def arrived(self) -> threading.Event:
+        assert self.core is not None
+        return self.core.arrived
+
+    @property
+    def rupture_version(self) -> int | None:
+        return self.versions()[1]
 
 
 def test_latched_value_reaches_a_late_joiner_within_1s(make_settings, spec) -> None:
@@ -197,8 +228,9 @@ def test_latched_value_reaches_a_late_joiner_within_1s(make_settings, spec) -> N
 
 
 def test_latched_subscriber_started_before_the_publisher(make_settings, spec) -> None:
-    with Follower(make_settings()) as early:
-        early.set_spec(spec)
+    early = Follower(make_settings())
+    early.set_spec(spec)  # known locally: its core is built before any publisher exists
+    with early:
         time.sleep(0.2)
         with Holder(make_settings()) as holder:
             holder.rupture.put(_rupture(1))

@@ -88,4 +88,9 @@ def examples(spec: RobotSpec) -> list[m.BusMessage]:
         m.SimRepairRequest(muscle=2),
         m.SimEffectRequest(name="routing_friction", params={"muscle": 2, "f_n": 3.5}, enable=True),
         m.MaintenanceRequest(hold=True, reason="replacing #2"),
+        # appended, so that the indices above stay what the tests name
+        m.Reply.fail(m.ReplyCode.NOT_FOUND, "no such snapshot", snapshot_id="s9"),
+        m.LatestModelRequest(),
+        m.KeptRuptureRequest(),
+        m.SnapshotListRequest(),
     ]

@@ -14,6 +14,8 @@ from .schemas_examples import examples
 
 SPEC = toy_robot(2, 4)
 EXAMPLES = examples(SPEC)
+# a request without fields (LatestModelRequest, ...) has no field to mutate
+WITH_FIELDS = [i for i, msg in enumerate(EXAMPLES) if msg.model_dump()]
 FUZZ = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 scalars = st.one_of(
@@ -77,7 +79,7 @@ def _paths(obj: object, prefix: list) -> list[list]:
 
 @FUZZ
 @given(
-    st.sampled_from(range(len(EXAMPLES))),
+    st.sampled_from(WITH_FIELDS),
     st.data(),
     values,
     st.sampled_from(["set", "drop", "nest"]),

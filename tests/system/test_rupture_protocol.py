@@ -22,7 +22,7 @@ from schemas import keys
 from schemas.messages import (
     Reply,
     SnapshotList,
-    SnapshotRequest,
+    SnapshotListRequest,
     Status,
     VerifyRequest,
 )
@@ -138,7 +138,7 @@ def _check_rupture_a(s: dict[str, Any], up: Launcher) -> None:
         snaps = request(
             session,
             keys.svc("elbow1", "model_store", "list"),
-            SnapshotRequest(reason="list"),
+            SnapshotListRequest(),
             SnapshotList,
         )
         assert len(snaps.snapshots) == 1 and snaps.snapshots[0].r == [1, 0, 1], snaps

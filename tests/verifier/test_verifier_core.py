@@ -13,7 +13,7 @@ from hw_gateway.safety import Arbiter
 from rmae.model import RmaeModel
 from schemas import load_robot
 from schemas.messages import AnomalyReport, LengthCommand
-from services.verifier.core import Action, VerifierCore
+from services.verifier.core import TAKE, VerifierCore, step_kind
 
 
 @pytest.fixture
@@ -44,19 +44,19 @@ def _run(spec, kind: str | None, d=(0.0, 99.0, 0.0), flagged=(2,), backup_ratio=
         gw.step()
     report = AnomalyReport(answers_seq=1, t_ns=0, d=list(d), flagged=list(flagged), threshold=30.0)
     actions = core.on_anomaly(report, 0.0)
-    assert [a.kind for a in actions] == ["take"]
+    assert [step_kind(a) for a in actions] == ["take"]
     ok, holder = gw.take_authority("verifier", True)
     core.authority_granted(ok)
     done = []
     for _ in range(300):
-        out = core.on_frame(gw.frame())
-        if out.command is not None:
-            assert gw.on_command(out.command).applied
-        for a in out.actions:
+        for a in core.on_frame(gw.frame()):
+            if isinstance(a, LengthCommand):
+                assert gw.on_command(a).applied
+                continue
             done.append(a)
-            if a.kind == "offset":
+            if step_kind(a) == "offset":
                 assert gw.set_offset(a.muscle, a.l_mm).ok
-            if a.kind == "release":
+            if step_kind(a) == "release":
                 gw.take_authority("verifier", False)
         gw.step()
         if not core.busy:
@@ -68,10 +68,10 @@ def _run(spec, kind: str | None, d=(0.0, 99.0, 0.0), flagged=(2,), backup_ratio=
 def test_pull_test_classifies(spec, kind, verdict):
     core, done, gw = _run(spec, kind)
     assert core.verdicts == {2: verdict}
-    kinds = [a.kind for a in done]
+    kinds = [step_kind(a) for a in done]
     assert kinds[-2:] == ["publish", "release"]
     assert ("offset" in kinds) == (verdict == "b")
-    state = done[-2].state
+    state = done[-2]
     assert state.version == 1 and state.states[1] == verdict
     assert state.r == ([1, 0, 1] if verdict == "a" else [1, 1, 1])
     assert gw.arbiter.authority.holder == "controller"
@@ -97,7 +97,7 @@ def test_no_fresh_data_abandons_before_authority_and_nothing_else(spec):
     assert core.abandon("no sensor frame")
     assert not core.busy and core.queue == [] and core.counts["abandoned"] == 1
     assert core.state.version == 0 and core.verdicts == {}
-    assert core.start([2], "manual") == [Action("take")]  # a later verification starts as usual
+    assert core.start([2], "manual") == [TAKE]  # a later verification starts as usual
     core.authority_granted(True)
     assert not core.abandon("too late: authority is held")
 
@@ -109,7 +109,7 @@ def test_an_alarm_that_persists_after_c_moves_to_the_next_suspect(spec):
     report = AnomalyReport(
         answers_seq=5, t_ns=10_020_000_000, d=[42.0, 26.0, 8.0], flagged=[1], threshold=30.0
     )
-    assert [a.kind for a in core.on_anomaly(report, 10.02)] == ["take"]
+    assert [step_kind(a) for a in core.on_anomaly(report, 10.02)] == ["take"]
     assert core.queue == [2] and core.counts["escalations"] == 1
 
 
@@ -132,7 +132,7 @@ def test_a_working_flagged_muscle_is_followed_by_the_others_over_threshold(spec)
     """#2 cut, isolation flags the synergist #1 (both over C): #1 reads (c), then #2 reads (a)."""
     core, done, _ = _run(spec, "a", d=(30.27, 30.04, 11.72), flagged=(1,))
     assert core.verdicts == {1: "c", 2: "a"}
-    state = [a.state for a in done if a.kind == "publish"]
+    state = [a for a in done if step_kind(a) == "publish"]
     assert len(state) == 1 and state[0].states == ["c", "a", "intact"] and state[0].r == [1, 0, 1]
 
 
@@ -151,7 +151,7 @@ def test_a_broken_muscle_just_under_threshold_is_a_backup_below_the_ratio(spec):
     assert core.verdicts == {1: "c"}
     core, done, _ = _run(spec, "a", d=d, flagged=(1,), backup_ratio=0.5)
     assert core.verdicts == {1: "c", 2: "a"}
-    assert [a.state.r for a in done if a.kind == "publish"] == [[1, 0, 1]]
+    assert [a.r for a in done if step_kind(a) == "publish"] == [[1, 0, 1]]
 
 
 def test_no_break_tests_every_muscle_over_threshold(spec):
@@ -166,7 +166,7 @@ def test_maintenance_holds_alarms_until_the_repair_is_declared(spec):
     assert core.on_anomaly(report, 1.0) == [] and core.counts["alarms_held"] == 1
     state = core.repaired([2], 2_000_000_000)
     assert state is not None and core.hold_reason is None
-    assert [a.kind for a in core.on_anomaly(report, 3.0)] == ["take"]
+    assert [step_kind(a) for a in core.on_anomaly(report, 3.0)] == ["take"]
     assert not core.hold(True, "busy"), "maintenance cannot start inside a verification"
 
 

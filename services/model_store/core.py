@@ -1,0 +1,132 @@
+"""The model-store's core: what it keeps and answers, on disk through ``ModelStore``.
+
+It follows the latched model (the latest is written atomically with a checksum) and the latched
+rupture state (kept too, so that a restarted verifier resumes from it); a new (a) or (b)
+snapshots the model with the reason and r. It answers the learner's ask for the latest model,
+the verifier's for the kept rupture state, snapshot and list requests, and turns a restore into
+the two calls that carry it out (the learner loads the snapshot; the verifier marks the
+repaired muscles intact).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from bus.core import ServiceCore
+from robot.rupture import new_breaks
+from schemas.codec import BusDecodeError, decode, encode
+from schemas.messages import (
+    ModelUpdate,
+    Reply,
+    ReplyCode,
+    RestoreRequest,
+    RuptureState,
+    SnapshotInfo,
+    SnapshotList,
+    SnapshotRequest,
+)
+from services.model_store.store import (
+    ModelStore,
+    SnapshotNotFoundError,
+    StoreCorruptError,
+    atomic_write,
+)
+
+log = logging.getLogger("services.model_store")
+NO_MODEL = "no model in the store"
+
+
+@dataclass
+class ModelStoreCore(ServiceCore):
+    store: ModelStore
+    latest: ModelUpdate | None = None
+    snapshots_taken: int = 0
+    corrupt: int = 0
+
+    @classmethod
+    def open(cls, store: ModelStore) -> ModelStoreCore:
+        """The core over what ``store`` kept: its latest model and rupture state, if sound."""
+        core = cls(store)
+        try:
+            core.latest = store.latest()
+        except StoreCorruptError as exc:
+            core.corrupt += 1
+            log.error("stored latest model refused: %s", exc)
+        core.rupture = core._load_state()
+        if core.latest is not None:
+            core.model_version = core.latest.version
+        return core
+
+    @property
+    def state(self) -> RuptureState | None:
+        return self.rupture
+
+    @property
+    def _state_path(self) -> Path:
+        return self.store.dir / "rupture.msgpack"
+
+    def _load_state(self) -> RuptureState | None:
+        if not self._state_path.exists():
+            return None
+        try:
+            return decode(self._state_path.read_bytes(), RuptureState, key=str(self._state_path))
+        except BusDecodeError as exc:
+            self.corrupt += 1
+            log.error("stored rupture state refused: %s", exc)
+            return None
+
+    # --- followed ------------------------------------------------------------------------------
+    def apply_model(self, update: ModelUpdate) -> None:
+        self.store.save_latest(update)
+        self.latest = update
+
+    def apply_rupture(self, old: RuptureState | None, state: RuptureState) -> None:
+        atomic_write(self._state_path, encode(state))
+        if new_breaks(old, state) and self.latest is not None:
+            info = self.store.snapshot(
+                self.latest, state.reason or "rupture", list(state.r), state.t_ns
+            )
+            self.snapshots_taken += 1
+            log.info(
+                "snapshot %s of model v%d (%s)", info.snapshot_id, info.model_version, info.reason
+            )
+
+    # --- answered ------------------------------------------------------------------------------
+    def on_latest(self, _req: object) -> ModelUpdate | Reply:
+        return self.latest or Reply.fail(ReplyCode.NOT_FOUND, NO_MODEL)
+
+    def on_kept_rupture(self, _req: object) -> RuptureState | Reply:
+        return self.rupture or Reply.fail(ReplyCode.NOT_FOUND, "no rupture state in the store")
+
+    def on_list(self, _req: object) -> SnapshotList:
+        return SnapshotList(snapshots=self.store.list())
+
+    def on_snapshot(self, req: SnapshotRequest) -> SnapshotInfo | Reply:
+        if self.latest is None:
+            return Reply.fail(ReplyCode.NOT_FOUND, NO_MODEL)
+        r = list(self.rupture.r) if self.rupture is not None else list(self.latest.r)
+        self.snapshots_taken += 1
+        return self.store.snapshot(self.latest, req.reason, r, self.latest.t_ns)
+
+    def restore_plan(self, req: RestoreRequest) -> tuple[SnapshotInfo, ModelUpdate] | Reply:
+        """The snapshot a restore brings back, or why not."""
+        try:
+            return self.store.load_snapshot(req.snapshot_id)
+        except (SnapshotNotFoundError, StoreCorruptError) as exc:
+            code = (
+                ReplyCode.NOT_FOUND if isinstance(exc, SnapshotNotFoundError) else ReplyCode.FAILED
+            )
+            return Reply.fail(code, str(exc))
+
+    def detail(self) -> dict[str, Any]:
+        return {
+            "stored_model_version": None if self.latest is None else self.latest.version,
+            "snapshots": len(self.store.list()),
+            "snapshots_taken": self.snapshots_taken,
+            "corrupt_refused": self.corrupt,
+            "root": str(self.store.dir),
+            **self.ignored,
+        }
