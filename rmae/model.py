@@ -12,7 +12,6 @@ import hashlib
 import json
 import os
 import struct
-import tempfile
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -27,6 +26,7 @@ from rmae.errors import (
     RmaeInputError,
     RmaeRobotMismatchError,
 )
+from rmae.files import atomic_write
 from rmae.net import RmaeNet
 
 MAGIC = b"RMAE"
@@ -126,21 +126,8 @@ class RmaeModel:
 
     # ----------------------------------------------------------------- files
     def save(self, path: str | os.PathLike[str]) -> Path:
-        """Write atomically: a temporary file in the same folder, fsync, then rename."""
-        target = Path(path)
-        target.parent.mkdir(parents=True, exist_ok=True)
-        blob = self.to_bytes()
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(blob)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, target)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return target
+        """Write atomically (``rmae.files.atomic_write``)."""
+        return atomic_write(path, self.to_bytes())
 
     @classmethod
     def load(

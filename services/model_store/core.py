@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from bus.core import ServiceCore
+from rmae.files import atomic_write
 from robot.rupture import new_breaks
 from schemas.codec import BusDecodeError, decode, encode
 from schemas.messages import (
@@ -28,12 +29,7 @@ from schemas.messages import (
     SnapshotList,
     SnapshotRequest,
 )
-from services.model_store.store import (
-    ModelStore,
-    SnapshotNotFoundError,
-    StoreCorruptError,
-    atomic_write,
-)
+from services.model_store.store import ModelStore, SnapshotNotFoundError, StoreCorruptError
 
 log = logging.getLogger("services.model_store")
 NO_MODEL = "no model in the store"
