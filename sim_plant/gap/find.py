@@ -126,7 +126,7 @@ def find(
     r0, meas = _stack(engine, nominal_pred, everything)
     r1, _ = _stack(engine, final_pred, everything)
     channels = m.channels(spec)
-    left = _remaining(spec, engine, final_pred, sel, channels, rules)
+    left = _remaining(spec, engine, final_pred, nominal_pred, sel, channels, rules)
     effects = rep.effect_entries(sel.final.candidates, sel.final.params, sel.final.ci)
     _add_route_equivalents(spec, effects, m.theta_rad[:: max(1, m.n_frames // 400)])
     if sel.verdict != "effects":
@@ -182,16 +182,36 @@ def find(
 
 
 def _remaining(spec: RobotSpec, engine: TwinEngine, final_pred: dict[int, np.ndarray],
-               sel: Selection, channels: list[str], rules: Rules) -> dict[str, Any]:  # fmt: skip
-    """The held-out gap the final model leaves, where it lives, and the best rejected try."""
-    res, theta = [], []
-    for k in engine.held:
-        s, _ = engine.m.bounds()[k]
-        sl = engine.scored(k)
-        res.append(final_pred[k][sl.start - s :] - engine.Y[sl])
-        theta.append(engine.Y[sl][:, : spec.D])
-    left = remaining(spec, res, engine.sigma, channels, theta, engine.m.period_s,
-                     sel.final.held_chi2n, rules.floor_chi2n)  # fmt: skip
+               nominal_pred: dict[int, np.ndarray], sel: Selection, channels: list[str],
+               rules: Rules) -> dict[str, Any]:  # fmt: skip
+    """The held-out gap the final model leaves, where it lives, where the nominal twin's gap
+    lived (a partial correction can move what is left onto other channels: the cause is where
+    the nominal twin disagreed most), and the best rejected try."""
+
+    def held(pred: dict[int, np.ndarray]) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        res, theta = [], []
+        for k in engine.held:
+            s, _ = engine.m.bounds()[k]
+            sl = engine.scored(k)
+            res.append(pred[k][sl.start - s :] - engine.Y[sl])
+            theta.append(engine.Y[sl][:, : spec.D])
+        return res, theta
+
+    def where(pred: dict[int, np.ndarray], chi2n: float) -> dict[str, Any]:
+        res, theta = held(pred)
+        meas = np.vstack([engine.Y[engine.scored(k)] for k in engine.held])
+        return remaining(spec, res, engine.sigma, channels, theta, engine.m.period_s, chi2n,
+                         rules.floor_chi2n, meas)  # fmt: skip
+
+    left = where(final_pred, sel.final.held_chi2n)
+    first = where(nominal_pred, sel.baseline.held_chi2n) if sel.final.candidates else left
+    keys = ("channel", "muscle", "joint", "joint_name", "worst_muscle", "worst_joint",
+            "worst_joint_name", "worst_posture", "posture_joint", "band")  # fmt: skip
+    left["before"] = {k: first[k] for k in keys if k in first}
+    if sel.final.candidates and left["above_floor"]:
+        b = left["before"]
+        where = f"muscle #{b['muscle']}" if "muscle" in b else f"joint {b['joint_name']}"
+        left["line"] += f" Before any correction it was mostly in {b['channel']} ({where})."
     taken = {t.candidate.key for t in sel.trials if t.passed}
     rejected = [t for t in sel.trials if not t.passed and t.candidate.key not in taken]
     if rejected and sel.verdict != "effects":

@@ -73,6 +73,29 @@ def autocorrelation_time(z: list[np.ndarray], max_lag: int = 300) -> float:
     return float(tau)
 
 
+def equation_error(spec: RobotSpec, measured: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+    """χ²/N per muscle of the constitutive equation error on measured frames (N, D + 2M):
+    l - (route(theta) - length origin - stretch(f)), with the nominal wrapped route. It needs no
+    replay and no correction: a muscle whose own geometry, encoder or elastic element is off
+    shows here, while a posture error that moves every muscle's length and tension through the
+    stiffness loop does not. Whitened by the channel noise carried through the equation."""
+    from robot.geometry import GeometricModel
+    from sim_plant.model import RouteProbe
+
+    D, M = spec.D, spec.M
+    sub = measured[:: max(1, len(measured) // 600)]
+    theta, f, l = sub[:, :D], sub[:, D : D + M], sub[:, D + M :]
+    origin = np.array([m.length_origin_mm for m in spec.muscles])
+    geo = GeometricModel(spec)
+    e = l - (RouteProbe(spec).route_lengths_mm(theta) - origin - geo.stretch_mm(f))
+    G = RouteProbe(spec).moment_jacobian(theta[:: max(1, len(theta) // 20)])  # (n, M, D)
+    g_th = np.sqrt(np.mean(np.sum((G * sigma[:D]) ** 2, axis=2), axis=0))  # (M,)
+    df = np.maximum(f, spec.control.f_bias_n)
+    soft = np.mean(geo.stretch_mm(df + 1.0) - geo.stretch_mm(df), axis=0)  # mm per N
+    s_e = np.sqrt(sigma[D + M :] ** 2 + g_th**2 + (soft * sigma[D : D + M]) ** 2)
+    return np.asarray(np.mean((e / s_e) ** 2, axis=0), dtype=float)
+
+
 def _posture_joint(spec: RobotSpec, part: dict[str, Any], theta: np.ndarray) -> int:
     """0-based joint whose angle the posture bins use: the channel's own joint, or the joint the
     muscle's route length depends on most over the recorded postures, else the most moving."""
@@ -109,9 +132,12 @@ def remaining(
     period_s: float,
     held_chi2n: float,
     floor_chi2n: float,
+    measured: np.ndarray | None = None,
 ) -> dict[str, Any]:
     """Where the held-out gap after the correction lives. ``residual`` and ``theta`` are per
-    held-out trajectory (scored frames; residual in physical units, (N_k, C))."""
+    held-out trajectory (scored frames; residual in physical units, (N_k, C)); ``measured``
+    (those frames' measured values, stacked) places the gap on a muscle by the equation error
+    (``equation_error``) rather than by the muscle's worst channel."""
     z = [np.asarray(r, dtype=float) / sigma for r in residual]
     zz = np.vstack(z)
     per = np.mean(zz * zz, axis=0)
@@ -120,7 +146,8 @@ def remaining(
     part = _channel_part(spec, channels[c])
     # the muscle and the joint with the worst channels, each named whatever the worst one is
     m_scores = np.maximum(per[D : D + M], per[D + M :])
-    muscle = spec.muscle_numbers[int(np.argmax(m_scores))]
+    eq = None if measured is None else equation_error(spec, measured, sigma)
+    muscle = spec.muscle_numbers[int(np.argmax(m_scores if eq is None else eq))]
     joint = int(np.argmax(per[:D])) + 1
     q_all = np.vstack(theta)
     j = _posture_joint(spec, part, q_all)
@@ -147,6 +174,9 @@ def remaining(
         "channel": channels[c],
         **part,
         "worst_muscle": int(muscle),
+        "equation_error_by_muscle": None
+        if eq is None
+        else {str(n): float(v) for n, v in zip(spec.muscle_numbers, eq, strict=True)},
         "worst_joint": joint,
         "worst_joint_name": spec.joint_names[joint - 1],
         "per_channel": {ch: float(v) for ch, v in zip(channels, per, strict=True)},

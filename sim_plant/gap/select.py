@@ -161,12 +161,16 @@ class Selection:
 def at_floor(before: float, after: float, rules: Rules) -> bool:
     """True when a correction brings the held-out χ²/N from ``before`` to the noise floor by the
     suite's criterion (``Rules``): ≤ ``floor_chi2n``, and ``closed_drop`` of the gap (above
-    ``clearly_above_noise``) or of its excess over 1 (below) gone."""
+    ``clearly_above_noise``) or of its excess over 1 (below) gone; a gap brought within
+    ``floor_tol`` of 1 is at the floor even where the start was only just above 5 (the plain
+    80 % would then ask for less than the noise itself)."""
     if after > rules.floor_chi2n:
         return False
+    if after <= rules.floor_tol:  # at 1 within the σ estimate's error, whatever the start
+        return True
     if before >= rules.clearly_above_noise:
         return after <= (1.0 - rules.closed_drop) * before
-    return after <= rules.floor_tol or before - after >= rules.closed_drop * (before - 1.0)
+    return before - after >= rules.closed_drop * (before - 1.0)
 
 
 def judge(current: FitResult, new: FitResult, rules: Rules) -> list[str]:

@@ -274,11 +274,11 @@ def screen_ranks(case: dict[str, Any], doc: dict[str, Any]) -> dict[str, dict[st
 
 
 def placement(spec: RobotSpec, case: dict[str, Any], doc: dict[str, Any]) -> dict[str, Any]:
-    """Whether the gap the report localises (after the best correction, held out) sits on the
-    hidden effect's muscle or joint; None where the effect has no single place (every joint,
-    every channel)."""
+    """Whether the gap the report localises (the nominal twin's, held out: a partial correction
+    moves what is left) sits on the hidden effect's muscle or joint; None where the effect has
+    no single place (every joint, every channel)."""
     name, muscle, p = case["hidden"][0]
-    left = doc["remaining"]
+    left = doc["remaining"]["before"]
     if muscle is not None:
         want: dict[str, int] = {"muscle": muscle}
         got = {"muscle": left["worst_muscle"]}

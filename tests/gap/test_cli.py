@@ -50,3 +50,28 @@ def test_bad_arguments_are_refused_before_anything_runs(tmp_path: Path) -> None:
     res = runner.invoke(app, ["find", "--robot", "elbow1", "--measured", no, "--out", gap])
     assert res.exit_code == 2 and "no such file" in _text(res.output)
     assert not (tmp_path / "gap").exists()
+
+
+def test_a_robot_file_that_fails_validation_is_refused_with_every_error(tmp_path: Path) -> None:
+    doc = json.loads(load_robot("elbow1").model_dump_json())
+    doc["bodies"][1]["mass_kg"] = -1.0
+    doc["muscles"][0]["elastic"]["k1_n_per_m"] = "stiff"
+    bad = tmp_path / "changed.json"
+    bad.write_text(json.dumps(doc))
+    res = runner.invoke(app, ["record", "--robot", str(bad), "--out", str(tmp_path / "x.mcap")])
+    text = _text(res.output)
+    assert res.exit_code == 2 and not (tmp_path / "x.mcap").exists()
+    assert "2 validation error(s) for RobotSpec" in text
+    assert "bodies.1.mass_kg: Input should be greater than 0 (got -1.0)" in text
+    assert "muscles.0.elastic.k1_n_per_m: Input should be a valid number" in text
+
+
+def test_exclude_and_program_name_registry_effects(tmp_path: Path) -> None:
+    no, gap = str(tmp_path / "no.mcap"), str(tmp_path / "gap")
+    res = runner.invoke(app, ["find", "--robot", "elbow1", "--measured", no, "--out", gap,
+                              "--exclude", "payload_mass", "--exclude", "slack_wire"])  # fmt: skip
+    assert res.exit_code == 2 and "unknown effects ['slack_wire']" in _text(res.output)
+    out = str(tmp_path / "x.mcap")
+    res = runner.invoke(app, ["record", "--robot", "elbow1", "--out", out, "--program",
+                              "separate:payload_mass"])  # fmt: skip
+    assert res.exit_code == 2 and "separate:A,B" in _text(res.output)

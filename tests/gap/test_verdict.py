@@ -1,0 +1,76 @@
+"""The verdict is honest: "effects" only at the noise floor, a partial correction says so, a fit
+that never left the edge of its box is flagged, and the report says where the gap remains."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from schemas.robots import load_robot
+from sim_plant.gap.fit import FreeParam, fit
+from sim_plant.gap.remaining import autocorrelation_time, band_excess, remaining
+from sim_plant.gap.select import Candidate, Rules, at_floor, greedy
+from tests.gap.test_select import LinearEngine
+
+
+@pytest.mark.parametrize(
+    ("before", "after", "closed"),
+    [(785.0, 258.0, False), (11.8, 1.7, False), (5.0, 2.5, False), (54.0, 9.8, False),
+     (25.0, 1.2, True), (25.0, 5.1, False), (3.0, 1.3, True), (3.0, 1.45, False),
+     (1.4, 1.08, True), (6.0, 1.25, False)],
+)  # fmt: skip
+def test_the_floor_criterion_is_the_suites(before: float, after: float, closed: bool) -> None:
+    assert at_floor(before, after, Rules()) is closed
+
+
+def test_a_correction_that_leaves_a_gap_is_partial_and_unexplained() -> None:
+    eng = LinearEngine({"c": 2.0}, seed=7)
+    # something no candidate holds, on top of the one that is in the library
+    eng.y = eng.y + 2.0 * np.sin(np.arange(len(eng.y)) * 0.013)
+    sel = greedy(eng, [Candidate(k) for k in "abcde"])
+    assert "c" in {c.key for c in sel.final.candidates}
+    assert sel.final.held_chi2n > 1.5
+    assert sel.verdict == "unexplained" and sel.partial
+    full = greedy(LinearEngine({"c": 2.0}, seed=7), [Candidate(k) for k in "abcde"])
+    assert full.verdict == "effects" and not full.partial
+
+
+def test_a_parameter_never_moved_from_its_start_next_to_a_bound_is_flagged() -> None:
+    # the data pushes v below 0, the start is put 2 % inside the box and the fit cannot move:
+    # the k2_scale case (ended at exactly its start 0.10, bound 0, scale 0.1)
+    def residual(p: np.ndarray) -> np.ndarray:
+        return np.array([10.0 * (p[0] + 3.0) if p[0] > 0.11 else 0.0, 1.0 + 0.0 * p[0]])
+
+    free = [FreeParam("stiffness_law#1", "k2_scale", 0.0, 5.0, 0.1, 1.0)]
+    out = fit(free, residual, [np.array([0.0])])
+    assert out.values[0] == pytest.approx(0.1)
+    assert any("never moved" in label for label in out.at_bound)
+
+
+def test_white_noise_has_no_excess_and_a_correlation_time_of_one() -> None:
+    rng = np.random.default_rng(0)
+    z = [rng.standard_normal(2000) for _ in range(3)]
+    assert autocorrelation_time(z) == pytest.approx(1.0, abs=0.15)
+    slow = [np.convolve(x, np.ones(50) / np.sqrt(50), mode="same") for x in z]
+    assert autocorrelation_time(slow) > 20.0
+    shares = band_excess([x + 3.0 * np.sin(np.arange(2000) * 0.02) for x in z], 0.01)
+    assert max(shares, key=lambda k: shares[k]).startswith("below 0.5 Hz")
+
+
+def test_the_remaining_gap_is_placed_on_its_channel_muscle_and_posture() -> None:
+    elbow = load_robot("elbow1")
+    rng = np.random.default_rng(1)
+    channels = ["theta_elbow", "f_1", "f_2", "f_3", "l_1", "l_2", "l_3"]
+    sigma = np.array([0.002, 0.5, 0.5, 0.5, 0.1, 0.1, 0.1])
+    res, theta = [], []
+    for _ in range(2):
+        q = np.linspace(0.2, 2.2, 800)[:, None]
+        r = rng.standard_normal((800, 7)) * sigma
+        r[:, 4] += 2.0 * (q[:, 0] < 0.7)  # l_1 off by 2 mm at small elbow angles
+        res.append(r)
+        theta.append(q)
+    left = remaining(elbow, res, sigma, channels, theta, 0.01, 50.0, 1.5)
+    assert left["channel"] == "l_1" and left["muscle"] == 1 and left["worst_muscle"] == 1
+    assert left["worst_posture"]["to_deg"] < 45.0
+    assert left["above_floor"] and "l_1" in left["line"] and "muscle #1" in left["line"]
+    assert left["autocorrelation_time"] > 5.0
