@@ -11,13 +11,13 @@ Muscles already known ruptured (r_j = 0) are never flagged.
 
 Gate (DetectParams.gate_frac, beyond the paper): a new sample whose d_j against the current
 anomaly model exceeds gate_frac · C is kept out of it. The paper rebuilds at every sample, and a
-sample of a broken robot that stayed under C inflates Σ so much (20 samples: d falls from ~20 to
-~4) that the rupture is never flagged afterwards; kept out, the rupture stays visible until a
-posture pushes d_j over C. Intact samples sit far below the gate (d ≈ 1–5 on elbow1).
+sample of a broken robot that stayed under C inflates Σ so much that the rupture is never flagged
+afterwards; kept out, the rupture stays visible until a posture pushes d_j over C. Intact samples
+sit far below the gate (docs/system.md, "Measured behind the defaults").
 
 Isolation (DetectParams.isolate, on by default; beyond the paper): with only a few muscles, one
 corrupted muscle drags the h_enc,ii reconstruction of the others along, so several d_j exceed the
-threshold together (on the 1-DOF stand-in a 60 mm error on #2 gives d ≈ (140, 120, 90)). When any
+threshold together. When any
 d_j > C, the z-update loop fits the state once per candidate j with muscle j left out (all
 candidates in one batch); if leaving out j brings every other muscle under C, only j is flagged.
 If no single muscle explains the alarm, every muscle over C stays flagged, as in the paper.

@@ -27,8 +27,8 @@ class InitParams:
     n_samples: int = 40000
     test_fraction: float = 0.1
     # The paper leaves the step size open ("various values were tried"); a geometric decay from
-    # lr to lr_final over the epochs gets θ to the ~0.01 target where a constant 1e-3 stalls
-    # near 0.03 rad (analytic 1-DOF stand-in: θ 0.009, f 0.003, l 0.0007 RMSE in 18 s).
+    # lr to lr_final over the epochs reaches the paper's ~0.01 target where a constant step
+    # stalls (docs/system.md, "Measured behind the defaults")
     lr: float = 3e-3
     lr_final: float = 3e-5
     backend: str = "numpy"
@@ -56,14 +56,14 @@ class OnlineParams:
     n_data: int = 10
     batch_size: int = 10
     epochs: int = 10
-    # Adam's step size; the paper gives none (1e-3 is Adam's own default). Lower learns the intact
-    # arm better in the 1-DOF experiment and relearns slower after a rupture (experiments/README)
+    # Adam's step size; the paper gives none (1e-3 is Adam's own default; experiments/README
+    # compares others)
     lr: float = 1e-3
     weights: PartWeights = PartWeights()
     # The paper adds one (θ, f, l) = (0, 0, 0) row per update. That row is a physical state only
     # when the length encoders read 0 at θ = 0 with slack wires (the paper's calibration); on a
-    # robot zeroed elsewhere (elbow1: l = 0 near θ = 1.2 rad, l(0, f=0) = (75, 72, −32) mm) it
-    # teaches a state tens of mm off at weight w_l = 100, so it can be switched off.
+    # robot zeroed elsewhere it teaches a state tens of mm off at weight w_l = 100 (docs/system.md
+    # for elbow1), so it can be switched off.
     zero_sample: bool = True
     # The extra row of every update: "zero" the paper's (0, 0, 0) row (dropped when zero_sample
     # is False), "none" no extra row, "calibration" the robot's own calibration state
@@ -142,7 +142,7 @@ class ControlParams:
     dtheta_rad: float = 0.01  # Δθ of the finite-difference muscle Jacobian
     # "zero": w1‖f‖ as in the paper; "bias": w1‖f − f_bias‖. Stiffness control never holds less
     # than f_bias, and once online learning has only seen f ≥ f_bias the network extrapolates
-    # ‖f‖ → 0 into negative tensions (elbow1: −7 N planned for #3, the arm stops 0.23 rad short).
+    # ‖f‖ → 0 into negative tensions, which cannot be sent (docs/system.md)
     tension_floor: str = "zero"
     # "none": the paper's L_control. "bias": + w_bound‖min(0, f − f_bias)‖ over the intact
     # muscles, a one-sided bound that keeps the plan where stiffness control can hold it while
@@ -170,9 +170,8 @@ class EstimateParams:
     search: ZSearchParams = ZSEARCH_DEFAULT
     # where A' starts its z-search. "reading": z = h_enc,ii(f_cur, l_cur), the paper's start.
     # "substituted": the ruptured muscles' f set to 0 and l predicted from the previous estimate,
-    # as method A does. A cut wire's motor winds to its over-wind stop (elbow1 #2 reads −160 mm),
-    # and from that reading the search often ends in another basin: mean |θ error| 0.03–0.57 rad
-    # from "reading", 0.009–0.054 rad from "substituted" on five relearned models.
+    # as method A does. A cut wire's motor winds to its over-wind stop, and from that reading the
+    # search can end in another basin (docs/system.md compares the two starts).
     a_prime_start: str = "reading"
 
     def __post_init__(self) -> None:
@@ -208,7 +207,7 @@ class VerifyParams:
     # Beyond the paper: before pulling, wait (at most wind_in_frames) until the muscle's length
     # moved less than wind_in_still_mm over wind_in_window frames. A wire whose end came off
     # goes slack and its motor winds the slack in under f_bias; pulled while still slack it
-    # shows no tension and reads (a). elbow1 at f_bias 3 N winds 57 mm in ~2 s (15 N: ~0.5 s).
+    # shows no tension and reads (a); how long the winding takes: docs/system.md.
     # 0 pulls at once, as the paper does.
     wind_in_frames: int = 300
     wind_in_window: int = 10

@@ -32,7 +32,7 @@ from schemas.messages import (
     SensorFrame,
     SimRuptureRequest,
     SnapshotList,
-    SnapshotRequest,
+    SnapshotListRequest,
     Status,
 )
 
@@ -270,7 +270,7 @@ class ScenarioDriver(ServiceBase[ScenarioSettings]):
     def snapshots(self) -> SnapshotList | None:
         try:
             return self.request(
-                "model_store", "list", SnapshotRequest(reason="list"), SnapshotList, timeout_s=2.0
+                "model_store", "list", SnapshotListRequest(), SnapshotList, timeout_s=2.0
             )
         except RequestError:
             return None

@@ -8,8 +8,8 @@ and ``on_offset_reply``. The pull test itself and the L_verify re-initialisation
 rmae.verifier's.
 
 A persisting alarm (beyond the paper): one corrupted muscle drags the reconstruction of its
-synergists along, so the detector may flag a working muscle first (elbow1, #2 cut: d ≈ (31, 23, 6)
-on the first frame over C). The pull test then finds it working, (c); the alarm comes back on the
+synergists along, so the detector may flag a working muscle first. The pull test then finds it
+working, (c); the alarm comes back on the
 next frame, on the same muscle. Testing it again would loop until the detector absorbs the broken
 robot into its anomaly model and falls silent. Instead, an alarm that names only muscles found
 working within ``recheck_s`` is put on the most anomalous intact muscle not yet cleared.
@@ -20,8 +20,8 @@ the one muscle whose exclusion best explains the frame, but the others near C (o
 anomaly too. They are queued after the flagged ones as backups, most anomalous first, and tested
 only while no break has been found: once a muscle reads (a) or (b) it explains the alarm, and a
 working synergist dragged along is not pulled. If the flagged muscle is a working synergist, its
-(c) is followed straight away by the test of the broken one (elbow1, #2 cut: d ≈ (30.3, 30.0,
-11.7), #1 flagged) instead of waiting for an alarm that may not come again.
+(c) is followed straight away by the test of the broken one instead of waiting for an alarm that
+may not come again (docs/system.md has the d_j of both cases on elbow1).
 """
 
 from __future__ import annotations
