@@ -210,8 +210,8 @@ def _remaining(spec: RobotSpec, engine: TwinEngine, final_pred: dict[int, np.nda
     left["before"] = {k: first[k] for k in keys if k in first}
     if sel.final.candidates and left["above_floor"]:
         b = left["before"]
-        where = f"muscle #{b['muscle']}" if "muscle" in b else f"joint {b['joint_name']}"
-        left["line"] += f" Before any correction it was mostly in {b['channel']} ({where})."
+        part = f"muscle #{b['muscle']}" if "muscle" in b else f"joint {b['joint_name']}"
+        left["line"] += f" Before any correction it was mostly in {b['channel']} ({part})."
     taken = {t.candidate.key for t in sel.trials if t.passed}
     rejected = [t for t in sel.trials if not t.passed and t.candidate.key not in taken]
     if rejected and sel.verdict != "effects":
