@@ -165,8 +165,8 @@ def run_live(
     return LiveRun(out, dict(driver.injected), statuses)
 
 
-def _model_published(learner: Any) -> bool:
-    return getattr(learner, "model_version", None) is not None
+def _model_published(learner: ServiceBase[Any]) -> bool:
+    return learner.versions()[0] is not None  # the model version its status reports
 
 
 def _wait(pred: Any, timeout_s: float) -> None:
