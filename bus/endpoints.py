@@ -173,16 +173,12 @@ class Latched(Outbox[M]):
         super().close()
 
 
-def _version(msg: BusMessage) -> int | None:
-    v = getattr(msg, "version", None)
-    return v if isinstance(v, int) else None
-
-
 class LatchedInbox(Inbox[M]):
     """Subscribes to a latched key, then asks for its current value until one arrives.
 
-    Older versions (a ``version`` field not above the last delivered one) are skipped, so a
-    get reply racing a newer put cannot roll a value back; unversioned repeats are skipped too.
+    An exact repeat of the value delivered last (the get reply of a value that a put already
+    brought) is skipped. Versions are not judged here: a service's core holds the one guard
+    against an older version (``bus.core.ServiceCore``).
     """
 
     def __init__(
@@ -196,7 +192,6 @@ class LatchedInbox(Inbox[M]):
         retry_s: float = 0.3,
         get_timeout_s: float = 1.0,
     ) -> None:
-        self._last_version: int | None = None
         self._last: M | None = None
         self._have = threading.Event()
         self._closed = threading.Event()
@@ -209,13 +204,10 @@ class LatchedInbox(Inbox[M]):
         self._fetcher.start()
 
     def _deliver(self, msg: M) -> None:
-        v = _version(msg)
         with self._vlock:
-            if v is not None and self._last_version is not None and v <= self._last_version:
+            if msg == self._last:
                 return
-            if v is None and msg == self._last:  # unversioned: skip exact repeats only
-                return
-            self._last_version, self._last = v, msg
+            self._last = msg
         self._user(msg)
         self._have.set()  # after the handler: a waiter then finds the value stored
 
