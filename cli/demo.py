@@ -24,7 +24,13 @@ ROBOT_TWIN: dict[str, Any] = {
 @app.command("demo")
 def demo(
     robot: Annotated[str, typer.Option(help="elbow1 or arm5")] = "elbow1",
-    rupture: Annotated[str, typer.Option(help="MUSCLE:a|b\\[@T_S]\\[:OFFSET_MM]")] = "2:a",
+    rupture: Annotated[
+        str,
+        typer.Option(
+            help="MUSCLE:a|b|motor_off\\[@T_S|@ready]\\[:OFFSET_MM]; without @: a seeded random "
+            "moment of the learning, often before the detector's model is ready"
+        ),
+    ] = "2:a",
     lockstep: Annotated[bool, typer.Option("--lockstep/--realtime", help="lock-step time")] = True,
     out: Annotated[Path, typer.Option("--out", help="output folder")] = DEFAULT_OUT,
     seed: Annotated[int, typer.Option(help="seeds the targets")] = 0,

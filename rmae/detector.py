@@ -108,6 +108,23 @@ class AnomalyDetector:
         self._l.clear()
         self._mu = self._inv = None
 
+    def samples(self) -> tuple[np.ndarray, np.ndarray]:
+        """The window's samples in physical units: (f [N] (n, M), l [mm] (n, M))."""
+        M = self.model.M
+        f = np.asarray(list(self._f), dtype=np.float64).reshape(-1, M)
+        l = np.asarray(list(self._l), dtype=np.float64).reshape(-1, M)
+        return units.f_from_net(f), units.l_from_net(l)
+
+    def load_samples(self, f_n: object, l_mm: object) -> None:
+        """Replace the window by these samples (a stored window, after a restart) and rebuild;
+        at most the window's size, the latest kept."""
+        f, l, _ = net_inputs(self.model, "ii", None, f_n, l_mm)
+        self._f.clear()
+        self._l.clear()
+        self._f.extend(f)
+        self._l.extend(l)
+        self.rebuild()
+
     def add_sample(self, f_n: object, l_mm: object) -> bool:
         """Adds one online-learning sample and rebuilds; ignored while paused or gated out."""
         f, l, _ = net_inputs(self.model, "ii", None, f_n, l_mm)

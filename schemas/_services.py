@@ -90,6 +90,12 @@ class KeptRuptureRequest(BusMessage):
     SCHEMA: ClassVar[str] = "rmae.KeptRuptureRequest"
 
 
+class DetectorStateRequest(BusMessage):
+    """Ask the model-store for the detector window it keeps (a detector starting anew)."""
+
+    SCHEMA: ClassVar[str] = "rmae.DetectorStateRequest"
+
+
 class SnapshotListRequest(BusMessage):
     """Ask the model-store for its snapshots."""
 
@@ -189,12 +195,19 @@ class AuthorityRequest(BusMessage):
     take: bool
 
 
+# how a simulated muscle can fail: (a) the wire cut, (b) its end off (a length-origin offset),
+# motor_off: its motor or circuit dead with the wire still attached (the verdict is then (a))
+RuptureKind = Literal["a", "b", "motor_off"]
+RUPTURE_KINDS: tuple[str, ...] = ("a", "b", "motor_off")
+
+
 class SimRuptureRequest(BusMessage):
-    """Sim only: rupture a muscle, (a) no force or (b) wire end off with a length-origin offset."""
+    """Sim only: rupture a muscle: (a) no force, (b) wire end off with a length-origin offset,
+    motor_off the motor without current."""
 
     SCHEMA: ClassVar[str] = "rmae.SimRuptureRequest"
     muscle: MuscleNumber
-    kind: Literal["a", "b"]
+    kind: RuptureKind
     offset_mm: Float = 0.0
 
     def check(self, spec: RobotSpec) -> None:

@@ -14,6 +14,7 @@ from fnmatch import fnmatchcase
 from schemas._base import BusMessage
 from schemas.messages import (
     AnomalyReport,
+    DetectorState,
     Estimate,
     JointTarget,
     LatchedSpec,
@@ -36,8 +37,9 @@ TOPICS: dict[str, type[BusMessage]] = {
     "rupture": RuptureState,
     "model": ModelUpdate,
     "spec": LatchedSpec,
+    "detector": DetectorState,
 }
-LATCHED_TOPICS = frozenset({"rupture", "model", "spec"})
+LATCHED_TOPICS = frozenset({"rupture", "model", "spec", "detector"})
 
 
 class BadKeyError(ValueError):
@@ -91,6 +93,10 @@ def rupture(robot: str) -> str:
 
 def model(robot: str) -> str:
     return topic(robot, "model")
+
+
+def detector_state(robot: str) -> str:
+    return topic(robot, "detector")
 
 
 def spec(robot: str) -> str:

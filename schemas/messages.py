@@ -38,13 +38,16 @@ from schemas._base import (
     same_len,
 )
 from schemas._services import (
+    RUPTURE_KINDS,
     AuthorityRequest,
+    DetectorStateRequest,
     KeptRuptureRequest,
     LatestModelRequest,
     MaintenanceRequest,
     Reply,
     ReplyCode,
     RestoreRequest,
+    RuptureKind,
     SetOffsetRequest,
     SimEffectRequest,
     SimRepairRequest,
@@ -147,12 +150,54 @@ class AnomalyReport(BusMessage):
     d: list[Annotated[float, Field(ge=0.0, allow_inf_nan=False)]] = Field(
         description="anomaly score per muscle, in muscle order"
     )
-    flagged: list[MuscleNumber] = Field(description="muscle numbers with d_j > threshold")
+    flagged: list[MuscleNumber] = Field(
+        description="muscle numbers with an alarm: d_j > threshold, or raised by the guard"
+    )
     threshold: Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+    guard: list[MuscleNumber] = Field(
+        default_factory=list, description="muscles the model-free guard raised (robot.guard)"
+    )
+    suspect: list[MuscleNumber] = Field(
+        default_factory=list,
+        description="muscles that read as possibly broken in this frame: it teaches nothing",
+    )
+    model_ready: bool | None = Field(None, description="whether d_j came from a built model")
 
     def check(self, spec: RobotSpec) -> None:
         need_len("d", self.d, spec.M, "M")
         need_muscles("flagged", self.flagged, spec)
+        need_muscles("guard", self.guard, spec)
+        need_muscles("suspect", self.suspect, spec)
+
+    def raised_by(self, number: int) -> str:
+        """Who raised muscle ``number``'s alarm: "model", "guard" or "both" ("" if nobody)."""
+        by_model = number in self.flagged and self.d[number - 1] > self.threshold
+        by_guard = number in self.guard
+        return {(True, True): "both", (True, False): "model", (False, True): "guard"}.get(
+            (by_model, by_guard), ""
+        )
+
+
+Row = Annotated[list[Float], Field(max_length=64)]
+
+
+class DetectorState(BusMessage):
+    """The detector's anomaly-model window (``rmae/<robot>/detector``, latched; kept by the
+    model-store), so that a restarted detector is ready at once. Samples in physical units."""
+
+    SCHEMA: ClassVar[str] = "rmae.DetectorState"
+    t_ns: TimeNs
+    model_version: Version
+    rupture_version: Version | None = None
+    tension_n: list[Row] = Field(default_factory=list, max_length=100_000)
+    length_mm: list[Row] = Field(default_factory=list, max_length=100_000)
+
+    def check(self, spec: RobotSpec) -> None:
+        if len(self.tension_n) != len(self.length_mm):
+            raise MessageCheckError("length_mm", "not as many rows as tension_n")
+        for name, rows in (("tension_n", self.tension_n), ("length_mm", self.length_mm)):
+            for k, row in enumerate(rows):
+                need_len(f"{name}.{k}", row, spec.M, "M")
 
 
 MuscleState = Literal["intact", "a", "b", "c"]
@@ -250,10 +295,12 @@ ALL_MESSAGES: tuple[type[BusMessage], ...] = (
     RuptureState,
     ModelUpdate,
     LatchedSpec,
+    DetectorState,
     Status,
     Reply,
     LatestModelRequest,
     KeptRuptureRequest,
+    DetectorStateRequest,
     SnapshotListRequest,
     SnapshotRequest,
     SnapshotInfo,
@@ -275,6 +322,7 @@ __all__ = [
     "AuthorityRequest",
     "BY_SCHEMA",
     "BusMessage",
+    "DetectorState",
     "Estimate",
     "JointTarget",
     "LatchedSpec",
@@ -283,12 +331,15 @@ __all__ = [
     "MessageCheckError",
     "ModelUpdate",
     "MuscleState",
+    "DetectorStateRequest",
     "KeptRuptureRequest",
     "LatestModelRequest",
+    "RUPTURE_KINDS",
     "Reply",
     "ReplyCode",
     "SnapshotListRequest",
     "RestoreRequest",
+    "RuptureKind",
     "RuptureState",
     "SensorFrame",
     "SetOffsetRequest",

@@ -10,11 +10,11 @@ dl_verify_max below l_ref) is the slide's lower stop, moved with every command.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
 
 import mujoco
 import numpy as np
 
+from schemas.messages import RuptureKind
 from schemas.robot import ControlSpec
 from sim_plant.model import PlantIds
 
@@ -37,17 +37,21 @@ TUNABLE = (
 
 @dataclass(frozen=True)
 class Rupture:
-    """(a) no force transmitted (optionally with the length reading held); (b) origin offset."""
+    """(a) no force transmitted (optionally with the length reading held); (b) origin offset;
+    motor_off: the wire stays attached but its motor gets no current (the joint back-drives it)."""
 
-    kind: Literal["a", "b"]
+    kind: RuptureKind
     offset_mm: float = 0.0
     hold_length_mm: float | None = None
 
 
 def apply_ruptures(model: mujoco.MjModel, ids: PlantIds, ruptures: dict[int, Rupture]) -> None:
-    """(a): the wire's elastic element and route friction vanish; (b): its rest length grows."""
+    """(a): the wire's elastic element and route friction vanish; (b): its rest length grows;
+    motor_off changes no wire (its drive is cut in ``set_drives``)."""
     for i, r in ruptures.items():
         t = ids.tendon[i]
+        if r.kind == "motor_off":
+            continue
         if r.kind == "a":
             model.tendon_stiffness[t] = 0.0
             model.tendon_stiffnesspoly[t] = 0.0
@@ -63,7 +67,8 @@ def set_drives(
     offset_mm: np.ndarray,
     locked: list[int],
 ) -> None:
-    """The stiffness-loop gains for encoder offsets ``offset_mm``; ``locked`` motors get none."""
+    """The stiffness-loop gains for encoder offsets ``offset_mm``; ``locked`` motors (held, or
+    without current) get none: their slide moves only as the wire pulls it."""
     K, act = c.k_stiff_n_per_mm, ids.actuator
     model.actuator_gainprm[act, 0] = -K
     model.actuator_biasprm[act, 0] = c.f_bias_n + K * offset_mm

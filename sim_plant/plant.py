@@ -7,13 +7,14 @@ always describe the same instant; commands take effect at the next step.
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Any
 
 import mujoco
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from robot.postures import rest_posture
+from schemas.messages import RUPTURE_KINDS, RuptureKind
 from schemas.robot import RobotSpec
 from sim_plant.driver import TUNABLE, Rupture, apply_ruptures, set_command, set_drives
 from sim_plant.effects import Effect, Reading, make_effect
@@ -106,7 +107,11 @@ class SimPlant:
         return self._origin_adjust_mm + self.encoder_offset_mm
 
     def _apply_drives(self) -> None:
-        locked = [i for i, r in self._ruptures.items() if r.hold_length_mm is not None]
+        locked = [
+            i
+            for i, r in self._ruptures.items()
+            if r.hold_length_mm is not None or r.kind == "motor_off"
+        ]
         set_drives(self.model, self.ids, self.spec.control, self._offset_mm(), locked)
         self._apply_command()
 
@@ -312,18 +317,21 @@ class SimPlant:
     def rupture(
         self,
         number: int,
-        kind: Literal["a", "b"],
+        kind: RuptureKind,
         offset_mm: float = 0.0,
         hold_length_mm: float | None = None,
     ) -> None:
-        """Break muscle ``number``: (a) no force transmitted, (b) wire end off by offset_mm.
+        """Break muscle ``number``: (a) no force transmitted, (b) wire end off by offset_mm,
+        motor_off: its motor gets no current, so the wire stays attached and the joint drives
+        the motor; its tension is then the motor's friction and damping, its length follows the
+        route.
 
         (a) with ``hold_length_mm`` locks the motor and holds that length reading instead of
         letting the motor wind under f_bias to the over-wind limit.
         """
         i = self.muscle_index(number)
-        if kind not in ("a", "b"):
-            raise PlantError(f"rupture kind must be 'a' or 'b', got {kind!r}")
+        if kind not in RUPTURE_KINDS:
+            raise PlantError(f"rupture kind must be one of {RUPTURE_KINDS}, got {kind!r}")
         if i in self._ruptures:
             raise PlantError(f"muscle #{number} is already ruptured ({self._ruptures[i].kind})")
         if not np.isfinite(offset_mm) or (kind == "b" and offset_mm == 0.0):

@@ -167,8 +167,8 @@ def rerun(
             if take is not None and msg.seq not in take:
                 skipped["not_answered_live"] = skipped.get("not_answered_live", 0) + 1
                 continue
-            report = det.on_frame(msg)
-            if report is None:
+            report = next(m for m in det.on_frame(msg) if isinstance(m, AnomalyReport))
+            if det.detector is None:  # the guard reports from the first frame; d needs a model
                 skipped["no_model"] = skipped.get("no_model", 0) + 1
                 continue
             theta = _estimate(est, msg) if n % p.estimate_every == 0 else None

@@ -10,12 +10,13 @@ has answered, so the run waits on the system, not on a guess of how long it take
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
 
 from robot.postures import sample_postures
+from schemas.messages import RuptureKind
 from schemas.robot import RobotSpec
 
 # the demo's targets keep 15 % of every range from its limits, wider than the experiments' 10 %
@@ -29,30 +30,50 @@ EVAL_PHASES = ("before_rupture", "after_rupture", "after_relearning")
 
 
 class RuptureSpecError(ValueError):
-    """A ``--rupture`` argument that is not ``MUSCLE:a|b@T_S[:OFFSET_MM]`` for this robot."""
+    """A ``--rupture`` argument that is not ``MUSCLE:KIND[@T_S|@ready][:OFFSET_MM]`` for this
+    robot."""
+
+
+RUPTURE_SYNTAX = "MUSCLE:a|b|motor_off[@T_S|@ready][:OFFSET_MM]"
 
 
 @dataclass(frozen=True)
 class RuptureSpec:
     muscle: int
-    kind: Literal["a", "b"]
-    at_s: float | None = None  # plant time from the start of the scenario; None: after phase 2
+    kind: RuptureKind
+    # plant time from the start of the scenario; None: once the detector's model is ready
+    at_s: float | None = None
     offset_mm: float = 60.0
+    # "random": at a seeded random moment of the learning, drawn by ``build_plan``
+    when: Literal["at", "ready", "random"] = "ready"
+
+    def __post_init__(self) -> None:
+        if self.at_s is not None and self.when != "at":
+            object.__setattr__(self, "when", "at")
 
     @classmethod
     def parse(cls, text: str, spec: RobotSpec) -> RuptureSpec:
-        m = re.fullmatch(r"(\d+):([ab])(?:@([0-9.]+))?(?::(-?[0-9.]+))?", text.strip())
+        """``2:a`` (a random moment), ``2:a@60`` (at 60 s), ``2:a@ready`` (once the detector's
+        anomaly model is ready), ``2:b:100`` (wire end 100 mm off), ``9:motor_off``."""
+        m = re.fullmatch(
+            r"(\d+):(a|b|motor_off)(?:@([0-9.]+|ready))?(?::(-?[0-9.]+))?", text.strip()
+        )
         if not m:
-            raise RuptureSpecError(f"--rupture {text!r}: expected MUSCLE:a|b@T_S[:OFFSET_MM]")
+            raise RuptureSpecError(f"--rupture {text!r}: expected {RUPTURE_SYNTAX}")
         number = int(m.group(1))
         if number not in spec.rupturable:
             raise RuptureSpecError(
                 f"--rupture {text!r}: muscle #{number} is not rupturable on {spec.name} "
                 f"(rupturable: {spec.rupturable})"
             )
-        at_s = float(m.group(3)) if m.group(3) else None
+        at = m.group(3)
         offset = float(m.group(4)) if m.group(4) else 60.0
-        return cls(number, m.group(2), at_s, offset)  # type: ignore[arg-type]
+        kind: RuptureKind = m.group(2)  # type: ignore[assignment]
+        if at is None:
+            return cls(number, kind, None, offset, "random")
+        if at == "ready":
+            return cls(number, kind, None, offset, "ready")
+        return cls(number, kind, float(at), offset, "at")
 
 
 @dataclass(frozen=True)
@@ -107,9 +128,16 @@ def build_plan(
     rng = np.random.default_rng(seed)
     per_learn = move_s + learn_rest_s
     per_eval = move_s + rest_s
-    if rupture is not None and rupture.at_s is not None:
-        learn_s = max(0.0, rupture.at_s - eval_targets * per_eval)
+    if rupture is not None and rupture.when == "random":
+        # anywhere from 1 s of learning to the default plan's cut: often before the detector's
+        # anomaly model is ready (its own stream, so the targets stay the seed's)
+        cut_rng = np.random.default_rng([seed, 1])
+        at_s = eval_targets * per_eval + float(cut_rng.uniform(1.0, max(1.0, learn_s)))
+        rupture = replace(rupture, at_s=round(at_s, 2), when="at")
     n_learn = max(0, round(learn_s / per_learn))
+    if rupture is not None and rupture.at_s is not None:
+        # whole targets that end before the cut: the evaluation before it is of the intact robot
+        n_learn = int(max(0.0, rupture.at_s - eval_targets * per_eval) // per_learn)
     evals = random_targets(spec, eval_targets, rng, move_s, rest_s)
     phases = [
         Phase("learn", random_targets(spec, n_learn, rng, move_s, learn_rest_s)),

@@ -18,6 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from hw_gateway.contract import OK, Code, Plant, Reading, Result
 from robot.postures import rest_posture
+from schemas.messages import RUPTURE_KINDS
 from schemas.robot import RobotSpec
 
 
@@ -80,8 +81,10 @@ class MirrorPlant(Plant):
         elif kind == "b":
             self._offset[i] -= offset_mm
             self._slip[i] += offset_mm
+        elif kind == "motor_off":
+            self._ruptured[i] = True  # no current: no tension, whatever is commanded
         else:
-            return Result(Code.INVALID, f"rupture kind {kind!r} is not 'a' or 'b'")
+            return Result(Code.INVALID, f"rupture kind {kind!r} is not one of {RUPTURE_KINDS}")
         return OK
 
     def repair(self, number: int) -> Result:

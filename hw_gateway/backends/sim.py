@@ -13,6 +13,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from hw_gateway.contract import OK, Code, Plant, Reading, Result
+from schemas.messages import RUPTURE_KINDS
 from schemas.robot import RobotSpec
 
 
@@ -86,8 +87,8 @@ class SimBackend(Plant):
     ) -> Result:
         if self.twin is None:
             return Result(Code.REFUSED_STATE, "the twin is not configured")
-        if kind not in ("a", "b"):
-            return Result(Code.INVALID, f"rupture kind {kind!r} is not 'a' or 'b'")
+        if kind not in RUPTURE_KINDS:
+            return Result(Code.INVALID, f"rupture kind {kind!r} is not one of {RUPTURE_KINDS}")
         try:
             self.twin.rupture(number, kind, offset_mm=offset_mm, hold_length_mm=hold_length_mm)
         except ValueError as exc:  # sim_plant's PlantError: unknown muscle, already ruptured

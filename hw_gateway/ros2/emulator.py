@@ -39,6 +39,7 @@ from hw_gateway.ros2.cdr import (
     encode_joint_state,
 )
 from hw_gateway.ros2.node import RosNode, RosSample
+from schemas.messages import RuptureKind
 from schemas.robot import RobotSpec
 
 log = logging.getLogger("hw_gateway.ros2.emulator")
@@ -47,7 +48,7 @@ FaultKind = Literal["nan", "unknown_name", "wrong_length", "backwards", "garbage
 
 class RuptureAt(BaseModel):
     number: int = Field(ge=1)
-    kind: Literal["a", "b"] = "a"
+    kind: RuptureKind = "a"
     at_s: float = Field(ge=0.0, description="twin time of the rupture [s]")
     offset_mm: float = 0.0
 
@@ -146,9 +147,7 @@ class RobotEmulator:
         if self.twin.state.value != "finalized":
             self.twin.shutdown()
 
-    def inject_rupture(
-        self, number: int, kind: Literal["a", "b"] = "a", offset_mm: float = 0.0
-    ) -> None:
+    def inject_rupture(self, number: int, kind: RuptureKind = "a", offset_mm: float = 0.0) -> None:
         """Rupture muscle ``number`` at the twin's next period, on the loop thread like the
         scheduled ruptures (an experimenter's hand on the robot; the gateway is not told)."""
         self._pending.insert(0, RuptureAt(number=number, kind=kind, at_s=0.0, offset_mm=offset_mm))

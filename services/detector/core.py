@@ -1,10 +1,22 @@
-"""The detector's core: the anomaly model from online-learning samples, d_j per sensor frame.
+"""The detector's core: the anomaly model from online-learning samples, d_j per sensor frame,
+and the model-free guard beside it.
 
 Samples are chosen by the online learner's own rule (stationary, far enough from the previous
 sample), run here on the same frames, so detector and learner see the same samples without a
 side channel. On a flag the model stops updating until a new rupture state arrives (or, so a lost
 verdict cannot blind it forever, ``verify_timeout_s`` of plant time passes). A new (a) or (b),
 or a muscle repaired, drops every sample; the model is rebuilt from new ones.
+
+The guard (robot.guard) watches every muscle's tension from the first frame, before there is a
+model or while the anomaly model still collects its samples, and after that as a second opinion:
+its alarms join ``flagged`` and go to the same verifier. A frame in which a muscle reads as
+suspect (by the guard, or an alarm of either) never enters the window, and the report says so,
+so the learner keeps it out of its store too. A muscle the verifier found working (c) is muted in
+the guard until its tension has recovered.
+
+The window survives restarts: every new sample answers a ``DetectorState`` (published latched,
+kept by the model-store), and ``adopt`` loads a stored one when it describes the same robot (the
+same rupture-state version).
 """
 
 from __future__ import annotations
@@ -21,8 +33,10 @@ from rmae.detector import AnomalyDetector
 from rmae.model import RmaeModel
 from rmae.online import OnlineLearner
 from rmae.params import DetectParams, OnlineParams
+from robot.guard import RuptureGuard
 from robot.rupture import robot_changed
-from schemas.messages import AnomalyReport, RuptureState, SensorFrame
+from schemas._base import BusMessage
+from schemas.messages import AnomalyReport, DetectorState, RuptureState, SensorFrame
 from schemas.robot import RobotSpec
 
 log = logging.getLogger("services.detector")
@@ -44,6 +58,13 @@ class DetectorCore(ServiceCore):
     rule: OnlineLearner | None = None
     flagged_at_s: float | None = None
     counts: Counter[str] = field(default_factory=Counter)
+    guard: RuptureGuard | None = None
+    stored: DetectorState | None = None  # a kept window waiting for the model and rupture state
+    raised: list[int] = field(default_factory=list)  # muscles alarmed since the last verdict
+
+    def __post_init__(self) -> None:
+        if self.guard is None:
+            self.guard = RuptureGuard.for_control(self.spec.control)
 
     @property
     def state(self) -> RuptureState | None:
@@ -56,9 +77,53 @@ class DetectorCore(ServiceCore):
             self.rule = sample_rule(model, self.online)
         else:
             self.detector.set_model(model)
+        self._load_stored()
+
+    def adopt(self, state: DetectorState) -> bool:
+        """Take a kept window (after a restart); loaded once the model and the rupture state
+        it belongs to are here. False if the window is of another robot state."""
+        if self.rupture is not None and state.rupture_version != self.rupture.version:
+            self.counts["stored_window_refused"] += 1
+            return False
+        self.stored = state
+        self._load_stored()
+        return True
+
+    def _load_stored(self) -> None:
+        st, det = self.stored, self.detector
+        if st is None or det is None or self.rupture is None:
+            return
+        self.stored = None
+        if st.rupture_version != self.rupture.version or det.n_samples or not st.tension_n:
+            return  # another robot state, or the window already has samples of its own
+        det.load_samples(st.tension_n, st.length_mm)
+        self.counts["stored_window_loaded"] += 1
+        log.info(
+            "anomaly model window of %d samples restored (ready: %s)", det.n_samples, det.ready
+        )
+
+    def window(self, t_ns: int) -> DetectorState | None:
+        """The window as a message to keep (None before a model)."""
+        det = self.detector
+        if det is None or self.model_version is None:
+            return None
+        f, l = det.samples()
+        return DetectorState(
+            t_ns=t_ns,
+            model_version=self.model_version,
+            rupture_version=self.rupture_version,
+            tension_n=f.tolist(),
+            length_mm=l.tolist(),
+        )
 
     def apply_rupture(self, old: RuptureState | None, state: RuptureState) -> None:
         changed = robot_changed(old, state)
+        assert self.guard is not None
+        for number in self.raised:
+            j = self.spec.muscle_index(number)
+            if state.states[j] not in ("a", "b"):
+                self.guard.clear(j)  # raised, and not found broken: quiet until it recovers
+        self.raised = []
         if self.detector is not None:
             if changed:
                 self.detector.reset()
@@ -68,6 +133,7 @@ class DetectorCore(ServiceCore):
             self.detector.set_rupture(np.asarray(state.r, dtype=np.float32))
             self._resume()
         self.flagged_at_s = None
+        self._load_stored()
 
     def _resume(self) -> None:
         assert self.detector is not None and self.rule is not None
@@ -75,42 +141,78 @@ class DetectorCore(ServiceCore):
         self.rule.resume()
         self.flagged_at_s = None
 
-    def on_frame(self, frame: SensorFrame) -> AnomalyReport | None:
-        det = self.detector
-        if det is None or self.rule is None:
-            self.counts["no_model"] += 1
-            return None
+    def on_frame(self, frame: SensorFrame) -> list[BusMessage]:
+        """The frame's anomaly report, and the window to keep when a sample joined it."""
+        assert self.guard is not None
         t_s = frame.t_ns * 1e-9
         f, l = np.asarray(frame.tension_n), np.asarray(frame.length_mm)
-        late = self.flagged_at_s is not None and t_s - self.flagged_at_s > self.verify_timeout_s
-        if det.paused and late:
-            log.warning("no verdict %.1f s after the flag: resuming", self.verify_timeout_s)
-            self.counts["verify_timeouts"] += 1
-            self._resume()
-        # the rule is paused with the detector, as the learner's is, so both pick the same samples
-        taken = frame.theta_rad is not None and self.rule.observe(frame.theta_rad, f, l).taken
-        if taken:
-            # a sample too anomalous to join the anomaly model is counted, not absorbed
-            self.counts["samples" if det.add_sample(f, l) else "samples_gated"] += 1
-        check = det.check(f, l)
-        flagged = [self.spec.muscles[i].number for i in np.flatnonzero(check.flagged)]
+        r = None if self.rupture is None else self.rupture.r
+        seen = self.guard.check(f, r)
+        numbers = self.spec.muscles
+        guard = [numbers[j].number for j in seen.raised]
+        suspect = {numbers[j].number for j in seen.suspect}
+        det, rule = self.detector, self.rule
+        d, by_model, grew = [0.0] * self.spec.M, [], False
+        if det is None or rule is None:
+            self.counts["no_model"] += 1
+        else:
+            late = self.flagged_at_s is not None and t_s - self.flagged_at_s > self.verify_timeout_s
+            if det.paused and late:
+                log.warning("no verdict %.1f s after the flag: resuming", self.verify_timeout_s)
+                self.counts["verify_timeouts"] += 1
+                self._resume()
+            check = det.check(f, l)
+            d = [float(x) for x in check.d]
+            by_model = [numbers[i].number for i in np.flatnonzero(check.flagged)]
+            # the rule is paused with the detector, as the learner's is, so both pick the same
+            # samples; a suspect frame's sample is taken by the rule and kept out of the window
+            taken = frame.theta_rad is not None and rule.observe(frame.theta_rad, f, l).taken
+            if taken and (suspect or by_model or guard):
+                self.counts["samples_suspect"] += 1
+            elif taken:
+                # a sample too anomalous to join the anomaly model is counted, not absorbed
+                grew = det.add_sample(f, l)
+                self.counts["samples" if grew else "samples_gated"] += 1
+        flagged = sorted(set(by_model) | set(guard))
         if flagged:
-            det.pause()
-            self.rule.pause()
-            self.flagged_at_s = t_s
-            self.counts["flags"] += 1
-            log.info("anomaly on %s at t=%.3f s (d=%s)", flagged, t_s, np.round(check.d, 1))
-        return AnomalyReport(
+            self._flag(flagged, guard, t_s, d)
+        report = AnomalyReport(
             answers_seq=frame.seq,
             t_ns=frame.t_ns,
-            d=[float(x) for x in check.d],
+            d=d,
             flagged=flagged,
             threshold=self.params.c_thre,
+            guard=guard,
+            suspect=sorted(suspect | set(flagged)),
+            model_ready=bool(det is not None and det.ready),
         )
+        kept = self.window(frame.t_ns) if grew else None
+        return [report] if kept is None else [report, kept]
+
+    def _flag(self, flagged: list[int], guard: list[int], t_s: float, d: list[float]) -> None:
+        new = [n for n in flagged if n not in self.raised]
+        self.raised = sorted(set(self.raised) | set(flagged))
+        det, rule = self.detector, self.rule
+        if det is not None and rule is not None and not det.paused:
+            det.pause()
+            rule.pause()
+        if new:
+            self.flagged_at_s = t_s
+            self.counts["flags"] += 1
+            self.counts["guard_flags" if set(new) <= set(guard) else "model_flags"] += 1
+            log.info(
+                "anomaly on %s at t=%.3f s (d=%s%s)",
+                new,
+                t_s,
+                np.round(d, 1),
+                f", guard {guard}" if guard else "",
+            )
 
     def detail(self) -> dict[str, Any]:
         det = self.detector
         return {
+            "guard_f_low_n": None if self.guard is None else self.guard.f_low_n,
+            "raised": list(self.raised),
             "ready": bool(det is not None and det.ready),
             "paused": bool(det is not None and det.paused),
             "n_samples": 0 if det is None else det.n_samples,

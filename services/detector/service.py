@@ -2,12 +2,21 @@
 
 from __future__ import annotations
 
+import time
+
 from pydantic import Field
 
-from bus import CoreService, ServiceSettings, service_config
+from bus import CoreService, RequestError, ServiceSettings, service_config
 from rmae.params import DetectParams
+from robot.guard import ALARM_FRAMES, LOW_FRAC, RuptureGuard
 from schemas import keys
-from schemas.messages import AnomalyReport, SensorFrame
+from schemas.messages import (
+    AnomalyReport,
+    DetectorState,
+    DetectorStateRequest,
+    ReplyCode,
+    SensorFrame,
+)
 from schemas.robot import RobotSpec
 from services.detector.core import DetectorCore
 
@@ -18,6 +27,13 @@ class DetectorSettings(ServiceSettings):
     n_data: int = Field(50, ge=2, description="N_detect_data: samples the anomaly model keeps")
     min_samples: int = Field(50, ge=2, description="samples needed before it flags anything")
     verify_timeout_s: float = Field(15.0, gt=0.0, description="resume without a verdict [s]")
+    guard_low_frac: float = Field(
+        LOW_FRAC, gt=0.0, lt=1.0, description="the guard's tension floor, as a fraction of f_bias"
+    )
+    guard_frames: int = Field(
+        ALARM_FRAMES, ge=1, description="frames under the floor in a row before the guard alarms"
+    )
+    store_wait_s: float = Field(3.0, ge=0.0, description="how long to ask the model-store [s]")
 
 
 class DetectorService(CoreService[DetectorSettings, DetectorCore]):
@@ -28,9 +44,29 @@ class DetectorService(CoreService[DetectorSettings, DetectorCore]):
     def build_core(self, spec: RobotSpec) -> DetectorCore:
         s = self.settings
         params = DetectParams(n_data=s.n_data, c_thre=s.c_thre, min_samples=s.min_samples)
-        return DetectorCore(spec, params, verify_timeout_s=s.verify_timeout_s)
+        guard = RuptureGuard.for_control(spec.control, s.guard_low_frac, s.guard_frames)
+        return DetectorCore(spec, params, verify_timeout_s=s.verify_timeout_s, guard=guard)
 
     def bind(self) -> None:
-        self.output(keys.anomaly(self.robot), AnomalyReport)
+        r = self.robot
+        self.output(keys.anomaly(r), AnomalyReport)
+        self.output(keys.detector_state(r), DetectorState, latched=True)
+        self._adopt_kept_window()
         # every frame counts (samples, a rupture's first frames): a deep queue, not the latest only
-        self.feed(keys.sensors(self.robot), SensorFrame, "on_frame", capacity=512)
+        self.feed(keys.sensors(r), SensorFrame, "on_frame", capacity=512)
+
+    def _adopt_kept_window(self) -> None:
+        """The window the model-store kept, so that a restarted detector is ready at once."""
+        end = time.monotonic() + self.settings.store_wait_s
+        while not self.stop_event.is_set() and time.monotonic() < end:
+            try:
+                kept = self.request(
+                    "model_store", "detector_state", DetectorStateRequest(), DetectorState, 1.0
+                )
+            except RequestError as exc:
+                if exc.code is ReplyCode.NOT_FOUND:
+                    return
+                time.sleep(0.2)
+                continue
+            self.with_core("adopt", kept)
+            return

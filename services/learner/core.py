@@ -158,7 +158,7 @@ class LearnerCore(ServiceCore):
         to its frame. Reports come in frame order, so a clean one vouches for earlier frames.
         Answers the updated model when a stored sample updated it."""
         if not report.flagged:
-            if self._over_gate(report):
+            if report.suspect or self._over_gate(report):
                 self._drop_own_frame(report.answers_seq)
             # assigned, not maxed: after a gateway restart the frame count starts anew
             self.checked_seq = report.answers_seq

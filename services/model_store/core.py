@@ -13,13 +13,15 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from bus.core import ServiceCore
 from rmae.files import atomic_write
 from robot.rupture import new_breaks
+from schemas._base import BusMessage
 from schemas.codec import BusDecodeError, decode, encode
 from schemas.messages import (
+    DetectorState,
     ModelUpdate,
     Reply,
     ReplyCode,
@@ -32,6 +34,7 @@ from schemas.messages import (
 from services.model_store.store import ModelStore, SnapshotNotFoundError, StoreCorruptError
 
 log = logging.getLogger("services.model_store")
+M = TypeVar("M", bound=BusMessage)
 NO_MODEL = "no model in the store"
 
 
@@ -39,6 +42,7 @@ NO_MODEL = "no model in the store"
 class ModelStoreCore(ServiceCore):
     store: ModelStore
     latest: ModelUpdate | None = None
+    window: DetectorState | None = None  # the detector's anomaly-model window
     snapshots_taken: int = 0
     corrupt: int = 0
 
@@ -51,7 +55,8 @@ class ModelStoreCore(ServiceCore):
         except StoreCorruptError as exc:
             core.corrupt += 1
             log.error("stored latest model refused: %s", exc)
-        core.rupture = core._load_state()
+        core.rupture = core._load(core._state_path, RuptureState)
+        core.window = core._load(core._window_path, DetectorState)
         if core.latest is not None:
             core.model_version = core.latest.version
         return core
@@ -64,15 +69,32 @@ class ModelStoreCore(ServiceCore):
     def _state_path(self) -> Path:
         return self.store.dir / "rupture.msgpack"
 
-    def _load_state(self) -> RuptureState | None:
-        if not self._state_path.exists():
+    @property
+    def _window_path(self) -> Path:
+        return self.store.dir / "detector.msgpack"
+
+    def _load(self, path: Path, cls: type[M]) -> M | None:
+        if not path.exists():
             return None
         try:
-            return decode(self._state_path.read_bytes(), RuptureState, key=str(self._state_path))
+            return decode(path.read_bytes(), cls, key=str(path))
         except BusDecodeError as exc:
             self.corrupt += 1
-            log.error("stored rupture state refused: %s", exc)
+            log.error("stored %s refused: %s", cls.SCHEMA, exc)
             return None
+
+    def on_window(self, state: DetectorState) -> None:
+        """The detector's latest window, kept on disk for a detector that restarts."""
+        if self.window is not None and state == self.window:
+            return
+        atomic_write(self._window_path, encode(state))
+        self.window = state
+
+    def on_kept_window(self, _req: object) -> DetectorState | Reply:
+        w = self.window
+        if w is None or (self.rupture is not None and w.rupture_version != self.rupture.version):
+            return Reply.fail(ReplyCode.NOT_FOUND, "no detector window for this rupture state")
+        return w
 
     # --- followed ------------------------------------------------------------------------------
     def apply_model(self, update: ModelUpdate) -> None:

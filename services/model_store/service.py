@@ -18,6 +18,8 @@ from pydantic import Field
 from bus import CoreService, ServiceSettings, service_config
 from schemas import keys
 from schemas.messages import (
+    DetectorState,
+    DetectorStateRequest,
     KeptRuptureRequest,
     LatestModelRequest,
     ModelUpdate,
@@ -52,10 +54,12 @@ class ModelStoreService(CoreService[ModelStoreSettings, ModelStoreCore]):
         # the stored models are kept as the learner sent them: followed undecoded
         self.feed(keys.model(r), ModelUpdate, "on_model", latched=True)
         self.feed(keys.rupture(r), RuptureState, "on_rupture", latched=True)
+        self.feed(keys.detector_state(r), DetectorState, "on_window", latched=True)
         self.answer("latest", LatestModelRequest, "on_latest")
         self.answer("rupture", KeptRuptureRequest, "on_kept_rupture")
         self.answer("snapshot", SnapshotRequest, "on_snapshot")
         self.answer("list", SnapshotListRequest, "on_list")
+        self.answer("detector_state", DetectorStateRequest, "on_kept_window")
         self.serve("restore", RestoreRequest, self.on_restore)
 
     @property

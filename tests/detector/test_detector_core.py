@@ -6,6 +6,8 @@ import numpy as np
 
 from rmae.model import RmaeModel
 from rmae.params import DetectParams
+from robot.guard import RuptureGuard
+from schemas.messages import AnomalyReport
 from schemas.robots import load_robot
 from services.detector.core import DetectorCore
 from tests.system.busutil import frame, rupture
@@ -24,7 +26,7 @@ def _core():
 def _rest(core, seq, theta, f, n=25):
     """n frames at rest at one posture: the online rule takes one sample."""
     for k in range(n):
-        rep = core.on_frame(frame(SPEC, seq + k, theta=theta, f=f, l=10.0 * theta))
+        rep = core.on_frame(frame(SPEC, seq + k, theta=theta, f=f, l=10.0 * theta))[0]
     return rep
 
 
@@ -38,10 +40,10 @@ def test_ready_after_samples_then_flags_one_muscle_and_pauses():
     assert core.detail()["ready"] and rep.flagged == []
     bad = frame(SPEC, seq, theta=1.0, f=30.0, l=10.0)
     bad = bad.model_copy(update={"tension_n": [30.0, 0.0, 30.0], "length_mm": [10.0, -300.0, 10.0]})
-    rep = core.on_frame(bad)
+    rep = core.on_frame(bad)[0]
     assert 2 in rep.flagged and 1 not in rep.flagged and 3 not in rep.flagged
     assert core.detail()["paused"]
-    assert core.on_frame(bad).flagged == [], "paused until a verdict"
+    assert core.on_frame(bad)[0].flagged == [], "paused until a verdict"
     assert core.on_rupture(rupture(SPEC, 1, broken=2))
     assert not core.detail()["paused"] and core.detail()["n_samples"] == 0
 
@@ -61,10 +63,10 @@ def test_a_repair_drops_the_samples_of_the_broken_robot():
     assert core.detail()["n_samples"] == 0 and not core.detail()["ready"]
 
 
-def _ready_core(params):
+def _ready_core(params, **kw):
     m = RmaeModel.new(SPEC.name, SPEC.D, SPEC.M)
     m.version = 1
-    core = DetectorCore(SPEC, params)
+    core = DetectorCore(SPEC, params, **kw)
     core.on_model(m)
     for k, th in enumerate(np.linspace(0.3, 2.0, 6)):
         _rest(core, 25 * k, float(th), 30.0 + k)
@@ -92,3 +94,76 @@ def test_a_sample_too_anomalous_is_not_absorbed():
     _bad_rest(taken)
     assert gated.detail()["n_samples"] == n0 and gated.detail()["samples_gated"] == 1
     assert taken.detail()["n_samples"] == n0 + 1, "without the gate the paper's rule takes it"
+
+
+# --------------------------------------------------------------------- never blind
+
+
+def _reports(core, frames):
+    return [next(m for m in core.on_frame(fr) if isinstance(m, AnomalyReport)) for fr in frames]
+
+
+def test_the_guard_raises_a_cut_before_there_is_any_model():
+    core = DetectorCore(SPEC, DetectParams(n_data=5, min_samples=5))
+    intact = _reports(core, [frame(SPEC, k, theta=1.0, f=20.0) for k in range(20)])
+    assert all(r.flagged == [] and r.suspect == [] and not r.model_ready for r in intact)
+    cut = [
+        frame(SPEC, 20 + k, theta=1.0, f=20.0).model_copy(update={"tension_n": [20.0, 0.0, 20.0]})
+        for k in range(12)
+    ]
+    reps = _reports(core, cut)
+    assert reps[0].suspect == [2] and reps[0].flagged == []
+    first = next(r for r in reps if r.flagged)
+    assert first.flagged == [2] and first.guard == [2] and first.raised_by(2) == "guard"
+    assert first.answers_seq - cut[0].seq == 9, "raised on the 10th frame under the floor"
+    assert core.detail()["guard_flags"] == 1
+
+
+def test_a_suspect_frame_never_enters_the_window():
+    # neither the model nor the guard raises: the frames stay suspect, and the rule picks them
+    slow = RuptureGuard.for_control(SPEC.control, alarm_frames=10_000)
+    core = _ready_core(DetectParams(n_data=50, min_samples=5, c_thre=1e6), guard=slow)
+    n = core.detail()["n_samples"]
+    low = [
+        frame(SPEC, 2000 + k, theta=1.9, f=40.0).model_copy(update={"tension_n": [40.0, 1.0, 40.0]})
+        for k in range(25)
+    ]
+    reps = _reports(core, low)
+    assert core.detail()["n_samples"] == n and core.detail()["samples_suspect"] >= 1
+    assert all(2 in r.suspect for r in reps)
+
+
+def test_a_muscle_found_working_is_muted_until_it_recovers():
+    core = DetectorCore(SPEC, DetectParams(n_data=5, min_samples=5))
+    core.on_rupture(rupture(SPEC, 0))
+    low = frame(SPEC, 1, f=20.0).model_copy(update={"tension_n": [20.0, 0.0, 20.0]})
+    assert _reports(core, [low] * 10)[-1].flagged == [2]
+    cleared = rupture(SPEC, 1).model_copy(update={"states": ["intact", "c", "intact"]})
+    assert core.on_rupture(cleared)
+    assert _reports(core, [low] * 20)[-1].flagged == [], "the verdict was (c): quiet"
+    _reports(core, [frame(SPEC, 2, f=20.0)] * 10)  # its tension comes back
+    assert _reports(core, [low] * 10)[-1].flagged == [2], "a new collapse is news"
+
+
+def test_the_window_is_kept_and_adopted_by_a_restarted_detector():
+    core = _ready_core(DetectParams(n_data=50, min_samples=5))
+    core.on_rupture(rupture(SPEC, 3))
+    for k, th in enumerate(np.linspace(0.4, 1.9, 6)):
+        _rest(core, 3000 + 25 * k, float(th), 31.0 + k)
+    kept = core.window(123)
+    assert kept is not None and len(kept.tension_n) == core.detail()["n_samples"] >= 5
+    assert kept.model_version == 1 and kept.rupture_version == 3
+    again = DetectorCore(SPEC, DetectParams(n_data=50, min_samples=5))
+    assert again.adopt(kept)  # before its model and rupture state: held until both are there
+    m = RmaeModel.new(SPEC.name, SPEC.D, SPEC.M)
+    m.version = 1
+    again.on_model(m)
+    assert not again.detail()["ready"]
+    again.on_rupture(rupture(SPEC, 3))
+    assert again.detail()["ready"] and again.detail()["stored_window_loaded"] == 1
+    probe = frame(SPEC, 9000, theta=1.0, f=33.0)
+    d_old, d_new = _reports(core, [probe])[0].d, _reports(again, [probe])[0].d
+    assert np.allclose(d_old, d_new, rtol=1e-4, atol=1e-4)
+    other = DetectorCore(SPEC, DetectParams(n_data=50, min_samples=5))
+    other.on_rupture(rupture(SPEC, 4, broken=2))
+    assert not other.adopt(kept), "a window of another robot state is refused"

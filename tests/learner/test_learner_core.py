@@ -155,3 +155,16 @@ def test_anchor_params_take_the_description_s_calibration_state():
     assert anchor_params(SPEC, "zero") == {"anchor": "zero"}
     bare = SPEC.model_copy(update={"nominal_theta_rad": None})
     assert anchor_params(bare, "calibration") == {"anchor": "none"}
+
+
+def test_a_frame_the_detector_calls_suspect_is_not_learned():
+    """A clean report that names a suspect muscle (the guard saw its tension collapse) drops the
+    sample of its own frame: the store never learns a frame of a possibly broken robot."""
+    core = _core()
+    _hold(core, 0, theta=0.5, f=20.0)
+    taken = core.pending[0][0]
+    clean = _report(taken)
+    core.on_anomaly(clean.model_copy(update={"suspect": [2]}))
+    d = core.detail()
+    assert d["n_samples"] == 0 and d["samples_waiting"] == 0 and d["samples_gated"] == 1
+    assert not d["paused"]

@@ -70,3 +70,24 @@ def test_corrupt_snapshot_is_refused(tmp_path):
     (store.snap_dir / f"{info.snapshot_id}.bin").write_bytes(b"garbage")
     with pytest.raises(StoreCorruptError):
         store.load_snapshot(info.snapshot_id)
+
+
+def test_the_detector_window_is_kept_on_disk_for_its_rupture_state(tmp_path):
+    from schemas.messages import DetectorState, ReplyCode
+    from schemas.robots import load_robot
+    from services.model_store.core import ModelStoreCore
+    from tests.system.busutil import rupture
+
+    spec = load_robot("elbow1")
+    core = ModelStoreCore.open(ModelStore(tmp_path, "elbow1"))
+    assert core.on_kept_window(None).code is ReplyCode.NOT_FOUND
+    core.on_rupture(rupture(spec, 2))
+    window = DetectorState(
+        t_ns=7, model_version=4, rupture_version=2, tension_n=[[15.0] * 3], length_mm=[[1.0] * 3]
+    )
+    core.on_window(window)
+    again = ModelStoreCore.open(ModelStore(tmp_path, "elbow1"))  # a restarted store
+    assert again.on_kept_window(None) == window
+    again.on_rupture(rupture(spec, 3, broken=2))
+    refused = again.on_kept_window(None)
+    assert refused.code is ReplyCode.NOT_FOUND, "a window of the robot before the break"

@@ -86,3 +86,34 @@ def test_reinit_length_origin(plant: SimPlant, spec: RobotSpec) -> None:
     assert (
         abs(plant.muscle_lengths()[0] - (plant.true_muscle_lengths()[0] + 12.5 - before[0])) < 1e-6
     )
+
+
+@pytest.mark.parametrize(("robot", "number"), [("elbow1", 2), ("arm5", 9)])
+def test_motor_off_keeps_the_wire_and_loses_the_pull(robot: str, number: int) -> None:
+    """motor_off: the tension collapses to the motor's friction and damping while the joint
+    drives the wire (the length reading moves with the route); the others keep working."""
+    from schemas.robots import load_robot
+
+    spec = load_robot(robot)
+    plant = SimPlant(spec, seed=0)
+    i = spec.muscle_index(number)
+    hold = plant.l_ref_mm.copy()
+    for _ in range(30):
+        plant.set_length_command(hold)
+        plant.advance_period()
+    assert plant.read().tension_n[i] > 0.5 * spec.control.f_bias_n
+    plant.rupture(number, "motor_off")
+    assert plant.ruptures()[number].kind == "motor_off"
+    f = []
+    for _ in range(100):
+        plant.set_length_command(hold)
+        plant.advance_period()
+        f.append(plant.read().tension_n[i])
+    assert np.median(f[20:]) < 0.2 * spec.control.f_bias_n
+    others = np.delete(plant.read().tension_n, i)
+    assert np.all(others > 0.5 * spec.control.f_bias_n), "the other muscles still pull"
+    plant.repair(number)
+    for _ in range(50):
+        plant.set_length_command(hold)
+        plant.advance_period()
+    assert plant.read().tension_n[i] > 0.5 * spec.control.f_bias_n

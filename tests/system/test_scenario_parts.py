@@ -19,9 +19,11 @@ SPEC = load_robot("elbow1")
 
 
 def test_rupture_argument():
-    assert RuptureSpec.parse("2:a", SPEC) == RuptureSpec(2, "a", None, 60.0)
+    assert RuptureSpec.parse("2:a@ready", SPEC) == RuptureSpec(2, "a", None, 60.0)
+    assert RuptureSpec.parse("2:a", SPEC) == RuptureSpec(2, "a", None, 60.0, "random")
     assert RuptureSpec.parse("2:b@30.5:40", SPEC) == RuptureSpec(2, "b", 30.5, 40.0)
-    for bad in ("2", "2:z", "x:a", "1:a", "2:a@soon"):
+    assert RuptureSpec.parse("2:motor_off@5", SPEC).kind == "motor_off"
+    for bad in ("2", "2:z", "x:a", "1:a", "2:a@soon", "2:motor"):
         with pytest.raises(RuptureSpecError):
             RuptureSpec.parse(bad, SPEC)
     assert RuptureSpec.parse("9:a", load_robot("arm5")).muscle == 9
@@ -43,8 +45,16 @@ def test_plan_phases_and_shared_evaluation_targets():
     lo, hi = SPEC.joint_ranges_rad()[0]
     assert all(lo < t.theta_ref_rad[0] < hi for p in plan.phases for t in p.targets)
     timed = build_plan(SPEC, RuptureSpec(2, "a", at_s=30.0), seed=3)
-    # learning fills the time before T_S less the evaluation (5 targets of 2.5 s; 3 s per target)
-    assert len(timed.phases[0].targets) == round((30.0 - 5 * 2.5) / 3.0)
+    # learning fills the time before T_S less the evaluation (5 targets of 2.5 s; 3 s per
+    # target), in whole targets, so that the evaluation ends before the cut
+    assert len(timed.phases[0].targets) == (30.0 - 5 * 2.5) // 3.0
+    # without T_S the cut comes at a seeded random moment: anywhere from 1 s of learning on
+    cuts = {build_plan(SPEC, RuptureSpec(2, "a", when="random"), seed=s).rupture.at_s
+            for s in range(20)}  # fmt: skip
+    assert len(cuts) == 20 and all(5 * 2.5 + 1.0 <= c <= 5 * 2.5 + 40.0 for c in cuts)
+    same = build_plan(SPEC, RuptureSpec(2, "a", when="random"), seed=3)
+    assert same.rupture == build_plan(SPEC, RuptureSpec(2, "a", when="random"), seed=3).rupture
+    assert same.phases[1].targets == plan.phases[1].targets  # the targets stay the seed's
     assert [p.name for p in build_plan(SPEC, None).phases] == ["learn", "before_rupture"]
 
 

@@ -182,3 +182,39 @@ def test_the_wind_in_wait_is_a_setting(spec, monkeypatch):
     monkeypatch.setenv("RMAE_VERIFIER_WIND_IN_FRAMES", "-5")
     with pytest.raises(ValueError):
         VerifierSettings(robot="elbow1")
+
+
+@pytest.mark.parametrize(("robot", "number"), [("arm5", 9), ("elbow1", 2)])
+def test_a_dead_motor_reads_a_on_the_twin(robot, number):
+    """motor_off on the MuJoCo twin: the pull finds no tension rise, so the verdict is (a), as
+    the paper reads a muscle whose motor or circuit failed."""
+    from hw_gateway.backends.sim import SimConfig
+
+    spec = load_robot(robot)
+    gw = GatewayCore(spec, SimConfig().build(spec), Arbiter.for_control(spec.control, 0.5))
+    gw.start()
+    hold = LengthCommand(
+        seq=0, answers_seq=0, t_ns=0, l_ref_mm=list(gw.reading.length_mm), source="controller"
+    )
+    for _ in range(30):
+        gw.on_command(hold)
+        gw.step()
+    core = VerifierCore.for_spec(spec)
+    core.on_command(hold)
+    assert gw.sim_controls().inject_rupture(number, "motor_off").ok
+    for _ in range(20):
+        gw.on_command(hold)
+        gw.step()
+    d = [0.0] * spec.M
+    report = AnomalyReport(answers_seq=1, t_ns=0, d=d, flagged=[number], threshold=30.0)
+    assert [step_kind(a) for a in core.on_anomaly(report, 0.0)] == ["take"]
+    core.authority_granted(gw.take_authority("verifier", True)[0])
+    for _ in range(800):
+        for a in core.on_frame(gw.frame()):
+            if isinstance(a, LengthCommand):
+                assert gw.on_command(a).applied
+        gw.step()
+        if not core.busy:
+            break
+    assert core.verdicts == {number: "a"}
+    assert core.state.r[spec.muscle_index(number)] == 0

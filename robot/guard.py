@@ -1,0 +1,88 @@
+"""The model-free rupture guard: a cut wire or a dead motor seen from the first frame on.
+
+Stiffness control never commands less than f_bias: f_send = f_bias + max(0, K (l − l_ref)). An
+intact, powered muscle therefore carries about f_bias or more at rest, and dips below it only
+while the joint shortens its route faster than the motor winds in. A broken muscle has a
+physical signature that needs no learned model:
+
+- (a) the wire cut: the tension collapses to ≈ 0 while the motor winds in towards its over-wind
+  stop (l_ref − Δl_max);
+- (b) the wire's end off: the tension collapses while the motor winds the slack in, until the
+  wire catches short of l_ref;
+- motor off: the wire stays attached but nothing pulls it; its tension is only the motor's
+  friction and damping as the joint drives it.
+
+A muscle whose tension stays under ``low_frac`` · f_bias for ``alarm_frames`` frames in a row is
+raised; one under it at all is *suspect* (its frames must not teach any statistics). A muscle the
+verifier cleared as (c) is muted until its tension is back over the threshold for
+``alarm_frames`` frames: the alarm that persists is not news. Ruptured muscles (r_j = 0) are not
+watched. The thresholds come from the robot's description alone.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from schemas.robot import ControlSpec
+
+LOW_FRAC = 0.2  # of f_bias: intact muscles in fast motion stay well over it on both twins
+ALARM_FRAMES = 10  # one tenth of a second at 100 Hz
+
+
+@dataclass(frozen=True)
+class GuardCheck:
+    """What the guard saw in one frame (0-based muscle indices)."""
+
+    raised: list[int]  # low for alarm_frames frames in a row: a rupture until the verifier says
+    suspect: list[int]  # low now (raised ones included): keep this frame out of the statistics
+    low_frames: np.ndarray  # (M,) consecutive low frames per muscle
+
+
+@dataclass
+class RuptureGuard:
+    """Per-muscle low-tension counters; ``check`` once per sensor frame."""
+
+    f_low_n: float
+    alarm_frames: int = ALARM_FRAMES
+    low: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    recovered: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    muted: set[int] = field(default_factory=set)
+
+    @classmethod
+    def for_control(
+        cls, control: ControlSpec, low_frac: float = LOW_FRAC, alarm_frames: int = ALARM_FRAMES
+    ) -> RuptureGuard:
+        if not 0.0 < low_frac < 1.0:
+            raise ValueError(f"low_frac must be in (0, 1), got {low_frac}")
+        if alarm_frames < 1:
+            raise ValueError(f"alarm_frames must be at least 1, got {alarm_frames}")
+        return cls(low_frac * control.f_bias_n, alarm_frames)
+
+    def check(self, tension_n: object, r: object | None = None) -> GuardCheck:
+        f = np.asarray(tension_n, dtype=float).reshape(-1)
+        if self.low.shape != f.shape:
+            self.low = np.zeros(f.shape, dtype=int)
+            self.recovered = np.zeros(f.shape, dtype=int)
+        watched = np.ones(f.shape, dtype=bool) if r is None else np.asarray(r).reshape(-1) > 0
+        is_low = (f < self.f_low_n) & watched
+        self.low = np.where(is_low, self.low + 1, 0)
+        self.recovered = np.where(is_low, 0, self.recovered + 1)
+        for j in list(self.muted):
+            if self.recovered[j] >= self.alarm_frames:
+                self.muted.discard(j)  # its tension is back: a new collapse is news again
+        raised = [
+            int(j) for j in np.flatnonzero(self.low >= self.alarm_frames) if j not in self.muted
+        ]
+        suspect = [int(j) for j in np.flatnonzero(is_low) if j not in self.muted]
+        return GuardCheck(raised, suspect, self.low.copy())
+
+    def clear(self, j: int) -> None:
+        """Muscle ``j`` was found working (c): quiet until its tension has recovered."""
+        self.muted.add(int(j))
+
+    def reset(self) -> None:
+        self.low = np.zeros(0, dtype=int)
+        self.recovered = np.zeros(0, dtype=int)
+        self.muted.clear()

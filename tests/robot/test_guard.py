@@ -1,0 +1,79 @@
+"""The model-free guard: low tension for long enough raises, any low frame is suspect, a muscle
+found working is muted until it recovers, ruptured muscles are not watched."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from robot.guard import ALARM_FRAMES, LOW_FRAC, RuptureGuard
+from schemas.robots import load_robot
+
+SPEC = load_robot("elbow1")
+
+
+def _guard() -> RuptureGuard:
+    return RuptureGuard.for_control(SPEC.control)
+
+
+def test_thresholds_come_from_the_description() -> None:
+    g = _guard()
+    assert g.f_low_n == pytest.approx(LOW_FRAC * SPEC.control.f_bias_n)
+    assert g.alarm_frames == ALARM_FRAMES
+    with pytest.raises(ValueError, match="low_frac"):
+        RuptureGuard.for_control(SPEC.control, low_frac=1.5)
+    with pytest.raises(ValueError, match="alarm_frames"):
+        RuptureGuard.for_control(SPEC.control, alarm_frames=0)
+
+
+def test_a_collapse_is_suspect_at_once_and_raised_after_the_alarm_frames() -> None:
+    g = _guard()
+    for _ in range(50):
+        assert g.check([15.0, 16.0, 30.0]).suspect == []
+    seen = [g.check([15.0, 0.0, 30.0]) for _ in range(ALARM_FRAMES)]
+    assert all(s.suspect == [1] for s in seen)
+    assert all(s.raised == [] for s in seen[:-1]) and seen[-1].raised == [1]
+    # a dip shorter than the alarm window (a fast move) is suspect, never raised
+    g2 = _guard()
+    dips = [g2.check([15.0, 2.0, 30.0]) for _ in range(ALARM_FRAMES - 1)]
+    assert g2.check([15.0, 16.0, 30.0]).raised == [] and not any(d.raised for d in dips)
+
+
+def test_ruptured_muscles_are_not_watched_and_a_cleared_one_waits_for_recovery() -> None:
+    g = _guard()
+    for _ in range(ALARM_FRAMES):
+        last = g.check([15.0, 0.0, 30.0], r=[1, 0, 1])
+    assert last.raised == [] and last.suspect == []
+    g = _guard()
+    for _ in range(ALARM_FRAMES):
+        g.check([15.0, 0.0, 30.0])
+    g.clear(1)
+    assert g.check([15.0, 0.0, 30.0]).raised == []  # still low: muted
+    for _ in range(ALARM_FRAMES):
+        g.check([15.0, 15.0, 30.0])  # recovered
+    for _ in range(ALARM_FRAMES):
+        again = g.check([15.0, 0.0, 30.0])
+    assert again.raised == [1], "a new collapse after recovery is raised again"
+
+
+def test_intact_fast_motion_on_the_twins_stays_over_the_floor() -> None:
+    """The floor's margin, measured on the twin: fast moves (0.3 s ramps) under the statics
+    commands never take an intact muscle under the guard's floor for a whole alarm window."""
+    from sim_plant.plant import SimPlant
+    from sim_plant.runner import random_targets
+    from sim_plant.statics import StaticsCommander
+
+    for robot in ("elbow1", "arm5"):
+        spec = load_robot(robot)
+        plant, com = SimPlant(spec, seed=1), StaticsCommander(spec)
+        g = RuptureGuard.for_control(spec.control)
+        l_prev = plant.l_ref_mm.copy()
+        raised = 0
+        for theta in random_targets(spec, 6, np.random.default_rng(2)):
+            goal = com.command_mm(theta)[0]
+            for k in range(120):
+                plant.set_length_command(l_prev + min(1.0, (k + 1) / 30) * (goal - l_prev))
+                plant.advance_period()
+                raised += len(g.check(plant.read().tension_n).raised)
+            l_prev = goal
+        assert raised == 0, robot
