@@ -95,11 +95,20 @@ def examples(spec: RobotSpec) -> list[m.BusMessage]:
         m.SnapshotListRequest(),
         m.DetectorStateRequest(),
         m.DetectorState(
-            t_ns=5, model_version=3, rupture_version=0,
-            tension_n=[[15.0] * M, [16.0] * M], length_mm=[[1.0] * M, [2.0] * M],
+            t_ns=5,
+            model_version=3,
+            rupture_version=0,
+            tension_n=[[15.0] * M, [16.0] * M],
+            length_mm=[[1.0] * M, [2.0] * M],
         ),  # fmt: skip
         m.AnomalyReport(
-            answers_seq=4, t_ns=1, d=[0.0] * M, flagged=[2], threshold=30.0, guard=[2],
-            suspect=[2], model_ready=False,
+            answers_seq=4,
+            t_ns=1,
+            d=[0.0] * M,
+            flagged=[2],
+            threshold=30.0,
+            guard=[2],
+            suspect=[2],
+            model_ready=False,
         ),  # fmt: skip
     ]
