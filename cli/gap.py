@@ -85,6 +85,11 @@ def record(
             raise typer.BadParameter(
                 "expected separate:A,B (two effect names)", param_hint="--program"
             )
+        from sim_plant.gap.library import separating_program, separation
+
+        if separating_program(*pair) is None:
+            why = f"no recording of this kind separates {pair[0]} and {pair[1]}"
+            raise typer.BadParameter(f"{why}: {separation(*pair)}", param_hint="--program")
         config = separating_config(*pair)
     m = run_record(spec, effects, seed, config=config)
     if program is not None:

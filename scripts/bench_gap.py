@@ -65,6 +65,7 @@ def main() -> None:
             closed = ("closed" if r["closed"] else "OPEN  ") if r["hidden"] else "-     "
             if args.exclude_hidden:
                 ok = "OK " if r["identified"] and r["right_place"] is not False else "BAD"
+                ok += f" {r['outcome']}"
                 closed = f"place {r['right_place']!s:5s}"
             print(f"{'+'.join(r['hidden']) or 'none':42s} seed {r['seed']}  {r['verdict']:11s} "
                   f"{ok} held {r['held_before']:8.2f} -> {r['held_after']:5.2f}  "
@@ -73,14 +74,19 @@ def main() -> None:
                 json.dump({"robot": args.robot, "results": results}, f, indent=1)
     if args.exclude_hidden:
         placed = [r for r in results if r["right_place"] is not None]
-        print(json.dumps({
+        summary = {
             "cases": len(results),
             "unexplained": sum(r["verdict"] == "unexplained" for r in results),
+            "look_alike": sum(r.get("outcome") == "look_alike" for r in results),
+            "miss": [r["hidden"][0] for r in results if r.get("outcome") == "miss"],
             "effects_above_floor": sum(r["false_effects"] for r in results),
             "right_place": [sum(r["right_place"] for r in placed), len(placed)],
             "cpu_find_s_mean": sum(r["cpu_find_s"] for r in results) / max(1, len(results)),
             "cpu_find_s_max": max((r["cpu_find_s"] for r in results), default=0.0),
-        }, indent=1))  # fmt: skip
+        }  # fmt: skip
+        print(json.dumps(summary, indent=1))
+        with open(out, "w") as f:
+            json.dump({"robot": args.robot, "summary": summary, "results": results}, f, indent=1)
         return
     n_ok = sum(r["identified"] for r in results)
     single = [r for r in results if len(r["hidden"]) == 1]

@@ -16,9 +16,11 @@ from sim_plant.gap import report as rep
 from sim_plant.gap.data import Measured
 from sim_plant.gap.engine import EngineConfig, TwinEngine, replay
 from sim_plant.gap.library import (
+    known_look_alikes,
     library,
     needs_missing_input,
     route_friction_as_joint_friction,
+    separating_program,
     separation,
 )
 from sim_plant.gap.remaining import remaining
@@ -160,7 +162,7 @@ def find(
             r1, sigma, channels, meas[:, : spec.D], meas[:, spec.D : spec.D + spec.M]
         ),  # fmt: skip
         "not_separable": {k: v for k, v in sel.ties.items() if v},
-        "look_alikes": _look_alikes(sel, effects),
+        "look_alikes": _look_alikes(sel, effects, exclude),
         "excluded": sorted(exclude),
         "not_tried": {n: "the recording has no temperature channel" for n in not_tried},
         "trials": _trials(sel),
@@ -227,25 +229,42 @@ def _effect_of(key: str) -> str:
     return key.split("#")[0].split("@")[0]
 
 
-def _look_alikes(sel: Selection, effects: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Candidates that fit as well as the one taken (held-out within ``Rules.tie_rel``), and the
-    exact equivalents of a fitted effect: both named, what data would separate them, and the
-    recording that aims at it."""
+def _look_alikes(
+    sel: Selection, effects: list[dict[str, Any]], exclude: tuple[str, ...]
+) -> list[dict[str, Any]]:
+    """What fits as well as the effects taken, each named with what data would separate the two
+    and the recording that aims at it (``program``; None where no recording of this kind can):
+
+    - ``tie``: a candidate within ``Rules.tie_rel`` of the taken one, held out;
+    - ``at_floor``: a candidate that also brings the held-out gap to the noise floor by the
+      verdict's criterion (the taken one is preferred by its lower held-out χ²/N, but the verdict
+      would have taken either);
+    - ``exact``: an effect that gives the very same sensor data (encoder offset and slack);
+    - ``excluded``: a known look-alike of the taken effect (``library.SEPARATE_BY``,
+      ``EQUIVALENT``) that ``--exclude`` left out, so the data was never asked about it.
+    """
     held = {t.candidate.key: t.fit.held_chi2n for t in sel.trials}
     out: list[dict[str, Any]] = []
-    for best, others in sel.ties.items():
-        for other in others:
-            a, b = _effect_of(best), _effect_of(other)
-            out.append({"taken": best, "alike": other, "held_out_chi2n": [held[best], held[other]],
-                        "separate_by": separation(a, b),
-                        "program": f"separate:{a},{b}"})  # fmt: skip
+
+    def entry(taken: str, alike: str, kind: str, **extra: Any) -> dict[str, Any]:
+        a, b = _effect_of(taken), _effect_of(alike)
+        return {"taken": taken, "alike": alike, "kind": kind, **extra,
+                "separate_by": separation(a, b), "program": separating_program(a, b)}  # fmt: skip
+
+    for kind, groups in (("tie", sel.ties), ("at_floor", sel.alikes)):
+        for best, others in groups.items():
+            for other in others:
+                out.append(entry(best, other, kind, held_out_chi2n=[held[best], held[other]]))
     for e in effects:
         for q in e.get("equivalent", []):
-            if q["name"] == e["name"]:
-                continue
-            out.append({"taken": e["name"], "alike": q["name"], "exact": True,
-                        "separate_by": separation(e["name"], q["name"]),
-                        "program": f"separate:{e['name']},{q['name']}"})  # fmt: skip
+            if q["name"] != e["name"]:
+                out.append(entry(e["name"], q["name"], "exact", exact=True))
+    for e in effects:
+        for other in known_look_alikes(e["name"]):
+            if other in exclude and not any(
+                x["alike"] == other and _effect_of(x["taken"]) == e["name"] for x in out
+            ):
+                out.append(entry(e["name"], other, "excluded", fitted=False))
     return out
 
 

@@ -120,6 +120,11 @@ SEPARATE_BY: dict[frozenset[str], str] = {
         "over a constant moment arm route friction F is joint friction F r exactly; only a muscle "
         "whose moment arm changes with posture, or load changes at a fixed posture, separate them"
     ),
+    frozenset({"routing_friction", "capstan_friction"}): (
+        "both resist a wire sliding over its route; capstan friction grows with the tension "
+        "(T (e^(mu theta) - 1)), route friction does not: the same moves at several "
+        "co-contraction levels separate them"
+    ),
     frozenset({"sensor_delay", "joint_damping"}): (
         "both lag fast motion; a delay shifts every channel in time, damping only slows the "
         "joint: fast moves separate them"
@@ -131,9 +136,30 @@ GENERIC_SEPARATION = (
 )
 
 
+# pairs no recording of this kind (the stiffness loop closed on the motor encoder) separates:
+# ``gap record --program separate:A,B`` refuses them and a look-alike of them names no program
+INSEPARABLE: set[frozenset[str]] = {frozenset({"encoder_offset", "slack"})}
+
+
 def separation(a: str, b: str) -> str:
     """What data would tell effects ``a`` and ``b`` apart."""
     return SEPARATE_BY.get(frozenset({a, b}), GENERIC_SEPARATION)
+
+
+def separating_program(a: str, b: str) -> str | None:
+    """The ``gap record --program`` value aimed at telling ``a`` and ``b`` apart (None where no
+    recording of this kind can)."""
+    return None if frozenset({a, b}) in INSEPARABLE else f"separate:{a},{b}"
+
+
+def known_look_alikes(effect: str) -> list[str]:
+    """Effects declared to fit like ``effect`` (``SEPARATE_BY``, ``EQUIVALENT``), sorted."""
+    out = {n for pair in SEPARATE_BY if effect in pair for n in pair}
+    for of, eqs in EQUIVALENT.items():
+        for eq in eqs:
+            if effect in (of, eq.name):
+                out |= {of, eq.name}
+    return sorted(out - {effect})
 
 
 _MIN_LINK_M = 0.05  # a body this short (a gimbal between two hinges) holds no payload

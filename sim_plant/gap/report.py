@@ -207,11 +207,21 @@ def markdown(
     if doc.get("look_alikes"):
         lines += ["", "## Look-alikes: said, not guessed", ""]
         for la in doc["look_alikes"]:
-            how = ("the same data exactly" if la.get("exact") else
-                   "held-out chi2/N {:.4g} and {:.4g}".format(*la["held_out_chi2n"]))  # fmt: skip
-            rec = f"`rmae gap record --program {la['program']}`"
-            lines.append(f"- {la['taken']} or {la['alike']} ({how}): {la['separate_by']}. "
-                         f"Record that with {rec}.")  # fmt: skip
+            kind = la.get("kind", "exact" if la.get("exact") else "tie")
+            if kind == "exact":
+                how = "the same data exactly"
+            elif kind == "excluded":
+                how = "a known look-alike, left out by --exclude: the data was not asked"
+            else:
+                how = "held-out chi2/N {:.4g} and {:.4g}".format(*la["held_out_chi2n"])
+                if kind == "at_floor":
+                    how += ", both at the noise floor"
+            rec = (
+                f"Record that with `rmae gap record --program {la['program']}`."
+                if la.get("program")
+                else "No recording of this kind separates them."
+            )
+            lines.append(f"- {la['taken']} or {la['alike']} ({how}): {la['separate_by']}. {rec}")
     for name, why in doc.get("not_tried", {}).items():
         lines += ["", f"Not tried: {name} ({why}; a slow drift it would cause stays in the gap)."]
     lines += ["", f"Run time: {timing_s:.1f} s", ""]

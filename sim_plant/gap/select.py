@@ -151,6 +151,9 @@ class Selection:
     screens: list[list[ScreenRow]]
     ties: dict[str, list[str]]
     accepted: list[str] = field(default_factory=list)  # key taken in each round, in order
+    # per taken key: the other passing candidates of its round that also bring the held-out gap
+    # to the noise floor (``at_floor``), beyond the ties: the verdict would take either of them
+    alikes: dict[str, list[str]] = field(default_factory=dict)
 
     @property
     def partial(self) -> bool:
@@ -253,6 +256,7 @@ def greedy(engine: Engine, library: list[Candidate], rules: Rules | None = None)
     screens: list[list[ScreenRow]] = []
     ties: dict[str, list[str]] = {}
     accepted: list[str] = []
+    alikes: dict[str, list[str]] = {}
     for k in range(rules.max_effects):
         if k > 0 and at_floor(base.held_chi2n, current.held_chi2n, rules):
             break
@@ -269,6 +273,13 @@ def greedy(engine: Engine, library: list[Candidate], rules: Rules | None = None)
             for t in passing
             if t is not best and t.fit.held_chi2n - best.fit.held_chi2n <= margin
         ]
+        alikes[best.candidate.key] = [
+            t.candidate.key
+            for t in passing
+            if t is not best
+            and t.candidate.key not in ties[best.candidate.key]
+            and at_floor(base.held_chi2n, t.fit.held_chi2n, rules)
+        ]
         current = best.fit
         accepted.append(best.candidate.key)
     # "effects" only when the corrected model reaches the floor; accepted effects that leave a
@@ -279,4 +290,4 @@ def greedy(engine: Engine, library: list[Candidate], rules: Rules | None = None)
         verdict = "none"
     else:
         verdict = "unexplained"
-    return Selection(verdict, base, current, all_trials, screens, ties, accepted)
+    return Selection(verdict, base, current, all_trials, screens, ties, accepted, alikes)

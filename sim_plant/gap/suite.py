@@ -287,8 +287,26 @@ def placement(spec: RobotSpec, case: dict[str, Any], doc: dict[str, Any]) -> dic
     elif spec.D == 1 and "joint" in REGISTRY[name].params:
         want, got = {"joint": 1}, {"joint": left["worst_joint"]}
     else:
-        return {"right_place": None, "named": left["channel"]}
-    return {"right_place": want == got, "want": want, "got": got, "named": left["channel"]}
+        return {"right_place": None, "gap_channel": left["channel"]}
+    return {"right_place": want == got, "want": want, "got": got, "gap_channel": left["channel"]}
+
+
+def excluded_outcome(
+    case: dict[str, Any], doc: dict[str, Any]
+) -> tuple[str, dict[str, Any] | None]:
+    """How the pass that hid and excluded an effect answered: ``unexplained`` (the target),
+    ``look_alike`` ("effects" at the floor with the hidden effect named in ``look_alikes`` as a
+    look-alike of what was taken: the data cannot tell them apart, and the report says so),
+    ``miss`` ("effects" without that), ``effects_above_floor`` (never allowed), ``none``."""
+    if doc["verdict"] != "effects":
+        return doc["verdict"], None
+    if doc["held_out_gap_after"] > 1.5:
+        return "effects_above_floor", None
+    hidden = {n for n, _m, _p in case["hidden"]} | set(case.get("exclude", ()))
+    for la in doc.get("look_alikes", []):
+        if la["alike"].split("#")[0].split("@")[0] in hidden:
+            return "look_alike", la
+    return "miss", None
 
 
 def run_case(case: dict[str, Any]) -> dict[str, Any]:
@@ -300,13 +318,19 @@ def run_case(case: dict[str, Any]) -> dict[str, Any]:
     doc = find(spec, m, exclude=tuple(case.get("exclude", ())))
     if case.get("exclude"):
         before, after = doc["held_out_gap_before"], doc["held_out_gap_after"]
+        outcome, alike = excluded_outcome(case, doc)
         return {
             "robot": case["robot"], "seed": case["seed"], "excluded": case["exclude"],
             "hidden": [_split(n, mm, p)[0] for n, mm, p in case["hidden"]],
-            "verdict": doc["verdict"], "identified": doc["verdict"] == "unexplained",
+            "verdict": doc["verdict"], "outcome": outcome, "look_alike": alike,
+            "identified": outcome in ("unexplained", "look_alike"),
             "false_effects": doc["verdict"] == "effects" and after > 1.5,
             "partial": [key(e["name"], e.get("muscle"), e.get("where")) for e in doc["partial"]],
-            "named": [key(e["name"], e.get("muscle"), e.get("where")) for e in doc["effects"]],
+            "named": [(key(e["name"], e.get("muscle"), e.get("where")), e["params"])
+                      for e in doc["effects"]],
+            "look_alikes": [(x["taken"], x["alike"], x["kind"]) for x in doc["look_alikes"]],
+            "trials": [(t["round"], t["candidate"], t["held_out_chi2n"], t["rejected_because"])
+                       for t in doc["trials"]],
             **placement(spec, case, doc), "remaining": doc["remaining"]["line"],
             "note": doc["remaining"]["line"], "held_before": before, "held_after": after,
             "closed": False, "at_floor": after <= 1.5, "drop": 1 - after / before,
