@@ -141,3 +141,36 @@ def elbow1(
     )
     typer.echo((out / "report.md").read_text())
     typer.echo(f"wrote {out / 'results.json'} in {res['elapsed_s']:.0f} s")
+
+
+@app.command()
+def detection(
+    out: Annotated[Path, typer.Option("--out", help="folder for detection.json, report.md, PNGs")],
+    robot: Annotated[str, typer.Option(help="elbow1 or arm5")] = "elbow1",
+    quick: Annotated[
+        bool,
+        typer.Option(
+            "--quick",
+            help="three cut times, the first two muscle/state pairs, 1 min intact, a 20-sample "
+            "anomaly model",
+        ),
+    ] = False,
+    lockstep: Annotated[bool, typer.Option("--lockstep/--realtime", help="lock-step time")] = True,
+    intact_min: Annotated[
+        float | None,
+        typer.Option(help="minutes of intact motion counting false alarms (default 30; quick 1)"),
+    ] = None,
+    seed: Annotated[int, typer.Option(help="seeds the random targets")] = 0,
+) -> None:
+    """The detection matrix on the running system: cuts at chosen moments, verdicts, repairs."""
+    from experiments.detection.run import MATRIX, DetectionFailedError, run_detection
+
+    if robot not in MATRIX:
+        raise typer.BadParameter(f"{robot!r}: the matrix is defined for {sorted(MATRIX)}")
+    if intact_min is not None and intact_min < 0:
+        raise typer.BadParameter("must be ≥ 0", param_hint="--intact-min")
+    try:
+        run_detection(robot, out, quick=quick, lockstep=lockstep, seed=seed, intact_min=intact_min)
+    except DetectionFailedError as exc:
+        typer.echo(f"detection matrix failed: {exc}", err=True)
+        raise typer.Exit(1) from None

@@ -16,7 +16,10 @@ A muscle whose tension stays under ``low_frac`` · f_bias for ``alarm_frames`` f
 raised; one under it at all is *suspect* (its frames must not teach any statistics). A muscle the
 verifier cleared as (c) is muted until its tension is back over the threshold for
 ``alarm_frames`` frames: the alarm that persists is not news. Ruptured muscles (r_j = 0) are not
-watched. The thresholds come from the robot's description alone.
+watched. After a new rupture state (a verdict, a repair) the guard raises nothing for
+``settle_frames``: the controller re-plans with the new r and a repaired muscle is re-tensioned,
+and its synergists go slack for a moment, which is not a break (its frames stay suspect). The
+thresholds come from the robot's description alone.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ from schemas.robot import ControlSpec
 
 LOW_FRAC = 0.2  # of f_bias: intact muscles in fast motion stay well over it on both twins
 ALARM_FRAMES = 10  # one tenth of a second at 100 Hz
+SETTLE_FRAMES = 200  # two seconds at 100 Hz
 
 
 @dataclass(frozen=True)
@@ -49,16 +53,24 @@ class RuptureGuard:
     low: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     recovered: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     muted: set[int] = field(default_factory=set)
+    settle_frames: int = SETTLE_FRAMES
+    quiet: int = 0  # frames left in which nothing is raised
 
     @classmethod
     def for_control(
-        cls, control: ControlSpec, low_frac: float = LOW_FRAC, alarm_frames: int = ALARM_FRAMES
+        cls,
+        control: ControlSpec,
+        low_frac: float = LOW_FRAC,
+        alarm_frames: int = ALARM_FRAMES,
+        settle_frames: int = SETTLE_FRAMES,
     ) -> RuptureGuard:
         if not 0.0 < low_frac < 1.0:
             raise ValueError(f"low_frac must be in (0, 1), got {low_frac}")
         if alarm_frames < 1:
             raise ValueError(f"alarm_frames must be at least 1, got {alarm_frames}")
-        return cls(low_frac * control.f_bias_n, alarm_frames)
+        if settle_frames < 0:
+            raise ValueError(f"settle_frames must be at least 0, got {settle_frames}")
+        return cls(low_frac * control.f_bias_n, alarm_frames, settle_frames=settle_frames)
 
     def check(self, tension_n: object, r: object | None = None) -> GuardCheck:
         f = np.asarray(tension_n, dtype=float).reshape(-1)
@@ -75,8 +87,15 @@ class RuptureGuard:
         raised = [
             int(j) for j in np.flatnonzero(self.low >= self.alarm_frames) if j not in self.muted
         ]
+        if self.quiet > 0:
+            self.quiet -= 1
+            raised = []
         suspect = [int(j) for j in np.flatnonzero(is_low) if j not in self.muted]
         return GuardCheck(raised, suspect, self.low.copy())
+
+    def settle(self) -> None:
+        """A new rupture state: raise nothing for ``settle_frames`` frames."""
+        self.quiet = self.settle_frames
 
     def clear(self, j: int) -> None:
         """Muscle ``j`` was found working (c): quiet until its tension has recovered."""

@@ -226,8 +226,11 @@ class ScenarioDriver(ServiceBase[ScenarioSettings]):
             if self.record.verdict is not None:
                 return False
             injected = self.record.injected_at_s
-            assert injected is not None or self.plan.rupture is None
-            waited = t - (injected or t)
+            if injected is None:
+                # a timed cut can come a little into this phase: the evaluation before it ends
+                # on whole targets
+                return self.plan.rupture is not None
+            waited = t - injected
             if waited > self.plan.verify_timeout_s:
                 self.record.timeline.add(t, "scenario", "verify_timeout", waited_s=round(waited, 2))
                 return False

@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from schemas.messages import AnomalyReport
+
 
 @dataclass
 class Event:
@@ -112,6 +114,7 @@ class Margin:
     before: list[float] = field(default_factory=list)
     after: list[float] = field(default_factory=list)
     at_alarm: list[float] | None = None  # d at the first flag after the rupture
+    raised_by: dict[int, str] = field(default_factory=dict)  # that flag's muscles: model/guard
     threshold: float | None = None
     detected_after_s: float | None = None  # from the cut to the cut muscle's alarm
 
@@ -126,9 +129,10 @@ class Margin:
         elif t_s >= injected_at_s:
             self.after = _top(self.after, d)
 
-    def alarm(self, d: list[float]) -> None:
+    def alarm(self, report: AnomalyReport) -> None:
         if self.at_alarm is None:
-            self.at_alarm = list(d)
+            self.at_alarm = list(report.d)
+            self.raised_by = {n: report.raised_by(n) for n in report.flagged}
 
     def detected(self, after_s: float) -> None:
         if self.detected_after_s is None:
@@ -140,6 +144,7 @@ class Margin:
             "d_peak_before_rupture": _rounded(self.before),
             "d_peak_after_rupture": _rounded(self.after),
             "d_at_first_alarm": _rounded(self.at_alarm or []),
+            "first_alarm_raised_by": {str(n): by for n, by in self.raised_by.items()},
             "detected_after_s": None
             if self.detected_after_s is None
             else round(self.detected_after_s, 3),

@@ -154,7 +154,7 @@ class Recorder:
             rup = self.plan.rupture
             if self.first_alarm_s is None:
                 self.first_alarm_s = t
-                self.margin.alarm(report.d)
+                self.margin.alarm(report)
             if self.detected_at_s is None and (rup is None or rup.muscle in report.flagged):
                 self.detected_at_s = t
                 self.margin.detected(t - self.injected_at_s)

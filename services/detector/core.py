@@ -124,6 +124,8 @@ class DetectorCore(ServiceCore):
             if state.states[j] not in ("a", "b"):
                 self.guard.clear(j)  # raised, and not found broken: quiet until it recovers
         self.raised = []
+        if old is not None:
+            self.guard.settle()  # the controller re-plans with the new r: a moment of slack
         if self.detector is not None:
             if changed:
                 self.detector.reset()
@@ -214,6 +216,7 @@ class DetectorCore(ServiceCore):
             "guard_f_low_n": None if self.guard is None else self.guard.f_low_n,
             "raised": list(self.raised),
             "ready": bool(det is not None and det.ready),
+            "min_samples": self.params.min_samples,
             "paused": bool(det is not None and det.paused),
             "n_samples": 0 if det is None else det.n_samples,
             **dict(self.counts),

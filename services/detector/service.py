@@ -8,7 +8,7 @@ from pydantic import Field
 
 from bus import CoreService, RequestError, ServiceSettings, service_config
 from rmae.params import DetectParams
-from robot.guard import ALARM_FRAMES, LOW_FRAC, RuptureGuard
+from robot.guard import ALARM_FRAMES, LOW_FRAC, SETTLE_FRAMES, RuptureGuard
 from schemas import keys
 from schemas.messages import (
     AnomalyReport,
@@ -33,6 +33,9 @@ class DetectorSettings(ServiceSettings):
     guard_frames: int = Field(
         ALARM_FRAMES, ge=1, description="frames under the floor in a row before the guard alarms"
     )
+    guard_settle_frames: int = Field(
+        SETTLE_FRAMES, ge=0, description="frames after a new rupture state the guard stays quiet"
+    )
     store_wait_s: float = Field(3.0, ge=0.0, description="how long to ask the model-store [s]")
 
 
@@ -44,7 +47,9 @@ class DetectorService(CoreService[DetectorSettings, DetectorCore]):
     def build_core(self, spec: RobotSpec) -> DetectorCore:
         s = self.settings
         params = DetectParams(n_data=s.n_data, c_thre=s.c_thre, min_samples=s.min_samples)
-        guard = RuptureGuard.for_control(spec.control, s.guard_low_frac, s.guard_frames)
+        guard = RuptureGuard.for_control(
+            spec.control, s.guard_low_frac, s.guard_frames, s.guard_settle_frames
+        )
         return DetectorCore(spec, params, verify_timeout_s=s.verify_timeout_s, guard=guard)
 
     def bind(self) -> None:

@@ -66,7 +66,10 @@ class LearnerCore(ServiceCore):
     # unchecked (no detector running, or one far behind); 0 stores it at once
     check_wait_s: float = 5.0
     clock: Callable[[], float] = time.monotonic
-    pending: list[tuple[int, float, np.ndarray]] = field(default_factory=list)  # seq, since, row
+    # samples waiting for their report: frame seq, since (clock), row, frame t_ns
+    pending: list[tuple[int, float, np.ndarray, int]] = field(default_factory=list)
+    # (frame t_ns, rupture-state version) of the latest stored samples: what was learned when
+    stored: deque[tuple[int, int | None]] = field(default_factory=lambda: deque(maxlen=64))
     # a sample whose own frame's report has an intact muscle's d_j over gate_frac · threshold is
     # dropped (the detector's DetectParams.gate_frac); None learns every clean sample
     gate_frac: float | None = DetectParams().gate_frac
@@ -191,21 +194,23 @@ class LearnerCore(ServiceCore):
         if not self.pending:
             return False
         keep, updated = [], False
-        for seq, since, row in self.pending:
+        for seq, since, row, t_ns in self.pending:
             if ready(seq, since):
-                updated |= self._store(row, kind)
+                updated |= self._store(row, kind, t_ns)
             else:
-                keep.append((seq, since, row))
+                keep.append((seq, since, row, t_ns))
         self.pending = keep
         return updated
 
-    def _store(self, row: np.ndarray, kind: str) -> bool:
-        """Commit one sample row, counted as ``kind``; True if it updated the model."""
+    def _store(self, row: np.ndarray, kind: str, t_ns: int) -> bool:
+        """Commit one sample row (of the frame at ``t_ns``), counted as ``kind``; True if it
+        updated the model."""
         if self.learner is None:
             return False
         res = self.learner.commit(row)
         if res.taken:
             self.counts[kind] += 1
+            self.stored.append((t_ns, self.rupture_version))
         if res.updated:
             self.counts["updates"] += 1
             self.last_loss = res.loss
@@ -259,19 +264,19 @@ class LearnerCore(ServiceCore):
             self.counts["verify_timeouts"] += 1
         row = lrn.select(frame.theta_rad, frame.tension_n, frame.length_mm)
         if row is not None and self.check_wait_s <= 0:
-            return self._store(row, "samples_unchecked")
+            return self._store(row, "samples_unchecked", frame.t_ns)
         if row is not None and frame.seq in self.over_gate:
             self.counts["samples_gated"] += 1
             row = None
         if row is not None:
-            self.pending.append((frame.seq, self.clock(), row))
+            self.pending.append((frame.seq, self.clock(), row, frame.t_ns))
         if not self.pending:
             return False
         now = self.clock()
         checked = self.checked_seq
         updated = self._commit(lambda seq, _since: seq <= checked, "samples")
         stale = now - self.check_wait_s
-        if any(since < stale for _seq, since, _row in self.pending):
+        if any(p[1] < stale for p in self.pending):
             if not self.counts["samples_unchecked"]:
                 log.warning(
                     "no anomaly report %.1f s after a sample: stored unchecked", self.check_wait_s
@@ -287,6 +292,7 @@ class LearnerCore(ServiceCore):
             "paused": bool(lrn is not None and lrn.paused),
             "n_samples": 0 if lrn is None else lrn.n_samples,
             "samples_waiting": len(self.pending),
+            "stored_recent": [list(x) for x in self.stored],
             "anchor": self.params.anchor_kind,
             "rupture_aware": bool(lrn is not None and not lrn.r.all()),
             "last_loss": self.last_loss,

@@ -42,7 +42,10 @@ from schemas.messages import (
     AnomalyReport,
     AuthorityRequest,
     LengthCommand,
+    MaintenanceRequest,
     Reply,
+    ReplyCode,
+    RestoreRequest,
     RuptureState,
     SensorFrame,
     SetOffsetRequest,
@@ -283,6 +286,37 @@ class VerifierCore(ServiceCore):
             self.params,
         )
         return float(l_est[i])
+
+    def on_maintenance(self, req: MaintenanceRequest) -> Reply:
+        if not self.hold(req.hold, req.reason):
+            return Reply.fail(ReplyCode.BUSY, "a verification is running")
+        self.event("maintenance_started" if req.hold else "maintenance_ended", reason=req.reason)
+        log.info("maintenance %s (%s)", "on" if req.hold else "off", req.reason)
+        return Reply(ok=True, detail={"holding": req.hold})
+
+    def on_repaired(self, req: RestoreRequest) -> list[BusMessage]:
+        """The repaired muscles intact again: the reply, then the new state to publish."""
+        state = self.repaired(list(req.repaired_muscles), self.t_ns)
+        if state is None:
+            return [Reply.fail(ReplyCode.BUSY, "a verification is running")]
+        return [Reply(ok=True, detail={"rupture_version": state.version}), state]
+
+    def forget_command(self) -> None:
+        """A verification starts from the controller's next command, not an old one."""
+        self.last_l_ref_mm = None
+
+    def idle(self) -> bool:
+        return not self.busy
+
+    def detail(self) -> dict[str, Any]:
+        return {
+            "phase": self.phase,
+            "maintenance": self.hold_reason,
+            "events": list(self.events),
+            "verdicts": {str(k): v for k, v in self.verdicts.items()},
+            "states": list(self.state.states),
+            **dict(self.counts),
+        }
 
     def hold(self, on: bool, reason: str = "") -> bool:
         """Start (or end) maintenance; refused while a verification runs."""

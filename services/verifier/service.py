@@ -23,7 +23,8 @@ from typing import Any
 
 from pydantic import Field
 
-from bus import CoreService, Inbox, RequestError, ServiceSettings, service_config
+from bus import CoreService, RequestError, ServiceSettings, service_config
+from bus.watch import Feed, Watch
 from schemas import keys
 from schemas.messages import (
     AnomalyReport,
@@ -43,6 +44,7 @@ from schemas.robot import RobotSpec
 from services.verifier.core import Step, VerifierCore
 
 log = logging.getLogger("services.verifier")
+COMMANDS, FRAMES = 0, 1  # the watch's feeds
 
 
 class VerifierSettings(ServiceSettings):
@@ -78,11 +80,17 @@ class VerifierService(CoreService[VerifierSettings, VerifierCore]):
 
     def __init__(self, settings: VerifierSettings, **kw: Any) -> None:
         super().__init__(settings, **kw)
-        # the per-frame keys, subscribed only while a verification runs
+        r = self.robot
+        # the per-frame keys, subscribed only while a verification runs; only a controller
+        # command seen from then on is the pull test's starting l_ref
+        self.watch = Watch(
+            self,
+            [
+                Feed(keys.command(r), LengthCommand, self.on_command, fresh=_from_controller),
+                Feed(keys.sensors(r), SensorFrame, self.on_frame),
+            ],
+        )
         self._watch_lock = threading.Lock()
-        self._watched: list[Inbox[Any]] = []
-        self._fresh_frame = threading.Event()
-        self._fresh_command = threading.Event()
 
     def build_core(self, spec: RobotSpec) -> VerifierCore:
         s = self.settings
@@ -100,8 +108,8 @@ class VerifierService(CoreService[VerifierSettings, VerifierCore]):
         self._adopt_kept_state()
         self.subscribe(keys.anomaly(r), AnomalyReport, self.on_anomaly, capacity=512)
         self.serve("verify", VerifyRequest, self.on_verify)
-        self.serve("repaired", RestoreRequest, self.on_repaired)
-        self.serve("maintenance", MaintenanceRequest, self.on_maintenance)
+        self.answer("repaired", RestoreRequest, "on_repaired")
+        self.answer("maintenance", MaintenanceRequest, "on_maintenance")
 
     def _adopt_kept_state(self) -> None:
         assert self.core is not None
@@ -158,21 +166,17 @@ class VerifierService(CoreService[VerifierSettings, VerifierCore]):
     # --- handlers ------------------------------------------------------------------------------
     def on_command(self, cmd: LengthCommand) -> None:
         self.with_core("on_command", cmd)
-        if cmd.source == "controller":
-            self._fresh_command.set()
 
     def on_anomaly(self, report: AnomalyReport) -> None:
         with self.lock:
             assert self.core is not None
-            if not self._watched:
+            if not self.watch.watching:
                 self.core.t_ns = report.t_ns  # while frames are not followed, plant time is this
             steps = self.core.on_anomaly(report) if report.flagged else []
         self._run(steps)
 
     def on_frame(self, frame: SensorFrame) -> None:
-        steps = self.with_core("on_frame", frame)
-        self._fresh_frame.set()
-        self._run(steps)
+        self._run(self.with_core("on_frame", frame))
 
     def on_verify(self, req: VerifyRequest) -> Reply:
         steps = self.with_core("start", list(req.muscles), "manual request")
@@ -183,75 +187,34 @@ class VerifierService(CoreService[VerifierSettings, VerifierCore]):
             return Reply.fail(ReplyCode.NO_DATA, abandoned)
         return Reply(ok=True, detail={"muscles": list(req.muscles)})
 
-    def on_maintenance(self, req: MaintenanceRequest) -> Reply:
-        with self.lock:
-            assert self.core is not None
-            if not self.core.hold(req.hold, req.reason):
-                return Reply.fail(ReplyCode.BUSY, "a verification is running")
-            self.core.event(
-                "maintenance_started" if req.hold else "maintenance_ended", reason=req.reason
-            )
-        log.info("maintenance %s (%s)", "on" if req.hold else "off", req.reason)
-        return Reply(ok=True, detail={"holding": req.hold})
-
-    def on_repaired(self, req: RestoreRequest) -> Reply:
-        with self.lock:
-            assert self.core is not None
-            state = self.core.repaired(list(req.repaired_muscles), self.core.t_ns)
-        if state is None:
-            return Reply.fail(ReplyCode.BUSY, "a verification is running")
-        self.emit(state)
-        return Reply(ok=True, detail={"rupture_version": state.version})
-
     # --- following frames during a verification -----------------------------------------------
     def _watch(self) -> None:
-        """Subscribes to frames and commands for a verification, then waits for fresh ones.
-
-        Only a controller command seen from now on is the pull test's starting ``l_ref``; without
-        one within the wait the core holds the muscles at the measured lengths."""
-        r = self.robot
+        """Follow frames and commands for a verification, then wait for fresh ones: without a
+        frame the verification is abandoned, without a command the core holds the measured
+        lengths."""
         wait_s = self.settings.fresh_wait_s
         with self._watch_lock:
-            with self.lock:
-                assert self.core is not None
-                self.core.last_l_ref_mm = None
-            self._fresh_frame.clear()
-            self._fresh_command.clear()
-            if not self._watched:
-                self._watched = [
-                    self.subscribe(keys.command(r), LengthCommand, self.on_command, capacity=8),
-                    self.subscribe(keys.sensors(r), SensorFrame, self.on_frame, capacity=8),
-                ]
+            self.with_core("forget_command")
+            self.watch.start()
         end = time.monotonic() + wait_s
-        if not self._fresh_frame.wait(wait_s):
-            raise NoFreshDataError(f"no sensor frame on {keys.sensors(r)} within {wait_s:g} s")
-        if not self._fresh_command.wait(max(0.0, end - time.monotonic())):
+        if not self.watch.wait_fresh(FRAMES, end):
+            raise NoFreshDataError(
+                f"no sensor frame on {keys.sensors(self.robot)} within {wait_s:g} s"
+            )
+        if not self.watch.wait_fresh(COMMANDS, end):
             log.warning("no controller command within %g s: holding the measured lengths", wait_s)
 
     def _unwatch_if_idle(self) -> None:
-        if not self._watched:
-            return
         with self._watch_lock:
-            with self.lock:
-                assert self.core is not None
-                idle = not self.core.busy
-            if not idle:
+            if not self.with_core("idle"):
                 return  # a verification began meanwhile: it keeps the subscriptions
-            watched, self._watched = self._watched, []
-        for inbox in watched:
-            self.unsubscribe(inbox)
+            self.watch.stop()
 
     def status_detail(self) -> dict[str, Any]:
         c = self.core
-        if c is None:
-            return {}
-        return {
-            "phase": c.phase,
-            # sensors/command rejects are counted only while these are subscribed
-            "watching": [inbox.key.rsplit("/", 1)[-1] for inbox in list(self._watched)],
-            "maintenance": c.hold_reason,
-            "events": list(c.events),
-            "verdicts": {str(k): v for k, v in c.verdicts.items()},
-            "states": list(c.state.states),
-            **dict(c.counts),
-        }
+        # sensors/command rejects are counted only while these are subscribed
+        return {} if c is None else {"watching": self.watch.watching, **c.detail()}
+
+
+def _from_controller(cmd: LengthCommand) -> bool:
+    return cmd.source == "controller"

@@ -134,7 +134,9 @@ def test_a_suspect_frame_never_enters_the_window():
 
 
 def test_a_muscle_found_working_is_muted_until_it_recovers():
-    core = DetectorCore(SPEC, DetectParams(n_data=5, min_samples=5))
+    # no settling after the verdict here: this is about the muting alone
+    unsettled = RuptureGuard.for_control(SPEC.control, settle_frames=0)
+    core = DetectorCore(SPEC, DetectParams(n_data=5, min_samples=5), guard=unsettled)
     core.on_rupture(rupture(SPEC, 0))
     low = frame(SPEC, 1, f=20.0).model_copy(update={"tension_n": [20.0, 0.0, 20.0]})
     assert _reports(core, [low] * 10)[-1].flagged == [2]

@@ -77,3 +77,11 @@ def test_intact_fast_motion_on_the_twins_stays_over_the_floor() -> None:
                 raised += len(g.check(plant.read().tension_n).raised)
             l_prev = goal
         assert raised == 0, robot
+
+
+def test_after_a_new_rupture_state_the_guard_settles_before_it_raises() -> None:
+    g = RuptureGuard.for_control(SPEC.control, settle_frames=50)
+    g.settle()
+    seen = [g.check([15.0, 0.0, 30.0]) for _ in range(60)]
+    assert all(s.suspect == [1] for s in seen), "its frames stay suspect"
+    assert not any(s.raised for s in seen[:50]) and seen[50].raised == [1]

@@ -123,7 +123,11 @@ def _check_rupture_a(s: dict[str, Any], up: Launcher) -> None:
     assert s["rupture"]["verdict"] == "a"
     m = s["detection"]  # the margin, from the run's own anomaly reports
     assert m["muscles"] == [1, 2, 3] and max(m["d_peak_before_rupture"]) <= m["threshold"]
-    assert max(m["d_at_first_alarm"]) > m["threshold"] and m["detected_after_s"] >= 0.0
+    # the first alarm is the model's (a d_j over C) or the model-free guard's (a collapsed
+    # tension, often before any d_j reaches C)
+    by = set(m["first_alarm_raised_by"].values())
+    assert max(m["d_at_first_alarm"]) > m["threshold"] or by & {"guard", "both"}, m
+    assert m["detected_after_s"] >= 0.0
     assert s["rupture"]["detected_at_s"] is not None
     assert s["rupture"]["verified_at_s"] >= s["rupture"]["detected_at_s"]
     # every service reports the same, new rupture-state version (more than one if another

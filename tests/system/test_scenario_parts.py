@@ -12,7 +12,7 @@ from experiments.harness.plan import RuptureSpec, RuptureSpecError, build_plan
 from experiments.harness.recorder import Series
 from experiments.harness.report import metrics_text, write_outputs
 from experiments.harness.summary import build_summary
-from schemas.messages import Status
+from schemas.messages import AnomalyReport, Status
 from schemas.robots import load_robot
 
 SPEC = load_robot("elbow1")
@@ -84,8 +84,14 @@ def test_margin_keeps_each_muscles_peak_around_the_rupture():
     m.report(9.99, [50.0, 50.0, 50.0], 30.0, 10.0)  # before the cut: not "after"
     m.report(10.5, [2.0, 20.0, 1.0], 30.0, 10.0)
     m.report(19.0, [1.0, 31.0, 1.0], 30.0, 10.0)  # a late alarm: counted, however late
-    m.alarm([1.0, 31.0, 1.0])
-    m.alarm([5.0, 5.0, 5.0])  # only the first alarm is kept
+
+    def rep(d, flagged, guard=()):
+        return AnomalyReport(
+            answers_seq=1, t_ns=0, d=d, flagged=flagged, threshold=30.0, guard=list(guard)
+        )
+
+    m.alarm(rep([1.0, 31.0, 1.0], [2]))
+    m.alarm(rep([5.0, 5.0, 5.0], [1], guard=[1]))  # only the first alarm is kept
     m.detected(9.0)
     m.detected(12.0)  # and the first detection
     out = m.as_dict()
@@ -93,6 +99,7 @@ def test_margin_keeps_each_muscles_peak_around_the_rupture():
     assert out["d_peak_after_rupture"] == [2.0, 31.0, 1.0]
     assert out["d_at_first_alarm"] == [1.0, 31.0, 1.0]
     assert out["threshold"] == 30.0 and out["detected_after_s"] == 9.0
+    assert out["first_alarm_raised_by"] == {"2": "model"}
 
 
 class _Record:

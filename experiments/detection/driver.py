@@ -1,0 +1,332 @@
+"""The detection matrix's driver: random motion, a cut at a chosen moment, the verdict, a repair.
+
+A bus client like the demo's (``scenario``). It keeps the arm moving between random targets and
+runs its cells in turn, each a small state machine advanced by the sensor frames:
+
+1. wait for the cell's moment (``when``): ``ready_1s`` 1 s after the system was ready (or the
+   previous repair ended), ``warmup`` once the detector's anomaly model has half its samples,
+   ``built`` as soon as it is ready, ``update`` on the learner's next model update,
+   ``relearning`` 5 s into the relearning that follows the previous cell's repair;
+2. cut the muscle through the sim gateway, and watch the anomaly reports and rupture states;
+3. on the verdict (or after ``verdict_timeout_s`` of plant time), ask every service for its
+   rupture-state version and the learner for what it stored;
+4. repair: the muscle back on the twin, the model-store's snapshot restored, the muscle intact.
+
+Before the cells an intact period of ``intact_s`` plant time counts the false alarms.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+
+from bus import RequestError, ServiceBase
+from experiments.harness.driver import SERVICES, ScenarioSettings
+from robot.postures import sample_postures
+from schemas import keys
+from schemas.messages import (
+    AnomalyReport,
+    JointTarget,
+    MaintenanceRequest,
+    ModelUpdate,
+    Reply,
+    RestoreRequest,
+    RuptureKind,
+    RuptureState,
+    SensorFrame,
+    SimRepairRequest,
+    SimRuptureRequest,
+    Status,
+)
+
+log = logging.getLogger("experiments.detection")
+When = Literal["ready_1s", "warmup", "built", "update", "relearning"]
+WHENS: tuple[When, ...] = ("ready_1s", "warmup", "built", "update", "relearning")
+
+
+@dataclass
+class Cell:
+    muscle: int
+    kind: RuptureKind
+    when: When
+    mode: str = "lockstep"
+    offset_mm: float = 57.0  # (b): the paper's #8 caught 57 mm short of l_ref
+    # filled in by the run
+    injected_t_s: float | None = None
+    detected_t_s: float | None = None
+    raised_by: str = ""
+    verdict: str | None = None
+    rupture_version: int | None = None
+    versions: dict[str, int | None] = field(default_factory=dict)
+    learned_without_r: int | None = None
+    reinit_error_mm: float | None = None
+    detector_ready_at_cut: bool | None = None
+    error: str | None = None
+
+    def result(self) -> dict[str, Any]:
+        latency = None
+        if self.detected_t_s is not None and self.injected_t_s is not None:
+            latency = round(self.detected_t_s - self.injected_t_s, 3)
+        want = self.rupture_version
+        return {
+            "muscle": self.muscle,
+            "kind": self.kind,
+            "when": self.when,
+            "mode": self.mode,
+            "detected": self.detected_t_s is not None,
+            "latency_s": latency,
+            "verdict": self.verdict,
+            "raised_by": self.raised_by,
+            "versions_ok": bool(want is not None and set(self.versions.values()) == {want}),
+            "learned_without_r": self.learned_without_r,
+            "reinit_error_mm": self.reinit_error_mm,
+            "detector_ready_at_cut": self.detector_ready_at_cut,
+            "injected_t_s": self.injected_t_s,
+            "error": self.error,
+        }
+
+
+class DetectionDriver(ServiceBase[ScenarioSettings]):
+    name = "scenario"
+
+    def __init__(
+        self,
+        settings: ScenarioSettings,
+        cells: list[Cell],
+        intact_s: float,
+        seed: int = 0,
+        verdict_timeout_s: float = 30.0,
+        **kw: Any,
+    ) -> None:
+        super().__init__(settings, **kw)
+        self.cells, self.intact_s, self.verdict_timeout_s = cells, intact_s, verdict_timeout_s
+        self.wait_limit_s = 600.0  # plant time a cell waits for its moment before it is skipped
+        self.rng = np.random.default_rng(seed)
+        self.lock = threading.Lock()
+        self.done = threading.Event()
+        self.k = -1  # the cell running; -1: the intact period
+        self.phase = "intact"
+        self.t0_ns: int | None = None
+        self.t_s = 0.0
+        self.phase_since_s = 0.0
+        self.next_target_s = 0.0
+        self.target_seq = 0
+        self.busy = False  # a request thread is out (inject, survey, repair)
+        self.detector: dict[str, Any] = {}
+        self.model_updates = 0
+        self.update_mark = 0
+        self.state: RuptureState | None = None
+        self.alarms: list[dict[str, Any]] = []  # every new alarm of the whole run
+        self.intact_verdicts: dict[str, int] = {}
+        self._alarmed: set[int] = set()
+        # per cell: (t [s], d of the cut muscle) and (t [s], its tension [N]) after the cut
+        self.d_trace: dict[int, list[tuple[float, float]]] = {}
+        self.f_trace: dict[int, list[tuple[float, float]]] = {}
+        self.last_frame: SensorFrame | None = None
+
+    # --- wiring --------------------------------------------------------------------------------
+    def setup(self) -> None:
+        self.wait_for_spec()
+        r = self.robot
+        self.targets = self.publisher(keys.target(r), JointTarget)
+        self.subscribe_latched(keys.rupture(r), RuptureState, self.on_rupture)
+        self.subscribe(keys.anomaly(r), AnomalyReport, self.on_anomaly, capacity=2048)
+        self.subscribe(keys.model(r), ModelUpdate, self.on_model, capacity=64)
+
+    def start(self) -> None:
+        threading.Thread(target=self._poll_detector, daemon=True).start()
+        self.subscribe(keys.sensors(self.robot), SensorFrame, self.on_frame, capacity=2048)
+
+    # --- inputs --------------------------------------------------------------------------------
+    def on_model(self, _update: Any) -> None:
+        with self.lock:
+            self.model_updates += 1
+
+    def on_rupture(self, state: RuptureState) -> None:
+        with self.lock:
+            if self.state is not None and state.version <= self.state.version:
+                return
+            if self.phase == "intact" and self.state is not None:
+                # a verdict while nothing is broken: (c) a cleared alarm, (a)/(b) a false one
+                for old, new in zip(self.state.states, state.states, strict=True):
+                    if new != old and new in ("a", "b", "c"):
+                        self.intact_verdicts[new] = self.intact_verdicts.get(new, 0) + 1
+            self.state = state
+
+    def on_anomaly(self, rep: AnomalyReport) -> None:
+        with self.lock:
+            if self.t0_ns is None:
+                return
+            t = (rep.t_ns - self.t0_ns) * 1e-9
+            for n in rep.flagged:
+                if n not in self._alarmed:
+                    self.alarms.append(
+                        {"t_s": round(t, 3), "muscle": n, "by": rep.raised_by(n), "cell": self.k}
+                    )
+            self._alarmed = set(rep.flagged)
+            cell = self._cell()
+            if cell is not None and cell.injected_t_s is not None and self.phase == "cut":
+                self.d_trace.setdefault(self.k, []).append((t, rep.d[cell.muscle - 1]))
+                if cell.detected_t_s is None and cell.muscle in rep.flagged:
+                    cell.detected_t_s = round(t, 3)
+                    cell.raised_by = rep.raised_by(cell.muscle)
+
+    def on_frame(self, frame: SensorFrame) -> None:
+        with self.lock:
+            if self.done.is_set():
+                return
+            if self.t0_ns is None:
+                self.t0_ns = frame.t_ns
+            self.t_s = (frame.t_ns - self.t0_ns) * 1e-9
+            self.last_frame = frame
+            cell = self._cell()
+            if cell is not None and cell.injected_t_s is not None and self.phase == "cut":
+                # the cut muscle's tension, the guard's signal, beside its d_j for the report
+                self.f_trace.setdefault(self.k, []).append(
+                    (self.t_s, frame.tension_n[cell.muscle - 1])
+                )
+            if self.t_s >= self.next_target_s:
+                self._send_target(frame.t_ns)
+            if not self.busy:
+                self._advance()
+
+    # --- the cells -------------------------------------------------------------------------------
+    def _cell(self) -> Cell | None:
+        return self.cells[self.k] if 0 <= self.k < len(self.cells) else None
+
+    def _enter(self, phase: str) -> None:
+        self.phase, self.phase_since_s = phase, self.t_s
+
+    def _advance(self) -> None:
+        if self.phase == "intact":
+            if self.t_s >= self.intact_s:
+                self.k += 1
+                self._enter("wait")
+            return
+        cell = self._cell()
+        if cell is None:
+            self.done.set()
+            return
+        if self.phase == "wait" and self.t_s - self.phase_since_s > self.wait_limit_s:
+            cell.error = f"its moment ({cell.when}) did not come in {self.wait_limit_s:.0f} s"
+            self.k += 1
+            self._enter("wait")
+        elif self.phase == "wait" and self._due(cell):
+            cell.injected_t_s = round(self.t_s, 3)
+            cell.detector_ready_at_cut = bool(self.detector.get("ready"))
+            self._enter("cut")
+            self._spawn(self._inject, cell)
+        elif self.phase == "cut":
+            st = self.state
+            before = -1 if cell.rupture_version is None else cell.rupture_version
+            seen = st is not None and st.version > before
+            if seen and st is not None and st.states[cell.muscle - 1] in ("a", "b"):
+                self._enter("verdict")
+                self._spawn(self._survey, cell, st)
+            elif self.t_s - self.phase_since_s > self.verdict_timeout_s:
+                cell.error = cell.error or "no verdict in time"
+                self._enter("verdict")
+                self._spawn(self._survey, cell, st)
+        elif self.phase == "repaired":
+            self.k += 1
+            self.update_mark = self.model_updates
+            self._enter("wait")
+
+    def _due(self, cell: Cell) -> bool:
+        waited = self.t_s - self.phase_since_s
+        n, ready = int(self.detector.get("n_samples", 0)), bool(self.detector.get("ready"))
+        need = int(self.detector.get("min_samples", 50))
+        if cell.when == "ready_1s":
+            return waited >= 1.0
+        if cell.when == "warmup":
+            return not ready and n >= max(1, need // 2) and waited >= 1.0
+        if cell.when == "built":
+            return ready and waited >= 1.0
+        if cell.when == "relearning":
+            return self.k > 0 and waited >= 5.0
+        return self.model_updates > self.update_mark and waited >= 1.0  # "update"
+
+    def _spawn(self, fn: Any, *args: Any) -> None:
+        self.busy = True
+
+        def run() -> None:
+            try:
+                fn(*args)
+            except Exception as exc:  # a failed step ends the run with a reason, not a hang
+                log.exception("detection step failed")
+                cell = self._cell()
+                if cell is not None:
+                    cell.error = repr(exc)
+                self.done.set()
+            finally:
+                self.busy = False
+
+        threading.Thread(target=run, daemon=True).start()
+
+    def _inject(self, cell: Cell) -> None:
+        cell.rupture_version = self.state.version if self.state is not None else 0
+        req = SimRuptureRequest(muscle=cell.muscle, kind=cell.kind, offset_mm=cell.offset_mm)
+        reply = self.request("gateway", "sim_rupture", req, Reply, timeout_s=5.0)
+        if not reply.ok:
+            raise RuntimeError(f"sim_rupture refused: {reply.error}")
+
+    def _survey(self, cell: Cell, state: RuptureState | None) -> None:
+        cell.verdict = None if state is None else state.states[cell.muscle - 1]
+        cell.rupture_version = None if state is None else state.version
+        if state is not None and cell.verdict == "b":
+            applied = abs(state.offsets_mm[cell.muscle - 1])
+            cell.reinit_error_mm = round(abs(applied - cell.offset_mm), 2)
+        self.stop_event.wait(1.0)  # the new state reaches every service
+        for name in SERVICES:
+            st = self._status(name)
+            cell.versions[name] = None if st is None else st.rupture_version
+            if name == "learner" and st is not None and cell.injected_t_s is not None:
+                cut_ns = (self.t0_ns or 0) + int(cell.injected_t_s * 1e9)
+                stored = st.detail.get("stored_recent", [])
+                cell.learned_without_r = sum(
+                    1
+                    for t_ns, version in stored
+                    if t_ns >= cut_ns and (version is None or version < (cell.rupture_version or 0))
+                )
+        self._repair(cell)
+
+    def _repair(self, cell: Cell) -> None:
+        why = f"detection matrix: repairing #{cell.muscle}"
+        self._ask("verifier", "maintenance", MaintenanceRequest(hold=True, reason=why))
+        self._ask("gateway", "sim_repair", SimRepairRequest(muscle=cell.muscle))
+        self._ask("model_store", "restore", RestoreRequest(repaired_muscles=[cell.muscle]), 15.0)
+        with self.lock:
+            self._enter("repaired")
+
+    def _ask(self, service: str, op: str, msg: Any, timeout_s: float = 5.0) -> Reply:
+        reply: Reply = self.request(service, op, msg, Reply, timeout_s=timeout_s)
+        if not reply.ok:
+            raise RuntimeError(f"{service}/{op} refused: {reply.error}")
+        return reply
+
+    def _status(self, name: str) -> Status | None:
+        try:
+            st: Status = self.request(name, "status", None, Status, timeout_s=2.0)
+            return st
+        except RequestError:
+            return None
+
+    def _poll_detector(self) -> None:
+        while not self.done.is_set() and not self.stop_event.is_set():
+            st = self._status("detector")
+            if st is not None:
+                self.detector = st.detail
+            self.stop_event.wait(0.25)
+
+    def _send_target(self, t_ns: int) -> None:
+        assert self.spec is not None
+        theta = sample_postures(self.spec, 1, self.rng)[0]
+        self.target_seq += 1
+        self.targets.put(
+            JointTarget(seq=self.target_seq, t_ns=t_ns, theta_ref_rad=[float(x) for x in theta])
+        )
+        self.next_target_s = self.t_s + 3.0
