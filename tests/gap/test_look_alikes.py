@@ -124,3 +124,19 @@ def test_no_program_is_recorded_for_what_no_recording_separates(tmp_path: Path) 
     assert res.exit_code == 2 and not (tmp_path / "x.mcap").exists()
     text = re.sub(r"[\s│╭╮╰╯─]+", " ", res.output)
     assert "no recording of this kind separates encoder_offset and slack" in text
+
+
+@pytest.mark.slow
+def test_hidden_slack_is_taken_as_an_encoder_offset_and_named_as_its_exact_look_alike() -> None:
+    from sim_plant.gap.record import record
+
+    elbow = load_robot("elbow1")
+    m = record(elbow, [make_effect("slack", muscle=3, slack_mm=4.0)], seed=101, config=SHORT)
+    doc = find(elbow, m, only=("encoder_offset",))
+    assert doc["verdict"] == "effects"
+    (e,) = doc["effects"]
+    assert e["name"] == "encoder_offset" and e["muscle"] == 3
+    assert abs(e["params"]["offset_mm"] + 4.0) < 0.4
+    (la,) = _alike(doc, "encoder_offset", "slack")
+    assert la["kind"] == "exact" and la["program"] is None
+    assert "no recording of this kind separates them" in la["separate_by"]
