@@ -2,9 +2,13 @@
 
     python -m bus.router --listen tcp/127.0.0.1:7447
 
+    python -m bus.router --listen tcp/127.0.0.1:7447 --users CREDS/users.txt   # secured
+    python -m bus.router --listen tls/localhost:7447 --users ... --tls-cert C --tls-key K
+
 It routes like zenohd (the wheel has no REST plugin and no storages). Multicast scouting is off
-and ``scouting.delay`` is 0. It prints ``ready <endpoints>`` once listening and exits cleanly on
-SIGTERM/SIGINT.
+and ``scouting.delay`` is 0. With ``--users`` it admits only those users (transport auth usrpwd)
+and applies bus/access.py's policy; without, the bus is open to anyone who reaches it. It prints
+``ready <endpoints>`` once listening and exits cleanly on SIGTERM/SIGINT.
 """
 
 from __future__ import annotations
@@ -16,9 +20,11 @@ import socket
 import sys
 import threading
 from collections.abc import Iterator, Sequence
+from pathlib import Path
 
 import zenoh
 
+from bus.credentials import TlsFiles
 from bus.service import install_stop_signals
 from bus.zconfig import router_config
 
@@ -33,9 +39,17 @@ def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
 
 
 @contextlib.contextmanager
-def router(listen: Sequence[str], config_file: str | None = None) -> Iterator[zenoh.Session]:
-    """An in-process router session listening on ``listen`` (for tests)."""
-    with zenoh.open(router_config(list(listen), config_file)) as session:
+def router(
+    listen: Sequence[str],
+    config_file: str | None = None,
+    *,
+    users_file: str | Path | None = None,
+    tls: TlsFiles | None = None,
+) -> Iterator[zenoh.Session]:
+    """An in-process router session listening on ``listen`` (for tests); secured with
+    ``users_file``."""
+    conf = router_config(list(listen), config_file, users_file=users_file, tls=tls)
+    with zenoh.open(conf) as session:
         yield session
 
 
@@ -43,14 +57,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m bus.router", description=__doc__)
     parser.add_argument("--listen", action="append", help=f"endpoint (default {DEFAULT_LISTEN})")
     parser.add_argument("--config", help="a zenoh JSON5 config file (mode is forced to router)")
+    parser.add_argument("--users", help="user:password lines: admit only these, apply the policy")
+    parser.add_argument("--tls-cert", help="PEM certificate of the tls/ endpoints")
+    parser.add_argument("--tls-key", help="PEM private key of the tls/ endpoints")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s router %(message)s")
     listen = args.listen or [DEFAULT_LISTEN]
+    if bool(args.tls_cert) != bool(args.tls_key):
+        parser.error("--tls-cert and --tls-key go together")
+    tls = TlsFiles(Path(args.tls_cert), Path(args.tls_key)) if args.tls_cert else None
     stop = threading.Event()
     install_stop_signals(stop)
+    mode = "secured (users, access control)" if args.users else "OPEN (no authentication)"
     try:
-        with router(listen, args.config) as session:
-            print(f"ready {' '.join(listen)} zid={session.zid()}", flush=True)
+        with router(listen, args.config, users_file=args.users, tls=tls) as session:
+            print(f"ready {' '.join(listen)} zid={session.zid()} {mode}", flush=True)
             while not stop.wait(0.5):
                 pass
     except Exception as exc:

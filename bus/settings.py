@@ -1,8 +1,9 @@
 """One settings base for every process: defaults → config file → environment → explicit overrides.
 
 Common fields read fixed variables (``RMAE_ROBOT``, ``RMAE_ZENOH_CONNECT``, ``RMAE_ZENOH_MODE``,
-``RMAE_ZENOH_LISTEN``, ``RMAE_ZENOH_CONFIG``, ``RMAE_LOCKSTEP``, ``RMAE_LOG_LEVEL``); a service's
-own fields read ``RMAE_<SERVICE>_<FIELD>``. The config file (JSON or YAML, keys = field names) is
+``RMAE_ZENOH_LISTEN``, ``RMAE_ZENOH_CONFIG``, ``RMAE_ZENOH_CREDENTIALS``,
+``RMAE_ZENOH_TLS_ROOT_CA``, ``RMAE_LOCKSTEP``, ``RMAE_LOG_LEVEL``); a service's own fields read
+``RMAE_<SERVICE>_<FIELD>``. The config file (JSON or YAML, keys = field names) is
 ``RMAE_<SERVICE>_CONFIG_FILE`` or ``RMAE_CONFIG_FILE``, or ``load(config_file=...)``.
 
     class ControllerSettings(ServiceSettings):
@@ -69,6 +70,16 @@ class ServiceSettings(BaseSettings):
     )
     zenoh_config: Path | None = _common(
         "RMAE_ZENOH_CONFIG", default=None, description="a zenoh JSON5 config file"
+    )
+    zenoh_credentials: Path | None = _common(
+        "RMAE_ZENOH_CREDENTIALS",
+        default=None,
+        description="this process's bus identity: a JSON user/password file, mode 0600",
+    )
+    zenoh_tls_root_ca: Path | None = _common(
+        "RMAE_ZENOH_TLS_ROOT_CA",
+        default=None,
+        description="PEM certificate a tls/ router's certificate must chain to",
     )
     lockstep: bool = _common("RMAE_LOCKSTEP", default=False, description="lock-step sim time")
     log_level: str = _common("RMAE_LOG_LEVEL", default="INFO")

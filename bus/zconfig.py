@@ -3,6 +3,11 @@
 Without a file, the project defaults apply: client mode towards the router, multicast scouting
 off, retry forever to connect (a client may start before its router), shared memory off (it does
 not cross containers). A router gets ``scouting.delay: 0`` so it opens without a 500 ms pause.
+
+A process with credentials (``RMAE_ZENOH_CREDENTIALS``, bus/credentials.py) authenticates with
+them (transport auth usrpwd); with ``RMAE_ZENOH_TLS_ROOT_CA`` it checks a ``tls/`` router's
+certificate against that CA. A secured router comes from ``router_config(..., users_file=...)``:
+it checks passwords and applies the policy of bus/access.py.
 """
 
 from __future__ import annotations
@@ -14,6 +19,7 @@ from typing import Any
 
 import zenoh
 
+from bus.credentials import Credentials, TlsFiles, read_credentials
 from bus.settings import ServiceSettings
 
 CLIENT_DEFAULTS: dict[str, Any] = {
@@ -52,9 +58,13 @@ def build_config(
     listen: Sequence[str] = (),
     config_file: str | Path | None = None,
     overrides: Mapping[str, Any] | None = None,
+    credentials: Credentials | str | Path | None = None,
+    tls_root_ca: str | Path | None = None,
 ) -> zenoh.Config:
     """A zenoh config: the file if given (else project defaults for ``mode``), then endpoints,
-    then ``overrides`` (json5 paths such as ``"transport/link/tx/lease"``)."""
+    then the identity (``credentials``: a Credentials or its file) and the CA a TLS router's
+    certificate must chain to, then ``overrides`` (json5 paths such as
+    ``"transport/link/tx/lease"``)."""
     if config_file is not None:
         try:
             conf = zenoh.Config.from_file(str(config_file))
@@ -69,6 +79,13 @@ def build_config(
         _insert(conf, "connect/endpoints", list(connect))
     if listen:
         _insert(conf, "listen/endpoints", list(listen))
+    if credentials is not None:
+        if not isinstance(credentials, Credentials):
+            credentials = read_credentials(credentials)
+        _insert(conf, "transport/auth/usrpwd/user", credentials.user)
+        _insert(conf, "transport/auth/usrpwd/password", credentials.password)
+    if tls_root_ca is not None:
+        _insert(conf, "transport/link/tls/root_ca_certificate", str(tls_root_ca))
     for path, value in (overrides or {}).items():
         _insert(conf, path, value)
     return conf
@@ -87,9 +104,30 @@ def config_from_settings(
         listen=settings.zenoh_listen,
         config_file=settings.zenoh_config,
         overrides=extra,
+        credentials=settings.zenoh_credentials,
+        tls_root_ca=settings.zenoh_tls_root_ca,
     )
 
 
-def router_config(listen: Sequence[str], config_file: str | Path | None = None) -> zenoh.Config:
-    """The config of a Python router listening on ``listen``."""
-    return build_config(mode="router", listen=listen, config_file=config_file)
+def router_config(
+    listen: Sequence[str],
+    config_file: str | Path | None = None,
+    *,
+    users_file: str | Path | None = None,
+    tls: TlsFiles | None = None,
+) -> zenoh.Config:
+    """The config of a Python router listening on ``listen``: open to every client, or, with
+    ``users_file`` (``user:password`` lines), only to those users and as bus/access.py allows.
+    ``tls`` gives the certificate and key of its ``tls/`` endpoints."""
+    overrides: dict[str, Any] = {}
+    if users_file is not None:
+        path = Path(users_file)
+        if not path.is_file():
+            raise ZenohConfigError(f"router users file {path}: does not exist")
+        from bus.access import router_security  # the policy is a router's concern only
+
+        overrides.update(router_security(path, tls))
+    elif tls is not None:
+        overrides["transport/link/tls/listen_certificate"] = str(tls.certificate)
+        overrides["transport/link/tls/listen_private_key"] = str(tls.private_key)
+    return build_config(mode="router", listen=listen, config_file=config_file, overrides=overrides)

@@ -27,15 +27,22 @@ def _parse_env(items: list[str]) -> dict[str, str]:
 
 
 def _print_statuses(launcher: Launcher) -> None:
-    """One line per live service: counters and versions, as a record of the run."""
+    """One line per service: its state and restarts under the launcher, then (if it answers)
+    its counters and versions, as a record of the run."""
     from bus import request
     from schemas import keys
     from schemas.messages import Status
 
+    if not launcher.secure:
+        typer.echo("  INSECURE: this bus was open to anyone who could reach it", err=True)
     robot = launcher.robot
+    runs = launcher.states()
     with launcher.session() as session:
         replies = session.liveliness().get(keys.alive_all(robot), timeout=1.0)
         names = sorted(str(r.ok.key_expr).rsplit("/", 1)[-1] for r in replies if r.ok)
+        for name, run in runs.items():
+            last = "" if run.last_exit is None else f", last exit {run.last_exit}"
+            typer.echo(f"  [{name}] {run.state}, restarts {run.restarts}{last}", err=True)
         for name in names:
             try:
                 st = request(session, keys.status(robot, name), None, Status, 1.0)
@@ -67,10 +74,32 @@ def up(
         float, typer.Option("--stop-timeout", help="SIGTERM grace, seconds")
     ] = 5.0,
     no_color: Annotated[bool, typer.Option("--no-color")] = False,
+    insecure: Annotated[
+        bool, typer.Option("--insecure", help="an open bus: no identities, no access control")
+    ] = False,
+    credentials_dir: Annotated[
+        Path | None,
+        typer.Option(help="the identities' files (default ~/.config/rmae/credentials)"),
+    ] = None,
+    tls_cert: Annotated[Path | None, typer.Option(help="router certificate: a tls/ bus")] = None,
+    tls_key: Annotated[Path | None, typer.Option(help="router private key")] = None,
+    tls_ca: Annotated[Path | None, typer.Option(help="CA the clients check it against")] = None,
+    abort_on_exit: Annotated[
+        bool, typer.Option(help="stop everything when a service exits and is not restarted")
+    ] = False,
+    status_every_s: Annotated[
+        float | None, typer.Option("--status-every", help="print the status lines every S s")
+    ] = None,
 ) -> None:
-    """Start the router and every service of the profile; Ctrl-C stops them all."""
+    """Start the router and every service of the profile, restarting them as compose.yaml's
+    ``restart`` says; Ctrl-C stops them all."""
+    from bus.credentials import CredentialsError, TlsFiles
     from bus.service import install_stop_signals
     from launcher import ComposeError, Launcher
+
+    if (tls_cert is None) != (tls_key is None):
+        raise typer.BadParameter("--tls-cert and --tls-key go together", param_hint="--tls-cert")
+    tls = TlsFiles(tls_cert, tls_key, tls_ca) if tls_cert and tls_key else None
 
     try:
         launcher = Launcher(
@@ -83,6 +112,9 @@ def up(
             state_dir=state_dir,
             stop_timeout_s=stop_timeout_s,
             color=False if no_color else None,
+            secure=not insecure,
+            credentials_dir=credentials_dir,
+            tls=tls,
         )
     except ComposeError as exc:
         typer.echo(f"rmae up: {exc}", err=True)
@@ -90,22 +122,38 @@ def up(
     if not launcher.services:
         typer.echo(f"rmae up: profile {profile!r} selects no services", err=True)
         raise typer.Exit(2)
+    if insecure:
+        typer.echo(
+            "rmae up: WARNING --insecure: an open bus, anyone who reaches the router may read, "
+            "command the robot and declare a rupture",
+            err=True,
+        )
     stop = threading.Event()
     install_stop_signals(stop)
     deadline = None if duration_s is None else time.monotonic() + duration_s
+    next_status = None if status_every_s is None else time.monotonic() + status_every_s
     try:
         with launcher:
-            typer.echo(f"rmae up: router on {launcher.endpoint}; Ctrl-C stops", err=True)
-            while not stop.is_set() and not launcher.failed.is_set():
+            mode = "INSECURE, open bus" if insecure else f"secured, {launcher.credentials_dir}"
+            typer.echo(f"rmae up: router on {launcher.endpoint} ({mode}); Ctrl-C stops", err=True)
+            while not stop.is_set():
+                if abort_on_exit and launcher.failed.is_set():
+                    break
                 if deadline is not None and time.monotonic() >= deadline:
                     break
+                if next_status is not None and time.monotonic() >= next_status:
+                    _print_statuses(launcher)
+                    next_status = time.monotonic() + (status_every_s or 0.0)
                 stop.wait(0.2)
             _print_statuses(launcher)
+    except (CredentialsError, ComposeError) as exc:
+        typer.echo(f"rmae up: {exc}", err=True)
+        raise typer.Exit(2) from None
     except Exception as exc:  # a process that could not start at all
         typer.echo(f"rmae up: {exc}", err=True)
         raise typer.Exit(1) from None
     if launcher.failed.is_set():
-        typer.echo("rmae up: stopped because a service died (see above)", err=True)
+        typer.echo("rmae up: stopped; a service exited and was not restarted (see above)", err=True)
         raise typer.Exit(1)
     typer.echo("rmae up: all stopped", err=True)
 

@@ -2,8 +2,10 @@
 
 It resolves variable interpolation (``${VAR}``, ``${VAR:-default}``, ``${VAR-default}``,
 ``${VAR:?message}``, ``$$``), YAML merge keys, both environment forms (mapping or ``KEY=VALUE``
-list), string or list commands, profiles and ``depends_on`` order. The router service (image
-``eclipse/zenoh``) is reported separately: the launcher replaces it with a Python router.
+list), string or list commands, profiles, ``depends_on`` order, ``restart`` policies and the
+secrets a service mounts (file secrets: where compose mounts them, ``/run/secrets/<target>``, and
+the file's name). The router service (image ``eclipse/zenoh``) is reported separately: the
+launcher replaces it with a Python router.
 """
 
 from __future__ import annotations
@@ -26,6 +28,53 @@ class ComposeError(ValueError):
     """compose.yaml cannot be run as declared (missing variable, unknown service, cycle, ...)."""
 
 
+SECRETS_DIR = "/run/secrets"
+RESTART_MODES = ("no", "always", "on-failure", "unless-stopped")
+
+
+@dataclass(frozen=True)
+class RestartPolicy:
+    """compose's ``restart``: ``no``, ``always``, ``on-failure[:N]``, ``unless-stopped``.
+
+    Without ``docker stop`` or a daemon restart, ``always`` and ``unless-stopped`` are the same
+    for the launcher: every exit it did not ask for is restarted."""
+
+    mode: str = "no"
+    max_retries: int | None = None  # on-failure:N: N restarts at most
+
+    def restarts_after(self, code: int, restarts: int) -> bool:
+        """Whether an exit with ``code`` (negative: killed by that signal) after ``restarts``
+        earlier restarts is restarted."""
+        if self.mode == "no":
+            return False
+        if self.mode == "on-failure":
+            return code != 0 and (self.max_retries is None or restarts < self.max_retries)
+        return True
+
+    def __str__(self) -> str:
+        return self.mode if self.max_retries is None else f"{self.mode}:{self.max_retries}"
+
+
+def parse_restart(raw: Any, where: str) -> RestartPolicy:
+    if raw is None or raw is False:  # YAML reads an unquoted `no` as false
+        return RestartPolicy()
+    mode, sep, count = str(raw).strip().partition(":")
+    if mode not in RESTART_MODES or (sep and mode != "on-failure"):
+        raise ComposeError(
+            f"{where}: restart must be one of no, always, on-failure[:N], unless-stopped; "
+            f"got {raw!r}"
+        )
+    if not sep:
+        return RestartPolicy(mode)
+    try:
+        retries = int(count)
+    except ValueError:
+        retries = -1
+    if retries < 0:
+        raise ComposeError(f"{where}: on-failure:N needs a whole number N >= 0, got {raw!r}")
+    return RestartPolicy(mode, retries)
+
+
 @dataclass(frozen=True)
 class ServiceDef:
     """One service of compose.yaml, resolved."""
@@ -38,6 +87,9 @@ class ServiceDef:
     image: str = ""
     volumes: dict[str, str] = field(default_factory=dict, repr=False)  # target -> named volume
     cpu_shares: int | None = None  # CFS weight relative to 1024 (docker's cpu_shares)
+    restart: RestartPolicy = field(default_factory=RestartPolicy)
+    # mount path (/run/secrets/<target>) -> the secret's file name (its `file:` basename)
+    secrets: dict[str, str] = field(default_factory=dict, repr=False)
 
     @property
     def is_router(self) -> bool:
@@ -139,6 +191,32 @@ def _named_volumes(raw: Any) -> dict[str, str]:
     return out
 
 
+def _secret_files(raw: Any, env: Mapping[str, str], where: str) -> dict[str, str]:
+    """Top-level ``secrets``: name -> the file's name (file secrets only)."""
+    out: dict[str, str] = {}
+    for name, spec in (raw or {}).items():
+        if isinstance(spec, dict) and spec.get("file"):
+            out[str(name)] = Path(interpolate(str(spec["file"]), env, where)).name
+    return out
+
+
+def _service_secrets(raw: Any, files: Mapping[str, str], where: str) -> dict[str, str]:
+    """A service's ``secrets`` (short or long syntax): mount path -> the secret's file name."""
+    out: dict[str, str] = {}
+    for item in raw or []:
+        source, target = (
+            (item.get("source"), item.get("target")) if isinstance(item, dict) else (item, None)
+        )
+        if not source:
+            raise ComposeError(f"{where}: a secret without a source")
+        if str(source) not in files:
+            raise ComposeError(f"{where}: secret {source!r} is not a file secret of the file")
+        target = str(target or source)
+        path = target if target.startswith("/") else f"{SECRETS_DIR}/{target}"
+        out[path] = files[str(source)]
+    return out
+
+
 def _cpu_shares(raw: Any, where: str) -> int | None:
     if raw is None:
         return None
@@ -172,6 +250,7 @@ def load(path: str | Path, env: Mapping[str, str]) -> list[ServiceDef]:
         raise ComposeError(f"{path}: {exc}") from exc
     if not isinstance(doc, dict) or not isinstance(doc.get("services"), dict):
         raise ComposeError(f"{path}: no services")
+    secret_files = _secret_files(doc.get("secrets"), env, f"{path.name}: secrets")
     out = []
     for name, raw in doc["services"].items():
         where = f"{path.name}: services.{name}"
@@ -186,6 +265,8 @@ def load(path: str | Path, env: Mapping[str, str]) -> list[ServiceDef]:
                 image=str(svc.get("image", "")),
                 volumes=_named_volumes(svc.get("volumes")),
                 cpu_shares=_cpu_shares(svc.get("cpu_shares"), where),
+                restart=parse_restart(svc.get("restart"), where),
+                secrets=_service_secrets(svc.get("secrets"), secret_files, where),
             )
         )
     return out

@@ -1,8 +1,8 @@
 """Child processes of the launcher: spawn with a line pump, signal whole process groups, stop.
 
 Each child leads its own session (so our signals, not the terminal's, decide the order of
-shutdown) and, when spawned from the main thread, gets SIGTERM should the launcher die
-(Linux ``PR_SET_PDEATHSIG``): a killed launcher leaves no orphans.
+shutdown) and, when spawned from the main thread or the launcher's watcher, gets SIGTERM should
+the launcher die (Linux ``PR_SET_PDEATHSIG``): a killed launcher leaves no orphans.
 """
 
 from __future__ import annotations
@@ -44,8 +44,15 @@ def spawn(
     env: dict[str, str],
     cwd: Path,
     on_line: Callable[[str, str], None],
+    die_with_parent: bool | None = None,
 ) -> Proc:
-    """Start ``cmd``; every output line (stdout and stderr) goes to ``on_line(name, line)``."""
+    """Start ``cmd``; every output line (stdout and stderr) goes to ``on_line(name, line)``.
+
+    ``die_with_parent``: arm the death signal (default: when called from the main thread). It
+    fires when the calling thread ends, so only a thread that lives as long as the launcher (its
+    main thread, its watcher) may ask for it."""
+    if die_with_parent is None:
+        die_with_parent = _on_main_thread()
     popen = subprocess.Popen(
         list(cmd),
         env=env,
@@ -56,7 +63,7 @@ def spawn(
         text=True,
         bufsize=1,
         start_new_session=True,
-        preexec_fn=_die_with_parent() if _on_main_thread() else None,
+        preexec_fn=_die_with_parent() if die_with_parent else None,
     )
     proc = Proc(name, popen)
     proc.reader = threading.Thread(target=proc._pump, args=(on_line,), daemon=True)

@@ -8,7 +8,7 @@ from pathlib import Path
 # A bus service that reports what the launcher gave it on its status.
 ECHO = textwrap.dedent("""
     import os, sys
-    from bus import ServiceBase, ServiceSettings
+    from bus import ServiceBase
     class Echo(ServiceBase):
         name = os.environ["ECHO_NAME"]
         spec_from_bus = False
@@ -16,7 +16,7 @@ ECHO = textwrap.dedent("""
             keys = ("RMAE_LOCKSTEP", "RMAE_ZENOH_CONNECT", "RMAE_ROBOT", "ECHO_DATA", "ECHO_EXTRA")
             return {k: os.environ.get(k) for k in keys}
     print("echo", Echo.name, "starting", flush=True)
-    sys.exit(Echo(ServiceSettings.load()).run())
+    sys.exit(Echo.main())  # logging set up as every service's: "<name> up on robot <robot>"
 """)
 
 CRASH = textwrap.dedent("""

@@ -158,6 +158,7 @@ def test_rmae_up_stops_cleanly_on_sigint(project: Path) -> None:
         "--no-color",
         "--state-dir",
         str(project / "state"),
+        "--insecure",  # the dummies declare no identities
     ]
     proc = subprocess.Popen(
         cmd, env=env, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
@@ -173,6 +174,8 @@ def test_rmae_up_stops_cleanly_on_sigint(project: Path) -> None:
         rest, _ = proc.communicate(timeout=20)
         assert proc.returncode == 0, rest
         assert "all stopped" in rest
+        assert "WARNING --insecure" in "".join(seen) and "INSECURE: this bus was open" in rest
+        assert "[alpha] running, restarts 0" in rest
         assert re.search(r"alpha +in +\d+ +out +\d+ +rejects \{\}", rest), rest
     finally:
         if proc.poll() is None:
