@@ -4,6 +4,9 @@
 #   docker compose --profile hw up --build       # a ROS 2 robot over rmw_zenoh
 # `rmae up --profile sim` runs the same services as local processes (a Python router in place of
 # zenohd). All configuration is environment: RMAE_* for every service, RMAE_<SERVICE>_* for one.
+# Every service has its own bus identity (its secret, mounted at /run/secrets/rmae_identity);
+# zenohd admits only those users and allows each what bus/access.py grants (deploy/zenohd.json5,
+# generated). Create the credentials once: `python -m bus.credentials` (deploy/README.md).
 name: rmae
 
 x-env: &env
@@ -12,6 +15,7 @@ x-env: &env
   RMAE_ZENOH_CONNECT: tcp/zenohd:7447
   RMAE_LOCKSTEP: ${RMAE_LOCKSTEP:-false}
   RMAE_LOG_LEVEL: ${RMAE_LOG_LEVEL:-INFO}
+  RMAE_ZENOH_CREDENTIALS: /run/secrets/rmae_identity
 
 x-health: &health
   interval: 10s
@@ -39,9 +43,11 @@ services:
     command: ["-c", "/etc/zenoh/zenohd.json5"]
     volumes:
       - ./deploy/zenohd.json5:/etc/zenoh/zenohd.json5:ro
+    secrets:
+      - rmae_users
     ports:
+      # the REST plugin (8000) is not published: access control does not reach it
       - "7447:7447"
-      - "8000:8000"
     environment:
       RUST_LOG: ${RUST_LOG:-info}
     healthcheck:
@@ -53,6 +59,7 @@ services:
 
   gateway-sim:
     <<: *service
+    secrets: [{source: rmae_gateway, target: rmae_identity}]
     profiles: ["sim"]
     command: ["python", "-m", "hw_gateway"]
     healthcheck:
@@ -64,6 +71,7 @@ services:
 
   gateway-hw:
     <<: *service
+    secrets: [{source: rmae_gateway, target: rmae_identity}]
     profiles: ["hw"]
     command: ["python", "-m", "hw_gateway"]
     healthcheck:
@@ -75,6 +83,7 @@ services:
 
   model-store:
     <<: *service
+    secrets: [{source: rmae_model_store, target: rmae_identity}]
     command: ["python", "-m", "services.model_store"]
     healthcheck:
       <<: *health
@@ -87,6 +96,7 @@ services:
 
   learner:
     <<: *service
+    secrets: [{source: rmae_learner, target: rmae_identity}]
     command: ["python", "-m", "services.learner"]
     cpu_shares: 128  # off the control path: the gateway, router and controller come first
     healthcheck:
@@ -99,6 +109,7 @@ services:
 
   controller:
     <<: *service
+    secrets: [{source: rmae_controller, target: rmae_identity}]
     command: ["python", "-m", "services.controller"]
     healthcheck:
       <<: *health
@@ -109,6 +120,7 @@ services:
 
   estimator:
     <<: *service
+    secrets: [{source: rmae_estimator, target: rmae_identity}]
     command: ["python", "-m", "services.estimator"]
     cpu_shares: 128  # off the control path: the gateway, router and controller come first
     healthcheck:
@@ -121,6 +133,7 @@ services:
 
   detector:
     <<: *service
+    secrets: [{source: rmae_detector, target: rmae_identity}]
     command: ["python", "-m", "services.detector"]
     cpu_shares: 128  # off the control path: the gateway, router and controller come first
     healthcheck:
@@ -131,6 +144,7 @@ services:
 
   verifier:
     <<: *service
+    secrets: [{source: rmae_verifier, target: rmae_identity}]
     command: ["python", "-m", "services.verifier"]
     healthcheck:
       <<: *health
@@ -141,3 +155,22 @@ services:
 
 volumes:
   model-store-data: {}
+
+# one file per identity, created by `python -m bus.credentials` (mode 0600, outside the repo)
+secrets:
+  rmae_users:
+    file: ${RMAE_CREDENTIALS_DIR:-~/.config/rmae/credentials}/users.txt
+  rmae_gateway:
+    file: ${RMAE_CREDENTIALS_DIR:-~/.config/rmae/credentials}/gateway.json
+  rmae_model_store:
+    file: ${RMAE_CREDENTIALS_DIR:-~/.config/rmae/credentials}/model_store.json
+  rmae_learner:
+    file: ${RMAE_CREDENTIALS_DIR:-~/.config/rmae/credentials}/learner.json
+  rmae_controller:
+    file: ${RMAE_CREDENTIALS_DIR:-~/.config/rmae/credentials}/controller.json
+  rmae_estimator:
+    file: ${RMAE_CREDENTIALS_DIR:-~/.config/rmae/credentials}/estimator.json
+  rmae_detector:
+    file: ${RMAE_CREDENTIALS_DIR:-~/.config/rmae/credentials}/detector.json
+  rmae_verifier:
+    file: ${RMAE_CREDENTIALS_DIR:-~/.config/rmae/credentials}/verifier.json

@@ -52,14 +52,54 @@ def test_an_invalid_file_is_caught(compose: dict) -> None:
 def test_router_is_zenohd_pinned_to_the_python_package(compose: dict) -> None:
     zenohd = compose["services"]["zenohd"]
     assert zenohd["image"] == f"eclipse/zenoh:{version('eclipse-zenoh')}"
-    assert "8000:8000" in zenohd["ports"] and "7447:7447" in zenohd["ports"]
+    # REST is not published: its session is inside the router, beyond access control
+    assert zenohd["ports"] == ["7447:7447"]
     assert "healthcheck" in zenohd and zenohd["init"] is True
     conf_path = zenohd["volumes"][0].split(":")[0]
     conf = zenoh.Config.from_file(str(REPO / conf_path))
     assert json.loads(conf.get_json("mode")) == "router"
-    assert json.loads(conf.get_json("plugins/rest/http_port")) == 8000
+    assert json.loads(conf.get_json("plugins/rest/http_port")) == "127.0.0.1:8000"
     assert json.loads(conf.get_json("scouting/multicast/enabled")) is False
     assert json.loads(conf.get_json("transport/shared_memory/enabled")) is False
+
+
+def test_zenohd_config_is_what_the_policy_generates(compose: dict) -> None:
+    from bus.access import ZENOHD_USERS_FILE, access_control, zenohd_config
+
+    conf_path = compose["services"]["zenohd"]["volumes"][0].split(":")[0]
+    assert (REPO / conf_path).read_text() == zenohd_config(), (
+        "deploy/zenohd.json5 is stale: python -m bus.access zenohd > deploy/zenohd.json5"
+    )
+    conf = zenoh.Config.from_file(str(REPO / conf_path))
+    loaded, policy = json.loads(conf.get_json("access_control")), access_control()
+    for part in ("enabled", "default_permission", "rules", "policies"):  # as zenoh read them
+        assert loaded[part] == policy[part], part
+    assert [(x["id"], x["usernames"]) for x in loaded["subjects"]] == [
+        (x["id"], x["usernames"]) for x in policy["subjects"]
+    ]
+    assert json.loads(conf.get_json("access_control/default_permission")) == "deny"
+    users = json.loads(conf.get_json("transport/auth/usrpwd/dictionary_file"))
+    assert (
+        users == ZENOHD_USERS_FILE == "/run/secrets/" + compose["services"]["zenohd"]["secrets"][0]
+    )
+
+
+def test_each_service_has_its_own_identity(compose: dict) -> None:
+    """Every service mounts the credentials of its bus name as /run/secrets/rmae_identity."""
+    from bus.access import POLICY
+
+    secrets = compose["secrets"]
+    for name, module in SERVICES.items():
+        svc = compose["services"][name]
+        assert svc["environment"]["RMAE_ZENOH_CREDENTIALS"] == "/run/secrets/rmae_identity"
+        (mount,) = svc["secrets"]
+        assert mount["target"] == "rmae_identity", name
+        identity = Path(secrets[mount["source"]]["file"]).stem
+        assert identity in POLICY, f"{name}: {identity} has no grants in bus/access.py"
+        bus_name = _service_class_name(module)
+        if bus_name is not None:
+            assert identity == bus_name, f"{name} runs as {identity}, its bus name is {bus_name}"
+    assert Path(secrets["rmae_users"]["file"]).name == "users.txt"
 
 
 def test_one_container_per_service_from_one_image(compose: dict) -> None:
