@@ -6,7 +6,7 @@
 # zenohd). All configuration is environment: RMAE_* for every service, RMAE_<SERVICE>_* for one.
 # Every service has its own bus identity (its secret, mounted at /run/secrets/rmae_identity);
 # zenohd admits only those users and allows each what bus/access.py grants (deploy/zenohd.json5,
-# generated). Create the credentials once: `python -m bus.credentials` (deploy/README.md).
+# generated). Create the credentials once: `python -m launcher.credentials` (deploy/README.md).
 name: rmae
 
 x-env: &env
@@ -156,7 +156,7 @@ services:
 volumes:
   model-store-data: {}
 
-# one file per identity, created by `python -m bus.credentials` (mode 0600, outside the repo)
+# one file per identity, created by `python -m launcher.credentials` (mode 0600, outside the repo)
 secrets:
   rmae_users:
     file: ${RMAE_CREDENTIALS_DIR:-~/.config/rmae/credentials}/users.txt

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from bus.credentials import TlsFiles
+from bus.credentials import READ_ONLY_IDENTITY, TlsFiles
 from schemas import keys
 
 ANY_ROBOT = f"{keys.ROOT}/*"
@@ -47,7 +47,7 @@ ALL_MESSAGES = (
     "declare_liveliness_subscriber",
     "liveliness_query",
 )
-READ_ONLY = "inspect"  # the identity of rmae record, rmae analyze (live) and the zenoh CLI
+READ_ONLY = READ_ONLY_IDENTITY  # the identity of rmae record and the zenoh CLI
 ALL_TOPICS = tuple(sorted({*keys.TOPICS, "detector"}))
 
 

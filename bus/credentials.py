@@ -1,11 +1,12 @@
 """The bus identities' passwords: generated once, kept outside the repository, files mode 0600.
 
     ensure_credentials(folder)        # <folder>/<identity>.json for every identity of the policy,
-                                      # and <folder>/users.txt, the router's user:password list
+                                      # <folder>/users.txt, the router's user:password list, and
+                                      # <folder>/inspect.json5, a zenoh config for the zenoh CLI
     read_credentials(path)            # Credentials(user, password), or a CredentialsError naming
                                       # the file and what is wrong with it
 
-    python -m bus.credentials [--dir DIR]    # for compose: the files its secrets point at
+    python -m launcher.credentials [--dir DIR]   # for compose: the files its secrets name
 
 The default folder is ``$RMAE_CREDENTIALS_DIR``, else ``$XDG_CONFIG_HOME/rmae/credentials``
 (``~/.config/rmae/credentials``). Existing files are kept: a restart does not change passwords.
@@ -14,17 +15,17 @@ A credentials file that group or others may read is refused, as ssh refuses such
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import secrets
 import stat
-import sys
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
 USERS_FILE = "users.txt"
+READ_ONLY_IDENTITY = "inspect"  # bus.access.READ_ONLY
+INSPECT_ZENOH_CONFIG = "inspect.json5"  # the read-only identity as a zenoh config (zenoh CLI)
 
 
 class CredentialsError(ValueError):
@@ -70,7 +71,7 @@ def read_credentials(path: str | Path) -> Credentials:
     except FileNotFoundError:
         raise CredentialsError(
             f"credentials file {path}: does not exist (rmae up creates it at first start; "
-            "for compose run `python -m bus.credentials`)"
+            "for compose run `python -m launcher.credentials`)"
         ) from None
     except OSError as exc:
         raise CredentialsError(f"credentials file {path}: cannot be read: {exc}") from None
@@ -118,23 +119,16 @@ def ensure_credentials(folder: str | Path | None = None, identities: Iterable[st
             raise CredentialsError(f"credentials file {path}: user {creds.user!r}, not {identity}")
         lines.append(f"{creds.user}:{creds.password}\n")
     _write_private(folder / USERS_FILE, "".join(lines))
+    inspect = read_credentials(credentials_file(folder, READ_ONLY_IDENTITY))
+    _write_private(folder / INSPECT_ZENOH_CONFIG, _zenoh_client_config(inspect))
     return folder
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m bus.credentials", description=__doc__)
-    parser.add_argument("--dir", type=Path, default=None, help=f"default {default_dir()}")
-    args = parser.parse_args(argv)
-    from bus.access import POLICY
-
-    try:
-        folder = ensure_credentials(args.dir)
-    except (OSError, CredentialsError) as exc:
-        print(f"bus.credentials: {exc}", file=sys.stderr)
-        return 1
-    print(f"credentials in {folder} (identities: {', '.join(sorted(POLICY))})")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+def _zenoh_client_config(creds: Credentials) -> str:
+    """A zenoh client config (JSON5) for tools that take one: ``zenoh --config FILE``."""
+    conf = {
+        "mode": "client",
+        "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
+        "transport": {"auth": {"usrpwd": {"user": creds.user, "password": creds.password}}},
+    }
+    return json.dumps(conf, indent=2) + "\n"

@@ -13,6 +13,7 @@ it checks passwords and applies the policy of bus/access.py.
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -40,6 +41,9 @@ ROUTER_DEFAULTS: dict[str, Any] = {
 }
 
 
+CREDENTIALS_ENV = "RMAE_ZENOH_CREDENTIALS"
+
+
 class ZenohConfigError(ValueError):
     """A zenoh config file or value that zenoh refused."""
 
@@ -58,13 +62,18 @@ def build_config(
     listen: Sequence[str] = (),
     config_file: str | Path | None = None,
     overrides: Mapping[str, Any] | None = None,
-    credentials: Credentials | str | Path | None = None,
+    credentials: Credentials | str | Path | bool | None = None,
     tls_root_ca: str | Path | None = None,
 ) -> zenoh.Config:
     """A zenoh config: the file if given (else project defaults for ``mode``), then endpoints,
-    then the identity (``credentials``: a Credentials or its file) and the CA a TLS router's
+    then the identity (``credentials``: a Credentials or its file; None: the file
+    ``$RMAE_ZENOH_CREDENTIALS`` names, if set; False: none) and the CA a TLS router's
     certificate must chain to, then ``overrides`` (json5 paths such as
-    ``"transport/link/tx/lease"``)."""
+    ``"transport/link/tx/lease"``). A client with credentials cannot join an open router."""
+    if credentials is None and mode == "client":
+        credentials = os.environ.get(CREDENTIALS_ENV) or None
+    if credentials is True:
+        raise ZenohConfigError("credentials=True: give a Credentials or a file")
     if config_file is not None:
         try:
             conf = zenoh.Config.from_file(str(config_file))
@@ -79,7 +88,7 @@ def build_config(
         _insert(conf, "connect/endpoints", list(connect))
     if listen:
         _insert(conf, "listen/endpoints", list(listen))
-    if credentials is not None:
+    if credentials is not None and credentials is not False:
         if not isinstance(credentials, Credentials):
             credentials = read_credentials(credentials)
         _insert(conf, "transport/auth/usrpwd/user", credentials.user)
@@ -104,7 +113,7 @@ def config_from_settings(
         listen=settings.zenoh_listen,
         config_file=settings.zenoh_config,
         overrides=extra,
-        credentials=settings.zenoh_credentials,
+        credentials=settings.zenoh_credentials or False,  # settings have read the environment
         tls_root_ca=settings.zenoh_tls_root_ca,
     )
 

@@ -464,7 +464,7 @@ class Launcher:
         settings = self.client_settings(identity)
         conf = build_config(
             connect=settings["zenoh_connect"],
-            credentials=settings.get("zenoh_credentials"),
+            credentials=settings.get("zenoh_credentials", False),  # open bus: none
             tls_root_ca=settings.get("zenoh_tls_root_ca"),
             overrides=overrides or None,
         )

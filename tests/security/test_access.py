@@ -112,6 +112,23 @@ def test_only_the_granted_identities_puts_arrive(bus, creds: Path) -> None:
     assert {n for t, n in got if t == "command"} == {"controller", "verifier"}
 
 
+def test_statuses_and_latched_values_are_everyones_to_read(bus) -> None:
+    _, sessions = bus
+    status = f"rmae/{ROBOT}/svc/gateway/status"
+
+    def on_query(query: zenoh.Query) -> None:
+        with query:
+            query.reply(status, b"gateway")
+
+    q = sessions["gateway"].declare_queryable(status, on_query)
+    try:
+        time.sleep(0.3)
+        for name in (READ_ONLY, "controller", "scenario", "operator"):
+            assert _replies(sessions[name], f"rmae/{ROBOT}/svc/*/status") == ["gateway"], name
+    finally:
+        q.undeclare()
+
+
 def _replies(session: zenoh.Session, key: str) -> list[str]:
     out = []
     for r in session.get(key, timeout=1.0):
@@ -136,6 +153,8 @@ def test_only_a_service_answers_on_its_own_keys(bus) -> None:
         time.sleep(0.3)
         assert _replies(sessions["verifier"], authority) == ["gateway"]  # no impostor
         assert _replies(sessions[READ_ONLY], authority) == []  # asking for authority: denied
+        # a wildcard get only reads, but the router cannot tell it from a wider grant: refused
+        assert _replies(sessions[READ_ONLY], f"rmae/{ROBOT}/**") == []
     finally:
         for q in qs:
             q.undeclare()
