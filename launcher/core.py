@@ -83,9 +83,12 @@ class ServiceRun:
     last_exit: int | None = None
     next_start: float | None = None  # a restart is due at this time.monotonic()
     down: bool = False  # exited and will not be restarted
+    stopped: bool = False  # stopped on purpose (Launcher.kill), until Launcher.restart
 
     @property
     def state(self) -> str:
+        if self.stopped:
+            return "stopped"
         if self.down:
             return "down"
         return "restarting" if self.next_start is not None else "running"
@@ -407,7 +410,10 @@ class Launcher:
     def kill(self, name: str, sig: int = signal.SIGKILL, timeout_s: float = 5.0) -> int | None:
         """Deliberately stop one service (not reported as a failure)."""
         proc = self._procs[name]
-        proc.expected_exit = True
+        with self._lock:
+            proc.expected_exit = True
+            if name in self.runs:
+                self.runs[name].stopped, self.runs[name].next_start = True, None
         signal_group(proc.popen, sig)
         try:
             return proc.popen.wait(timeout_s)
@@ -420,7 +426,11 @@ class Launcher:
         old = self._procs.get(name)
         if old is not None and old.popen.poll() is None:
             raise RuntimeError(f"{name} is still running")
-        self._spawn(name, self.command_of(service), self.environment_of(service))
+        with self._lock:
+            run = self.runs[name]
+            run.stopped = run.down = False
+            run.next_start = None
+            self._start_service(service)
 
     def wait_alive(
         self, services: Sequence[str], robot: str | None = None, timeout_s: float = 30.0

@@ -132,8 +132,11 @@ def test_kill_and_restart_one_service(project: Path) -> None:
         _status(s, "beta")
         assert up.kill("beta") == -signal.SIGKILL
         assert not up.failed.is_set()  # deliberate, not a failure
+        time.sleep(0.3)  # the watcher has looked: nothing restarts a deliberate stop
+        assert up.states()["beta"].state == "stopped" and up.states()["beta"].restarts == 0
         up.restart("beta")
         assert _status(s, "beta").service == "beta"
+        assert up.states()["beta"].state == "running"
 
 
 def test_plan_errors_are_named(project: Path) -> None:
