@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import io
+import os
 import shutil
 import subprocess
 import threading
@@ -11,9 +13,14 @@ from pathlib import Path
 import pytest
 import zenoh
 
+from bus import request
 from bus.credentials import USERS_FILE, TlsFiles, credentials_file, ensure_credentials
 from bus.router import free_tcp_endpoint, router
 from bus.zconfig import build_config
+from launcher import Launcher
+from schemas import keys
+from schemas.messages import Status
+from tests.launcher.launcher_dummies import ECHO, write_compose
 
 pytestmark = pytest.mark.skipif(shutil.which("openssl") is None, reason="no openssl CLI")
 
@@ -63,3 +70,22 @@ def test_a_tls_router_talks_to_clients_that_trust_its_ca(tls: TlsFiles, tmp_path
             _open(ep, credentials_file(creds, "gateway"), None)
         with pytest.raises(zenoh.ZError, match="Unable to connect"):
             _open(ep.replace("tls/", "tcp/"), credentials_file(creds, "gateway"), None)
+
+
+def test_the_launcher_runs_its_services_over_tls(tls: TlsFiles, tmp_path: Path) -> None:
+    (tmp_path / "dummy_echo.py").write_text(ECHO)
+    repo = Path(__file__).resolve().parents[2]
+    env = {"PYTHONPATH": os.pathsep.join([str(tmp_path), str(repo)])}
+    up = Launcher(write_compose(tmp_path), services=["beta"], env=env, tls=tls,
+                  state_dir=tmp_path / "state", log=io.StringIO())  # fmt: skip
+    assert up.endpoint.startswith("tls/localhost:")
+    with up, up.session() as s:
+        end = time.monotonic() + 20
+        while True:
+            try:
+                st = request(s, keys.status("toy", "beta"), None, Status, 0.5)
+                break
+            except Exception:
+                assert time.monotonic() < end, "beta never answered over TLS"
+                time.sleep(0.1)
+        assert st.detail["RMAE_ZENOH_CONNECT"] == up.endpoint
