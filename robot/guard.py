@@ -16,10 +16,12 @@ A muscle whose tension stays under ``low_frac`` · f_bias for ``alarm_frames`` f
 raised; one under it at all is *suspect* (its frames must not teach any statistics). A muscle the
 verifier cleared as (c) is muted until its tension is back over the threshold for
 ``alarm_frames`` frames: the alarm that persists is not news. Ruptured muscles (r_j = 0) are not
-watched. After a new rupture state (a verdict, a repair) the guard raises nothing for
-``settle_frames``: the controller re-plans with the new r and a repaired muscle is re-tensioned,
-and its synergists go slack for a moment, which is not a break (its frames stay suspect). The
-thresholds come from the robot's description alone.
+watched. After a repair, or a (b) verdict that moved a length origin, the guard raises nothing
+for ``settle_frames``: the muscle is re-tensioned or re-zeroed and the controller re-plans for
+the whole robot, and a synergist goes slack for a moment, which is not a break (its frames stay
+suspect). A cut in that window that keeps its
+tension at 0 ((a), motor off) is raised when it ends; a wire end that comes off and catches
+again within it (b) is not. The thresholds come from the robot's description alone.
 """
 
 from __future__ import annotations
@@ -94,7 +96,7 @@ class RuptureGuard:
         return GuardCheck(raised, suspect, self.low.copy())
 
     def settle(self) -> None:
-        """A new rupture state: raise nothing for ``settle_frames`` frames."""
+        """A repair: raise nothing for ``settle_frames`` frames."""
         self.quiet = self.settle_frames
 
     def clear(self, j: int) -> None:

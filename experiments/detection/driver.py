@@ -3,10 +3,12 @@
 A bus client like the demo's (``scenario``). It keeps the arm moving between random targets and
 runs its cells in turn, each a small state machine advanced by the sensor frames:
 
-1. wait for the cell's moment (``when``): ``ready_1s`` 1 s after the system was ready (or the
-   previous repair ended), ``warmup`` once the detector's anomaly model has half its samples,
-   ``built`` as soon as it is ready, ``update`` on the learner's next model update,
-   ``relearning`` 5 s into the relearning that follows the previous cell's repair;
+1. wait for the cell's moment (``when``): ``ready_1s`` 1 s after the system was ready (after a
+   repair: 1 s after the guard's 2 s of settling), ``warmup`` once the detector's anomaly model
+   has half its samples, ``built`` as soon as it is ready, ``update`` on the learner's next
+   model update, ``relearning`` 5 s into the relearning that follows the previous cell's repair,
+   ``detector_restart``/``learner_restart`` 2 s after that service was SIGKILLed and started
+   again (the run loop, which holds the launcher, does the kill and the restart);
 2. cut the muscle through the sim gateway, and watch the anomaly reports and rupture states;
 3. on the verdict (or after ``verdict_timeout_s`` of plant time), ask every service for its
    rupture-state version and the learner for what it stored;
@@ -44,8 +46,13 @@ from schemas.messages import (
 )
 
 log = logging.getLogger("experiments.detection")
-When = Literal["ready_1s", "warmup", "built", "update", "relearning"]
-WHENS: tuple[When, ...] = ("ready_1s", "warmup", "built", "update", "relearning")
+When = Literal[
+    "ready_1s", "warmup", "built", "update", "relearning", "detector_restart", "learner_restart"
+]
+WHENS: tuple[When, ...] = (
+    "ready_1s", "warmup", "built", "update", "relearning", "detector_restart", "learner_restart"
+)  # fmt: skip
+RESTARTED = {"detector_restart": "detector", "learner_restart": "learner"}
 
 
 @dataclass
@@ -81,7 +88,13 @@ class Cell:
             "latency_s": latency,
             "verdict": self.verdict,
             "raised_by": self.raised_by,
-            "versions_ok": bool(want is not None and set(self.versions.values()) == {want}),
+            # every service on one rupture-state version, the verdict's or a later one (a (c)
+            # of a synergist the verdict left slack for a moment)
+            "versions_ok": bool(
+                want is not None
+                and len(set(self.versions.values())) == 1
+                and all(v is not None and v >= want for v in self.versions.values())
+            ),
             "learned_without_r": self.learned_without_r,
             "reinit_error_mm": self.reinit_error_mm,
             "detector_ready_at_cut": self.detector_ready_at_cut,
@@ -119,6 +132,8 @@ class DetectionDriver(ServiceBase[ScenarioSettings]):
         self.detector: dict[str, Any] = {}
         self.model_updates = 0
         self.update_mark = 0
+        self.restart_wanted: str | None = None  # a service for the run loop to kill and restart
+        self.restarted = threading.Event()
         self.state: RuptureState | None = None
         self.alarms: list[dict[str, Any]] = []  # every new alarm of the whole run
         self.intact_verdicts: dict[str, int] = {}
@@ -215,7 +230,13 @@ class DetectionDriver(ServiceBase[ScenarioSettings]):
             cell.error = f"its moment ({cell.when}) did not come in {self.wait_limit_s:.0f} s"
             self.k += 1
             self._enter("wait")
-        elif self.phase == "wait" and self._due(cell):
+        elif self.phase == "wait" and cell.when in RESTARTED and self.t_s - self.phase_since_s >= 1:
+            self.restarted.clear()
+            self.restart_wanted = RESTARTED[cell.when]
+            self._enter("restarting")
+        elif self.phase == "restarting" and self.restarted.is_set():
+            self._enter("restarted")
+        elif self._cut_now(cell):
             cell.injected_t_s = round(self.t_s, 3)
             cell.detector_ready_at_cut = bool(self.detector.get("ready"))
             self._enter("cut")
@@ -236,12 +257,18 @@ class DetectionDriver(ServiceBase[ScenarioSettings]):
             self.update_mark = self.model_updates
             self._enter("wait")
 
+    def _cut_now(self, cell: Cell) -> bool:
+        if cell.when in RESTARTED:  # 2 s after the restarted service is back
+            return self.phase == "restarted" and self.t_s - self.phase_since_s >= 2.0
+        return self.phase == "wait" and self._due(cell)
+
     def _due(self, cell: Cell) -> bool:
         waited = self.t_s - self.phase_since_s
         n, ready = int(self.detector.get("n_samples", 0)), bool(self.detector.get("ready"))
         need = int(self.detector.get("min_samples", 50))
         if cell.when == "ready_1s":
-            return waited >= 1.0
+            # after a repair, 1 s after the guard's settling (2 s, robot.guard) has ended
+            return waited >= (1.0 if self.k == 0 else 3.0)
         if cell.when == "warmup":
             return not ready and n >= max(1, need // 2) and waited >= 1.0
         if cell.when == "built":

@@ -82,8 +82,10 @@ def run_detection(
                 driver.start()
                 limit = time.monotonic() + 600.0 + 4.0 * intact_s + 120.0 * len(cells)
                 last = -2
-                while not driver.done.wait(1.0):
+                while not driver.done.wait(0.2):
                     launcher.check()
+                    if driver.restart_wanted is not None:
+                        _restart(launcher, driver, robot, echo)
                     if driver.k != last:
                         last = driver.k
                         if 0 <= last < len(cells):
@@ -95,6 +97,22 @@ def run_detection(
     _write(out, doc, driver)
     echo(_summary_text(doc))
     return doc
+
+
+def _restart(launcher: Any, driver: DetectionDriver, robot: str, echo: Any) -> None:
+    """SIGKILL one service and start it again; the driver cuts 2 s of plant time after it
+    answers (the learner: once it has its model back from the model-store)."""
+    name, driver.restart_wanted = driver.restart_wanted, None
+    assert name is not None
+    t0 = time.monotonic()
+    code = launcher.kill(name)
+    launcher.restart(name)
+    if launcher.wait_alive([name], robot=robot, timeout_s=60.0):
+        raise DetectionFailedError(f"{name} not alive 60 s after its restart")
+    if name == "learner":
+        _wait_model(driver, 60.0)
+    echo(f"    {name} killed (exit {code}) and back in {time.monotonic() - t0:.1f} s")
+    driver.restarted.set()
 
 
 def _wait_model(driver: DetectionDriver, timeout_s: float) -> None:

@@ -34,7 +34,7 @@ from rmae.model import RmaeModel
 from rmae.online import OnlineLearner
 from rmae.params import DetectParams, OnlineParams
 from robot.guard import RuptureGuard
-from robot.rupture import robot_changed
+from robot.rupture import new_breaks, repairs, robot_changed
 from schemas._base import BusMessage
 from schemas.messages import AnomalyReport, DetectorState, RuptureState, SensorFrame
 from schemas.robot import RobotSpec
@@ -124,8 +124,11 @@ class DetectorCore(ServiceCore):
             if state.states[j] not in ("a", "b"):
                 self.guard.clear(j)  # raised, and not found broken: quiet until it recovers
         self.raised = []
-        if old is not None:
-            self.guard.settle()  # the controller re-plans with the new r: a moment of slack
+        moved = [i for i in new_breaks(old, state) if state.states[i] == "b"]
+        if repairs(old, state) or moved:
+            # a re-tensioned muscle, or a length origin moved, and the new plan that follows
+            # leave a synergist slack for a moment
+            self.guard.settle()
         if self.detector is not None:
             if changed:
                 self.detector.reset()
