@@ -116,6 +116,12 @@ SEPARATE_BY: dict[frozenset[str], str] = {
         "loop, a joint-angle offset only the angle: postures over the whole range at several "
         "co-contraction levels separate them"
     ),
+    frozenset({"encoder_offset", "attachment_offset"}): (
+        "a route point on a fixed body moved along the wire's line changes the muscle length by "
+        "a constant, as an encoder offset does; only its move across the line changes the moment "
+        "arm with posture: postures over the whole range separate that part, nothing separates "
+        "a move along the line (measure the point on the robot)"
+    ),
     frozenset({"joint_friction", "routing_friction"}): (
         "over a constant moment arm route friction F is joint friction F r exactly; only a muscle "
         "whose moment arm changes with posture, or load changes at a fixed posture, separate them"
