@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 import zenoh
 
+from bus import ServiceBase, ServiceSettings
 from bus.access import POLICY, READ_ONLY
 from bus.credentials import (
     USERS_FILE,
@@ -188,3 +189,11 @@ def test_no_credentials_or_a_wrong_password_cannot_connect(bus, creds: Path, tmp
             _open(ep, what)
         assert time.monotonic() - t0 < 5
     _open(ep, credentials_file(creds, READ_ONLY)).close()  # the right one does
+
+
+def test_a_service_with_a_missing_credentials_file_says_which(tmp_path: Path) -> None:
+    missing = tmp_path / "gateway.json"
+    settings = ServiceSettings(robot=ROBOT, zenoh_connect=["tcp/127.0.0.1:1"],
+                               zenoh_credentials=missing)  # fmt: skip
+    with pytest.raises(CredentialsError, match=f"credentials file {missing}: does not exist"):
+        ServiceBase(settings).open()
