@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -36,6 +37,7 @@ from schemas.messages import (
     MaintenanceRequest,
     ModelUpdate,
     Reply,
+    ReplyCode,
     RestoreRequest,
     RuptureKind,
     RuptureState,
@@ -134,6 +136,7 @@ class DetectionDriver(ServiceBase[ScenarioSettings]):
         self.update_mark = 0
         self.restart_wanted: str | None = None  # a service for the run loop to kill and restart
         self.restarted = threading.Event()
+        self.busy_retries = 0  # repair steps asked again while a verification ran
         self.state: RuptureState | None = None
         self.alarms: list[dict[str, Any]] = []  # every new alarm of the whole run
         self.intact_verdicts: dict[str, int] = {}
@@ -330,10 +333,17 @@ class DetectionDriver(ServiceBase[ScenarioSettings]):
             self._enter("repaired")
 
     def _ask(self, service: str, op: str, msg: Any, timeout_s: float = 5.0) -> Reply:
-        reply: Reply = self.request(service, op, msg, Reply, timeout_s=timeout_s)
-        if not reply.ok:
-            raise RuntimeError(f"{service}/{op} refused: {reply.error}")
-        return reply
+        """One step of the repair; a service busy with a verification (a synergist the cut
+        left slack for a moment, pulled and cleared) is asked again for up to 20 s."""
+        end = time.monotonic() + 20.0
+        while True:
+            reply: Reply = self.request(service, op, msg, Reply, timeout_s=timeout_s)
+            if reply.ok:
+                return reply
+            if reply.code is not ReplyCode.BUSY or time.monotonic() > end:
+                raise RuntimeError(f"{service}/{op} refused: {reply.error}")
+            self.busy_retries += 1
+            self.stop_event.wait(0.5)
 
     def _status(self, name: str) -> Status | None:
         try:

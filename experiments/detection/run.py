@@ -158,6 +158,7 @@ def _document(
                 "alarm_events": intact,
             }
         ],
+        "repair_busy_retries": driver.busy_retries,
         "wall_s": round(wall_s, 1),
         "plant_s": round(driver.t_s, 1),
     }
