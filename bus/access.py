@@ -91,7 +91,8 @@ POLICY: dict[str, Grant] = {
         reads=("anomaly", "model", "sensors", "command"),
         calls=("gateway/authority", "gateway/set_offset", "model_store/rupture"),
     ),
-    # the system harness (the demo, the experiments): targets, and the simulator's own controls
+    # the system harness (the demo, the experiments): targets, the simulator's own controls,
+    # and the repairs between the detection matrix's cells
     "scenario": Grant(
         puts=("target",),
         reads=ALL_TOPICS,
@@ -100,6 +101,8 @@ POLICY: dict[str, Grant] = {
             "gateway/sim_repair",
             "gateway/sim_effect",
             "model_store/list",
+            "model_store/restore",
+            "verifier/maintenance",
         ),
     ),
     # rmae repair: maintenance holds, the repair of a twin, restoring a snapshot

@@ -10,6 +10,7 @@ markdown tables and JSON files are written one way.
 from __future__ import annotations
 
 import json
+import warnings
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
@@ -34,7 +35,10 @@ def subplots(*args: Any, **kw: Any) -> tuple[Any, Any]:
 
 def save_figure(fig: Any, path: Path, dpi: int = DPI) -> Path:
     """Lays ``fig`` out, writes it to ``path`` and closes it; returns ``path``."""
-    fig.tight_layout()
+    with warnings.catch_warnings():
+        # a figure too crowded to lay out tight is still saved as it is
+        warnings.filterwarnings("ignore", "Tight layout not applied", UserWarning)
+        fig.tight_layout()
     fig.savefig(path, dpi=dpi)
     pyplot().close(fig)
     return path

@@ -69,13 +69,13 @@ def run_detection(
     with (out / "services.log").open("w") as log_file:
         launcher = Launcher(
             profile="sim", lockstep=lockstep, robot=robot, env=env, state_dir=state,
-            log=log_file, color=False,
+            log=log_file, color=False, secure=True, credentials_dir=state / "credentials",
         )  # fmt: skip
         echo(f"detection matrix on {robot} ({mode}): {len(cells)} cells after {intact_s:.0f} s")
         with launcher:
             if launcher.wait_alive(list(SERVICES), robot=robot, timeout_s=90.0):
                 raise DetectionFailedError("services not alive after 90 s")
-            settings = ScenarioSettings(robot=robot, zenoh_connect=[launcher.endpoint])
+            settings = ScenarioSettings(robot=robot, **launcher.client_settings("scenario"))
             with DetectionDriver(settings, cells, intact_s, seed=seed) as driver:
                 _wait_model(driver, 300.0)
                 echo(f"system ready after {time.monotonic() - t_wall:.0f} s")

@@ -57,6 +57,7 @@ class Recorder:
         self.injected_at_s: float | None = None
         self.detected_at_s: float | None = None
         self.first_alarm_s: float | None = None  # the first alarm after the injection
+        self.flagged_now: set[int] = set()  # muscles flagged by the latest report
         self.verified_at_s: float | None = None
         self.verdict: str | None = None
         self.false_alarms = 0
@@ -145,7 +146,11 @@ class Recorder:
                 self.series.cut_d.append(list(report.d))
             if self.first_alarm_s is None:  # past the first alarm the pull test moves d
                 self.margin.report(t, report.d, report.threshold, inj)
-            if not report.flagged:
+            # an alarm lasts while its muscle stays flagged (the guard raises a cut muscle on
+            # every frame until the verdict): one event per muscle newly flagged
+            new = set(report.flagged) - self.flagged_now
+            self.flagged_now = set(report.flagged)
+            if not new:
                 return
             if self.injected_at_s is None:
                 self.false_alarms += 1
@@ -164,6 +169,7 @@ class Recorder:
                 "anomaly",
                 flagged=list(report.flagged),
                 d=[round(x, 2) for x in report.d],
+                raised_by={str(n): report.raised_by(n) for n in sorted(new)},
             )
 
     def on_estimate(self, est: Estimate) -> None:

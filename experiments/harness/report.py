@@ -73,11 +73,19 @@ def _margin_text(summary: dict[str, Any]) -> list[str]:
     before, after = m.get("d_peak_before_rupture"), m.get("d_peak_after_rupture")
     c, muscles, late = m["threshold"], m["muscles"], m.get("detected_after_s")
     parts = []
+    by = m.get("first_alarm_raised_by") or {}
+    raised = by.get(str(r.get("muscle")))
     if after is not None and r.get("muscle") in muscles:
         d = after[muscles.index(r["muscle"])]
         when = "no alarm" if late is None else f"alarm {late:.2f} s after the rupture"
-        parts.append(f"#{r['muscle']}'s d reached {d:.1f} by the first alarm, C = {c:g} ({when})")
-    if before is not None:
+        who = f", raised by the {raised}" if raised in ("model", "guard") else ""
+        who = ", raised by the model and the guard" if raised == "both" else who
+        parts.append(
+            f"#{r['muscle']}'s d reached {d:.1f} by the first alarm, C = {c:g} ({when}{who})"
+        )
+    if before is not None and max(before) == 0.0:
+        parts.append("the learned detector had no model yet at the rupture (d = 0): the guard")
+    elif before is not None:
         parts.append(f"before the rupture every d stayed at or under {max(before):.1f}")
     return ["detection: " + "; ".join(parts)] if parts else []
 

@@ -139,6 +139,10 @@ def run_demo(
             state_dir=state,
             log=log_file,
             color=False,
+            # the bus with identities, as `rmae up` runs it: each service may put only its own
+            # keys, and the scenario has its own (targets, the simulator's controls)
+            secure=True,
+            credentials_dir=state / "credentials",
         )
         echo(
             f"starting the system on {robot} ({'lock-step' if lockstep else 'real time'}); "
@@ -148,7 +152,7 @@ def run_demo(
             missing = launcher.wait_alive(list(SERVICES), robot=robot, timeout_s=60.0)
             if missing:
                 raise ScenarioFailedError(f"services not alive after 60 s: {sorted(missing)}")
-            settings = ScenarioSettings(robot=robot, zenoh_connect=[launcher.endpoint])
+            settings = ScenarioSettings(robot=robot, **launcher.client_settings("scenario"))
             summary = run_scenario(
                 settings, plan, out, alive_check=launcher.check, echo=echo, inject=inject
             )
