@@ -75,6 +75,11 @@ def _margin_text(summary: dict[str, Any]) -> list[str]:
     parts = []
     by = m.get("first_alarm_raised_by") or {}
     raised = by.get(str(r.get("muscle")))
+    if raised == "guard" and before is not None and max(before) == 0.0 and late is not None:
+        return [
+            f"detection: #{r['muscle']} raised by the model-free guard {late:.2f} s after the "
+            "rupture (its tension collapsed); the learned detector had no anomaly model yet"
+        ]
     if after is not None and r.get("muscle") in muscles:
         d = after[muscles.index(r["muscle"])]
         when = "no alarm" if late is None else f"alarm {late:.2f} s after the rupture"
@@ -83,9 +88,7 @@ def _margin_text(summary: dict[str, Any]) -> list[str]:
         parts.append(
             f"#{r['muscle']}'s d reached {d:.1f} by the first alarm, C = {c:g} ({when}{who})"
         )
-    if before is not None and max(before) == 0.0:
-        parts.append("the learned detector had no model yet at the rupture (d = 0): the guard")
-    elif before is not None:
+    if before is not None:
         parts.append(f"before the rupture every d stayed at or under {max(before):.1f}")
     return ["detection: " + "; ".join(parts)] if parts else []
 
