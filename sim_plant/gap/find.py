@@ -163,6 +163,7 @@ def find(
         ),  # fmt: skip
         "not_separable": {k: v for k, v in sel.ties.items() if v},
         "look_alikes": _look_alikes(sel, effects, exclude),
+        "pruned": sel.pruned,
         "excluded": sorted(exclude),
         "not_tried": {n: "the recording has no temperature channel" for n in not_tried},
         "trials": _trials(sel),

@@ -8,7 +8,7 @@ accept/reject loop with joint refits, and states the verdict.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 from sim_plant.gap.stats import bic
@@ -154,6 +154,8 @@ class Selection:
     # per taken key: the other passing candidates of its round that also bring the held-out gap
     # to the noise floor (``at_floor``), beyond the ties: the verdict would take either of them
     alikes: dict[str, list[str]] = field(default_factory=dict)
+    # taken in a round, then dropped: the joint refits that followed left it redundant
+    pruned: list[str] = field(default_factory=list)
 
     @property
     def partial(self) -> bool:
@@ -247,6 +249,31 @@ def _round(
     return rows, trials
 
 
+def prune(engine: Engine, current: FitResult, rules: Rules) -> tuple[FitResult, list[str]]:
+    """The backward step of the greedy: an effect taken early can be left redundant by the joint
+    refits that followed (arm5: an encoder offset taken before the moved attachment point that
+    caused it ended at 0.135 mm, significant but useless). Drop the effect whose removal, the rest
+    refitted, raises the held-out χ²/N least, while that rise stays under ``min_rel_drop`` (the
+    drop a candidate must bring to be taken) and the fit passes the other tests; repeat."""
+    pruned: list[str] = []
+    while len(current.candidates) > 1:
+        best: FitResult | None = None
+        gone = ""
+        for c in current.candidates:
+            rest = tuple(x for x in current.candidates if x != c)
+            params = {k: v for k, v in current.params.items() if k != c.key}
+            res = engine.fit(rest, warm=replace(current, candidates=rest, params=params))
+            ok = not res.at_bound and not res.insignificant and res.ci_finite
+            small = res.held_chi2n <= (1.0 + rules.min_rel_drop) * current.held_chi2n
+            if ok and small and (best is None or res.held_chi2n < best.held_chi2n):
+                best, gone = res, c.key
+        if best is None:
+            break
+        current = best
+        pruned.append(gone)
+    return current, pruned
+
+
 def greedy(engine: Engine, library: list[Candidate], rules: Rules | None = None) -> Selection:
     """Add the best passing candidate, refit all accepted jointly, until none passes."""
     rules = rules or Rules()
@@ -282,6 +309,10 @@ def greedy(engine: Engine, library: list[Candidate], rules: Rules | None = None)
         ]
         current = best.fit
         accepted.append(best.candidate.key)
+    current, pruned = prune(engine, current, rules)
+    for k in pruned:
+        ties.pop(k, None)
+        alikes.pop(k, None)
     # "effects" only when the corrected model reaches the floor; accepted effects that leave a
     # gap above it are a partial correction of something the library does not hold
     if current.candidates and at_floor(base.held_chi2n, current.held_chi2n, rules):
@@ -290,4 +321,4 @@ def greedy(engine: Engine, library: list[Candidate], rules: Rules | None = None)
         verdict = "none"
     else:
         verdict = "unexplained"
-    return Selection(verdict, base, current, all_trials, screens, ties, accepted, alikes)
+    return Selection(verdict, base, current, all_trials, screens, ties, accepted, alikes, pruned)

@@ -151,3 +151,16 @@ def test_a_fit_at_the_floor_stops_fits_of_clearly_worse_screens() -> None:
     assert [t.candidate.key for t in sel.trials] == ["c"]
     skipped = [r for r in sel.screens[0] if not r.fitted]
     assert len(skipped) == 4 and all("noise floor" in r.why for r in skipped)
+
+
+def test_an_effect_the_joint_refit_left_redundant_is_pruned_and_a_needed_pair_kept() -> None:
+    from sim_plant.gap.select import prune
+
+    eng = LinearEngine({"c": 3.0}, seed=9)
+    taken = eng.fit((Candidate("d"), Candidate("c")), None)  # d taken first, then c
+    kept, pruned = prune(eng, taken, Rules())
+    assert pruned == ["d"] and [c.key for c in kept.candidates] == ["c"]
+    pair = LinearEngine({"b": 1.5, "e": 0.8}, seed=1)
+    both = pair.fit((Candidate("b"), Candidate("e")), None)
+    kept, pruned = prune(pair, both, Rules())
+    assert pruned == [] and kept is both
