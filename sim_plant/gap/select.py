@@ -310,9 +310,9 @@ def greedy(engine: Engine, library: list[Candidate], rules: Rules | None = None)
         current = best.fit
         accepted.append(best.candidate.key)
     current, pruned = prune(engine, current, rules)
-    for k in pruned:
-        ties.pop(k, None)
-        alikes.pop(k, None)
+    for gone in pruned:
+        ties.pop(gone, None)
+        alikes.pop(gone, None)
     # "effects" only when the corrected model reaches the floor; accepted effects that leave a
     # gap above it are a partial correction of something the library does not hold
     if current.candidates and at_floor(base.held_chi2n, current.held_chi2n, rules):
