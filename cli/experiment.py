@@ -161,6 +161,14 @@ def detection(
         typer.Option(help="minutes of intact motion counting false alarms (default 30; quick 1)"),
     ] = None,
     seed: Annotated[int, typer.Option(help="seeds the random targets")] = 0,
+    when: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--when",
+            help="cut times to run (repeatable): ready_1s, warmup, built, update, relearning, "
+            "detector_restart, learner_restart (default: all; quick: the first three)",
+        ),
+    ] = None,
 ) -> None:
     """The detection matrix on the running system: cuts at chosen moments, verdicts, repairs."""
     from experiments.detection.run import MATRIX, DetectionFailedError, run_detection
@@ -170,7 +178,12 @@ def detection(
     if intact_min is not None and intact_min < 0:
         raise typer.BadParameter("must be ≥ 0", param_hint="--intact-min")
     try:
-        run_detection(robot, out, quick=quick, lockstep=lockstep, seed=seed, intact_min=intact_min)
+        run_detection(
+            robot, out, quick=quick, lockstep=lockstep, seed=seed, intact_min=intact_min,
+            whens=tuple(when) if when else None,
+        )  # fmt: skip
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc), param_hint="--when") from None
     except DetectionFailedError as exc:
         typer.echo(f"detection matrix failed: {exc}", err=True)
         raise typer.Exit(1) from None

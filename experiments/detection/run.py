@@ -33,10 +33,15 @@ class DetectionFailedError(RuntimeError):
     """The system did not come up, or the matrix did not finish in time."""
 
 
-def plan_cells(robot: str, quick: bool, mode: str) -> list[Cell]:
-    """Every cut time × every muscle/state pair (quick: three cut times, two pairs); a
-    relearning cell always follows another cell's repair."""
-    whens = QUICK_WHENS if quick else WHENS
+def plan_cells(
+    robot: str, quick: bool, mode: str, whens: tuple[str, ...] | None = None
+) -> list[Cell]:
+    """Every cut time × every muscle/state pair (quick: three cut times, two pairs; ``whens``
+    picks the cut times); a relearning cell always follows another cell's repair."""
+    whens = whens or (QUICK_WHENS if quick else WHENS)
+    unknown = sorted(set(whens) - set(WHENS))
+    if unknown:
+        raise ValueError(f"unknown cut times {unknown}; known: {list(WHENS)}")
     pairs = MATRIX[robot][:2] if quick else MATRIX[robot]
     return [Cell(m, k, w, mode) for w in whens for m, k in pairs]  # type: ignore[arg-type]
 
@@ -49,12 +54,13 @@ def run_detection(
     seed: int = 0,
     intact_min: float | None = None,
     echo: Any = print,
+    whens: tuple[str, ...] | None = None,
 ) -> dict[str, Any]:
     from launcher.core import Launcher
 
     load_robot(robot)  # a clear error for an unknown robot before anything starts
     mode = "lockstep" if lockstep else "realtime"
-    cells = plan_cells(robot, quick, mode)
+    cells = plan_cells(robot, quick, mode, whens)
     intact_s = 60.0 * (intact_min if intact_min is not None else (1.0 if quick else 30.0))
     # the quick variant builds a smaller anomaly model (20 samples, not the paper's 50) so that
     # its warm-up cells come sooner; the full matrix runs the paper's detector
