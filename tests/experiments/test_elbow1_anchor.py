@@ -40,12 +40,12 @@ def test_online_params_per_anchor(plant: SimPlant) -> None:
 
 
 def test_cli_refuses_an_unknown_anchor(tmp_path) -> None:
-    res = CliRunner().invoke(app, ["--out", str(tmp_path), "--anchor", "origin"])
+    res = CliRunner().invoke(app, ["elbow1", "--out", str(tmp_path), "--anchor", "origin"])
     assert res.exit_code != 0 and "--anchor" in res.output
     assert not (tmp_path / "results.json").exists()
 
 
 def test_cli_refuses_an_unknown_tension_bound(tmp_path) -> None:
-    res = CliRunner().invoke(app, ["--out", str(tmp_path), "--tension-bound", "hard"])
+    res = CliRunner().invoke(app, ["elbow1", "--out", str(tmp_path), "--tension-bound", "hard"])
     assert res.exit_code != 0 and "--tension-bound" in res.output
     assert not (tmp_path / "results.json").exists()

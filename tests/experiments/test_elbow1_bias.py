@@ -53,7 +53,7 @@ def test_an_impossible_bias_is_refused(bad: float) -> None:
 
 
 def test_cli_refuses_an_impossible_bias(tmp_path) -> None:
-    res = CliRunner().invoke(app, ["--out", str(tmp_path), "--f-bias-n", "-5"])
+    res = CliRunner().invoke(app, ["elbow1", "--out", str(tmp_path), "--f-bias-n", "-5"])
     assert res.exit_code != 0 and "--f-bias-n" in res.output
     assert not (tmp_path / "results.json").exists()
 

@@ -56,7 +56,7 @@ def test_the_step_size_reaches_the_seed_and_a_bad_one_is_refused(monkeypatch, tm
 
     monkeypatch.setattr(run, "run_elbow1", fake_run)
     for extra in (["--online-lr", "3e-4"], []):
-        res = CliRunner().invoke(app, ["--out", str(tmp_path), "--quick", *extra])
+        res = CliRunner().invoke(app, ["elbow1", "--out", str(tmp_path), "--quick", *extra])
         assert res.exit_code == 0, res.output
     with_lr, default = configs
     # the defaults build the quick preset itself; --online-lr changes its step size alone
@@ -64,7 +64,7 @@ def test_the_step_size_reaches_the_seed_and_a_bad_one_is_refused(monkeypatch, tm
     assert with_lr == replace(default, online=replace(default.online, lr=3e-4))
     assert elbow1.Elbow1(0, with_lr).run()["online_lr"] == 3e-4
     assert elbow1.Elbow1(0, default).run()["online_lr"] == elbow1.Config().online.lr
-    res = CliRunner().invoke(app, ["--out", str(tmp_path), "--online-lr", "0"])
+    res = CliRunner().invoke(app, ["elbow1", "--out", str(tmp_path), "--online-lr", "0"])
     assert res.exit_code != 0 and "--online-lr" in res.output
     assert not (tmp_path / "results.json").exists()
 

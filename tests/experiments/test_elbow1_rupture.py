@@ -47,7 +47,7 @@ def test_wind_and_a_held_length_exclude_each_other(tmp_path) -> None:
     with pytest.raises(ValueError, match="exclude"):
         Elbow1(0, replace(Config(), rupture_wind=True, rupture_hold_mm=100.0))
     res = CliRunner().invoke(
-        app, ["--out", str(tmp_path), "--rupture-wind", "--rupture-hold-mm", "100"]
+        app, ["elbow1", "--out", str(tmp_path), "--rupture-wind", "--rupture-hold-mm", "100"]
     )
     assert res.exit_code != 0 and "--rupture-wind" in res.output
     assert not (tmp_path / "results.json").exists()
