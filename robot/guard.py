@@ -74,6 +74,11 @@ class RuptureGuard:
             raise ValueError(f"settle_frames must be at least 0, got {settle_frames}")
         return cls(low_frac * control.f_bias_n, alarm_frames, settle_frames=settle_frames)
 
+    @classmethod
+    def off(cls) -> RuptureGuard:
+        """A guard that never calls a muscle low (the learned detector alone, e.g. offline)."""
+        return cls(float("-inf"))
+
     def check(self, tension_n: object, r: object | None = None) -> GuardCheck:
         f = np.asarray(tension_n, dtype=float).reshape(-1)
         if self.low.shape != f.shape:

@@ -28,6 +28,7 @@ from experiments.analysis.log import AnalyzeInputError, RecordedLog
 from rmae.errors import RmaeError
 from rmae.model import RmaeModel
 from rmae.params import DetectParams
+from robot.guard import RuptureGuard
 from schemas.messages import AnomalyReport, Estimate, ModelUpdate, RuptureState, SensorFrame
 from services.detector.core import DetectorCore
 from services.estimator.core import EstimatorCore, Method
@@ -44,16 +45,28 @@ class AnalysisParams:
     verify_timeout_s: float = 15.0
     method: Method = "A_prime"
     estimate_every: int = 1  # θ_est on every n-th processed frame (A' runs a search per frame)
+    # the model-free guard beside the learned detector, as live; False: the learned one alone
+    guard: bool = True
 
     def as_dict(self) -> dict[str, Any]:
-        return {**asdict(self.detect), "verify_timeout_s": self.verify_timeout_s}
+        return {
+            **asdict(self.detect),
+            "verify_timeout_s": self.verify_timeout_s,
+            "guard": self.guard,
+        }
 
     def with_overrides(self, data: dict[str, Any]) -> AnalysisParams:
-        unknown = set(data) - _DETECT_FIELDS - {"verify_timeout_s"}
+        extra = {"verify_timeout_s", "guard"}
+        unknown = set(data) - _DETECT_FIELDS - extra
         if unknown:
             raise AnalyzeInputError(
                 f"unknown detector parameters {sorted(unknown)}; known: "
-                f"{sorted(_DETECT_FIELDS | {'verify_timeout_s'})}"
+                f"{sorted(_DETECT_FIELDS | extra)}"
+            )
+        guard = data.get("guard", self.guard)
+        if not isinstance(guard, bool):
+            raise AnalyzeInputError(
+                f"detector parameters: guard must be true or false, not {guard!r}"
             )
         det = {k: v for k, v in data.items() if k in _DETECT_FIELDS}
         try:
@@ -61,7 +74,7 @@ class AnalysisParams:
         except (TypeError, ValueError) as exc:
             raise AnalyzeInputError(f"detector parameters: {exc}") from None
         vt = float(data.get("verify_timeout_s", self.verify_timeout_s))
-        return replace(self, detect=detect, verify_timeout_s=vt)
+        return replace(self, detect=detect, verify_timeout_s=vt, guard=guard)
 
 
 def load_params_file(text_or_path: str) -> dict[str, Any]:
@@ -143,7 +156,8 @@ def rerun(
     p = params or AnalysisParams()
     spec = log.spec
     take, choice = _frames_to_run(log, frames)
-    det = DetectorCore(spec, p.detect, verify_timeout_s=p.verify_timeout_s)
+    guard = RuptureGuard.for_control(spec.control) if p.guard else RuptureGuard.off()
+    det = DetectorCore(spec, p.detect, verify_timeout_s=p.verify_timeout_s, guard=guard)
     est = EstimatorCore(spec, method=p.method)
     out = Analysis(spec.name, p, choice, t0_ns=log.frames[0].t_ns)
     skipped: dict[str, int] = {}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 import time
 
 from pydantic import Field
@@ -56,9 +57,12 @@ class DetectorService(CoreService[DetectorSettings, DetectorCore]):
         r = self.robot
         self.output(keys.anomaly(r), AnomalyReport)
         self.output(keys.detector_state(r), DetectorState, latched=True)
-        self._adopt_kept_window()
         # every frame counts (samples, a rupture's first frames): a deep queue, not the latest only
         self.feed(keys.sensors(r), SensorFrame, "on_frame", capacity=512)
+        # the kept window is asked for beside the frames: the guard watches from the first one
+        threading.Thread(
+            target=self._adopt_kept_window, name="detector-window", daemon=True
+        ).start()
 
     def _adopt_kept_window(self) -> None:
         """The window the model-store kept, so that a restarted detector is ready at once."""

@@ -27,14 +27,21 @@ def test_params_tuned_on_one_run_are_checked_on_another(live, tmp_path):
                 "--no-plots").exit_code == 0  # fmt: skip
     saved = json.loads((first / "detector_params.json").read_text())
     assert saved["min_samples"] == 5 and saved["verify_timeout_s"] == 1.0
-    strict = {**saved, "c_thre": 1.0e6}
+    # a threshold no d_j reaches, and the model-free guard off: the learned detector alone
+    strict = {**saved, "c_thre": 1.0e6, "guard": False}
     (tmp_path / "strict.json").write_text(json.dumps(strict))
     res = _run(live.recording, "--out", tmp_path / "second", "--no-plots",
                "--detector-params", tmp_path / "strict.json")  # fmt: skip
     assert res.exit_code == 0, res.output
     summary = json.loads((tmp_path / "second" / "analysis.json").read_text())
-    assert summary["params"]["c_thre"] == 1.0e6
+    assert summary["params"]["c_thre"] == 1.0e6 and summary["params"]["guard"] is False
     assert summary["detections"] == [] and not summary["live"]["within_one_frame"]
+    # with the guard on, the cut is still raised whatever C is: its tension collapsed
+    (tmp_path / "high_c.json").write_text(json.dumps({**saved, "c_thre": 1.0e6}))
+    res = _run(live.recording, "--out", tmp_path / "third", "--no-plots",
+               "--detector-params", tmp_path / "high_c.json")  # fmt: skip
+    assert res.exit_code == 0, res.output
+    assert json.loads((tmp_path / "third" / "analysis.json").read_text())["detections"]
 
 
 def _summary(out):
