@@ -37,6 +37,9 @@ class Series:
     # every anomaly report in the CUT_WINDOW_S after the rupture, unthinned
     cut_t_s: list[float] = field(default_factory=list)
     cut_d: list[list[float]] = field(default_factory=list)
+    # every frame's tensions in the same window: the guard's signal
+    cut_f_t_s: list[float] = field(default_factory=list)
+    cut_f: list[list[float]] = field(default_factory=list)
 
 
 class Recorder:
@@ -88,6 +91,10 @@ class Recorder:
             s.theta.append(list(theta))
             ref = theta_ref if theta_ref is not None else theta
             s.theta_ref.append([float(x) for x in ref])
+        inj = self.injected_at_s
+        if inj is not None and 0.0 <= t - inj <= CUT_WINDOW_S:
+            s.cut_f_t_s.append(t)
+            s.cut_f.append([float(x) for x in frame.tension_n])
         return t, theta
 
     # --- what the services publish -------------------------------------------------------------

@@ -197,8 +197,19 @@ def _plots(out: Path, summary: dict[str, Any], s: Series) -> list[Path]:
         ax.set_xlabel("plant time [s]")
         ax.set_ylabel("anomaly score d_j")
         if zoom:
-            ax.set_title("every anomaly report after the rupture", fontsize=8)
-        ax.legend(fontsize=7, ncol=5)
+            ax.set_title(
+                "every anomaly report after the rupture, and the tensions the guard watches",
+                fontsize=8,
+            )
+        ax.legend(fontsize=7, ncol=5, loc="upper left")
+        if zoom and s.cut_f_t_s:
+            ax2 = ax.twinx()
+            f = np.asarray(s.cut_f)
+            for j in range(f.shape[1]):
+                label = f"f #{numbers[j] if numbers else j + 1}"
+                ax2.plot(s.cut_f_t_s, f[:, j], lw=0.7, ls="--", label=label)
+            ax2.set_ylabel("tension [N]")
+            ax2.legend(fontsize=7, ncol=5, loc="upper right")
         paths.append(save_figure(fig, out / name))
     return paths
 
