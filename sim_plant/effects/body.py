@@ -10,6 +10,21 @@ from sim_plant.effects import register
 from sim_plant.effects.base import Effect, EffectError, EffectParams, param
 
 
+class BodyEffect(Effect):
+    """An effect on one body (``body`` = 1-based number in spec order; 0 = the last body)."""
+
+    def _body(self, spec: RobotSpec) -> int:
+        b = int(self.params.body)  # type: ignore[attr-defined]
+        if b > len(spec.bodies):
+            raise EffectError(
+                f"effect {self.name}: parameter body: robot has {len(spec.bodies)} bodies, got {b}"
+            )
+        return len(spec.bodies) - 1 if b == 0 else b - 1
+
+    def check(self, spec: RobotSpec) -> None:
+        self._body(spec)
+
+
 class WrapRadiusParams(EffectParams):
     scale: float = param(1.2, "1", 0.3, 3.0, "factor on the wrap cylinder radius")
     wrap: int = param(0, "wrap number", 0, 32, "1-based wrap geom in spec order; 0 = every wrap")
@@ -51,23 +66,12 @@ class PayloadParams(EffectParams):
 
 
 @register
-class PayloadMass(Effect):
+class PayloadMass(BodyEffect):
     """An unmodelled load held at the tip of a link: more gravity torque, more inertia."""
 
     name = "payload_mass"
     summary = "point payload at the link tip (mass, centre of mass and inertia updated)"
     Params = PayloadParams
-
-    def _body(self, spec: RobotSpec) -> int:
-        b = int(self.params.body)  # type: ignore[attr-defined]
-        if b > len(spec.bodies):
-            raise EffectError(
-                f"effect {self.name}: parameter body: robot has {len(spec.bodies)} bodies, got {b}"
-            )
-        return len(spec.bodies) - 1 if b == 0 else b - 1
-
-    def check(self, spec: RobotSpec) -> None:
-        self._body(spec)
 
     def on_spec(self, spec: RobotSpec) -> RobotSpec:
         m_p = float(self.params.mass_kg)  # type: ignore[attr-defined]

@@ -17,6 +17,7 @@ import numpy as np
 from schemas.robot import RobotSpec
 from sim_plant.effects import register
 from sim_plant.effects.base import Effect, EffectError, EffectParams, Reading, param
+from sim_plant.effects.body import BodyEffect
 from sim_plant.effects.joint import HingeEffect
 
 if TYPE_CHECKING:
@@ -68,21 +69,6 @@ class AttachmentOffset(Effect):
             points[k] = points[k].model_copy(update={"pos_m": _vec(np.array(points[k].pos_m) + d)})
             muscles[i] = m.model_copy(update={"points": points})
         return spec.model_copy(update={"muscles": muscles})
-
-
-class BodyEffect(Effect):
-    """An effect on one body (``body`` = 1-based number in spec order; 0 = the last body)."""
-
-    def _body(self, spec: RobotSpec) -> int:
-        b = int(self.params.body)  # type: ignore[attr-defined]
-        if b > len(spec.bodies):
-            raise EffectError(
-                f"effect {self.name}: parameter body: robot has {len(spec.bodies)} bodies, got {b}"
-            )
-        return len(spec.bodies) - 1 if b == 0 else b - 1
-
-    def check(self, spec: RobotSpec) -> None:
-        self._body(spec)
 
 
 class LinkLengthParams(EffectParams):
