@@ -87,7 +87,12 @@ class GatewayCore(ServiceCore):
             assert self.reading is not None
             active = self.plant.state.value == "active"
             d = self.arbiter.submit(
-                cmd.source, cmd.l_ref_mm, self.reading.length_mm, self.t_s, active=active
+                cmd.source,
+                cmd.l_ref_mm,
+                self.reading.length_mm,
+                self.t_s,
+                active=active,
+                frames=(cmd.answers_seq, self.seq),
             )
             if d.applied:
                 assert d.l_ref_mm is not None
@@ -115,6 +120,11 @@ class GatewayCore(ServiceCore):
                 a.holder,
             )
             return ok, a.holder
+
+    def holder_left(self, source: str) -> bool:
+        """``source`` left the bus (its liveliness token is gone): it can hold no authority."""
+        with self.lock:
+            return self.arbiter.release_lost(source, self.t_s)
 
     def set_offset(self, number: int, l_mm: float) -> Result:
         with self.lock:

@@ -1,10 +1,12 @@
 """Command arbitration, safety limits and the watchdog of the gateway: pure logic, no bus, no plant.
 
 A length command reaches the plant only if it comes from the current authority (the controller by
-default, the verifier while it verifies), is well formed and finite; it is then limited to the
-commandable range, to the largest change rate and so that the stiffness law cannot ask for more
-than the largest tension. Malformed or foreign commands are refused whole and never actuate;
-limited ones are applied clipped. Every refusal and every clip is counted by reason.
+default, the verifier while it verifies), is well formed, finite and fresh: it answers a frame this
+gateway published within the watchdog's timeout, newer than the last one its source was applied
+for. It is then limited to the commandable range, to the largest change rate and so that the
+stiffness law cannot ask for more than the largest tension. Malformed, stale or foreign commands
+are refused whole and never actuate; limited ones are applied clipped. Every refusal and every
+clip is counted by reason.
 """
 
 from __future__ import annotations
@@ -28,6 +30,9 @@ class Refusal(enum.StrEnum):
     WRONG_SHAPE = "wrong_shape"
     NOT_FINITE = "not_finite"
     INACTIVE = "inactive"
+    STALE = "stale"  # answers a frame older than the watchdog's timeout
+    REPLAYED = "replayed"  # answers a frame no newer than one its source was applied for
+    UNKNOWN_FRAME = "unknown_frame"  # answers a frame not published yet (an earlier gateway's)
 
 
 class Clip(enum.StrEnum):
@@ -149,15 +154,28 @@ class Arbiter:
     applied: int = 0
     last_applied_mm: np.ndarray | None = None
     last_applied_t_s: float | None = None
+    # per source, the latest frame seq a command of it was applied for (replays are refused)
+    answered: dict[str, int] = field(default_factory=dict)
+    holders_lost: int = 0  # authority handed back because its holder left the bus
 
     @classmethod
     def for_control(cls, c: ControlSpec, watchdog_timeout_s: float) -> Arbiter:
         return cls(SafetyLimits.from_control(c), c.period_s, Watchdog(watchdog_timeout_s))
 
     def submit(
-        self, source: str, l_ref_mm: object, l_cur_mm: np.ndarray, t_s: float, active: bool = True
+        self,
+        source: str,
+        l_ref_mm: object,
+        l_cur_mm: np.ndarray,
+        t_s: float,
+        active: bool = True,
+        frames: tuple[int, int] | None = None,
     ) -> Decision:
+        """``frames``: (the frame seq the command answers, the latest frame seq published); None
+        skips the freshness check (a caller without frames)."""
         refusal, arr = self._screen(source, l_ref_mm, l_cur_mm.shape, active)
+        if refusal is None and frames is not None:
+            refusal = self._fresh(source, *frames)
         if refusal is not None:
             self.refusals[refusal.value] += 1
             return Decision(None, refusal)
@@ -170,6 +188,8 @@ class Arbiter:
             self.clips[c.value] += 1
         self.applied += 1
         self.last_applied_mm, self.last_applied_t_s = safe, t_s
+        if frames is not None:
+            self.answered[source] = frames[0]
         if self.watchdog.feed(t_s):
             log.warning("watchdog: commands from %s again at t=%.3f s, hold ended", source, t_s)
         return Decision(safe, None, clipped)
@@ -206,6 +226,29 @@ class Arbiter:
             return Refusal.NOT_FINITE, None
         return None, arr
 
+    def _fresh(self, source: str, answers: int, latest: int) -> Refusal | None:
+        """A command for a frame not yet published, too old, or already answered is refused:
+        a restarted gateway must not act on commands meant for its predecessor's frames, nor a
+        queued or replayed command move the robot after its moment."""
+        if answers > latest:
+            return Refusal.UNKNOWN_FRAME
+        if (latest - answers) * self.period_s > self.watchdog.timeout_s + 1e-9:
+            return Refusal.STALE
+        if answers <= self.answered.get(source, -1):
+            return Refusal.REPLAYED
+        return None
+
+    def release_lost(self, source: str, t_s: float) -> bool:
+        """The holder ``source`` left the bus: authority goes back to the default holder (a
+        verifier killed mid-test must not keep the controller out); True if it was held."""
+        if self.authority.holder != source or source == self.authority.default:
+            return False
+        self.authority.holder = self.authority.default
+        self.holders_lost += 1
+        self.watchdog.feed(t_s)  # the default holder answers from its next frame
+        log.warning("authority holder %s left the bus: back to %s", source, self.authority.holder)
+        return True
+
     def status(self) -> dict[str, object]:
         return {
             "authority": self.authority.holder,
@@ -214,4 +257,5 @@ class Arbiter:
             "clips": dict(self.clips),
             "watchdog_holding": self.watchdog.holding,
             "watchdog_trips": self.watchdog.trips,
+            "holders_lost": self.holders_lost,
         }

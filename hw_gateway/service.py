@@ -16,7 +16,10 @@ import threading
 import time
 from typing import Any
 
+import zenoh
+
 from bus import CoreService
+from bus.worker import Worker
 from hw_gateway.core import GatewayCore
 from hw_gateway.safety import Arbiter
 from hw_gateway.settings import GatewaySettings
@@ -71,6 +74,14 @@ class GatewayService(CoreService[GatewaySettings, GatewayCore]):
         self.subscribe(keys.command(r), LengthCommand, self.on_command)
         self.serve("authority", AuthorityRequest, self.on_authority)
         self.serve("set_offset", SetOffsetRequest, self.on_set_offset)
+        # a holder that leaves the bus (a verifier killed mid-test) hands authority back
+        left = self._track(Worker("gateway/left", self.on_left, self.counters, capacity=64))
+        self._track(
+            self._session.liveliness().declare_subscriber(
+                keys.alive_all(r),
+                lambda s: left.put(s) if s.kind == zenoh.SampleKind.DELETE else None,
+            )
+        )
         if self.gw.sim_controls() is not None:
             self.serve("sim_rupture", SimRuptureRequest, self.on_sim_rupture)
             self.serve("sim_repair", SimRepairRequest, self.on_sim_repair)
@@ -96,6 +107,10 @@ class GatewayService(CoreService[GatewaySettings, GatewayCore]):
                 log.warning("command from %s refused: %s (#%d)", cmd.source, d.refused.value, n)
         elif self.gw.answered():
             self._answered.set()
+
+    def on_left(self, sample: zenoh.Sample) -> None:
+        name = str(sample.key_expr).rsplit("/", 1)[-1]
+        self.gw.holder_left(name)
 
     def on_authority(self, req: AuthorityRequest) -> Reply:
         ok, holder = self.gw.take_authority(req.source, req.take)
