@@ -106,6 +106,7 @@ services:
       <<: *env
       RMAE_LEARNER_CHECK_WAIT_S: ${RMAE_LEARNER_CHECK_WAIT_S:-5.0}
       RMAE_LEARNER_ONLINE_LR: ${RMAE_LEARNER_ONLINE_LR:-0.001}
+      RMAE_LEARNER_VERIFY: ${RMAE_LEARNER_VERIFY:-on}
 
   controller:
     <<: *service
@@ -152,6 +153,7 @@ services:
     environment:
       <<: *env
       RMAE_VERIFIER_BACKUP_RATIO: ${RMAE_VERIFIER_BACKUP_RATIO:-0.5}
+      RMAE_VERIFIER_VERIFY: ${RMAE_VERIFIER_VERIFY:-on}
 
 volumes:
   model-store-data: {}

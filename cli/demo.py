@@ -39,6 +39,13 @@ def demo(
     gateway: Annotated[
         str, typer.Option(help="sim: the MuJoCo twin; ros2: an emulated ROS 2 robot (rmw_zenoh)")
     ] = "sim",
+    verify: Annotated[
+        str,
+        typer.Option(
+            help="on: the system as built; off: r is never sent and nothing acts on an alarm "
+            "(learning goes on without r, as the paper's run without verification)"
+        ),
+    ] = "on",
 ) -> None:
     """Initial training, online learning, a rupture, detection, verification, relearning."""
     from experiments.harness.plan import RuptureSpec, RuptureSpecError
@@ -49,6 +56,8 @@ def demo(
         RuptureSpec.parse(rupture, load_robot(robot))
     except (RuptureSpecError, KeyError) as exc:
         raise typer.BadParameter(str(exc)) from None
+    if verify not in ("on", "off"):
+        raise typer.BadParameter(f"{verify!r} is not on or off", param_hint="--verify")
     if gateway not in ("sim", "ros2"):
         raise typer.BadParameter(f"{gateway!r} is not sim or ros2", param_hint="--gateway")
     robot_side: AbstractContextManager[dict[str, Any]] = (
@@ -63,6 +72,7 @@ def demo(
                 out,
                 seed=seed,
                 plan_kw={"learn_s": learn_s, "relearn_s": relearn_s},
+                verify=verify == "on",
                 **hw,
             )
     except ScenarioFailedError as exc:

@@ -2,6 +2,8 @@
 
 ``run_scenario`` needs a running system (``rmae up`` or compose); ``run_demo`` starts one with the
 launcher in a fresh state folder under DIR, runs the scenario, writes DIR's outputs and stops it.
+``verify_env(False)`` is the environment of the system without verification (the verifier sends
+no r, the learner acts on no alarm), as the paper's run without it.
 """
 
 from __future__ import annotations
@@ -23,6 +25,13 @@ log = logging.getLogger("experiments.harness")
 
 class ScenarioFailedError(RuntimeError):
     """The scenario could not finish (system not ready, timeout, a service died)."""
+
+
+def verify_env(verify: bool) -> dict[str, str]:
+    """The services' settings for ``--verify on|off`` (on: the system as built, nothing set)."""
+    if verify:
+        return {}
+    return {"RMAE_VERIFIER_VERIFY": "off", "RMAE_LEARNER_VERIFY": "off"}
 
 
 def run_scenario(
@@ -117,8 +126,10 @@ def run_demo(
     echo: Any = print,
     profile: str = "sim",
     inject: Injector | None = None,
+    verify: bool = True,
 ) -> dict[str, Any]:
-    """The whole system through the launcher on ``robot`` with ``rupture`` (``MUSCLE:a|b@T_S``)."""
+    """The whole system through the launcher on ``robot`` with ``rupture`` (``MUSCLE:a|b@T_S``);
+    ``verify`` False runs it without verification."""
     from launcher.core import Launcher
 
     spec = load_robot(robot)
@@ -135,7 +146,7 @@ def run_demo(
             profile=profile,
             lockstep=lockstep,
             robot=robot,
-            env=env or {},
+            env={**(env or {}), **verify_env(verify)},
             state_dir=state,
             log=log_file,
             color=False,

@@ -11,6 +11,11 @@ towards the broken robot while d_j is still under C (a cut muscle whose d_j stop
 then fall back and never be flagged). An anomaly pauses learning; a new rupture state resumes
 it, switching to L'_online with the new r, and a new (a) or (b), or a muscle repaired, first
 drops every accumulated sample (they describe a robot that no longer exists).
+
+``verify`` False is the paper's system without verification: nothing acts on an alarm, so no
+report pauses learning or drops a sample, suspect (the guard's low tension) or over the gate; a
+sample still waits for its frame's report, and the cut muscle's frames are learned with r all
+ones, as the unverified robot learned them.
 """
 
 from __future__ import annotations
@@ -75,6 +80,7 @@ class LearnerCore(ServiceCore):
     gate_frac: float | None = DetectParams().gate_frac
     over_gate: deque[int] = field(default_factory=lambda: deque(maxlen=256))  # recent such frames
     checked_seq: int = -1  # the latest frame the detector reported clean
+    verify: bool = True  # False: alarms and suspect frames change nothing (see the docstring)
 
     phase: Literal["starting", "training", "online"] = "starting"
     progress: dict[str, Any] = field(default_factory=dict)
@@ -160,6 +166,12 @@ class LearnerCore(ServiceCore):
         """A flag pauses learning and drops the waiting samples; a clean report stores those up
         to its frame. Reports come in frame order, so a clean one vouches for earlier frames.
         Answers the updated model when a stored sample updated it."""
+        if not self.verify:
+            self.counts["reports_unacted" if report.flagged or report.suspect else "reports"] += 1
+            self.checked_seq = report.answers_seq
+            if self._commit(lambda seq, _since: seq <= report.answers_seq, "samples"):
+                return self._update(report.t_ns)
+            return None
         if not report.flagged:
             if report.suspect or self._over_gate(report):
                 self._drop_own_frame(report.answers_seq)
@@ -296,5 +308,6 @@ class LearnerCore(ServiceCore):
             "anchor": self.params.anchor_kind,
             "rupture_aware": bool(lrn is not None and not lrn.r.all()),
             "last_loss": self.last_loss,
+            "verify": self.verify,
             **dict(self.counts),
         }

@@ -67,6 +67,12 @@ class LearnerSettings(ServiceSettings):
     online_anchor: Literal["none", "calibration", "zero"] = Field(
         "none", description="extra row of every online update"
     )
+    # off: the paper's system without verification (services.learner.core, ``verify``)
+    verify: bool = Field(
+        True,
+        description="off: alarms do not pause learning and no sample is dropped as suspect or "
+        "over the gate (the paper's run without verification)",
+    )
 
 
 def anchor_params(spec: RobotSpec, anchor: str) -> dict[str, Any]:
@@ -111,6 +117,7 @@ class LearnerService(CoreService[LearnerSettings, LearnerCore]):
             verify_timeout_s=s.verify_timeout_s,
             check_wait_s=s.check_wait_s,
             gate_frac=s.gate_frac,
+            verify=s.verify,
         )
 
     def bind(self) -> None:

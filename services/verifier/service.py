@@ -12,6 +12,10 @@ and without a frame it is abandoned before authority is asked for (``NoFreshData
 manual request is answered ``ok=False``). Malformed payloads on those two keys are therefore
 rejected and counted only while subscribed (``detail.watching`` names the keys subscribed now).
 While idle the plant time of the events is the anomaly reports'.
+
+``verify`` off (``RMAE_VERIFIER_VERIFY=off``) is the paper's system without verification: an
+alarm starts no pull test and a manual request is refused, so r is never sent (the latched state
+stays the one adopted at start); the alarms are counted (``alarms_ignored``).
 """
 
 from __future__ import annotations
@@ -66,6 +70,11 @@ class VerifierSettings(ServiceSettings):
         description="frames to wait at most, holding the commands, for a flagged muscle's "
         "length to stop moving before its pull (a slack wire winding in shows no tension); "
         "0 pulls at once, as the paper does",
+    )
+    verify: bool = Field(
+        True,
+        description="off: no alarm is verified and r is never sent (the paper's run without "
+        "verification)",
     )
 
 
@@ -172,6 +181,10 @@ class VerifierService(CoreService[VerifierSettings, VerifierCore]):
             assert self.core is not None
             if not self.watch.watching:
                 self.core.t_ns = report.t_ns  # while frames are not followed, plant time is this
+            if not self.settings.verify:
+                if report.flagged:
+                    self.core.counts["alarms_ignored"] += 1
+                return
             steps = self.core.on_anomaly(report) if report.flagged else []
         self._run(steps)
 
@@ -179,6 +192,8 @@ class VerifierService(CoreService[VerifierSettings, VerifierCore]):
         self._run(self.with_core("on_frame", frame))
 
     def on_verify(self, req: VerifyRequest) -> Reply:
+        if not self.settings.verify:
+            return Reply.fail(ReplyCode.REFUSED, "verification is off (RMAE_VERIFIER_VERIFY)")
         steps = self.with_core("start", list(req.muscles), "manual request")
         if not steps:
             return Reply.fail(ReplyCode.BUSY, "a verification is already running")
@@ -213,7 +228,9 @@ class VerifierService(CoreService[VerifierSettings, VerifierCore]):
     def status_detail(self) -> dict[str, Any]:
         c = self.core
         # sensors/command rejects are counted only while these are subscribed
-        return {} if c is None else {"watching": self.watch.watching, **c.detail()}
+        if c is None:
+            return {}
+        return {"watching": self.watch.watching, "verify": self.settings.verify, **c.detail()}
 
 
 def _from_controller(cmd: LengthCommand) -> bool:
