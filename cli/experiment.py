@@ -169,6 +169,28 @@ def detection(
             "detector_restart, learner_restart (default: all; quick: the first three)",
         ),
     ] = None,
+    cut: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--cut",
+            help="muscle/state pairs to cut (repeatable), MUSCLE:a|b|motor_off (default: the "
+            "robot's matrix; quick: its first two)",
+        ),
+    ] = None,
+    intact_only: Annotated[
+        bool, typer.Option("--intact-only", help="the intact period alone: a false-alarm run")
+    ] = False,
+    hidden_effects: Annotated[
+        bool,
+        typer.Option(
+            "--hidden-effects",
+            help="the robot behind the ROS 2 emulator, with joint friction and sensor noise the "
+            "system is not told of (intact only)",
+        ),
+    ] = False,
+    cpu_hog: Annotated[
+        bool, typer.Option("--cpu-hog", help="one busy process per core for the whole run")
+    ] = False,
 ) -> None:
     """The detection matrix on the running system: cuts at chosen moments, verdicts, repairs."""
     from experiments.detection.run import MATRIX, DetectionFailedError, run_detection
@@ -180,10 +202,11 @@ def detection(
     try:
         run_detection(
             robot, out, quick=quick, lockstep=lockstep, seed=seed, intact_min=intact_min,
-            whens=tuple(when) if when else None,
+            whens=tuple(when) if when else None, cuts=tuple(cut) if cut else None,
+            hidden_effects=hidden_effects, hog=cpu_hog, intact_only=intact_only,
         )  # fmt: skip
     except ValueError as exc:
-        raise typer.BadParameter(str(exc), param_hint="--when") from None
+        raise typer.BadParameter(str(exc)) from None
     except DetectionFailedError as exc:
         typer.echo(f"detection matrix failed: {exc}", err=True)
         raise typer.Exit(1) from None

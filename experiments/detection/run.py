@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import shutil
 import time
+from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
 
+from experiments.detection.conditions import cpu_hog, emulated_robot
 from experiments.detection.driver import WHENS, Cell, DetectionDriver
+from experiments.detection.report import summary_text, write_report
 from experiments.harness.driver import SERVICES, ScenarioSettings
-from experiments.reporting import md_table, save_figure, subplots, write_json
 from robot.guard import ALARM_FRAMES, LOW_FRAC
 from schemas.messages import Status
 from schemas.robots import load_robot
@@ -27,22 +29,43 @@ MATRIX: dict[str, list[tuple[int, str]]] = {
     "arm5": [(9, "a"), (9, "motor_off"), (8, "b"), (2, "a")],
 }
 QUICK_WHENS = ("ready_1s", "warmup", "built")
+KINDS = ("a", "b", "motor_off")
 
 
 class DetectionFailedError(RuntimeError):
     """The system did not come up, or the matrix did not finish in time."""
 
 
+def parse_cut(text: str) -> tuple[int, str]:
+    """``8:b`` → (8, "b"): a muscle number and a rupture kind (a, b or motor_off)."""
+    number, sep, kind = text.partition(":")
+    if not sep or not number.isdigit() or kind not in KINDS:
+        raise ValueError(f"{text!r} is not MUSCLE:KIND with KIND one of {list(KINDS)}")
+    return int(number), kind
+
+
 def plan_cells(
-    robot: str, quick: bool, mode: str, whens: tuple[str, ...] | None = None
+    robot: str,
+    quick: bool,
+    mode: str,
+    whens: tuple[str, ...] | None = None,
+    cuts: tuple[str, ...] | None = None,
 ) -> list[Cell]:
     """Every cut time × every muscle/state pair (quick: three cut times, two pairs; ``whens``
-    picks the cut times); a relearning cell always follows another cell's repair."""
+    picks the cut times, ``cuts`` the pairs, ``M:K``); a relearning cell always follows another
+    cell's repair."""
     whens = whens or (QUICK_WHENS if quick else WHENS)
     unknown = sorted(set(whens) - set(WHENS))
     if unknown:
         raise ValueError(f"unknown cut times {unknown}; known: {list(WHENS)}")
-    pairs = MATRIX[robot][:2] if quick else MATRIX[robot]
+    if cuts:
+        pairs = [parse_cut(c) for c in cuts]
+        numbers = load_robot(robot).muscle_numbers
+        wrong = [m for m, _ in pairs if m not in numbers]
+        if wrong:
+            raise ValueError(f"{robot} has muscles {numbers}, not {wrong}")
+    else:
+        pairs = MATRIX[robot][:2] if quick else MATRIX[robot]
     return [Cell(m, k, w, mode) for w in whens for m, k in pairs]  # type: ignore[arg-type]
 
 
@@ -55,18 +78,52 @@ def run_detection(
     intact_min: float | None = None,
     echo: Any = print,
     whens: tuple[str, ...] | None = None,
+    cuts: tuple[str, ...] | None = None,
+    hidden_effects: bool = False,
+    hog: bool = False,
+    intact_only: bool = False,
+) -> dict[str, Any]:
+    """The intact period, then the cells (none with ``intact_only``); ``hidden_effects`` runs
+    the robot behind the ROS 2 emulator with friction and noise (intact only: it has no
+    repair), ``hog`` keeps every core busy meanwhile (``conditions``)."""
+    load_robot(robot)  # a clear error for an unknown robot before anything starts
+    if hidden_effects and not intact_only:
+        raise ValueError("hidden effects run intact only: the emulated robot has no repair")
+    mode = "lockstep" if lockstep else "realtime"
+    cells = [] if intact_only else plan_cells(robot, quick, mode, whens, cuts)
+    conditions = {"mode": mode, "hidden_effects": hidden_effects, "cpu_hog": hog}
+    with ExitStack() as stack:
+        side = {"profile": "sim", "env": {}}
+        if hidden_effects:
+            side = stack.enter_context(emulated_robot(robot, lockstep, seed))
+        if hog:
+            stack.enter_context(cpu_hog())
+        return _run(robot, out, quick, lockstep, seed, intact_min, echo, cells, side, conditions)
+
+
+def _run(
+    robot: str,
+    out: Path,
+    quick: bool,
+    lockstep: bool,
+    seed: int,
+    intact_min: float | None,
+    echo: Any,
+    cells: list[Cell],
+    side: dict[str, Any],
+    conditions: dict[str, Any],
 ) -> dict[str, Any]:
     from launcher.core import Launcher
 
-    load_robot(robot)  # a clear error for an unknown robot before anything starts
-    mode = "lockstep" if lockstep else "realtime"
-    cells = plan_cells(robot, quick, mode, whens)
+    mode = conditions["mode"]
     intact_s = 60.0 * (intact_min if intact_min is not None else (1.0 if quick else 30.0))
     # the quick variant builds a smaller anomaly model (20 samples, not the paper's 50) so that
     # its warm-up cells come sooner; the full matrix runs the paper's detector
     env = {"RMAE_DETECTOR_MIN_SAMPLES": "20", "RMAE_DETECTOR_N_DATA": "20"} if quick else {}
     if quick:
         env["RMAE_LEARNER_INIT_EPOCHS"] = "30"
+    settings_env = dict(env)
+    env.update(side["env"])
     out.mkdir(parents=True, exist_ok=True)
     state = out / "state"
     if state.exists():
@@ -74,10 +131,13 @@ def run_detection(
     t_wall = time.monotonic()
     with (out / "services.log").open("w") as log_file:
         launcher = Launcher(
-            profile="sim", lockstep=lockstep, robot=robot, env=env, state_dir=state,
+            profile=side["profile"], lockstep=lockstep, robot=robot, env=env, state_dir=state,
             log=log_file, color=False, secure=True, credentials_dir=state / "credentials",
         )  # fmt: skip
-        echo(f"detection matrix on {robot} ({mode}): {len(cells)} cells after {intact_s:.0f} s")
+        echo(
+            f"detection matrix on {robot} ({mode}{_extras(conditions)}): {len(cells)} cells "
+            f"after {intact_s:.0f} s intact"
+        )
         with launcher:
             if launcher.wait_alive(list(SERVICES), robot=robot, timeout_s=90.0):
                 raise DetectionFailedError("services not alive after 90 s")
@@ -99,9 +159,10 @@ def run_detection(
                             echo(f"  cell {last + 1}/{len(cells)}: #{c.muscle} {c.kind} @ {c.when}")
                     if time.monotonic() > limit:
                         raise DetectionFailedError("the matrix did not finish in time")
-                doc = _document(robot, quick, driver, intact_s, time.monotonic() - t_wall, env)
-    _write(out, doc, driver)
-    echo(_summary_text(doc))
+                wall_s = time.monotonic() - t_wall
+                doc = _document(robot, quick, driver, intact_s, wall_s, settings_env, conditions)
+    write_report(out, doc, driver)
+    echo(summary_text(doc))
     return doc
 
 
@@ -141,6 +202,7 @@ def _document(
     intact_s: float,
     wall_s: float,
     env: dict[str, str],
+    conditions: dict[str, Any],
 ) -> dict[str, Any]:
     intact = [a for a in driver.alarms if a["cell"] == -1]
     return {
@@ -159,6 +221,7 @@ def _document(
                 "minutes": round(intact_s / 60.0, 2),
                 "alarms": len(intact),
                 "cleared_c": driver.intact_verdicts.get("c", 0),
+                **conditions,
                 "false_verdicts": driver.intact_verdicts.get("a", 0)
                 + driver.intact_verdicts.get("b", 0),
                 "alarm_events": intact,
@@ -170,91 +233,6 @@ def _document(
     }
 
 
-def _write(out: Path, doc: dict[str, Any], driver: DetectionDriver) -> None:
-    write_json(out / "detection.json", doc, indent=1)
-    cells = driver.cells
-    if cells:
-        fig, axes = subplots(len(cells), 1, figsize=(8, 1.9 * len(cells)), squeeze=False)
-        for k, (cell, ax) in enumerate(zip(cells, axes[:, 0], strict=True)):
-            t0 = cell.injected_t_s or 0.0
-            d = driver.d_trace.get(k, [])
-            f = driver.f_trace.get(k, [])
-            if d:
-                ax.plot([t - t0 for t, _ in d], [v for _, v in d], label="d_j (model)")
-            ax.axhline(30.0, color="C0", lw=0.8, ls=":")
-            ax2 = ax.twinx()
-            if f:
-                ax2.plot(
-                    [t - t0 for t, _ in f], [v for _, v in f], color="C1", label="tension (guard)"
-                )
-            ax2.axhline(doc["guard"]["f_low_n"], color="C1", lw=0.8, ls=":")
-            if k == 0:
-                ax.legend(loc="upper left", fontsize=7)
-                ax2.legend(loc="upper right", fontsize=7)
-            if cell.detected_t_s is not None:
-                ax.axvline(cell.detected_t_s - t0, color="red", lw=1.0)
-            ax.set_title(
-                f"#{cell.muscle} {cell.kind} @ {cell.when}: verdict {cell.verdict}, "
-                f"raised by {cell.raised_by or '-'}",
-                fontsize=9,
-            )
-            ax.set_xlabel("plant time after the cut [s]")
-            ax.set_ylabel("d_j")
-            ax2.set_ylabel("tension [N]")
-        save_figure(fig, out / "cuts.png")
-    (out / "report.md").write_text("\n".join(_markdown(doc)) + "\n")
-
-
-def _markdown(doc: dict[str, Any]) -> list[str]:
-    lines = [
-        f"# Detection matrix: {doc['robot']}{' (quick)' if doc['quick'] else ''}",
-        "",
-        f"Plant {doc['plant_s']} s in {doc['wall_s']} s wall. The guard raises a muscle whose "
-        f"tension stays under {doc['guard']['low_frac_of_f_bias']} · f_bias for "
-        f"{doc['guard']['alarm_frames']} frames; the model detector raises d_j > C = 30.",
-        "",
-    ]
-    rows = [
-        [
-            f"#{c['muscle']}",
-            c["kind"],
-            c["when"],
-            c["mode"],
-            "yes" if c["detected"] else "no",
-            "" if c["latency_s"] is None else f"{c['latency_s']:.2f}",
-            str(c["verdict"]),
-            c["raised_by"] or "-",
-            "yes" if c["versions_ok"] else "no",
-            str(c["learned_without_r"]),
-            "" if c["reinit_error_mm"] is None else f"{c['reinit_error_mm']:.1f}",
-        ]
-        for c in doc["cells"]
-    ]
-    lines += md_table(
-        ["muscle", "kind", "when", "mode", "detected", "latency [s]", "verdict", "raised by",
-         "versions ok", "learned w/o r", "re-init error [mm]"],
-        rows,
-    )  # fmt: skip
-    lines += ["", "False alarms in the intact period from a cold start:", ""]
-    lines += md_table(
-        ["robot", "minutes", "alarms", "cleared (c)"],
-        [[r["robot"], str(r["minutes"]), str(r["alarms"]), str(r["cleared_c"])]
-         for r in doc["false_alarm_runs"]],
-    )  # fmt: skip
-    lines += ["", "![the cut muscle's d_j and tension around every cut](cuts.png)"]
-    return lines
-
-
-def _summary_text(doc: dict[str, Any]) -> str:
-    cells = doc["cells"]
-    ok = [
-        c for c in cells
-        if c["detected"] and (c["latency_s"] or 99) <= 2.0 and c["versions_ok"]
-        and c["verdict"] == ("b" if c["kind"] == "b" else "a") and not c["learned_without_r"]
-    ]  # fmt: skip
-    fa = doc["false_alarm_runs"][0]
-    return (
-        f"{len(ok)} of {len(cells)} cells detected within 2 s, with the right verdict and every "
-        f"service on the new rupture state; false alarms in {fa['minutes']} min intact: "
-        f"{fa['alarms']}"
-    )
+def _extras(conditions: dict[str, Any]) -> str:
+    names = {"hidden_effects": "hidden effects", "cpu_hog": "a CPU hog on every core"}
+    return "".join(f", {v}" for k, v in names.items() if conditions[k])

@@ -1,0 +1,61 @@
+"""The detection command's choices, checked before anything starts: muscle/state pairs, the
+conditions of a false-alarm run, and the CPU hog's processes."""
+
+from __future__ import annotations
+
+import os
+import time
+
+import pytest
+
+from experiments.detection.conditions import cpu_hog
+from experiments.detection.run import parse_cut, plan_cells, run_detection
+
+
+def test_a_cut_names_a_muscle_and_a_kind():
+    assert parse_cut("8:b") == (8, "b")
+    assert parse_cut("9:motor_off") == (9, "motor_off")
+    for bad in ("8", "8:c", "x:a", ":a", "8:"):
+        with pytest.raises(ValueError, match="MUSCLE:KIND"):
+            parse_cut(bad)
+
+
+def test_cuts_pick_the_pairs_of_the_matrix():
+    cells = plan_cells("arm5", True, "lockstep", None, ("8:b", "2:a"))
+    assert [(c.muscle, c.kind, c.when) for c in cells] == [
+        (m, k, w) for w in ("ready_1s", "warmup", "built") for m, k in ((8, "b"), (2, "a"))
+    ]
+    default = plan_cells("arm5", False, "realtime", ("built",))
+    assert [(c.muscle, c.kind) for c in default] == [(9, "a"), (9, "motor_off"), (8, "b"), (2, "a")]
+    assert {c.mode for c in default} == {"realtime"}
+
+
+def test_a_muscle_the_robot_lacks_is_named():
+    with pytest.raises(ValueError, match=r"elbow1 has muscles \[1, 2, 3\], not \[9\]"):
+        plan_cells("elbow1", True, "lockstep", None, ("9:a",))
+
+
+def test_hidden_effects_run_intact_only(tmp_path):
+    with pytest.raises(ValueError, match="intact only"):
+        run_detection("elbow1", tmp_path, hidden_effects=True, echo=lambda *_: None)
+    assert not any(tmp_path.iterdir()), "nothing started"
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def test_the_cpu_hog_runs_busy_processes_and_ends_them():
+    with cpu_hog(2) as pids:
+        assert len(pids) == 2 and all(_alive(p) for p in pids)
+        time.sleep(0.3)
+        with open(f"/proc/{pids[0]}/stat") as f:
+            utime = int(f.read().rsplit(")", 1)[1].split()[11])
+        assert utime > 0, "the hog burns CPU"
+    assert not any(_alive(p) for p in pids)
+    with pytest.raises(ValueError, match="at least one"), cpu_hog(0):
+        pass
