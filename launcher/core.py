@@ -421,11 +421,16 @@ class Launcher:
             return None
 
     def restart(self, name: str) -> None:
-        """Start a service again (after ``kill``), with the same command and environment."""
-        service = next(s for s in self.services if s.name == name)
+        """Start a service (or the router) again after ``kill``, with the same command and
+        environment; the router on the same endpoint, so the services reconnect to it."""
         old = self._procs.get(name)
         if old is not None and old.popen.poll() is None:
             raise RuntimeError(f"{name} is still running")
+        if name == ROUTER_NAME:
+            with self._lock:
+                self._start_router()
+            return
+        service = next(s for s in self.services if s.name == name)
         with self._lock:
             run = self.runs[name]
             run.stopped = run.down = False
