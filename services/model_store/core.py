@@ -31,7 +31,13 @@ from schemas.messages import (
     SnapshotList,
     SnapshotRequest,
 )
-from services.model_store.store import ModelStore, SnapshotNotFoundError, StoreCorruptError
+from services.model_store.store import (
+    DISK_FULL,
+    ModelStore,
+    SnapshotNotFoundError,
+    StoreCorruptError,
+    StoreFullError,
+)
 
 log = logging.getLogger("services.model_store")
 M = TypeVar("M", bound=BusMessage)
@@ -45,11 +51,14 @@ class ModelStoreCore(ServiceCore):
     window: DetectorState | None = None  # the detector's anomaly-model window
     snapshots_taken: int = 0
     corrupt: int = 0
+    disk_full: int = 0  # writes refused by a full disk (each logged with what was not written)
+    last_write_error: str | None = None
 
     @classmethod
     def open(cls, store: ModelStore) -> ModelStoreCore:
         """The core over what ``store`` kept: its latest model and rupture state, if sound."""
         core = cls(store)
+        store.sweep()  # what a crash left is set aside before anything is read
         try:
             core.latest = store.latest()
         except StoreCorruptError as exc:
@@ -87,8 +96,22 @@ class ModelStoreCore(ServiceCore):
         """The detector's latest window, kept on disk for a detector that restarts."""
         if self.window is not None and state == self.window:
             return
-        atomic_write(self._window_path, encode(state))
         self.window = state
+        self._persist("detector window", lambda: atomic_write(self._window_path, encode(state)))
+
+    def _persist(self, what: str, write: Any) -> bool:
+        """Run one write; a full disk is logged, counted and survived (the value stays served
+        from memory, what was stored before stays on disk)."""
+        try:
+            write()
+            return True
+        except OSError as exc:
+            if not isinstance(exc, StoreFullError) and exc.errno not in DISK_FULL:
+                raise
+            self.disk_full += 1
+            self.last_write_error = f"{what}: {exc}"
+            log.error("%s not stored: %s", what, exc)
+            return False
 
     def on_kept_window(self, _req: object) -> DetectorState | Reply:
         w = self.window
@@ -98,19 +121,27 @@ class ModelStoreCore(ServiceCore):
 
     # --- followed ------------------------------------------------------------------------------
     def apply_model(self, update: ModelUpdate) -> None:
-        self.store.save_latest(update)
         self.latest = update
+        self._persist(f"model v{update.version}", lambda: self.store.save_latest(update))
 
     def apply_rupture(self, old: RuptureState | None, state: RuptureState) -> None:
-        atomic_write(self._state_path, encode(state))
+        self._persist(
+            f"rupture state v{state.version}",
+            lambda: atomic_write(self._state_path, encode(state)),
+        )
         if new_breaks(old, state) and self.latest is not None:
-            info = self.store.snapshot(
-                self.latest, state.reason or "rupture", list(state.r), state.t_ns
-            )
-            self.snapshots_taken += 1
-            log.info(
-                "snapshot %s of model v%d (%s)", info.snapshot_id, info.model_version, info.reason
-            )
+            self._snapshot(self.latest, state)
+
+    def _snapshot(self, latest: ModelUpdate, state: RuptureState) -> None:
+        try:
+            info = self.store.snapshot(latest, state.reason or "rupture", list(state.r), state.t_ns)
+        except StoreFullError as exc:
+            self.disk_full += 1
+            self.last_write_error = f"snapshot of model v{latest.version}: {exc}"
+            log.error("snapshot of model v%d not stored: %s", latest.version, exc)
+            return
+        self.snapshots_taken += 1
+        log.info("snapshot %s of model v%d (%s)", info.snapshot_id, info.model_version, info.reason)
 
     # --- answered ------------------------------------------------------------------------------
     def on_latest(self, _req: object) -> ModelUpdate | Reply:
@@ -126,8 +157,14 @@ class ModelStoreCore(ServiceCore):
         if self.latest is None:
             return Reply.fail(ReplyCode.NOT_FOUND, NO_MODEL)
         r = list(self.rupture.r) if self.rupture is not None else list(self.latest.r)
+        try:
+            info = self.store.snapshot(self.latest, req.reason, r, self.latest.t_ns)
+        except StoreFullError as exc:
+            self.disk_full += 1
+            self.last_write_error = f"snapshot: {exc}"
+            return Reply.fail(ReplyCode.FAILED, str(exc))
         self.snapshots_taken += 1
-        return self.store.snapshot(self.latest, req.reason, r, self.latest.t_ns)
+        return info
 
     def restore_plan(self, req: RestoreRequest) -> tuple[SnapshotInfo, ModelUpdate] | Reply:
         """The snapshot a restore brings back, or why not."""
@@ -145,6 +182,9 @@ class ModelStoreCore(ServiceCore):
             "snapshots": len(self.store.list()),
             "snapshots_taken": self.snapshots_taken,
             "corrupt_refused": self.corrupt,
+            "set_aside": list(self.store.set_aside),
+            "disk_full": self.disk_full,
+            "last_write_error": self.last_write_error,
             "root": str(self.store.dir),
             **self.ignored,
         }

@@ -40,7 +40,8 @@ def test_latest_roundtrip_and_empty(tmp_path):
 def test_corrupt_latest_is_refused(tmp_path):
     store = ModelStore(tmp_path, "elbow1")
     store.save_latest(_update(1))
-    path = store.dir / "latest.bin"
+    path = store.latest_data_path()
+    assert path is not None and path.exists()
     data = bytearray(path.read_bytes())
     data[len(data) // 2] ^= 0xFF
     path.write_bytes(bytes(data))
