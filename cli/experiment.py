@@ -166,7 +166,8 @@ def detection(
         typer.Option(
             "--when",
             help="cut times to run (repeatable): ready_1s, warmup, built, update, relearning, "
-            "detector_restart, learner_restart (default: all; quick: the first three)",
+            "detector_restart, learner_restart (default: all; quick: the first three); "
+            "settling (0.5 s after a repair) only when named",
         ),
     ] = None,
     cut: Annotated[

@@ -8,7 +8,8 @@ runs its cells in turn, each a small state machine advanced by the sensor frames
    has half its samples, ``built`` as soon as it is ready, ``update`` on the learner's next
    model update, ``relearning`` 5 s into the relearning that follows the previous cell's repair,
    ``detector_restart``/``learner_restart`` 2 s after that service was SIGKILLed and started
-   again (the run loop, which holds the launcher, does the kill and the restart);
+   again (the run loop, which holds the launcher, does the kill and the restart); named alone,
+   ``settling`` 0.5 s after the previous cell's repair, inside the guard's settling;
 2. cut the muscle through the sim gateway, and watch the anomaly reports and rupture states;
 3. on the verdict (or after ``verdict_timeout_s`` of plant time), ask every service for its
    rupture-state version and the learner for what it stored;
@@ -49,11 +50,16 @@ from schemas.messages import (
 
 log = logging.getLogger("experiments.detection")
 When = Literal[
-    "ready_1s", "warmup", "built", "update", "relearning", "detector_restart", "learner_restart"
-]
+    "ready_1s", "warmup", "built", "update", "relearning", "detector_restart", "learner_restart",
+    "settling",
+]  # fmt: skip
 WHENS: tuple[When, ...] = (
     "ready_1s", "warmup", "built", "update", "relearning", "detector_restart", "learner_restart"
 )  # fmt: skip
+# cut times run only when named (--when): ``settling`` cuts 0.5 s after the previous cell's
+# repair, inside the guard's 2 s of settling (robot.guard), to measure that window
+EXTRA_WHENS: tuple[When, ...] = ("settling",)
+SETTLING_CUT_S = 0.5
 RESTARTED = {"detector_restart": "detector", "learner_restart": "learner"}
 
 
@@ -278,6 +284,8 @@ class DetectionDriver(ServiceBase[ScenarioSettings]):
             return ready and waited >= 1.0
         if cell.when == "relearning":
             return self.k > 0 and waited >= 5.0
+        if cell.when == "settling":
+            return self.k > 0 and waited >= SETTLING_CUT_S
         return self.model_updates > self.update_mark and waited >= 1.0  # "update"
 
     def _spawn(self, fn: Any, *args: Any) -> None:

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from experiments.detection.conditions import cpu_hog, emulated_robot
-from experiments.detection.driver import WHENS, Cell, DetectionDriver
+from experiments.detection.driver import EXTRA_WHENS, WHENS, Cell, DetectionDriver
 from experiments.detection.report import summary_text, write_report
 from experiments.harness.driver import SERVICES, ScenarioSettings
 from robot.guard import ALARM_FRAMES, LOW_FRAC
@@ -55,9 +55,11 @@ def plan_cells(
     picks the cut times, ``cuts`` the pairs, ``M:K``); a relearning cell always follows another
     cell's repair."""
     whens = whens or (QUICK_WHENS if quick else WHENS)
-    unknown = sorted(set(whens) - set(WHENS))
+    unknown = sorted(set(whens) - set(WHENS + EXTRA_WHENS))
     if unknown:
-        raise ValueError(f"unknown cut times {unknown}; known: {list(WHENS)}")
+        raise ValueError(f"unknown cut times {unknown}; known: {list(WHENS + EXTRA_WHENS)}")
+    if whens[0] in ("relearning", "settling"):
+        raise ValueError(f"{whens[0]} follows a repair: another cut time must come first")
     if cuts:
         pairs = [parse_cut(c) for c in cuts]
         numbers = load_robot(robot).muscle_numbers

@@ -59,3 +59,12 @@ def test_the_cpu_hog_runs_busy_processes_and_ends_them():
     assert not any(_alive(p) for p in pids)
     with pytest.raises(ValueError, match="at least one"), cpu_hog(0):
         pass
+
+
+def test_a_cut_time_after_a_repair_needs_a_cell_before_it():
+    cells = plan_cells("elbow1", True, "lockstep", ("ready_1s", "settling"), ("2:b",))
+    assert [c.when for c in cells] == ["ready_1s", "settling"]
+    with pytest.raises(ValueError, match="follows a repair"):
+        plan_cells("elbow1", True, "lockstep", ("settling",))
+    with pytest.raises(ValueError, match="unknown cut times"):
+        plan_cells("elbow1", True, "lockstep", ("later",))
