@@ -152,6 +152,7 @@ class Arbiter:
     refusals: Counter[str] = field(default_factory=Counter)
     clips: Counter[str] = field(default_factory=Counter)
     applied: int = 0
+    applied_by: Counter[str] = field(default_factory=Counter)  # applied commands per source
     last_applied_mm: np.ndarray | None = None
     last_applied_t_s: float | None = None
     # per source, the latest frame seq a command of it was applied for (replays are refused)
@@ -187,6 +188,7 @@ class Arbiter:
         for c in clipped:
             self.clips[c.value] += 1
         self.applied += 1
+        self.applied_by[source] += 1
         self.last_applied_mm, self.last_applied_t_s = safe, t_s
         if frames is not None:
             self.answered[source] = frames[0]
@@ -253,6 +255,7 @@ class Arbiter:
         return {
             "authority": self.authority.holder,
             "applied": self.applied,
+            "applied_by": dict(self.applied_by),
             "refusals": dict(self.refusals),
             "clips": dict(self.clips),
             "watchdog_holding": self.watchdog.holding,
