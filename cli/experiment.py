@@ -211,3 +211,35 @@ def detection(
     except DetectionFailedError as exc:
         typer.echo(f"detection matrix failed: {exc}", err=True)
         raise typer.Exit(1) from None
+
+
+@app.command()
+def box(
+    out: Annotated[Path, typer.Option("--out", help="folder for box.json, report.md, PNGs")],
+    seeds: Annotated[int, typer.Option("--seeds", min=1, help="number of seeds")] = 5,
+    verify: Annotated[
+        str,
+        typer.Option(
+            "--verify",
+            help="on, off or both: with verification (the system as built), without it (r never "
+            "sent, nothing acts on an alarm), or each seed both ways",
+        ),
+    ] = "both",
+    quick: Annotated[
+        bool, typer.Option("--quick", help="15 s of intact learning, 30 s after the cut")
+    ] = False,
+) -> None:
+    """The box task on the running system on arm5: #9 cut, relearning, the task again."""
+    from experiments.box.run import BoxFailedError, run_box
+
+    arms = {"on": (True,), "off": (False,), "both": (True, False)}
+    if verify not in arms:
+        raise typer.BadParameter(f"{verify!r} is not on, off or both", param_hint="--verify")
+    try:
+        doc = run_box(out, seeds, arms[verify], quick=quick, echo=typer.echo)
+    except BoxFailedError as exc:
+        typer.echo(f"box task failed: {exc}", err=True)
+        raise typer.Exit(1) from None
+    for arm, s in doc["summary"].items():
+        typer.echo(f"{arm}: {s['success']} of {s['runs']} succeeded after the cut")
+    typer.echo(f"wrote {out / 'box.json'} and {out / 'report.md'}")
