@@ -144,6 +144,48 @@ def elbow1(
 
 
 @app.command()
+def arm5(
+    out: Annotated[Path, typer.Option("--out", help="folder for results.json, report.md, PNGs")],
+    seeds: Annotated[int, typer.Option("--seeds", min=1, help="number of seeds")] = 5,
+    quick: Annotated[
+        bool,
+        typer.Option(
+            "--quick",
+            help="shorter runs: 40 s of online learning, 3 targets, two detection cases, no "
+            "corrected-twin row",
+        ),
+    ] = False,
+    jobs: Annotated[int, typer.Option("--jobs", min=1, help="seed runs in parallel")] = 2,
+    gap_model: Annotated[
+        Path | None,
+        typer.Option(
+            "--gap-model",
+            help="a `rmae gap find` output folder to take the corrected twin from (default: "
+            "record the hidden effects and find it in this run)",
+        ),
+    ] = None,
+    no_gap: Annotated[
+        bool, typer.Option("--no-gap", help="leave out the corrected-twin row")
+    ] = False,
+) -> None:
+    """The paper's arm tables and detection cases on the arm5 twin with hidden effects."""
+    from experiments.arm5.run import GapModelError, run_arm5
+    from experiments.arm5.seed import Config
+
+    cfg = Config.quick() if quick else Config()
+    corrected = not no_gap and (not quick or gap_model is not None)
+    try:
+        res = run_arm5(
+            out, cfg, seeds, jobs, gap=gap_model, corrected=corrected,
+            progress=lambda msg: typer.echo(msg, err=True),
+        )  # fmt: skip
+    except GapModelError as exc:
+        raise typer.BadParameter(str(exc), param_hint="--gap-model") from None
+    typer.echo((out / "report.md").read_text())
+    typer.echo(f"wrote {out / 'results.json'} in {res['elapsed_s']:.0f} s")
+
+
+@app.command()
 def detection(
     out: Annotated[Path, typer.Option("--out", help="folder for detection.json, report.md, PNGs")],
     robot: Annotated[str, typer.Option(help="elbow1 or arm5")] = "elbow1",

@@ -67,6 +67,7 @@ CELLS = (
 class Config:
     ol_duration_s: float = 240.0
     n_targets: int = 5
+    eval_move_s: float = 2.0  # each evaluation target is sent over this long (then 0.5 s rest)
     rupture_number: int = 2
     init: InitParams = field(default_factory=InitParams)
     noise: NoiseSpec = field(
@@ -119,15 +120,17 @@ class Config:
 class Elbow1:
     """One seed of the experiment; ``run()`` returns its metrics."""
 
+    robot = "elbow1"  # the robot description the twin and the geometric model are built from
+
     def __init__(self, seed: int, cfg: Config) -> None:
         if cfg.rupture_wind and cfg.rupture_hold_mm is not None:
             raise ValueError("rupture_wind and rupture_hold_mm exclude each other")
         self.seed, self.cfg = seed, cfg
-        self.spec = load_robot("elbow1")
+        self.spec = load_robot(self.robot)
         if cfg.f_bias_n is not None:
             self.spec = with_bias_tension(self.spec, cfg.f_bias_n)
         self.geo = GeometricModel(self.spec)
-        self.plant = SimPlant(self.spec, noise=cfg.noise, seed=seed)
+        self.plant = self.make_plant(seed)
         self.rig = Rig(self.plant, self.geo)
         self.i = self.spec.muscle_index(cfg.rupture_number)
         self.r = np.ones(self.spec.M)
@@ -150,6 +153,10 @@ class Elbow1:
         }
 
     # ----------------------------------------------------------------- pieces
+    def make_plant(self, seed: int) -> SimPlant:
+        """The twin the experiment runs on (a subclass adds its hidden effects)."""
+        return SimPlant(self.spec, noise=self.cfg.noise, seed=seed)
+
     def _reset(self, rupture: bool) -> None:
         self.plant.reset()
         if rupture and self.cfg.rupture_wind:
@@ -173,9 +180,8 @@ class Elbow1:
             self._reset(rupture)
             log = Log()
             self.rig.observers = [log]
-            errs = evaluation_run(
-                self.rig, self._controller(model, method == "with_r"), self.targets
-            )
+            ctl = self._controller(model, method == "with_r")
+            errs = evaluation_run(self.rig, ctl, self.targets, move_s=self.cfg.eval_move_s)
             self.out["controller"][cell][method] = float(errs.mean())
             self.out["controller"][cell][method + "_per_target"] = errs.tolist()
             if method == "without_r":
@@ -260,9 +266,17 @@ class Elbow1:
 
     # ----------------------------------------------------------------- detection
     def detect_and_verify(
-        self, model: RmaeModel, det: AnomalyDetector, kind: str
+        self,
+        model: RmaeModel,
+        det: AnomalyDetector,
+        kind: str,
+        number: int | None = None,
+        postures: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> dict[str, Any]:
-        """A motion with #2 breaking half way; detection, pull test, (b) re-initialisation."""
+        """A motion (``postures``: from, to; default the first two targets) with muscle
+        ``number`` (default the rupture muscle) breaking half way; detection, pull test, (b)
+        re-initialisation."""
+        number = self.cfg.rupture_number if number is None else number
         self._reset(False)
         ctl = self._controller(model, False)
         vp = VerifyParams.from_control(self.spec.control)
@@ -288,7 +302,9 @@ class Elbow1:
                 t_detect = fr.t_s
 
         self.rig.observers = [watch]
-        theta0, theta1 = self.targets[0], self.targets[1 % len(self.targets)]
+        if postures is None:
+            postures = (self.targets[0], self.targets[1 % len(self.targets)])
+        theta0, theta1 = postures
         self.rig.control_to(ctl, theta0, 2.0)
         self.rig.rest(0.5)
         tau = self.geo.tau_ref_nm(theta1[None])[0]
@@ -297,12 +313,10 @@ class Elbow1:
         n = 200
         for k in range(1, n + 1):  # the second motion; the muscle breaks at its middle
             if k == n // 2:
-                if kind == "a":
-                    self.plant.rupture(self.cfg.rupture_number, "a")
+                if kind == "b":
+                    self.plant.rupture(number, "b", offset_mm=self.cfg.detect_offset_mm)
                 else:
-                    self.plant.rupture(
-                        self.cfg.rupture_number, "b", offset_mm=self.cfg.detect_offset_mm
-                    )
+                    self.plant.rupture(number, kind)  # type: ignore[arg-type]
                 t_rupture = self.plant.time_s
             self.plant.set_length_command(start + (goal - start) * (k / n))
             self.rig.frame("control")
@@ -362,20 +376,28 @@ class Elbow1:
         return str(verdict.value)
 
     # ----------------------------------------------------------------- the whole seed
-    def run(self) -> dict[str, Any]:
-        def sampler(n: int, rng: np.random.Generator) -> tuple[np.ndarray, ...]:
-            return self.geo.sample(n, rng, tension_range_n=self.cfg.f_train_range_n)
+    def sample(self, n: int, rng: np.random.Generator) -> tuple[np.ndarray, ...]:
+        """Initial training samples: the straight-line geometric model's."""
+        return self.geo.sample(n, rng, tension_range_n=self.cfg.f_train_range_n)
 
+    def initial_model(self) -> RmaeModel:
+        """RMAE's initial training from ``sample``."""
+        model0: RmaeModel
         model0, report = train_initial(
-            "elbow1",
+            self.robot,
             self.spec.D,
             self.spec.M,
-            sampler,
+            self.sample,
             self.cfg.init,
             seed=self.seed,
             show_bar=False,
         )
         self.out["initial_training"] = {"errors": report.errors, "best_epoch": report.best_epoch}
+        return model0
+
+    def tables(self, model0: RmaeModel) -> tuple[RmaeModel, AnomalyDetector]:
+        """Every cell of both tables from the initial model; returns the intact learned model
+        and the detector built during its learning run."""
         self.evaluate("no_rupture_before_ol", model0, rupture=False)
         det = AnomalyDetector(model0, self.cfg.detect)
         model1 = self.learn(model0, rupture=False, with_r=False, tag="ol_intact", detector=det)
@@ -389,6 +411,10 @@ class Elbow1:
         self.evaluate("rupture_after_ol_without_r", model_wo, rupture=True)
         model_w = self.learn(model1, rupture=True, with_r=True, tag="ol_rupture_with_r")
         self.evaluate("rupture_after_ol_with_r", model_w, rupture=True)
+        return model1, det
+
+    def run(self) -> dict[str, Any]:
+        model1, det = self.tables(self.initial_model())
         det.resume()
         self.out["detection"]["a"] = self.detect_and_verify(model1, det, "a")
         self.out["detection"]["b"] = self.detect_and_verify(model1, det, "b")

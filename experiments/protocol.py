@@ -49,6 +49,8 @@ class Rig:
     def __init__(self, plant: SimPlant, geo: GeometricModel) -> None:
         self.plant, self.geo, self.spec = plant, geo, plant.spec
         self.observers: list[Observer] = []
+        # taps see every frame of every run (observers are the current run's and get replaced)
+        self.taps: list[Observer] = []
         self.reading = plant.read()
 
     def frame(self, phase: str) -> Frame:
@@ -63,7 +65,7 @@ class Rig:
             self.plant.l_ref_mm,
             phase,
         )
-        for obs in self.observers:
+        for obs in (*self.observers, *self.taps):
             obs(fr)
         return fr
 

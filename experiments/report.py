@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from experiments.elbow1 import CELLS
-from experiments.reporting import md_table, save_figure, subplots, write_json
+from experiments.reporting import md_table, save_figure, seed_stats, subplots, write_json
 from rmae.params import OnlineParams
 from schemas.robots import load_robot
 
@@ -76,9 +76,7 @@ ANCHOR_NOTES = {
 }
 
 
-def _stats(values: list[float]) -> dict[str, Any]:
-    a = np.asarray(values, dtype=float)
-    return {"mean": float(a.mean()), "std": float(a.std()), "per_seed": a.tolist()}
+_stats = seed_stats
 
 
 def aggregate(seeds: list[dict[str, Any]]) -> dict[str, Any]:

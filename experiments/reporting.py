@@ -55,6 +55,14 @@ def md_table(header: Sequence[str], rows: Iterable[Sequence[str]]) -> list[str]:
     return lines
 
 
+def seed_stats(values: Iterable[float]) -> dict[str, Any]:
+    """``{mean, std, per_seed}`` of one metric over seeds."""
+    import numpy as np
+
+    a = np.asarray(list(values), dtype=float)
+    return {"mean": float(a.mean()), "std": float(a.std()), "per_seed": a.tolist()}
+
+
 def write_json(path: Path, data: Any, indent: int | None = None) -> Path:
     """``data`` as JSON in ``path`` (``indent`` None: on one line); returns ``path``."""
     path.write_text(json.dumps(data, indent=indent))
