@@ -154,7 +154,13 @@ def _cpu_s(up: Any) -> dict[str, float]:
     return out
 
 
+def _frames_in_window(probe: Probe) -> int:
+    with probe.lock:
+        return len(probe.frames)
+
+
 def _run(up: Any, spec: RobotSpec, seconds: float) -> tuple[Probe, dict[str, Any]]:
+    from bench import frame_profile
     from experiments.harness.driver import SERVICES
 
     missing = up.wait_alive(list(SERVICES), robot=spec.name, timeout_s=120.0)
@@ -164,6 +170,8 @@ def _run(up: Any, spec: RobotSpec, seconds: float) -> tuple[Probe, dict[str, Any
         probe = Probe(session, spec)
         try:
             time.sleep(WARMUP_S)
+            names = list(up.running())
+            prof0 = frame_profile.fetch(session, spec.name, names)
             cpu0, t0 = _cpu_s(up), time.monotonic()
             probe.measuring = True
             end = t0 + seconds
@@ -172,68 +180,109 @@ def _run(up: Any, spec: RobotSpec, seconds: float) -> tuple[Probe, dict[str, Any
                 time.sleep(0.1)
             probe.measuring = False
             wall = time.monotonic() - t0
-            cpu = {k: (v - cpu0.get(k, 0.0)) / wall for k, v in _cpu_s(up).items()}
-            info = {"rss_mib": _rss_mib(up), "cpu_cores_used": cpu, "machine_load": _load()}
+            cpu_s = {k: v - cpu0.get(k, 0.0) for k, v in _cpu_s(up).items()}
+            prof1 = frame_profile.fetch(session, spec.name, names)
+            frames = _frames_in_window(probe)
+            info = {
+                "rss_mib": _rss_mib(up),
+                "cpu_cores_used": {k: v / wall for k, v in cpu_s.items()},
+                "machine_load": _load(),
+                "frames": frames,
+                "cpu_per_frame_ms": frame_profile.cpu_per_frame(prof0, prof1, cpu_s, frames),
+                "timeline": frame_profile.timeline(prof1),
+            }
         finally:
             probe.close()
     return probe, info
 
 
-def _launcher(state: Path, lockstep: bool, log: Any) -> Any:
+def _launcher(robot: str, state: Path, lockstep: bool, log: Any) -> Any:
     from launcher.core import Launcher
 
     return Launcher(
-        profile="sim", lockstep=lockstep, robot=ROBOT, state_dir=state, log=log, color=False
+        profile="sim", lockstep=lockstep, robot=robot, state_dir=state, log=log, color=False
     )
 
 
-def _seed_store(up: Any, model: Any) -> None:
+def _seed_store(up: Any, model: Any, robot: str) -> None:
     """The model where the launcher's model-store volume keeps the latest one."""
     from bus.model_codec import encode_model
     from services.model_store.store import ModelStore
 
     model.version = 1
-    ModelStore(up.volume_dir("model-store-data") / "models", ROBOT).save_latest(
+    ModelStore(up.volume_dir("model-store-data") / "models", robot).save_latest(
         encode_model(model, 0, "initial")
     )
 
 
-def measure_bus(seconds: float, train_epochs: int = 5) -> dict[str, Any]:
-    """Both bus figures and the RSS per service; null figures with a reason on failure."""
-    setup = make_setup(ROBOT, train_epochs=train_epochs)
-    result: dict[str, Any] = {"memory": {}, "raw": {}}
-    with tempfile.TemporaryDirectory(prefix="rmae-bench-") as tmp:
-        for lockstep in (False, True):
-            key = "lockstep_rtf" if lockstep else "bus_sensor_to_command_ms"
-            state = Path(tmp) / ("lockstep" if lockstep else "realtime")
-            log_path = Path(tmp) / f"{state.name}.log"
-            try:
-                with log_path.open("w") as log:
-                    up = _launcher(state, lockstep, log)
-                    _seed_store(up, setup.model.copy())  # before the learner starts
-                    with up:
-                        probe, info = _run(up, setup.spec, seconds)
-            except Exception as exc:  # a figure that cannot be had is reported, not raised
-                tail = log_path.read_text().splitlines()[-5:] if log_path.exists() else []
-                result[key] = _null(f"{type(exc).__name__}: {exc}; log tail: {tail}")
-                if not lockstep:
-                    result["memory"] = {"services_rss_mib": None, "reason": result[key]["reason"]}
-                continue
-            if lockstep:
-                rtf = _windows_rtf(probe.frames)
-                result[key] = _summary(rtf, slow_tail_low=True, what="lock-step windows")
-                result["raw"][key] = rtf
-                result["raw"]["lockstep_controller_leg_ms"] = probe.latency_ms
-                result["raw"]["lockstep_gateway_leg_ms"] = probe.gateway_turn_ms
-                result["raw"]["lockstep_processes"] = info
-            else:
-                result[key] = _summary(probe.latency_ms, slow_tail_low=False, what="commands")
-                result["raw"][key] = probe.latency_ms
-                result["raw"]["first_command_after_target_ms"] = probe.solve_latency_ms
-                result["raw"]["frames_measured"] = len(probe.frames)
-                result["memory"] = {"services_rss_mib": info["rss_mib"]}
-                result["raw"]["realtime_processes"] = info
+def _one(
+    robot: str, setup: Any, lockstep: bool, seconds: float, tmp: Path
+) -> tuple[Probe, dict[str, Any]]:
+    """One system run; raises with the log's tail when it cannot be had."""
+    state = tmp / f"{robot}-{'lockstep' if lockstep else 'realtime'}"
+    log_path = tmp / f"{state.name}.log"
+    try:
+        with log_path.open("w") as log:
+            up = _launcher(robot, state, lockstep, log)
+            _seed_store(up, setup.model.copy(), robot)  # before the learner starts
+            with up:
+                return _run(up, setup.spec, seconds)
+    except Exception as exc:
+        tail = log_path.read_text().splitlines()[-5:] if log_path.exists() else []
+        raise RuntimeError(f"{type(exc).__name__}: {exc}; log tail: {tail}") from exc
+
+
+def measure_bus(
+    seconds: float, train_epochs: int = 5, robots: tuple[str, ...] = (ROBOT,)
+) -> dict[str, Any]:
+    """The bus figures of each robot and the RSS per service; null figures with a reason on
+    failure. The top-level ``bus_sensor_to_command_ms`` and ``lockstep_rtf`` are elbow1's (the
+    first robot's), as bench.json has always kept them."""
+    result: dict[str, Any] = {"memory": {}, "raw": {}, "by_robot": {}}
+    with tempfile.TemporaryDirectory(prefix="rmae-bench-", ignore_cleanup_errors=True) as tmp:
+        for robot in robots:
+            setup = make_setup(robot, train_epochs=train_epochs)
+            result["by_robot"][robot] = _robot_bus(robot, setup, seconds, Path(tmp))
+    first = result["by_robot"][robots[0]]
+    for key in ("bus_sensor_to_command_ms", "lockstep_rtf"):
+        result[key] = first[key]
+    result["memory"] = first["memory"]
+    result["raw"] = first["raw"]
     return result
+
+
+def _robot_bus(robot: str, setup: Any, seconds: float, tmp: Path) -> dict[str, Any]:
+    out: dict[str, Any] = {"memory": {}, "raw": {}, "profile": {}}
+    for lockstep in (False, True):
+        key = "lockstep_rtf" if lockstep else "bus_sensor_to_command_ms"
+        mode = "lockstep" if lockstep else "realtime"
+        try:
+            probe, info = _one(robot, setup, lockstep, seconds, tmp)
+        except RuntimeError as exc:  # a figure that cannot be had is reported, not raised
+            out[key] = _null(str(exc))
+            if not lockstep:
+                out["memory"] = {"services_rss_mib": None, "reason": out[key]["reason"]}
+            continue
+        out["profile"][mode] = {
+            "cpu_per_frame_ms": info.pop("cpu_per_frame_ms"),
+            "timeline": info.pop("timeline"),
+            "frames": info["frames"],
+        }
+        if lockstep:
+            rtf = _windows_rtf(probe.frames)
+            out[key] = _summary(rtf, slow_tail_low=True, what="lock-step windows")
+            out["raw"][key] = rtf
+            out["raw"]["lockstep_controller_leg_ms"] = probe.latency_ms
+            out["raw"]["lockstep_gateway_leg_ms"] = probe.gateway_turn_ms
+            out["raw"]["lockstep_processes"] = info
+        else:
+            out[key] = _summary(probe.latency_ms, slow_tail_low=False, what="commands")
+            out["raw"][key] = probe.latency_ms
+            out["raw"]["first_command_after_target_ms"] = probe.solve_latency_ms
+            out["raw"]["frames_measured"] = len(probe.frames)
+            out["memory"] = {"services_rss_mib": info["rss_mib"]}
+            out["raw"]["realtime_processes"] = info
+    return out
 
 
 def _summary(values: list[float], slow_tail_low: bool, what: str) -> dict[str, Any]:

@@ -18,6 +18,7 @@ from typing import Any, Generic, TypeVar
 
 import zenoh
 
+from bus.profile import thread_ns, wall_ns
 from bus.worker import Counters, Worker
 from schemas._base import BusMessage
 from schemas.codec import BusDecodeError, decode, encode, encoding_for
@@ -94,6 +95,8 @@ class Inbox(Generic[M]):
         capacity: int = 256,
     ) -> None:
         self.key = key
+        self._topic = key.rsplit("/", 1)[-1]
+        self._legs = counters.legs
         self._check = Checked(cls, counters, spec)
         if cls is SensorFrame:  # the status reports the latest sensor frame handled
             handler = _counting_seq(handler, counters)
@@ -103,9 +106,17 @@ class Inbox(Generic[M]):
     def _on_sample(self, sample: zenoh.Sample) -> None:
         if sample.kind != zenoh.SampleKind.PUT:
             return
-        msg = self._check(*sample_parts(sample))
+        t_rx, c0 = wall_ns(), thread_ns()
+        parts = sample_parts(sample)
+        c1 = thread_ns()
+        msg = self._check(*parts)
+        c2 = thread_ns()
         if msg is not None:
+            self._legs.stamp(self._topic, "rx", msg, t_rx)
             self.worker.put(msg)
+        legs, topic = self._legs, self._topic
+        legs.book(f"{topic}:decode", c2 - c1)
+        legs.book(f"{topic}:receive", c1 - c0 + thread_ns() - c2)
 
     def close(self) -> None:
         self._sub.undeclare()  # type: ignore[no-untyped-call]
@@ -124,6 +135,7 @@ class Outbox(Generic[M]):
         congestion: zenoh.CongestionControl = zenoh.CongestionControl.BLOCK,
     ) -> None:
         self.key = key
+        self._topic = key.rsplit("/", 1)[-1]
         self.cls = cls
         self.encoding = encoding_for(cls)
         self._counters = counters
@@ -134,7 +146,11 @@ class Outbox(Generic[M]):
     def put(self, msg: M) -> None:
         if not isinstance(msg, self.cls):
             raise TypeError(f"{self.key} carries {self.cls.__name__}, not {type(msg).__name__}")
+        legs = self._counters.legs
+        legs.stamp(self._topic, "send", msg)
+        c0 = thread_ns()
         self._pub.put(encode(msg))
+        legs.book(f"{self._topic}:send", thread_ns() - c0)
         self._counters.count_out()
 
     def matching(self) -> bool:

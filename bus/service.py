@@ -68,7 +68,7 @@ class ServiceBase(Generic[S]):
         self.settings: S = settings
         self.robot = keys.check_chunk(settings.robot, "robot")
         keys.check_chunk(self.name, "service")
-        self.counters = Counters()
+        self.counters = Counters(trace_frames=settings.trace_frames)
         self.stop_event = threading.Event()
         self.spec: RobotSpec | None = None
         self.session: zenoh.Session | None = None
@@ -274,7 +274,12 @@ class ServiceBase(Generic[S]):
             extra = plain(self.status_detail())
         except Exception as exc:
             extra = {"status_error": f"{type(exc).__name__}: {exc}"}
-        detail = {"errors": c["errors"], "dropped": c["dropped"], **extra}
+        detail = {
+            "errors": c["errors"],
+            "dropped": c["dropped"],
+            "profile": self.counters.legs.snapshot(),
+            **extra,
+        }
         model_version, rupture_version = self.versions()
         return Status(
             service=self.name,

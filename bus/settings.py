@@ -2,9 +2,9 @@
 
 Common fields read fixed variables (``RMAE_ROBOT``, ``RMAE_ZENOH_CONNECT``, ``RMAE_ZENOH_MODE``,
 ``RMAE_ZENOH_LISTEN``, ``RMAE_ZENOH_CONFIG``, ``RMAE_ZENOH_CREDENTIALS``,
-``RMAE_ZENOH_TLS_ROOT_CA``, ``RMAE_LOCKSTEP``, ``RMAE_LOG_LEVEL``); a service's own fields read
-``RMAE_<SERVICE>_<FIELD>``. The config file (JSON or YAML, keys = field names) is
-``RMAE_<SERVICE>_CONFIG_FILE`` or ``RMAE_CONFIG_FILE``, or ``load(config_file=...)``.
+``RMAE_ZENOH_TLS_ROOT_CA``, ``RMAE_LOCKSTEP``, ``RMAE_LOG_LEVEL``, ``RMAE_TRACE_FRAMES``); a
+service's own fields read ``RMAE_<SERVICE>_<FIELD>``. The config file (JSON or YAML, keys = field
+names) is ``RMAE_<SERVICE>_CONFIG_FILE`` or ``RMAE_CONFIG_FILE``, or ``load(config_file=...)``.
 
     class ControllerSettings(ServiceSettings):
         model_config = service_config("controller")
@@ -83,6 +83,12 @@ class ServiceSettings(BaseSettings):
     )
     lockstep: bool = _common("RMAE_LOCKSTEP", default=False, description="lock-step sim time")
     log_level: str = _common("RMAE_LOG_LEVEL", default="INFO")
+    trace_frames: int = _common(
+        "RMAE_TRACE_FRAMES",
+        default=0,
+        ge=0,
+        description="keep this many per-frame timeline stamps for the profile (0: off)",
+    )
     # processes start together and the gateway (MuJoCo, torch imports) can take many seconds on
     # a loaded machine before it serves the spec
     spec_wait_s: float = _common(

@@ -13,14 +13,17 @@ import threading
 from collections.abc import Callable
 from typing import Any
 
+from bus.profile import Legs, thread_ns
+
 log = logging.getLogger("rmae.runtime")
 
 
 class Counters:
     """Thread-safe message counters reported on a service's status."""
 
-    def __init__(self) -> None:
+    def __init__(self, trace_frames: int = 0) -> None:
         self._lock = threading.Lock()
+        self.legs = Legs(trace_frames)
         self.msgs_in = 0
         self.msgs_out = 0
         self.rejects: collections.Counter[str] = collections.Counter()
@@ -80,6 +83,7 @@ class Worker:
         self.name = name
         self._fn = fn
         self._counters = counters
+        self._topic = name.rsplit("/", 1)[-1]
         self._items: collections.deque[Any] = collections.deque()
         self._capacity = capacity
         self._cond = threading.Condition()
@@ -108,12 +112,17 @@ class Worker:
                     return
                 item = self._items.popleft()
                 self._busy = True
+            legs = self._counters.legs
+            legs.stamp(self._topic, "core", item)
+            c0 = thread_ns()
             try:
                 self._fn(item)
             except Exception:
                 self._counters.error(self.name)
                 log.exception("handler of %s failed", self.name)
             finally:
+                legs.book(f"{self._topic}:handle", thread_ns() - c0)
+                legs.stamp(self._topic, "done", item)
                 with self._cond:
                     self._busy = False
                     self._cond.notify_all()

@@ -104,26 +104,39 @@ class Estimator:
         self.model, self.method, self.params = model, method, params
         self.r = validate.rupture(r, model.M)
         self.theta_prev_rad: np.ndarray | None = None
+        self._a_prime_t_s: float | None = None  # plant time of the last A' answer
 
     def set_model(self, model: RmaeModel) -> None:
         if (model.D, model.M) != (self.model.D, self.model.M):
             raise RmaeInputError("set_model: D or M differ from the current model")
         self.model = model
+        self._a_prime_t_s = None  # the new model's first frame gets A'
 
     def set_rupture(self, r: object) -> None:
         self.r = validate.rupture(r, self.model.M)
 
     def reset(self) -> None:
         self.theta_prev_rad = None
+        self._a_prime_t_s = None
 
-    def estimate(self, f_cur_n: object, l_cur_mm: object) -> np.ndarray:
-        """θ_est [rad] (D,) for one frame."""
+    def _a_prime_due(self, t_s: float | None) -> bool:
+        """Whether this frame gets A' (else method A from the last estimate)."""
+        last, period = self._a_prime_t_s, self.params.a_prime_period_s
+        if period <= 0.0 or t_s is None or last is None or self.theta_prev_rad is None:
+            return True
+        return not 0.0 <= t_s - last < period  # a period passed, or time went backwards
+
+    def estimate(self, f_cur_n: object, l_cur_mm: object, t_s: float | None = None) -> np.ndarray:
+        """θ_est [rad] (D,) for one frame at plant time ``t_s`` [s] (used by A''s period)."""
         if self.method == "plain":
             th = estimate_plain(self.model, f_cur_n, l_cur_mm)
+        elif self.method == "A_prime" and not self._a_prime_due(t_s):
+            th = estimate_a(self.model, f_cur_n, l_cur_mm, self.r, self.theta_prev_rad)
         elif self.method == "A_prime":
             th = estimate_a_prime(
                 self.model, f_cur_n, l_cur_mm, self.r, self.params, self.theta_prev_rad
             )
+            self._a_prime_t_s = t_s
         else:
             if self.theta_prev_rad is None:
                 # first frame: no previous estimate yet, start from the A' answer

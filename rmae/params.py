@@ -173,8 +173,13 @@ class EstimateParams:
     # as method A does. A cut wire's motor winds to its over-wind stop, and from that reading the
     # search can end in another basin (docs/system.md compares the two starts).
     a_prime_start: str = "reading"
+    # method A' once per this much plant time, method A from its answer on the frames between
+    # (the paper runs A at ≥ 100 Hz and A' at ≤ 10 Hz); 0 runs A' on every frame
+    a_prime_period_s: float = 0.0
 
     def __post_init__(self) -> None:
+        if not self.a_prime_period_s >= 0.0:
+            raise ValueError(f"a_prime_period_s must be ≥ 0, got {self.a_prime_period_s!r}")
         if self.a_prime_start not in A_PRIME_STARTS:
             raise ValueError(
                 f"a_prime_start must be one of {A_PRIME_STARTS}, got {self.a_prime_start!r}"

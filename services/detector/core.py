@@ -14,6 +14,11 @@ suspect (by the guard, or an alarm of either) never enters the window, and the r
 so the learner keeps it out of its store too. A muscle the verifier found working (c) is muted in
 the guard until its tension has recovered.
 
+A quiet frame (nothing flagged or suspect, every intact d_j under the gate, the model's readiness
+unchanged) needs no report of its own: with ``report_every`` = k only every k-th quiet frame is
+reported, each vouching for the quiet frames before it (the learner stores a waiting sample once a
+later clean report arrives). Every other frame is reported at once. The default 1 reports all.
+
 The window survives restarts: every new sample answers a ``DetectorState`` (published latched,
 kept by the model-store), and ``adopt`` loads a stored one when it describes the same robot (the
 same rupture-state version).
@@ -29,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from bus.core import ServiceCore
-from rmae.detector import AnomalyDetector
+from rmae.detector import AnomalyDetector, over_gate
 from rmae.model import RmaeModel
 from rmae.online import OnlineLearner
 from rmae.params import DetectParams, OnlineParams
@@ -40,6 +45,10 @@ from schemas.messages import AnomalyReport, DetectorState, RuptureState, SensorF
 from schemas.robot import RobotSpec
 
 log = logging.getLogger("services.detector")
+
+# a frame with an intact muscle's d_j over this fraction of C is never folded into a later report:
+# the learner's gate (its own sample is dropped) is DetectParams().gate_frac, the same 0.5
+QUIET_FRAC = 0.5
 
 
 def sample_rule(model: RmaeModel, params: OnlineParams) -> OnlineLearner:
@@ -61,6 +70,9 @@ class DetectorCore(ServiceCore):
     guard: RuptureGuard | None = None
     stored: DetectorState | None = None  # a kept window waiting for the model and rupture state
     raised: list[int] = field(default_factory=list)  # muscles alarmed since the last verdict
+    report_every: int = 1  # one report per this many quiet frames (every unquiet one is sent)
+    _quiet_run: int = 0  # quiet frames since the last report
+    _last_said: tuple[bool, bool] | None = None  # (quiet, model_ready) of the last report
 
     def __post_init__(self) -> None:
         if self.guard is None:
@@ -181,6 +193,11 @@ class DetectorCore(ServiceCore):
         flagged = sorted(set(by_model) | set(guard))
         if flagged:
             self._flag(flagged, guard, t_s, d)
+        ready = bool(det is not None and det.ready)
+        kept = self.window(frame.t_ns) if grew else None
+        if not self._worth_saying(flagged, suspect, d, r, ready):
+            self.counts["reports_folded"] += 1
+            return [] if kept is None else [kept]
         report = AnomalyReport(
             answers_seq=frame.seq,
             t_ns=frame.t_ns,
@@ -189,10 +206,23 @@ class DetectorCore(ServiceCore):
             threshold=self.params.c_thre,
             guard=guard,
             suspect=sorted(suspect | set(flagged)),
-            model_ready=bool(det is not None and det.ready),
+            model_ready=ready,
         )
-        kept = self.window(frame.t_ns) if grew else None
         return [report] if kept is None else [report, kept]
+
+    def _worth_saying(
+        self, flagged: list[int], suspect: set[int], d: list[float], r: Any, ready: bool
+    ) -> bool:
+        """Whether this frame's report is sent: always unless quiet, and every
+        ``report_every``-th quiet frame, or the first after a change."""
+        rr = [1] * self.spec.M if r is None else r
+        quiet = not flagged and not suspect and not over_gate(d, rr, self.params.c_thre, QUIET_FRAC)
+        said = (quiet, ready)
+        self._quiet_run = self._quiet_run + 1 if quiet else 0
+        if quiet and said == self._last_said and self._quiet_run < self.report_every:
+            return False
+        self._last_said, self._quiet_run = said, 0
+        return True
 
     def _flag(self, flagged: list[int], guard: list[int], t_s: float, d: list[float]) -> None:
         new = [n for n in flagged if n not in self.raised]

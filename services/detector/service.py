@@ -38,6 +38,12 @@ class DetectorSettings(ServiceSettings):
         SETTLE_FRAMES, ge=0, description="frames after a new rupture state the guard stays quiet"
     )
     store_wait_s: float = Field(3.0, ge=0.0, description="how long to ask the model-store [s]")
+    report_every: int = Field(
+        10,
+        ge=1,
+        description="one anomaly report per this many quiet frames (each vouches for the ones "
+        "before it); a frame with a flag, a suspect or a d_j near C is reported at once",
+    )
 
 
 class DetectorService(CoreService[DetectorSettings, DetectorCore]):
@@ -51,7 +57,13 @@ class DetectorService(CoreService[DetectorSettings, DetectorCore]):
         guard = RuptureGuard.for_control(
             spec.control, s.guard_low_frac, s.guard_frames, s.guard_settle_frames
         )
-        return DetectorCore(spec, params, verify_timeout_s=s.verify_timeout_s, guard=guard)
+        return DetectorCore(
+            spec,
+            params,
+            verify_timeout_s=s.verify_timeout_s,
+            guard=guard,
+            report_every=s.report_every,
+        )
 
     def bind(self) -> None:
         r = self.robot

@@ -42,13 +42,20 @@ class EstimatorCore(ServiceCore):
             self.estimator.reset()
 
     def detail(self) -> dict[str, Any]:
-        return {"method": self.method, "a_prime_start": self.params.a_prime_start, **self.ignored}
+        return {
+            "method": self.method,
+            "a_prime_start": self.params.a_prime_start,
+            "a_prime_period_s": self.params.a_prime_period_s,
+            **self.ignored,
+        }
 
     def on_frame(self, frame: SensorFrame) -> Estimate | None:
         if self.estimator is None:
             self.ignored["no_model"] += 1
             return None
-        theta = self.estimator.estimate(np.asarray(frame.tension_n), np.asarray(frame.length_mm))
+        theta = self.estimator.estimate(
+            np.asarray(frame.tension_n), np.asarray(frame.length_mm), t_s=frame.t_ns * 1e-9
+        )
         return Estimate(
             answers_seq=frame.seq,
             t_ns=frame.t_ns,

@@ -17,6 +17,13 @@ from services.estimator.core import EstimatorCore
 class EstimatorSettings(ServiceSettings):
     model_config = service_config("estimator")
     method: Literal["plain", "A", "A_prime"] = Field("A_prime", description="paper's method")
+    a_prime_hz: float = Field(
+        10.0,
+        ge=0.0,
+        description="method A_prime: A' at most this often in plant time [Hz], method A from "
+        "its answer on the frames between (the paper's A at 100 Hz, A' at 10 Hz); 0: A' on "
+        "every frame",
+    )
     a_prime_start: Literal["reading", "substituted"] = Field(
         "substituted",
         description="A' z-search start: the raw readings (paper) or method A's substitution of "
@@ -30,7 +37,9 @@ class EstimatorService(CoreService[EstimatorSettings, EstimatorCore]):
     follows = ("model", "rupture")
 
     def build_core(self, spec: RobotSpec) -> EstimatorCore:
-        params = EstimateParams(a_prime_start=self.settings.a_prime_start)
+        s = self.settings
+        period_s = 1.0 / s.a_prime_hz if s.a_prime_hz > 0 else 0.0
+        params = EstimateParams(a_prime_start=s.a_prime_start, a_prime_period_s=period_s)
         return EstimatorCore(spec, method=self.settings.method, params=params)
 
     def bind(self) -> None:

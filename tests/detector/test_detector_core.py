@@ -169,3 +169,33 @@ def test_the_window_is_kept_and_adopted_by_a_restarted_detector():
     other = DetectorCore(SPEC, DetectParams(n_data=50, min_samples=5))
     other.on_rupture(rupture(SPEC, 4, broken=2))
     assert not other.adopt(kept), "a window of another robot state is refused"
+
+
+def _said(answer):
+    return [m for m in answer if isinstance(m, AnomalyReport)]
+
+
+def test_quiet_frames_fold_into_every_kth_report_and_an_unquiet_one_is_sent_at_once():
+    core = DetectorCore(SPEC, DetectParams(n_data=5, min_samples=5), report_every=5)
+    m = RmaeModel.new(SPEC.name, SPEC.D, SPEC.M)
+    m.version = 1
+    core.on_model(m)
+    sent = [
+        rep.answers_seq
+        for k in range(1, 13)
+        for rep in _said(core.on_frame(frame(SPEC, k, theta=1.0, f=30.0, l=10.0)))
+    ]
+    assert sent == [1, 6, 11], "the first, then one per 5 quiet frames"
+    # a cut: every frame the guard watches is said at once, and the first quiet one after it
+    cut = frame(SPEC, 13, theta=1.0, f=30.0, l=10.0)
+    cut = cut.model_copy(update={"tension_n": [30.0, 0.0, 30.0]})
+    assert [r.answers_seq for r in _said(core.on_frame(cut))] == [13]
+    again = cut.model_copy(update={"seq": 14})
+    assert _said(core.on_frame(again))[0].suspect == [2]
+    back = [
+        rep.answers_seq
+        for k in range(15, 22)
+        for rep in _said(core.on_frame(frame(SPEC, k, theta=1.0, f=30.0, l=10.0)))
+    ]
+    assert back[0] == 15 and back[1:] == [20]
+    assert core.detail()["reports_folded"] > 0
