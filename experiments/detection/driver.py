@@ -23,13 +23,14 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
 from bus import RequestError, ServiceBase
+from experiments.detection.cells import RESTARTED, SETTLING_CUT_S, Cell
 from experiments.harness.driver import SERVICES, ScenarioSettings
+from robot.guard import LOW_FRAC
 from robot.postures import sample_postures
 from schemas import keys
 from schemas.messages import (
@@ -40,7 +41,6 @@ from schemas.messages import (
     Reply,
     ReplyCode,
     RestoreRequest,
-    RuptureKind,
     RuptureState,
     SensorFrame,
     SimRepairRequest,
@@ -49,66 +49,7 @@ from schemas.messages import (
 )
 
 log = logging.getLogger("experiments.detection")
-When = Literal[
-    "ready_1s", "warmup", "built", "update", "relearning", "detector_restart", "learner_restart",
-    "settling",
-]  # fmt: skip
-WHENS: tuple[When, ...] = (
-    "ready_1s", "warmup", "built", "update", "relearning", "detector_restart", "learner_restart"
-)  # fmt: skip
-# cut times run only when named (--when): ``settling`` cuts 0.5 s after the previous cell's
-# repair, inside the guard's 2 s of settling (robot.guard), to measure that window
-EXTRA_WHENS: tuple[When, ...] = ("settling",)
-SETTLING_CUT_S = 0.5
-RESTARTED = {"detector_restart": "detector", "learner_restart": "learner"}
-
-
-@dataclass
-class Cell:
-    muscle: int
-    kind: RuptureKind
-    when: When
-    mode: str = "lockstep"
-    offset_mm: float = 57.0  # (b): the paper's #8 caught 57 mm short of l_ref
-    # filled in by the run
-    injected_t_s: float | None = None
-    detected_t_s: float | None = None
-    raised_by: str = ""
-    verdict: str | None = None
-    rupture_version: int | None = None
-    versions: dict[str, int | None] = field(default_factory=dict)
-    learned_without_r: int | None = None
-    reinit_error_mm: float | None = None
-    detector_ready_at_cut: bool | None = None
-    error: str | None = None
-
-    def result(self) -> dict[str, Any]:
-        latency = None
-        if self.detected_t_s is not None and self.injected_t_s is not None:
-            latency = round(self.detected_t_s - self.injected_t_s, 3)
-        want = self.rupture_version
-        return {
-            "muscle": self.muscle,
-            "kind": self.kind,
-            "when": self.when,
-            "mode": self.mode,
-            "detected": self.detected_t_s is not None,
-            "latency_s": latency,
-            "verdict": self.verdict,
-            "raised_by": self.raised_by,
-            # every service on one rupture-state version, the verdict's or a later one (a (c)
-            # of a synergist the verdict left slack for a moment)
-            "versions_ok": bool(
-                want is not None
-                and len(set(self.versions.values())) == 1
-                and all(v is not None and v >= want for v in self.versions.values())
-            ),
-            "learned_without_r": self.learned_without_r,
-            "reinit_error_mm": self.reinit_error_mm,
-            "detector_ready_at_cut": self.detector_ready_at_cut,
-            "injected_t_s": self.injected_t_s,
-            "error": self.error,
-        }
+SLACK_WATCH_S = 5.0  # plant time after a repair or a (b) verdict in which slack is looked for
 
 
 class DetectionDriver(ServiceBase[ScenarioSettings]):
@@ -151,10 +92,17 @@ class DetectionDriver(ServiceBase[ScenarioSettings]):
         self.d_trace: dict[int, list[tuple[float, float]]] = {}
         self.f_trace: dict[int, list[tuple[float, float]]] = {}
         self.last_frame: SensorFrame | None = None
+        # after each repair and (b) verdict: how long each intact muscle stayed under the guard's
+        # floor (the slack its settling waits out)
+        self.settle_events: list[dict[str, Any]] = []
+        self._settling: dict[str, Any] | None = None
+        self.f_low_n = 0.0
 
     # --- wiring --------------------------------------------------------------------------------
     def setup(self) -> None:
         self.wait_for_spec()
+        assert self.spec is not None
+        self.f_low_n = LOW_FRAC * self.spec.control.f_bias_n
         r = self.robot
         self.targets = self.publisher(keys.target(r), JointTarget)
         self.subscribe_latched(keys.rupture(r), RuptureState, self.on_rupture)
@@ -179,6 +127,9 @@ class DetectionDriver(ServiceBase[ScenarioSettings]):
                 for old, new in zip(self.state.states, state.states, strict=True):
                     if new != old and new in ("a", "b", "c"):
                         self.intact_verdicts[new] = self.intact_verdicts.get(new, 0) + 1
+            old_states = self.state.states if self.state is not None else state.states
+            if any(n == "b" and o != "b" for o, n in zip(old_states, state.states, strict=True)):
+                self._watch_slack("b_verdict")
             self.state = state
 
     def on_anomaly(self, rep: AnomalyReport) -> None:
@@ -207,6 +158,8 @@ class DetectionDriver(ServiceBase[ScenarioSettings]):
                 self.t0_ns = frame.t_ns
             self.t_s = (frame.t_ns - self.t0_ns) * 1e-9
             self.last_frame = frame
+            if self._settling is not None:
+                self._note_slack(frame)
             cell = self._cell()
             if cell is not None and cell.injected_t_s is not None and self.phase == "cut":
                 # the cut muscle's tension, the guard's signal, beside its d_j for the report
@@ -338,7 +291,31 @@ class DetectionDriver(ServiceBase[ScenarioSettings]):
         self._ask("gateway", "sim_repair", SimRepairRequest(muscle=cell.muscle))
         self._ask("model_store", "restore", RestoreRequest(repaired_muscles=[cell.muscle]), 15.0)
         with self.lock:
+            self._watch_slack("repair")
             self._enter("repaired")
+
+    def _watch_slack(self, after: str) -> None:
+        cell = self._cell()
+        self._settling = {
+            "after": after,
+            "cell": self.k,
+            "muscle": None if cell is None else cell.muscle,
+            "t_s": round(self.t_s, 3),
+            "low_until_s": {},  # muscle number → the last time after it under the floor [s]
+        }
+        self.settle_events.append(self._settling)
+
+    def _note_slack(self, frame: SensorFrame) -> None:
+        ev = self._settling
+        assert ev is not None and self.spec is not None
+        dt = self.t_s - ev["t_s"]
+        if dt > SLACK_WATCH_S:
+            self._settling = None
+            return
+        r = self.state.r if self.state is not None else [1] * len(frame.tension_n)
+        for m, f, rj in zip(self.spec.muscles, frame.tension_n, r, strict=True):
+            if rj and f < self.f_low_n:
+                ev["low_until_s"][str(m.number)] = round(dt, 2)
 
     def _ask(self, service: str, op: str, msg: Any, timeout_s: float = 5.0) -> Reply:
         """One step of the repair; a service busy with a verification (a synergist the cut

@@ -83,6 +83,20 @@ def _markdown(doc: dict[str, Any]) -> list[str]:
           str(r["alarms"]), str(r["cleared_c"]), str(r["false_verdicts"])]
          for r in doc["false_alarm_runs"]],
     )  # fmt: skip
+    events = doc.get("settle_events", [])
+    if events:
+        lines += [
+            "",
+            "Intact muscles under the guard's floor within 5 s after a repair or a (b) "
+            "verdict (the guard settles for 2 s; muscle: last time under it [s]):",
+            "",
+        ]
+        lines += md_table(
+            ["after", "cell", "muscle", "under the floor until"],
+            [[e["after"], str(e["cell"] + 1), f"#{e['muscle']}",
+              ", ".join(f"#{m}: {t:.2f}" for m, t in e["low_until_s"].items()) or "none"]
+             for e in events],
+        )  # fmt: skip
     if doc["cells"]:
         lines += ["", "![the cut muscle's d_j and tension around every cut](cuts.png)"]
     return lines

@@ -14,8 +14,9 @@ from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
 
+from experiments.detection.cells import EXTRA_WHENS, WHENS, Cell
 from experiments.detection.conditions import cpu_hog, emulated_robot
-from experiments.detection.driver import EXTRA_WHENS, WHENS, Cell, DetectionDriver
+from experiments.detection.driver import DetectionDriver
 from experiments.detection.report import summary_text, write_report
 from experiments.harness.driver import SERVICES, ScenarioSettings
 from robot.guard import ALARM_FRAMES, LOW_FRAC
@@ -229,6 +230,7 @@ def _document(
                 "alarm_events": intact,
             }
         ],
+        "settle_events": driver.settle_events,
         "repair_busy_retries": driver.busy_retries,
         "wall_s": round(wall_s, 1),
         "plant_s": round(driver.t_s, 1),

@@ -68,3 +68,18 @@ def test_a_cut_time_after_a_repair_needs_a_cell_before_it():
         plan_cells("elbow1", True, "lockstep", ("settling",))
     with pytest.raises(ValueError, match="unknown cut times"):
         plan_cells("elbow1", True, "lockstep", ("later",))
+
+
+def test_the_report_tables_the_false_alarm_runs_and_the_slack_after_repairs():
+    from experiments.detection.report import _markdown
+
+    run = {"robot": "arm5", "minutes": 10.0, "mode": "realtime", "hidden_effects": False,
+           "cpu_hog": True, "alarms": 2, "cleared_c": 2, "false_verdicts": 0}  # fmt: skip
+    ev = {"after": "repair", "cell": 0, "muscle": 8, "t_s": 9.0, "low_until_s": {"7": 1.25}}
+    doc = {"robot": "arm5", "quick": False, "plant_s": 600.0, "wall_s": 610.0, "cells": [],
+           "guard": {"low_frac_of_f_bias": 0.2, "alarm_frames": 10}, "false_alarm_runs": [run],
+           "settle_events": [ev]}  # fmt: skip
+    text = "\n".join(_markdown(doc))
+    assert "| arm5 | 10.0 | realtime | no | yes | 2 | 2 | 0 |" in text
+    assert "| repair | 1 | #8 | #7: 1.25 |" in text
+    assert "cuts.png" not in text, "no figure without cells"
