@@ -33,5 +33,9 @@ def test_every_cut_is_caught_at_any_moment_and_nothing_intact_alarms(tmp_path):
     assert fa["alarms"] == 0 and fa["false_verdicts"] == 0
     saved = json.loads((tmp_path / "detection.json").read_text())
     assert saved["cells"] == cells
-    assert (tmp_path / "report.md").read_text().count("| #2 |") == 6
+    report = (tmp_path / "report.md").read_text().splitlines()
+    assert sum(line.startswith("| #2 |") for line in report) == 6
+    # every repair (6) and (b) verdict (3) is followed by a look for slack muscles
+    assert [e["after"] for e in doc["settle_events"]].count("repair") == 6
+    assert [e["after"] for e in doc["settle_events"]].count("b_verdict") == 3
     assert (tmp_path / "cuts.png").stat().st_size > 10_000
