@@ -155,6 +155,7 @@ class Arbiter:
     applied_by: Counter[str] = field(default_factory=Counter)  # applied commands per source
     last_applied_mm: np.ndarray | None = None
     last_applied_t_s: float | None = None
+    period_base_mm: np.ndarray | None = None  # the applied lengths as the current period began
     # per source, the latest frame seq a command of it was applied for (replays are refused)
     answered: dict[str, int] = field(default_factory=dict)
     holders_lost: int = 0  # authority handed back because its holder left the bus
@@ -181,10 +182,13 @@ class Arbiter:
             self.refusals[refusal.value] += 1
             return Decision(None, refusal)
         assert arr is not None
-        dt = self.period_s
-        if self.last_applied_t_s is not None:
-            dt = max(self.period_s, t_s - self.last_applied_t_s)
-        safe, clipped = self.limits.limit(arr, l_cur_mm, self.last_applied_mm, dt)
+        if self.last_applied_t_s is None or t_s > self.last_applied_t_s:
+            # a new period: what the plant holds now is the base of this period's step
+            self.period_base_mm = self.last_applied_mm
+        # one period's step whatever the gap since the last command: the plant makes the whole
+        # change within the coming period (a gap of five periods must not allow five steps at
+        # once), and a second command within a period starts from the same base as the first
+        safe, clipped = self.limits.limit(arr, l_cur_mm, self.period_base_mm, self.period_s)
         for c in clipped:
             self.clips[c.value] += 1
         self.applied += 1

@@ -78,14 +78,19 @@ def test_range_rate_and_tension_limits(arb, elbow1):
     assert np.all(d.l_ref_mm >= lo)
 
 
-def test_rate_limit_scales_with_elapsed_time(arb, elbow1):
+def test_rate_limit_is_one_period_whatever_the_gap(arb, elbow1):
+    # the plant makes a command's whole change within its next period: a gap since the last
+    # command must not allow a bigger step, nor a second command in the same period a second one
     c = elbow1.control
+    step = c.length_rate_max_mm_per_s * c.period_s
     l = _mid(elbow1)
     arb.submit("controller", l, l, 0.0)
     d = arb.submit("controller", l + 1000.0, l, 0.05)
-    np.testing.assert_allclose(
-        d.l_ref_mm, np.minimum(l + c.length_rate_max_mm_per_s * 0.05, c.length_range_mm[1])
-    )
+    np.testing.assert_allclose(d.l_ref_mm, l + step)
+    d = arb.submit("controller", l + 1000.0, l, 0.05)
+    np.testing.assert_allclose(d.l_ref_mm, l + step)
+    d = arb.submit("controller", l + 1000.0, l, 0.06)
+    np.testing.assert_allclose(d.l_ref_mm, l + 2 * step)
 
 
 def test_watchdog_holds_when_commands_stop_and_says_so(arb, elbow1, caplog):
