@@ -4,7 +4,9 @@ Like the demo's driver it is ``scenario`` on the bus and moves on with the senso
 lock-step run goes as fast as the services answer. Each target is published ``lead_s`` ahead with
 the plant time it takes effect from; the twin's controls (the payload on and off, the cut) go to
 the sim gateway from a thread, answered between two frames. Every frame of a box window is judged
-(``experiments.box.task``); the first that drops the box takes the payload off the hand at once.
+(``experiments.box.task``) against the hand's offset from its plan at the window's first frame
+(both hands grasp the box where they are, level), and the first that drops the box is its drop
+time; the load stays on the hand to the put-down, so the whole task is measured.
 
 Beside the verdict it keeps what explains one: the cut muscle's measured and predicted length and
 tension (the latest model's h_dec(h_enc,i(θ, f)) and h_dec(h_enc,iii(θ, l)), once a second), the
@@ -22,7 +24,16 @@ import numpy as np
 
 from bus import RequestError, ServiceBase
 from bus.model_codec import decode_model
-from experiments.box.task import CUT_MUSCLE, PAYLOAD_KG, Event, Hand, Schedule, Window, dropped
+from experiments.box.task import (
+    CUT_MUSCLE,
+    PAYLOAD_KG,
+    Event,
+    Hand,
+    Schedule,
+    Window,
+    box_errors,
+    dropped,
+)
 from experiments.harness.driver import ScenarioSettings
 from rmae.infer import predict
 from rmae.model import RmaeModel
@@ -39,7 +50,7 @@ from schemas.messages import (
 )
 
 log = logging.getLogger("experiments.box")
-PAYLOAD = {"mass_kg": PAYLOAD_KG, "body": 0}
+PAYLOAD: dict[str, float | int | bool | str] = {"mass_kg": PAYLOAD_KG, "body": 0}
 
 
 @dataclass
@@ -50,6 +61,9 @@ class Judged:
     max_tilt_deg: float = 0.0
     max_horizontal_m: float = 0.0
     t_drop_s: float | None = None
+    # the hand's offset from its plan at the window's first frame: both hands grasp the box
+    # where they are, level; from then on the ideal right hand moves as planned
+    offset_m: np.ndarray | None = None
     trace: list[tuple[float, float, float]] = field(default_factory=list)  # t, tilt, horiz
     waypoint_errors: list[dict[str, Any]] = field(default_factory=list)
 
@@ -92,7 +106,6 @@ class BoxDriver(ServiceBase[ScenarioSettings]):
         self.joint_errors: list[tuple[float, float]] = []  # (t, ‖θ_ref − θ‖) at each target's end
         self.cut_muscle: list[dict[str, Any]] = []  # #9 measured and predicted, once a second
         self.alarmed: set[int] = set()
-        self.payload_on = False
 
     # --- wiring --------------------------------------------------------------------------------
     def setup(self) -> None:
@@ -195,7 +208,9 @@ class BoxDriver(ServiceBase[ScenarioSettings]):
                 for (t0, _, b), label in zip(w.moves, w.labels, strict=True):
                     if t0 == tg[k].t_s:
                         assert self.hand is not None
-                        tilt, horiz = self.hand.errors(theta, b)
+                        off = np.zeros(3) if j.offset_m is None else j.offset_m
+                        here = self.hand.position(theta) - off
+                        tilt, horiz = box_errors(here, self.hand.position(b))
                         j.waypoint_errors.append(
                             {
                                 "waypoint": label,
@@ -207,16 +222,18 @@ class BoxDriver(ServiceBase[ScenarioSettings]):
 
     def _judge(self, j: Judged, t: float, theta: np.ndarray) -> None:
         assert self.hand is not None
-        tilt, horiz = self.hand.errors(theta, j.window.theta_plan(t))
+        here, plan = self.hand.position(theta), self.hand.position(j.window.theta_plan(t))
+        if j.offset_m is None:
+            j.offset_m = here - plan
+        tilt, horiz = box_errors(here - j.offset_m, plan)
         j.max_tilt_deg = max(j.max_tilt_deg, abs(tilt))
         j.max_horizontal_m = max(j.max_horizontal_m, horiz)
         if not j.trace or t - j.trace[-1][0] >= 0.02:
             j.trace.append((round(t, 3), round(tilt, 3), round(horiz, 4)))
         if j.t_drop_s is None and dropped(tilt, horiz):
             j.t_drop_s = t
+            # the load stays on the hand to the put-down, so that the whole task is measured
             self._event("box_dropped", task=j.window.name, tilt_deg=tilt, horizontal_m=horiz)
-            if self.payload_on:  # the box falls: the hand holds nothing from now on
-                self._fire(Event(t, "payload_off", j.window.name))
 
     def _cut_muscle(self, t: float, frame: SensorFrame) -> None:
         """The cut muscle's reading and what the latest model predicts of it."""
@@ -235,15 +252,13 @@ class BoxDriver(ServiceBase[ScenarioSettings]):
 
     # --- the twin's controls -------------------------------------------------------------------
     def _fire(self, ev: Event) -> None:
-        if ev.kind == "payload_off" and not self.payload_on:
-            return  # already dropped
-        self.payload_on = ev.kind == "payload_on" or (self.payload_on and ev.kind == "cut")
         if ev.kind == "cut":
             req: Any = SimRuptureRequest(muscle=CUT_MUSCLE, kind="a")
             op = "sim_rupture"
         else:
             on = ev.kind == "payload_on"
-            req = SimEffectRequest(name="payload_mass", params=PAYLOAD if on else {}, enable=on)
+            params = dict(PAYLOAD) if on else {}
+            req = SimEffectRequest(name="payload_mass", params=params, enable=on)
             op = "sim_effect"
         self._event(ev.kind, task=ev.name)
         threading.Thread(target=self._ask, args=(op, req, ev.kind), daemon=True).start()

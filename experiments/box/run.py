@@ -23,6 +23,7 @@ from schemas.messages import Status
 from schemas.robots import load_robot
 
 ROBOT = "arm5"
+ARM = {True: "on", False: "off"}
 N_THRE = 2  # the paper's N_online_thre in the box experiment
 
 
@@ -37,9 +38,11 @@ def phase_lengths(quick: bool) -> dict[str, float]:
 
 def system_env(quick: bool) -> dict[str, str]:
     env = {"RMAE_LEARNER_ONLINE_N_THRE": str(N_THRE)}
-    if quick:  # a smaller initial training and anomaly model, as the detection matrix's quick
-        env |= {"RMAE_LEARNER_INIT_EPOCHS": "30", "RMAE_DETECTOR_MIN_SAMPLES": "20",
-                "RMAE_DETECTOR_N_DATA": "20"}  # fmt: skip
+    # the initial training's epochs: 50 (half the service's default) keeps a run in minutes on
+    # this machine; quick: 30 and a smaller anomaly model, as the detection matrix's quick
+    env["RMAE_LEARNER_INIT_EPOCHS"] = "30" if quick else "50"
+    if quick:
+        env |= {"RMAE_DETECTOR_MIN_SAMPLES": "20", "RMAE_DETECTOR_N_DATA": "20"}
     return env
 
 
@@ -74,7 +77,7 @@ def run_once(
             with BoxDriver(settings, schedule) as driver:
                 _wait_model(driver, 600.0)
                 ready_s = time.monotonic() - t_wall
-                echo(f"  seed {seed} verify {'on' if verify else 'off'}: ready in {ready_s:.0f} s")
+                echo(f"  seed {seed} verify {ARM[verify]}: ready in {ready_s:.0f} s")
                 driver.start()
                 limit = time.monotonic() + 120.0 + 6.0 * schedule.t_end_s
                 while not driver.done.wait(0.5):
@@ -148,23 +151,29 @@ def run_box(
     quick: bool = False,
     echo: Any = print,
     render: bool = True,
+    work: Path | None = None,
 ) -> dict[str, Any]:
-    """Every seed with each ``verify`` arm; writes DIR's outputs and returns box.json."""
+    """Every seed with each ``verify`` arm; writes DIR's outputs and returns box.json. Each run's
+    state folder and service log go to ``work`` (default: a new temporary folder)."""
+    import tempfile
+
     from experiments.box.report import build_doc, write_outputs
 
+    work = work or Path(tempfile.mkdtemp(prefix="rmae-box-"))
+    echo(f"box task: {seeds} seed(s) × verify {[ARM[v] for v in verify]}; run folders in {work}")
     t0 = time.monotonic()
     runs = []
     for seed in range(seeds):
         for v in verify:
-            runs.append(run_once(out / "runs" / f"seed{seed}_{'on' if v else 'off'}", seed, v,
-                                 quick, echo))  # fmt: skip
+            runs.append(run_once(work / f"seed{seed}_{ARM[v]}", seed, v, quick, echo))
             r = runs[-1]
             echo(
-                f"  seed {seed} verify {'on' if v else 'off'}: intact "
+                f"  seed {seed} verify {ARM[v]}: intact "
                 f"{'ok' if r['intact']['success'] else 'DROPPED'}, after the cut "
                 f"{'ok' if r['success'] else 'DROPPED'} (tilt {r['max_tilt_deg']:.1f}°, "
                 f"horizontal {r['max_horizontal_cm']:.1f} cm) in {r['wall_s']:.0f} s"
             )
-    doc = build_doc(runs, quick, time.monotonic() - t0, phase_lengths(quick))
-    write_outputs(out, doc, runs, render=render)
+            # every run's outputs at once: a long experiment stopped early keeps what it ran
+            doc = build_doc(runs, quick, time.monotonic() - t0, phase_lengths(quick))
+            write_outputs(out, doc, runs, render=render and len(runs) == seeds * len(verify))
     return doc

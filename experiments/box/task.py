@@ -8,8 +8,10 @@ follows the waypoints in joint space through the controller, each target carryin
 torque of the arm with the box (the geometric model of the loaded arm), as a planned load.
 
 The planned hand moves as the controller moves its commands: linearly from one waypoint to the
-next over ``MOVE_S``, then still. The box tilts by atan(Δh / w), Δh the left hand's height error
-against that plan; it is dropped when the tilt passes ``DROP_TILT_DEG`` or the hand's horizontal
+next over ``MOVE_S``, then still. Both hands grasp the box where they are once the left one has
+settled under the load, the box level; from then on the right hand moves exactly as planned. The
+box tilts by atan(Δh / w), Δh the left hand's height error against its plan (less the offset it
+had at the grasp); it is dropped when the tilt passes ``DROP_TILT_DEG`` or the hand's horizontal
 error passes ``DROP_HORIZONTAL_M`` at any frame of the held window.
 """
 
@@ -103,8 +105,14 @@ class Hand:
 
     def errors(self, theta_rad: np.ndarray, theta_plan: np.ndarray) -> tuple[float, float]:
         """(tilt [deg], horizontal error [m]) of the box for the hand at ``theta_rad``."""
-        d = self.position(theta_rad) - self.position(theta_plan)
-        return tilt_deg(float(d[2])), float(math.hypot(d[0], d[1]))
+        return box_errors(self.position(theta_rad), self.position(theta_plan))
+
+
+def box_errors(hand_m: np.ndarray, plan_m: np.ndarray) -> tuple[float, float]:
+    """(tilt [deg], horizontal error [m]) for the left hand at ``hand_m``, planned at ``plan_m``
+    (the right hand is at its plan: the tilt is the left hand's height error over the width)."""
+    d = np.asarray(hand_m, dtype=float) - np.asarray(plan_m, dtype=float)
+    return tilt_deg(float(d[2])), float(math.hypot(d[0], d[1]))
 
 
 def tilt_deg(dh_m: float, width_m: float = BOX_WIDTH_M) -> float:
@@ -196,6 +204,7 @@ def build_schedule(
         win.t_to_s = t
         windows.append(win)
         events.append(Event(t, "payload_off", name))
+        targets.append(Target(t, tuple(float(x) for x in prev)))  # put down: the bare arm's load
         return t
 
     phases.append(("learn", 0.0))
