@@ -1,0 +1,107 @@
+"""chaos.json, report.md and the kill timelines (kills.png) of a chaos run."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from experiments.reporting import md_table, save_figure, subplots, write_json
+
+
+def write_outputs(out: Path, doc: dict[str, Any]) -> None:
+    write_json(out / "chaos.json", doc, indent=1)
+    kills = doc.get("kills") or []
+    if kills:
+        _plot(out / "kills.png", kills)
+    (out / "report.md").write_text("\n".join(markdown(doc)) + "\n")
+
+
+def _plot(path: Path, kills: list[dict[str, Any]]) -> None:
+    fig, axes = subplots(len(kills), 1, figsize=(8, 1.6 * len(kills)), squeeze=False)
+    for k, (res, ax) in enumerate(zip(kills, axes[:, 0], strict=True)):
+        tl = res.get("timeline") or {}
+        ax.plot(tl.get("t_s", []), tl.get("frames_per_s", []), lw=0.8, label="frames/s")
+        for e in tl.get("events", []):
+            ax.axvline(e["t_s"], color="grey", lw=0.6)
+            ax.text(e["t_s"], ax.get_ylim()[1], e["event"], rotation=90, fontsize=6, va="top")
+        back = res["back_to_nominal_s"]
+        ax.set_title(f"SIGKILL {res['target']} @ {res['moment']}: back to nominal in "
+                     f"{'-' if back is None else f'{back:.2f} s'}", fontsize=8)  # fmt: skip
+        ax.set_ylabel("frames/s", fontsize=7)
+        if k == len(kills) - 1:
+            ax.set_xlabel("wall time since the kill [s]")
+    save_figure(fig, path)
+
+
+def _yes(x: Any) -> str:
+    return "-" if x is None else ("yes" if x else "no")
+
+
+def markdown(doc: dict[str, Any]) -> list[str]:
+    lines = [f"# Chaos: {doc['robot']}{' (quick)' if doc['quick'] else ''}", "",
+             f"Wall time {doc.get('wall_s')} s.", "", "## Kills", ""]  # fmt: skip
+    rows = []
+    for r in doc.get("kills") or []:
+        lost = r.get("lost") or {}
+        rows.append([
+            r["target"], r["moment"],
+            "-" if r["back_to_nominal_s"] is None else f"{r['back_to_nominal_s']:.2f}",
+            f"{r['target_s']:g}", _yes(r["state_recovered"]), _yes(r["authority_back"]),
+            "-" if r["stale_actuations"] is None else str(r["stale_actuations"]),
+            ", ".join(f"{k} {v}" for k, v in lost.items()) or "-", r["error"] or "",
+        ])  # fmt: skip
+    lines += md_table(["killed", "moment", "back [s]", "target [s]", "state recovered",
+                       "authority back", "stale actuations", "lost", "error"], rows)  # fmt: skip
+    lines += ["", "![frames per second around each kill, with its events](kills.png)", ""]
+    sc, fd = doc["store_crashes"], doc["full_disk"]
+    lines += ["## Model-store", "",
+              f"Killed mid-write {sc['trials']} times at random moments: last good state intact "
+              f"{sc['intact']} of {sc['trials']}; torn leftovers detected and set aside in "
+              f"{sc['torn_detected']}; a torn file loaded {sc['torn_loaded']} times.",
+              ""]  # fmt: skip
+    if fd.get("available"):
+        lines += [f"Full disk: {fd['models_before_full']} models stored before it filled; the "
+                  f"error: `{fd['error']}`; after a restart the latest is v{fd['latest_after']}, "
+                  f"{fd['snapshots_load']} of {fd['snapshots_stored']} snapshots load; lost "
+                  f"{fd['lost']}.", ""]  # fmt: skip
+    else:
+        lines += [f"Full disk: not run ({fd.get('why')}).", ""]
+    it = doc.get("intruder") or {}
+    lines += ["## Intruder", "",
+              f"Without credentials: {it.get('unauthenticated_connect')}. Puts the router must "
+              f"deny: {it.get('denied_puts')}; actuations from them {it.get('actuations')}; "
+              f"services that took the denied rupture state: {it.get('rupture_state_taken')}.",
+              ""]  # fmt: skip
+    lines += _fuzz_lines(doc.get("fuzz") or {})
+    h = doc.get("hostile") or {}
+    lines += ["## Hostile commands", "",
+              f"{h.get('commands')} commands from the controller identity over {h.get('steps')} "
+              f"checked steps: limit violations {h.get('limit_violations')}; gateway clips "
+              f"{h.get('clips')}; worst seen {h.get('worst')} against {h.get('limits')}.",
+              ""]  # fmt: skip
+    ld = doc.get("load")
+    lines += ["## Load", ""]
+    if ld:
+        lines += [f"{ld['minutes']:g} min real time beside {ld['hog_processes']} busy "
+                  f"processes: {ld['frames']} frames, deadline misses {ld['deadline_misses']}, "
+                  f"sensor→command p50 {ld['p50_ms']} ms, p99 {ld['p99_ms']} ms, max "
+                  f"{ld['max_ms']} ms; unsafe actuations {ld['unsafe_actuations']}; false "
+                  f"verdicts {ld['false_verdicts']}.", ""]  # fmt: skip
+    else:
+        lines += ["Not run (quick).", ""]
+    return lines
+
+
+def _fuzz_lines(fz: dict[str, Any]) -> list[str]:
+    keys = fz.get("keys") or {}
+    rows = []
+    for name, r in keys.items():
+        rejects = sum(r["rejects_by_reason"].values())
+        top = sorted(r["rejects_by_reason"].items(), key=lambda kv: -kv[1])[:3]
+        rows.append([name, r["identity"], str(r["payloads"]), str(r["crashes"]),
+                     str(r["actuations"]), str(rejects),
+                     "; ".join(f"{k} {v}" for k, v in top)])  # fmt: skip
+    lines = ["## Fuzz", "", f"Nominal afterwards: {_yes(fz.get('nominal_after'))}.", ""]
+    lines += md_table(["key", "allowed identity", "payloads (each identity)", "crashes",
+                       "actuations", "rejects counted", "top reasons"], rows)  # fmt: skip
+    return [*lines, ""]

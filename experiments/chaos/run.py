@@ -1,0 +1,136 @@
+"""``rmae chaos``: the whole experiment, chaos.json and report.md.
+
+The model-store's crash trials and full disk run first (no system needed). Then the launcher
+starts every service and the sim gateway on the secured bus, lock-step, in a state folder
+under DIR, with the probe moving the arm; the kills, the intruder, the fuzz and the hostile
+commands run in turn on that system. The load run starts the system again in real time beside
+a CPU hog on every core (``--load-min``; 10 min in the full run, none in ``--quick``).
+"""
+
+from __future__ import annotations
+
+import shutil
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from experiments.chaos import store_crash, system
+from experiments.chaos.kills import MOMENTS, QUICK_MOMENTS, TARGETS, KillRunner
+from experiments.chaos.probe import ChaosProbe
+from experiments.chaos.report import write_outputs
+from experiments.harness.driver import SERVICES, ScenarioSettings
+from schemas.robots import load_robot
+
+QUICK_ENV = {"RMAE_LEARNER_INIT_EPOCHS": "30", "RMAE_DETECTOR_MIN_SAMPLES": "20",
+             "RMAE_DETECTOR_N_DATA": "20"}  # fmt: skip
+
+
+class ChaosFailedError(RuntimeError):
+    """The system did not come up, or a part could not run."""
+
+
+def plan_kills(quick: bool, targets: tuple[str, ...] | None = None) -> list[tuple[str, str]]:
+    """Every target × every moment (quick: one kill per process, at its most telling moment)."""
+    chosen = targets or TARGETS
+    unknown = sorted(set(chosen) - set(TARGETS))
+    if unknown:
+        raise ValueError(f"unknown kill targets {unknown}; known: {list(TARGETS)}")
+    if quick:
+        return [(t, QUICK_MOMENTS[t]) for t in chosen]
+    return [(t, m) for t in chosen for m in MOMENTS]
+
+
+def run_chaos(
+    robot: str,
+    out: Path,
+    quick: bool = False,
+    seed: int = 0,
+    load_min: float | None = None,
+    fuzz_n: int | None = None,
+    store_trials: int | None = None,
+    targets: tuple[str, ...] | None = None,
+    echo: Any = print,
+) -> dict[str, Any]:
+    load_robot(robot)  # a clear error for an unknown robot before anything starts
+    kills = plan_kills(quick, targets)
+    n_fuzz = fuzz_n if fuzz_n is not None else (1_000 if quick else 100_000)
+    n_store = store_trials if store_trials is not None else (5 if quick else 200)
+    minutes = load_min if load_min is not None else (0.0 if quick else 10.0)
+    out.mkdir(parents=True, exist_ok=True)
+    t_wall = time.monotonic()
+    doc: dict[str, Any] = {"robot": robot, "quick": quick, "seed": seed}
+    echo(f"model-store: {n_store} crashes mid-write, then a full disk")
+    doc["store_crashes"] = store_crash.crash_trials(n_store, seed)
+    doc["full_disk"] = store_crash.full_disk()
+    env = dict(QUICK_ENV) if quick else {}
+    with _system(robot, out / "lockstep", True, env, seed) as (up, probe):
+        echo(f"system nominal after {time.monotonic() - t_wall:.0f} s; {len(kills)} kills")
+        with up.session("operator") as operator:
+            runner = KillRunner(up, probe, operator, echo)
+            doc["kills"] = []
+            for target, moment in kills:
+                res = runner.run(target, moment)
+                doc["kills"].append(res)
+                echo(f"  kill {target} @ {moment}: back in {res['back_to_nominal_s']} s"
+                     f"{'' if res['error'] is None else ' (' + res['error'] + ')'}")  # fmt: skip
+        echo("intruder")
+        doc["intruder"] = system.intruder(up, probe)
+        _settle(runner)
+        echo(f"fuzz: {n_fuzz} payloads per key, allowed and unauthorised")
+        doc["fuzz"] = system.run_fuzz(up, probe, n_fuzz, seed)
+        doc["fuzz"]["nominal_after"] = _settle(runner)
+        echo("hostile commands")
+        doc["hostile"] = system.hostile(up, probe, 12.0 if quick else 60.0)
+        doc["hostile"]["nominal_after"] = _settle(runner)
+        doc["services_log"] = str(out / "lockstep" / "services.log")
+    if minutes > 0:
+        doc["load"] = _load(robot, out / "realtime", minutes, seed, echo)
+    else:
+        doc["load"] = None
+    doc["wall_s"] = round(time.monotonic() - t_wall, 1)
+    write_outputs(out, doc)
+    echo(f"wrote {out / 'chaos.json'} and {out / 'report.md'} in {doc['wall_s']:.0f} s")
+    return doc
+
+
+def _settle(runner: KillRunner) -> bool:
+    return runner.wait_nominal(None, time.monotonic(), 60.0) is not None
+
+
+def _load(robot: str, out: Path, minutes: float, seed: int, echo: Any) -> dict[str, Any]:
+    from experiments.detection.conditions import cpu_hog
+
+    with _system(robot, out, False, {}, seed) as (_up, probe):
+        echo(f"load: {minutes:g} min in real time beside a CPU hog on every core")
+        with cpu_hog() as pids:
+            res = system.load_run(probe, minutes)
+            res["hog_processes"] = len(pids)
+    return res
+
+
+@contextmanager
+def _system(robot: str, out: Path, lockstep: bool, env: dict[str, str],
+            seed: int) -> Iterator[tuple[Any, ChaosProbe]]:  # fmt: skip
+    from launcher.core import Launcher
+
+    out.mkdir(parents=True, exist_ok=True)
+    state = out / "state"
+    if state.exists():
+        shutil.rmtree(state)
+    with (out / "services.log").open("w") as log_file:
+        up = Launcher(profile="sim", lockstep=lockstep, robot=robot, env=env, state_dir=state,
+                      log=log_file, color=False, secure=True,
+                      credentials_dir=state / "credentials")  # fmt: skip
+        with up:
+            if up.wait_alive(list(SERVICES), robot=robot, timeout_s=90.0):
+                raise ChaosFailedError("services not alive after 90 s")
+            settings = ScenarioSettings(robot=robot, **up.client_settings("scenario"))
+            with ChaosProbe(settings, seed=seed) as probe:
+                end = time.monotonic() + 300.0
+                while probe.model_version() is None:
+                    if time.monotonic() > end:
+                        raise ChaosFailedError("no model within 300 s")
+                    time.sleep(0.2)
+                yield up, probe

@@ -1,0 +1,291 @@
+"""The chaos experiment's parts that need the running system: intruder, fuzz, hostile, load.
+
+Each takes the launcher (every service, the sim gateway, the secured bus) and the probe, and
+returns its part of chaos.json.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from typing import Any
+
+import numpy as np
+import zenoh
+
+from bus.zconfig import build_config
+from experiments.chaos import fuzz
+from experiments.chaos.hostile import run_hostile
+from experiments.chaos.probe import ChaosProbe
+from schemas import keys
+from schemas._base import BusMessage
+from schemas.codec import encode, encoding_for
+from schemas.messages import (
+    AnomalyReport,
+    AuthorityRequest,
+    DetectorState,
+    DetectorStateRequest,
+    JointTarget,
+    KeptRuptureRequest,
+    LatchedSpec,
+    LatestModelRequest,
+    LengthCommand,
+    MaintenanceRequest,
+    RestoreRequest,
+    RuptureState,
+    SetOffsetRequest,
+    SimEffectRequest,
+    SimRepairRequest,
+    SimRuptureRequest,
+    SnapshotListRequest,
+    SnapshotRequest,
+    Status,
+    VerifyRequest,
+)
+
+
+def _applied(probe: ChaosProbe) -> dict[str, int]:
+    gw = probe.status_of("gateway", 2.0)
+    return {} if gw is None else dict(gw.detail.get("applied_by") or {})
+
+
+def _delta(a: dict[str, int], b: dict[str, int]) -> dict[str, int]:
+    return {k: v - a.get(k, 0) for k, v in b.items() if v != a.get(k, 0)}
+
+
+# --- intruder --------------------------------------------------------------------------------
+def intruder(up: Any, probe: ChaosProbe, n: int = 200) -> dict[str, Any]:
+    """No credentials: no connection. The read-only identity's commands and the controller's
+    rupture state are dropped by the router (the controller stopped meanwhile)."""
+    robot = probe.robot
+    try:
+        s = zenoh.open(build_config(connect=[up.endpoint], overrides={"connect/timeout_ms": 1500}))
+        s.close()  # type: ignore[no-untyped-call]
+        unauth = "connected"
+    except zenoh.ZError:
+        unauth = "refused"
+    frame = probe.last_frame()
+    assert frame is not None
+    up.kill("controller")
+    try:
+        time.sleep(0.5)
+        before = _applied(probe)
+        rupture_v = probe.status_of("verifier").rupture_version  # type: ignore[union-attr]
+        denied = 0
+        with up.session() as ro, up.session("controller") as ctl:
+            for i in range(n):
+                f = probe.last_frame() or frame
+                cmd = LengthCommand(seq=i + 1, answers_seq=f.seq, t_ns=f.t_ns,
+                                    l_ref_mm=list(f.length_mm), source="controller")  # fmt: skip
+                ro.put(keys.command(robot), encode(cmd),
+                       encoding=zenoh.Encoding(encoding_for(LengthCommand)))  # fmt: skip
+                denied += 1
+                time.sleep(0.005)
+            m = len(frame.length_mm)
+            fake = RuptureState.model_validate({
+                "version": (rupture_v or 0) + 7, "t_ns": frame.t_ns, "r": [1] * (m - 1) + [0],
+                "states": ["intact"] * (m - 1) + ["a"], "offsets_mm": [0.0] * m,
+            })  # fmt: skip
+            for _ in range(10):
+                ctl.put(keys.rupture(robot), encode(fake),
+                        encoding=zenoh.Encoding(encoding_for(RuptureState)))  # fmt: skip
+                denied += 1
+            time.sleep(1.0)
+        after = _applied(probe)
+        versions = {n: s.rupture_version for n, s in probe.statuses().items() if s is not None}
+    finally:
+        up.restart("controller")
+    return {
+        "unauthenticated_connect": unauth,
+        "denied_puts": denied,
+        "actuations": sum(_delta(before, after).values()),
+        "rupture_state_taken": sum(1 for v in versions.values() if v != rupture_v),
+    }
+
+
+# --- fuzz ------------------------------------------------------------------------------------
+def _templates(probe: ChaosProbe) -> dict[str, BusMessage]:
+    spec = probe.spec
+    assert spec is not None
+    f = probe.last_frame()
+    assert f is not None and probe.model is not None
+    D, M = spec.D, spec.M
+    old = f.model_copy(update={"seq": max(0, f.seq - 5000), "t_ns": max(1, f.t_ns - 10**10)})
+    state = probe.rupture or RuptureState(version=0, t_ns=1, r=[1] * M, states=["intact"] * M,
+                                          offsets_mm=[0.0] * M)  # fmt: skip
+    return {
+        "sensors": old,
+        "target": JointTarget(seq=1, t_ns=1, theta_ref_rad=[0.1] * D),
+        "command": LengthCommand(
+            seq=1, answers_seq=0, t_ns=1, l_ref_mm=[0.0] * M, source="controller"
+        ),  # fmt: skip
+        "anomaly": AnomalyReport(answers_seq=0, t_ns=1, d=[1.0] * M, flagged=[], threshold=30.0),
+        "rupture": state.model_copy(update={"version": 0}),
+        "model": probe.model.model_copy(update={"version": 1}),
+        "detector": DetectorState(
+            t_ns=1, model_version=1, tension_n=[[15.0] * M], length_mm=[[0.0] * M]
+        ),  # fmt: skip
+        "spec": LatchedSpec(spec=spec),
+        "gateway/authority": AuthorityRequest(source="verifier", take=True),
+        "gateway/set_offset": SetOffsetRequest(muscle=1, l_mm=0.0),
+        "gateway/sim_rupture": SimRuptureRequest(muscle=1, kind="a"),
+        "gateway/sim_repair": SimRepairRequest(muscle=1),
+        "gateway/sim_effect": SimEffectRequest(name="friction"),
+        "model_store/latest": LatestModelRequest(),
+        "model_store/rupture": KeptRuptureRequest(),
+        "model_store/detector_state": DetectorStateRequest(),
+        "model_store/list": SnapshotListRequest(),
+        "model_store/restore": RestoreRequest(),
+        "model_store/snapshot": SnapshotRequest(),
+        "learner/load_model": probe.model.model_copy(update={"version": 1}),
+        "verifier/verify": VerifyRequest(muscles=[1]),
+        "verifier/maintenance": MaintenanceRequest(hold=True, reason="fuzz"),
+        "verifier/repaired": RestoreRequest(repaired_muscles=[1]),
+    }
+
+
+def _rejects(statuses: dict[str, Status | None]) -> dict[str, Counter[str]]:
+    return {n: Counter(s.rejects) for n, s in statuses.items() if s is not None}
+
+
+def run_fuzz(up: Any, probe: ChaosProbe, n: int, seed: int = 0) -> dict[str, Any]:
+    """``n`` payloads per key from its allowed identity and ``n`` from the read-only one."""
+    import random
+
+    spec = probe.spec
+    assert spec is not None
+    rng = random.Random(seed)
+    templates = _templates(probe)
+    out: dict[str, Any] = {}
+    names = [*fuzz.TOPIC_KEYS, *fuzz.REQUEST_KEYS]
+    before_st = probe.settled_statuses()
+    with up.session() as ro:
+        for name in names:
+            topic = name in fuzz.TOPIC_KEYS
+            cls, identity = fuzz.TOPIC_KEYS[name] if topic else fuzz.REQUEST_KEYS[name]
+            key = keys.topic(probe.robot, name) if topic else fuzz.request_key(probe.robot, name)
+            gen = fuzz.Payloads(cls, templates.get(name), spec, rng, key)
+            items = [gen.make(i) for i in range(n)]
+            stopped = name == "command"
+            if stopped:
+                up.kill("controller")
+                time.sleep(0.3)
+                before_st = probe.settled_statuses()
+            restarts0 = {k: r.restarts for k, r in up.states().items()}
+            before_app = _applied(probe)
+            with up.session(identity) as allowed:
+                for session in (allowed, ro):
+                    if topic:
+                        fuzz.send_topic(session, key, items)
+                    else:
+                        fuzz.send_requests(session, key, items)
+            after_st = probe.settled_statuses()
+            after_app = _applied(probe)
+            restarts = {k: r.restarts - restarts0.get(k, 0) for k, r in up.states().items()}
+            running = up.running()
+            if stopped:
+                up.restart("controller")
+            applied = _delta(before_app, after_app)
+            others = sum(v for k, v in applied.items() if k not in ("controller", "verifier"))
+            actuations = sum(applied.values()) if stopped else others
+            rb = _reason_delta(_rejects(before_st), _rejects(after_st))
+            chunk = name.rsplit("/", 1)[-1]
+            out[name] = {
+                "payloads": n,
+                "payloads_unauthorised": n,
+                "identity": identity,
+                "kinds": dict(gen.kinds),
+                "crashes": sum(restarts.values())
+                + sum(1 for k, alive in running.items() if not alive and k != "controller"),
+                "actuations": actuations,
+                "rejects_by_reason": {k: v for k, v in rb.items() if _reason_of(k) == chunk},
+                "rejects_elsewhere": {k: v for k, v in rb.items() if _reason_of(k) != chunk},
+                "ignored": _ignored_delta(before_st, after_st),
+            }
+            if stopped:
+                after_st = probe.settled_statuses()
+            before_st = after_st
+    return {"keys": out}
+
+
+def _reason_of(service_reason: str) -> str:
+    """``controller/sensors:msgpack`` -> ``sensors``."""
+    return service_reason.split("/", 1)[-1].split(":", 1)[0]
+
+
+def _reason_delta(a: dict[str, Counter[str]], b: dict[str, Counter[str]]) -> dict[str, int]:
+    total: Counter[str] = Counter()
+    for name, after in b.items():
+        before = a.get(name, Counter())
+        for reason, v in after.items():
+            d = v - before.get(reason, 0)
+            if d > 0:
+                total[f"{name}/{reason}"] += d
+    return dict(sorted(total.items()))
+
+
+def _ignored_delta(a: dict[str, Status | None], b: dict[str, Status | None]) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for name, st in b.items():
+        pre = a.get(name)
+        for k in ("stale_model", "stale_rupture"):
+            v = int((st.detail.get(k) if st is not None else 0) or 0)
+            v0 = int((pre.detail.get(k) if pre is not None else 0) or 0)
+            if v > v0:
+                out[f"{name}/{k}"] = v - v0
+    return out
+
+
+# --- hostile ---------------------------------------------------------------------------------
+def hostile(up: Any, probe: ChaosProbe, seconds: float) -> dict[str, Any]:
+    assert probe.limits is not None and probe.spec is not None
+    up.kill("controller")
+    try:
+        time.sleep(0.5)
+        n0, v0 = probe.limits.checked, len(probe.limits.violations)
+        gw0 = probe.status_of("gateway", 2.0)
+        with up.session("controller") as ctl:
+            sent = run_hostile(ctl, probe.spec, seconds)
+        time.sleep(0.3)
+        gw1 = probe.status_of("gateway", 2.0)
+        n1, v1 = probe.limits.checked, len(probe.limits.violations)
+    finally:
+        up.restart("controller")
+    clips = {}
+    if gw0 is not None and gw1 is not None:
+        c0, c1 = gw0.detail.get("clips") or {}, gw1.detail.get("clips") or {}
+        clips = {k: int(v) - int(c0.get(k, 0)) for k, v in c1.items()}
+    return {
+        "steps": n1 - n0,
+        "limit_violations": v1 - v0,
+        "violations": probe.limits.violations[v0:v1][:10],
+        "commands": sent["commands"],
+        "clips": clips,
+        "worst": dict(probe.limits.worst),
+        "limits": {"length_mm": [probe.limits.lo_mm, probe.limits.hi_mm],
+                   "step_mm": probe.limits.step_mm, "tension_n": probe.limits.f_max_n},
+    }  # fmt: skip
+
+
+# --- load ------------------------------------------------------------------------------------
+def load_run(probe: ChaosProbe, minutes: float) -> dict[str, Any]:
+    """``minutes`` of real time (the caller runs the hog); the probe times every frame."""
+    assert probe.limits is not None
+    v0 = len(probe.limits.violations)
+    r0 = len(probe.ruptures)
+    probe.start_timing()
+    time.sleep(60.0 * minutes)
+    tm = probe.stop_timing()
+    lat = np.asarray(tm.latencies_ms) if tm.latencies_ms else np.asarray([np.nan])
+    verdicts = [s for s in probe.ruptures[r0:] if any(x in ("a", "b") for x in s.states)]
+    return {
+        "minutes": minutes,
+        "frames": tm.frames,
+        "answered": len(tm.latencies_ms),
+        "deadline_misses": tm.misses,
+        "p50_ms": round(float(np.nanpercentile(lat, 50)), 2),
+        "p99_ms": round(float(np.nanpercentile(lat, 99)), 2),
+        "max_ms": round(float(np.nanmax(lat)), 2),
+        "unsafe_actuations": len(probe.limits.violations) - v0,
+        "false_verdicts": len(verdicts),
+    }
