@@ -26,6 +26,7 @@ _GROUPS: list[tuple[str, str, str | None]] = [
     ("cli.ros2", "app", "ros2"),
     ("cli.experiment", "app", "experiment"),
     ("cli.repair", "app", None),
+    ("cli.chaos", "app", None),
 ]
 
 for _module, _attr, _name in _GROUPS:
