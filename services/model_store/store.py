@@ -207,7 +207,7 @@ class ModelStore:
 
     def _set_aside(self, paths: builtins.list[Path], why: str) -> None:
         self.torn_dir.mkdir(parents=True, exist_ok=True)
-        stamp = time.strftime("%Y%m%dT%H%M%S")
+        stamp = time.strftime("%Y%m%dT%H%M%S") + f"-{time.time_ns() % 10**9:09d}"
         for path in paths:
             if not path.exists():
                 continue
