@@ -51,7 +51,8 @@ def build_doc(
             "intact_success": sum(r["intact"]["success"] for r in mine),
             "verdicts": [_verdict(r) for r in mine],
         }
-    slim = [{k: v for k, v in r.items() if k != "traces"} for r in runs]
+    slim = [{**{k: v for k, v in r.items() if k != "traces"}, "diagnostics": diagnostics(r)}
+            for r in runs]  # fmt: skip
     return {
         "quick": quick,
         "geometry": geometry(),
@@ -61,6 +62,29 @@ def build_doc(
         "summary": summary,
         "wall_s": round(wall_s, 1),
     }
+
+
+def diagnostics(run: dict[str, Any]) -> dict[str, Any]:
+    """#9's prediction error and the arm's joint error in three spans: the 20 s before the cut,
+    the first 20 s after it and the 20 s before the box task after it."""
+    t_cut, t_box = run["t_cut_s"], run["after_cut"]["held_s"][0]
+    spans = {"before_cut": (t_cut - 20.0, t_cut), "after_cut": (t_cut + 1.0, t_cut + 21.0),
+             "before_second_task": (t_box - 20.0, t_box)}  # fmt: skip
+    out: dict[str, Any] = {}
+    for name, (a, b) in spans.items():
+        cm = [e for e in run["traces"]["cut_muscle"] if a <= e["t_s"] < b and "l_pred_mm" in e]
+        je = [err for t, err in run["traces"]["joint_error"] if a <= t < b]
+        out[name] = {
+            "l9_pred_minus_read_mm": _mean([e["l_pred_mm"] - e["l_mm"] for e in cm]),
+            "f9_pred_n": _mean([e["f_pred_n"] for e in cm]),
+            "f9_read_n": _mean([e["f_n"] for e in cm]),
+            "joint_error_rad": _mean(je),
+        }
+    return out
+
+
+def _mean(xs: list[float]) -> float | None:
+    return round(float(np.mean(xs)), 3) if xs else None
 
 
 def _verdict(run: dict[str, Any]) -> str | None:
@@ -202,3 +226,18 @@ def markdown(doc: dict[str, Any], strips: list[Path]) -> list[str]:
     lines += ["", "![tilt](tilt.png)", "", "![#9 and the joint error](cut_muscle.png)"]
     lines += [f"\n![{p.stem}]({p.name})" for p in strips]
     return lines
+
+
+def rewrite(out: Path, render: bool = True) -> dict[str, Any]:
+    """DIR's outputs again from its box.json and traces.json (a report changed, or the strips)."""
+    import json
+
+    doc = json.loads((out / "box.json").read_text())
+    traces = json.loads((out / "traces.json").read_text())
+    runs = []
+    for r, tr in zip(doc["runs"], traces, strict=True):
+        assert (r["seed"], r["verify"]) == (tr["seed"], tr["verify"])
+        runs.append({**r, "traces": {k: v for k, v in tr.items() if k not in ("seed", "verify")}})
+    doc = build_doc(runs, doc["quick"], doc["wall_s"], doc["phases_s"])
+    write_outputs(out, doc, runs, render=render)
+    return doc

@@ -34,12 +34,14 @@ MOVE_S = 2.0  # the controller's move_s: a target's l_ref is sent over it
 CUT_MUSCLE = 9
 SPREAD_RAD = 0.3  # the random motion's reach around the task's postures
 # joint space (S-p, S-r, S-y, E-p, E-y) [rad]: the hand low in front with the elbow bent, lifted
-# by the shoulder, carried sideways by the shoulder's yaw, and put down again
-GRASP = (0.2, 0.2, 0.0, 1.3, 0.0)
+# by the shoulder (9 cm up), carried forward with the elbow opening, and put down again. No
+# waypoint turns the shoulder's yaw: the controller does not hold S-y under the load (a carry
+# that turned it by 0.3 rad left S-y at its -0.45 rad limit, experiments/README.md)
+GRASP = (0.2, 0.1, 0.0, 1.3, 0.0)
 WAYPOINTS: tuple[tuple[str, tuple[float, ...]], ...] = (
-    ("lift", (0.5, 0.2, 0.0, 1.3, 0.0)),
-    ("carry", (0.5, 0.2, 0.3, 1.3, 0.0)),
-    ("lower", (0.2, 0.2, 0.3, 1.2, 0.0)),
+    ("lift", (0.45, 0.1, 0.0, 1.3, 0.0)),
+    ("carry", (0.6, 0.1, 0.0, 1.0, 0.0)),
+    ("lower", (0.2, 0.1, 0.0, 1.2, 0.0)),
 )
 
 EventKind = Literal["payload_on", "payload_off", "cut"]
