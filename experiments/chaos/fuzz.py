@@ -4,8 +4,10 @@ Per key, ``n`` payloads from an identity the router lets put (or ask) there, and
 one it does not (the read-only ``inspect``); a client without credentials cannot connect at
 all (``intruder``). The mix, in turn: random bytes; a valid message with 1–4 bytes changed;
 the wrong schema (another message, tagged as itself or as this key's); the wrong robot (arm5's
-sizes); NaN and inf in a number; huge sizes (a list of 200 000 numbers); an old or replayed
-seq (an old frame, version or answered frame); time going backwards (t_ns of plant start).
+sizes); NaN and inf in a number; huge sizes (a list of 200 000 numbers, 1.8 MB: one payload in
+100, at most 20 per key and identity, which keeps 10^5 payloads per key from becoming tens of GB
+on loopback); an old or replayed seq (an old frame, version or answered frame); time going
+backwards (t_ns of plant start).
 The first five are kept only when they fail to decode here as this key's message for this
 robot: every one must be rejected by whoever receives it, and is counted there by reason. The
 last two are well formed but stale: the gateway refuses such commands (``command:stale``), a
@@ -57,8 +59,8 @@ from schemas.messages import (
 from schemas.robot import RobotSpec
 from schemas.robots import load_robot
 
-KINDS = ("random", "mutated", "wrong_schema", "wrong_robot", "nan_inf", "huge", "old_seq",
-         "time_back")  # fmt: skip
+KINDS = ("random", "mutated", "wrong_schema", "wrong_robot", "nan_inf", "old_seq", "time_back")
+HUGE_EVERY, HUGE_MAX = 100, 20  # one payload in 100 is huge, at most 20 per key and identity
 # topic -> (class, the identity allowed to put it)
 TOPIC_KEYS: dict[str, tuple[type[BusMessage], str]] = {
     "sensors": (SensorFrame, "gateway"),
@@ -104,17 +106,26 @@ class Payloads:
     def make(self, i: int) -> tuple[str, bytes, str]:
         """(kind, payload, encoding) of the ``i``-th payload."""
         kind = KINDS[i % len(KINDS)]
+        if i % HUGE_EVERY == HUGE_EVERY - 1 and i < HUGE_EVERY * HUGE_MAX:
+            kind = "huge"
         if self.template is None or self.cls is None:
             kind = "random"
-        if kind in ("old_seq", "time_back") and not _has_time(self.template):
+        request = self.key.split("/")[2] == "svc"  # a request acts when valid: never stale ones
+        if kind in ("old_seq", "time_back") and (request or not _has_time(self.template)):
             kind = "mutated"
         for _ in range(20):
             got = getattr(self, f"_{kind}")()
-            if got is not None and (kind in ("old_seq", "time_back") or not self._valid(*got)):
+            # stale ones are well formed on purpose; huge ones fail their size check (a local
+            # decode of 200 000 numbers per try would be the slowest part of the fuzz)
+            unchecked = kind in ("old_seq", "time_back", "huge")
+            if got is not None and (unchecked or not self._valid(*got)):
                 self.kinds[kind] += 1
                 return kind, *got
-        self.kinds["random"] += 1
-        return "random", *self._random()
+        while True:  # nothing of this kind would fail: random bytes that do
+            got = self._random()
+            if not self._valid(*got):
+                self.kinds["random"] += 1
+                return "random", *got
 
     def _valid(self, payload: bytes, encoding: str) -> bool:
         if self.cls is None:
@@ -167,9 +178,11 @@ class Payloads:
         return self._pack(obj) if _poison(obj, self.rng) else None
 
     def _huge(self) -> tuple[bytes, str] | None:
-        obj = self._dump()
-        lists = [k for k, v in obj.items() if isinstance(v, list)]
-        if not lists:
+        # a list the robot sizes (M long) made 200 000 long; else (requests, lists of other
+        # lengths) 1.8 MB of random bytes
+        obj = self._dump() if self.template is not None else {}
+        lists = [k for k, v in obj.items() if isinstance(v, list) and len(v) == self.spec.M]
+        if not lists or self.cls is None or self.key.split("/")[2] == "svc":  # a request
             return self.rng.randbytes(HUGE * 9), self._enc()
         obj[self.rng.choice(lists)] = [1.0] * HUGE
         return self._pack(obj)

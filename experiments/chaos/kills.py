@@ -41,6 +41,8 @@ QUICK_MOMENTS = {"router": "steady", "gateway": "steady", "model_store": "update
                  "detector": "steady", "verifier": "verifying"}  # fmt: skip
 TARGET_S = {"router": 10.0}  # back-to-nominal targets [s]; every other process 3 s
 NOMINAL_TIMEOUT_S = 60.0
+# bus name -> the launcher's process (compose service) name, where they differ
+PROCESS = {"gateway": "gateway-sim", "model_store": "model-store"}
 
 
 def target_s(target: str) -> float:
@@ -163,7 +165,7 @@ class KillRunner:
             self.up.kill("router")
             self.up.restart("router")  # compose restarts zenohd; the launcher runs it itself
             return
-        os.killpg(self.up.pid(target), signal.SIGKILL)  # unasked: the restart policy acts
+        os.killpg(self.up.pid(_proc(target)), signal.SIGKILL)  # unasked: the restart policy acts
 
     def _stale_window(self, target: str, before: dict[str, Any]) -> int | None:
         """Commands of ``target`` (the controller or the verifier) the gateway applied while its
@@ -175,8 +177,8 @@ class KillRunner:
         start = self._applied(target)
         end_at = time.monotonic() + 15.0
         while time.monotonic() < end_at:
-            st = self.up.states().get(target)
-            restarted = st is not None and st.restarts > before["restarts"].get(target, 0)
+            st = self.up.states().get(_proc(target))
+            restarted = st is not None and st.restarts > before["restarts"].get(_proc(target), 0)
             if restarted and target in self.probe.alive():
                 break
             time.sleep(0.02)
@@ -193,8 +195,8 @@ class KillRunner:
         while time.monotonic() < end:
             now = self._poll()
             if killed is not None and killed != "router":
-                st = self.up.states().get(killed)
-                if st is None or st.restarts <= (restarts or {}).get(killed, 0):
+                st = self.up.states().get(_proc(killed))
+                if st is None or st.restarts <= (restarts or {}).get(_proc(killed), 0):
                     now["ok"] = False
             if last is not None and now["ok"] and last["ok"]:
                 moving = now["answered_seq"] > last["answered_seq"]
@@ -259,6 +261,10 @@ class KillRunner:
 
     def _mark(self, t: float, event: str, **detail: Any) -> None:
         self.events.append({"t_wall": t, "event": event, **detail})
+
+
+def _proc(name: str) -> str:
+    return PROCESS.get(name, name)
 
 
 def _errors(st: Status) -> int:

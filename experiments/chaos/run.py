@@ -61,11 +61,16 @@ def run_chaos(
     out.mkdir(parents=True, exist_ok=True)
     t_wall = time.monotonic()
     doc: dict[str, Any] = {"robot": robot, "quick": quick, "seed": seed}
+    parts: dict[str, float] = {}
+    doc["wall_s_parts"] = parts
+    mark = _Clock(parts)
     echo(f"model-store: {n_store} crashes mid-write, then a full disk")
     doc["store_crashes"] = store_crash.crash_trials(n_store, seed)
     doc["full_disk"] = store_crash.full_disk()
+    mark("store")
     env = dict(QUICK_ENV) if quick else {}
     with _system(robot, out / "lockstep", True, env, seed) as (up, probe):
+        mark("start")
         echo(f"system nominal after {time.monotonic() - t_wall:.0f} s; {len(kills)} kills")
         with up.session("operator") as operator:
             runner = KillRunner(up, probe, operator, echo)
@@ -75,24 +80,41 @@ def run_chaos(
                 doc["kills"].append(res)
                 echo(f"  kill {target} @ {moment}: back in {res['back_to_nominal_s']} s"
                      f"{'' if res['error'] is None else ' (' + res['error'] + ')'}")  # fmt: skip
+        mark("kills")
         echo("intruder")
         doc["intruder"] = system.intruder(up, probe)
         _settle(runner)
+        mark("intruder")
         echo(f"fuzz: {n_fuzz} payloads per key, allowed and unauthorised")
         doc["fuzz"] = system.run_fuzz(up, probe, n_fuzz, seed)
         doc["fuzz"]["nominal_after"] = _settle(runner)
+        mark("fuzz")
         echo("hostile commands")
         doc["hostile"] = system.hostile(up, probe, 12.0 if quick else 60.0)
         doc["hostile"]["nominal_after"] = _settle(runner)
+        mark("hostile")
         doc["services_log"] = str(out / "lockstep" / "services.log")
     if minutes > 0:
         doc["load"] = _load(robot, out / "realtime", minutes, seed, echo)
+        mark("load")
     else:
         doc["load"] = None
     doc["wall_s"] = round(time.monotonic() - t_wall, 1)
     write_outputs(out, doc)
     echo(f"wrote {out / 'chaos.json'} and {out / 'report.md'} in {doc['wall_s']:.0f} s")
     return doc
+
+
+class _Clock:
+    """Wall seconds of each part, into ``parts``."""
+
+    def __init__(self, parts: dict[str, float]) -> None:
+        self.parts, self.t = parts, time.monotonic()
+
+    def __call__(self, name: str) -> None:
+        now = time.monotonic()
+        self.parts[name] = round(now - self.t, 1)
+        self.t = now
 
 
 def _settle(runner: KillRunner) -> bool:

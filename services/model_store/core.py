@@ -96,6 +96,9 @@ class ModelStoreCore(ServiceCore):
         """The detector's latest window, kept on disk for a detector that restarts."""
         if self.window is not None and state == self.window:
             return
+        if self.window is not None and state.model_version < self.window.model_version:
+            self.ignored["stale_window"] += 1  # a replayed window must not replace the kept one
+            return
         self.window = state
         self._persist("detector window", lambda: atomic_write(self._window_path, encode(state)))
 

@@ -88,3 +88,16 @@ def test_the_service_core_survives_a_full_disk(small_disk):
     assert getattr(reply, "ok", True) is False and "disk full" in reply.error  # type: ignore[union-attr]
     kept = ModelStoreCore.open(ModelStore(small_disk, "elbow1")).latest
     assert kept is not None and kept.version in (version - 1, version)
+
+
+def test_a_replayed_older_detector_window_does_not_replace_the_kept_one(tmp_path):
+    from schemas.messages import DetectorState
+
+    core = ModelStoreCore.open(ModelStore(tmp_path, "elbow1"))
+    kept = DetectorState(t_ns=9, model_version=5, tension_n=[[15.0] * 3], length_mm=[[1.0] * 3])
+    core.on_window(kept)
+    core.on_window(kept.model_copy(update={"model_version": 2, "t_ns": 1}))
+    assert core.window == kept and core.ignored["stale_window"] == 1
+    newer = kept.model_copy(update={"model_version": 6})
+    core.on_window(newer)
+    assert ModelStoreCore.open(ModelStore(tmp_path, "elbow1")).window == newer
