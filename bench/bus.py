@@ -196,11 +196,20 @@ def _run(up: Any, spec: RobotSpec, seconds: float) -> tuple[Probe, dict[str, Any
     return probe, info
 
 
+TRACE_FRAMES = 4000  # stamps each service keeps for the frame profile (bus.profile)
+
+
 def _launcher(robot: str, state: Path, lockstep: bool, log: Any) -> Any:
     from launcher.core import Launcher
 
     return Launcher(
-        profile="sim", lockstep=lockstep, robot=robot, state_dir=state, log=log, color=False
+        profile="sim",
+        lockstep=lockstep,
+        robot=robot,
+        state_dir=state,
+        log=log,
+        color=False,
+        env={"RMAE_TRACE_FRAMES": str(TRACE_FRAMES)},
     )
 
 

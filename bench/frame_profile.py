@@ -87,8 +87,8 @@ def cpu_per_frame(
     n = max(frames, 1)
     for name, cpu_s in os_cpu_s.items():
         row: dict[str, float] = {"total": cpu_s * 1e3 / n}
-        if name in after:
-            legs_before = before.get(name, {}).get("legs", {})
+        if name in after and name in before:  # a split needs both ends of the window
+            legs_before = before[name].get("legs", {})
             delta = {
                 k: {"cpu_ms": v["cpu_ms"] - legs_before.get(k, {"cpu_ms": 0.0})["cpu_ms"]}
                 for k, v in after[name]["legs"].items()

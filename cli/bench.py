@@ -37,22 +37,36 @@ def bench(
     ] = None,
     quick: Annotated[bool, typer.Option("--quick", help="tiny counts: a run check")] = False,
     bus: Annotated[bool, typer.Option("--bus/--no-bus", help="measure over the bus")] = True,
+    profile: Annotated[
+        bool,
+        typer.Option(
+            "--profile",
+            help="the floor and the bus run alone, with each process's CPU per frame by leg "
+            "and one frame's way across the processes",
+        ),
+    ] = False,
 ) -> None:
     """Time every figure against the paper and a naive torch baseline; write bench.json."""
     from dataclasses import replace
 
     from rich.console import Console
 
+    from bench.profile_report import print_tables
     from bench.report import table
     from bench.run import Options, run
 
     names = _robots(robots)
-    opts = Options.quick(names, bus) if quick else Options(names, bus=bus)
+    if profile:
+        opts = Options.profile(names, bus_seconds=2.0 if quick else 10.0)
+    else:
+        opts = Options.quick(names, bus) if quick else Options(names, bus=bus)
     if repeats is not None:
         opts = replace(opts, plan=replace(opts.plan, repeats=repeats))
     err = Console(stderr=True)
     doc = run(opts, say=lambda m: err.print(f"[dim]rmae bench: {m}[/dim]"))
-    table(doc)
+    if opts.core:
+        table(doc)
+    print_tables(doc)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(doc, indent=1) + "\n")
     err.print(f"rmae bench: wrote {out}")

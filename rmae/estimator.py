@@ -57,6 +57,8 @@ def _substituted(
     """Network-unit (f, l) with each ruptured muscle's f set to 0 and its l predicted from
     θ_prev and the other tensions (method A's substitution)."""
     net = model.net
+    if rr.all():
+        return f, l  # nothing ruptured: nothing to substitute
     f = f * rr
     l_pred = net.decode(net.encode_parts("i", units.theta_to_net(prev_rad), f))[:, net.D + net.M :]
     return f, l * rr + l_pred * (1.0 - rr)

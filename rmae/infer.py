@@ -5,6 +5,7 @@ Inputs may be one vector or a (B, ·) batch; outputs follow (a single input give
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -74,6 +75,33 @@ def decode(model: RmaeModel, z: object) -> Prediction:
     return split_out(model.net, model.net.decode(zz.astype(F32)), single)
 
 
+def _scales(D: int, M: int) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per variant: the network units per physical unit of its two inputs, and of the output."""
+    th, f, l = (
+        np.full(D, units.THETA_NET_PER_RAD),
+        np.full(M, units.F_NET_PER_N),
+        np.full(M, units.L_NET_PER_MM),
+    )
+    out = 1.0 / np.concatenate((th, f, l))
+    return {"i": (np.r_[th, f], out), "ii": (np.r_[f, l], out), "iii": (np.r_[th, l], out)}
+
+
+_SCALES: dict[tuple[int, int], dict[str, tuple[np.ndarray, np.ndarray]]] = {}
+
+
+def _one_frame(model: RmaeModel, a: object, c: object, na: int) -> np.ndarray | None:
+    """The two parts of one frame as a finite float32 vector, or None where the checked batch
+    path must take the input (a batch, a wrong shape, NaN: it names what is wrong)."""
+    if type(a) is not np.ndarray or type(c) is not np.ndarray:
+        return None
+    if a.shape != (na,) or c.shape != (model.M,) or a.dtype.kind != "f" or c.dtype.kind != "f":
+        return None
+    x = np.concatenate((a, c), dtype=F32, casting="same_kind")
+    # x·x is finite exactly when every value is (or falsely not, past ~1e19: then the checked
+    # path takes it)
+    return x if math.isfinite(x @ x) else None
+
+
 def predict(
     model: RmaeModel,
     variant: str,
@@ -82,6 +110,19 @@ def predict(
     l_mm: object = None,
 ) -> Prediction:
     """h_dec(h_enc,variant(·)) in physical units."""
+    D, M = model.D, model.M
+    if variant == "ii":
+        x = _one_frame(model, f_n, l_mm, M)
+    elif variant == "i":
+        x = _one_frame(model, theta_rad, f_n, D)
+    elif variant == "iii":
+        x = _one_frame(model, theta_rad, l_mm, D)
+    else:
+        x = None
+    if x is not None:  # one frame: the unit scales are folded into the first and last layers
+        scales = _SCALES.get((D, M)) or _SCALES.setdefault((D, M), _scales(D, M))
+        out = model.net.forward_physical(variant, x, scales[variant]).astype(np.float64)
+        return Prediction(out[:D], out[D : D + M], out[D + M :])
     a, c, single = net_inputs(model, variant, theta_rad, f_n, l_mm)
     return split_out(model.net, model.net.decode(model.net.encode_parts(variant, a, c)), single)
 

@@ -59,6 +59,7 @@ class RmaeNet:
             self.b.append(Wb[-1])
         self._shapes = shapes
         self._variants: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self._physical: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
         self._gviews: tuple[np.ndarray, list[np.ndarray]] | None = None
         self._acts: dict[int, list[np.ndarray]] = {}
         # S sums each part's squared errors (θ, f, l); Sᵀ spreads a per-part scale back
@@ -84,6 +85,7 @@ class RmaeNet:
     def changed(self) -> None:
         """Call after writing into ``flat``: drops the cached per-mask input layers."""
         self._variants.clear()
+        self._physical.clear()
 
     @property
     def n_in(self) -> int:
@@ -130,6 +132,42 @@ class RmaeNet:
         entry = (np.ascontiguousarray(W0[rows]), (b0 + mask @ W0[D + 2 * M :]).astype(F32))
         self._variants[name] = entry
         return entry
+
+    def _physical_layers(
+        self, name: str, scales: tuple[np.ndarray, np.ndarray]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Mask ``name``'s input layer with the unit scales of its inputs folded into its rows,
+        and the output layer with the inverse output scales folded into its columns."""
+        cached = self._physical.get(name)
+        if cached is not None:
+            return cached
+        in_scale, out_scale = scales
+        W0, b0 = self._variant(name)
+        entry = (
+            np.ascontiguousarray(W0 * in_scale[:, None].astype(F32)),
+            b0,
+            np.ascontiguousarray(self.W[5] * out_scale[None, :].astype(F32)),
+            (self.b[5] * out_scale).astype(F32),
+        )
+        self._physical[name] = entry
+        return entry
+
+    def forward_physical(
+        self, name: str, x: np.ndarray, scales: tuple[np.ndarray, np.ndarray]
+    ) -> np.ndarray:
+        """One frame through encoder (mask ``name``) and decoder, physical units in and out:
+        ``x`` is the variant's two parts concatenated; ``scales`` are the network units per
+        physical unit of ``x`` and of the output (rmae.infer keeps them)."""
+        cached = self._physical.get(name)
+        W0, b0, W5, b5 = cached if cached is not None else self._physical_layers(name, scales)
+        W, b = self.W, self.b
+        h = np.tanh(x @ W0 + b0)
+        h = np.tanh(h @ W[1] + b[1])
+        h = np.tanh(h @ W[2] + b[2])
+        h = np.tanh(h @ W[3] + b[3])
+        h = np.tanh(h @ W[4] + b[4])
+        out: np.ndarray = h @ W5 + b5
+        return out
 
     # ----------------------------------------------------------------- forward passes
     def encode_input(self, x: np.ndarray) -> np.ndarray:

@@ -53,7 +53,7 @@ def rupture(r: object, m: int) -> np.ndarray:
         raise RmaeInputError(f"r: not numeric ({exc})") from None
     if arr.shape != (m,):
         raise RmaeInputError(f"r: expected shape ({m},), got {arr.shape}")
-    if not np.isin(arr, (0.0, 1.0)).all():
+    if not ((arr == 0.0) | (arr == 1.0)).all():
         raise RmaeInputError(f"r: values must be 0 (ruptured) or 1 (intact), got {arr}")
     if not arr.any():
         raise RmaeInputError("r: every muscle is marked ruptured")
