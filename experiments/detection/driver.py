@@ -264,6 +264,12 @@ class DetectionDriver(ServiceBase[ScenarioSettings]):
         reply = self.request("gateway", "sim_rupture", req, Reply, timeout_s=5.0)
         if not reply.ok:
             raise RuntimeError(f"sim_rupture refused: {reply.error}")
+        cut_s = reply.detail.get("t_s")
+        if cut_s is not None and self.t0_ns is not None:
+            # the plant ran on while the request travelled: the cut is when the gateway made it,
+            # and the frames before it (and samples from them) are of the intact robot
+            with self.lock:
+                cell.injected_t_s = round(float(cut_s) - self.t0_ns * 1e-9, 3)
 
     def _survey(self, cell: Cell, state: RuptureState | None) -> None:
         cell.verdict = None if state is None else state.states[cell.muscle - 1]
