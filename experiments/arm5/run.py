@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
+from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -13,19 +14,21 @@ from typing import Any
 from experiments.arm5.corrected import corrected_samples, find_corrected, summary
 from experiments.arm5.report import write_report
 from experiments.arm5.seed import Arm5, Config, Samples
-from experiments.run import run_seeds
+from experiments.reporting import write_json
 
 
 class GapModelError(ValueError):
     """A --gap-model path that is not a gap-find output folder or model file."""
 
 
-def _one(args: tuple[int, Config, Samples | None]) -> dict[str, Any]:
+def _one(args: tuple[int, Config, Samples | None, Path]) -> dict[str, Any]:
     from rmae import blas_threads
 
     blas_threads(1)
-    seed, cfg, samples = args
-    return Arm5(seed, cfg, samples).run()
+    seed, cfg, samples, out_dir = args
+    res = Arm5(seed, cfg, samples).run()
+    write_json(out_dir / "partial" / f"{res['init']}_{seed}.json", res)
+    return res
 
 
 def _gap(cfg: Config, out_dir: Path, gap: str | Path | None) -> tuple[dict[str, Any], Path]:
@@ -53,24 +56,45 @@ def run_arm5(
     progress: Callable[[str], object] | None = None,
 ) -> dict[str, Any]:
     """Seeds 0 … ``seeds`` − 1; ``gap``: a gap-find folder to take the corrected twin from
-    (default: find it here); ``corrected`` False leaves that row out."""
+    (default: find it here); ``corrected`` False leaves that row out.
+
+    With ``jobs`` > 1 the geometric-model seeds run in worker processes while this process
+    finds the corrected twin, whose seeds then join the queue; each finished seed is also
+    written to out_dir/partial/ at once, so a run cut short keeps what it did."""
     say = progress or (lambda _msg: None)
     t0 = time.perf_counter()
-    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "partial").mkdir(parents=True, exist_ok=True)
     extra: dict[str, Any] = {"quick": cfg.is_quick, "config": _config(cfg), "timings_s": {}}
-    samples = None
-    if corrected:
-        extra["gap"], model_json = _gap(cfg, out_dir, gap)
-        samples = corrected_samples(model_json, cfg.corrected_programs)
-        extra["corrected_samples"] = len(samples[0])
-        extra["timings_s"]["corrected_twin"] = time.perf_counter() - t0
-        say(f"corrected twin ready ({extra['timings_s']['corrected_twin']:.0f} s)")
-    args: list[tuple[int, Config, Samples | None]] = [(s, cfg, None) for s in range(seeds)]
-    if samples is not None:
-        args += [(s, cfg, samples) for s in range(seeds)]
-    done = run_seeds(_one, args, jobs, lambda k, n: say(f"seed run {k}/{n} done"))
+    with ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else _Inline() as pool:
+        futures = [pool.submit(_one, (s, cfg, None, out_dir)) for s in range(seeds)]
+        fixed: list[Future[dict[str, Any]]] = []
+        if corrected:
+            extra["gap"], model_json = _gap(cfg, out_dir, gap)
+            samples = corrected_samples(model_json, cfg.corrected_programs)
+            extra["corrected_samples"] = len(samples[0])
+            extra["timings_s"]["corrected_twin"] = time.perf_counter() - t0
+            say(f"corrected twin ready ({extra['timings_s']['corrected_twin']:.0f} s)")
+            fixed = [pool.submit(_one, (s, cfg, samples, out_dir)) for s in range(seeds)]
+        done = [f.result() for f in futures]
+        say(f"{seeds} seeds from the geometric model done ({time.perf_counter() - t0:.0f} s)")
+        done_fixed = [f.result() for f in fixed]
     extra["elapsed_s"] = time.perf_counter() - t0
-    return write_report(out_dir, done[:seeds], done[seeds:], extra)
+    return write_report(out_dir, done, done_fixed, extra)
+
+
+class _Inline:
+    """A stand-in for the process pool with ``jobs`` = 1: runs each call when submitted."""
+
+    def __enter__(self) -> _Inline:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+    def submit(self, fn: Callable[[Any], dict[str, Any]], arg: Any) -> Future[dict[str, Any]]:
+        fut: Future[dict[str, Any]] = Future()
+        fut.set_result(fn(arg))
+        return fut
 
 
 def _config(cfg: Config) -> dict[str, Any]:

@@ -79,7 +79,7 @@ class Config(Elbow1Config):
         ("b", 8, "b"),
         ("motor_off", 9, "motor_off"),
     )  # (case name, muscle number, rupture kind)
-    corrected_programs: int = 12  # excitation programs of the corrected twin sampled for RMAE
+    corrected_programs: int = 6  # excitation programs of the corrected twin sampled for RMAE
     detect: DetectParams = field(default_factory=DetectParams)
 
     @classmethod
