@@ -318,6 +318,7 @@ class DetectionDriver(ServiceBase[ScenarioSettings]):
         if dt > SLACK_WATCH_S:
             self._settling = None
             return
+        ev["watched_s"] = round(dt, 2)  # short when the run ends first
         r = self.state.r if self.state is not None else [1] * len(frame.tension_n)
         for m, f, rj in zip(self.spec.muscles, frame.tension_n, r, strict=True):
             if rj and f < self.f_low_n:
