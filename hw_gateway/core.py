@@ -18,6 +18,7 @@ import numpy as np
 from bus.core import ServiceCore
 from hw_gateway.contract import Plant, Reading, Result, SimControls
 from hw_gateway.safety import Arbiter, Decision
+from hw_gateway.truth import TruthMonitor, twin_of
 from robot.frames import sensor_frame
 from schemas.messages import LengthCommand, SensorFrame
 from schemas.robot import RobotSpec
@@ -44,6 +45,7 @@ class GatewayCore(ServiceCore):
     errors: Counter[str] = field(default_factory=Counter)
     offsets_mm: dict[int, float] = field(default_factory=dict)
     lock: threading.RLock = field(default_factory=threading.RLock)
+    truth: TruthMonitor | None = None  # the twin's true state against the limits (sim only)
 
     def start(self) -> None:
         for step in (self.plant.configure, self.plant.activate):
@@ -81,6 +83,15 @@ class GatewayCore(ServiceCore):
                 self._count(self.plant.write(held), "hold_write")
             self._count(self.plant.advance(), "advance")
             self._read()
+            self._check_truth()
+
+    def _check_truth(self) -> None:
+        twin = twin_of(self.plant)
+        if twin is None:
+            return
+        if self.truth is None:
+            self.truth = TruthMonitor(self.arbiter.limits, self.arbiter.period_s)
+        self.truth.check(np.asarray(twin.l_ref_mm), np.asarray(twin.true_tensions_n()))
 
     def on_command(self, cmd: LengthCommand) -> Decision:
         with self.lock:
@@ -130,6 +141,8 @@ class GatewayCore(ServiceCore):
         with self.lock:
             res = self.plant.set_length_offset(number, l_mm)
             if res.ok:
+                if self.truth is not None:
+                    self.truth.forget_last()
                 self.offsets_mm[number] = l_mm
                 self._read()
                 # the commanded length of that muscle moves with its new origin
@@ -152,6 +165,7 @@ class GatewayCore(ServiceCore):
                 "answered_seq": self.answered_seq,
                 "plant_errors": dict(self.errors),
                 "offsets_mm": {str(k): v for k, v in self.offsets_mm.items()},
+                "truth": None if self.truth is None else self.truth.status(),
             }
 
     # --- internals -----------------------------------------------------------------------------

@@ -104,8 +104,11 @@ class SafetyLimits:
         limited = np.clip(out, base - step, base + step)
         if not np.array_equal(limited, out):
             clips.append(Clip.RATE)
-        # f_send = f_bias + K (l_cur - l_ref) <= tension_max  <=>  l_ref >= l_cur - (fmax - fb)/K
-        floor = l_cur_mm - (self.tension_max_n - self.f_bias_n) / self.k_stiff_n_per_mm
+        # f_send = f_bias + K (l_cur - l_ref) <= tension_max  <=>  l_ref >= l_cur - (fmax - fb)/K,
+        # less one rate step: within the period the wire may pull out by as much as the motor
+        # may wind, and the twin's true tension then overshot f_send by that much
+        headroom = self.tension_max_n - self.f_bias_n - self.k_stiff_n_per_mm * step
+        floor = l_cur_mm - max(0.0, headroom) / self.k_stiff_n_per_mm
         safe = np.maximum(limited, floor)
         if not np.array_equal(safe, limited):
             clips.append(Clip.TENSION)
