@@ -252,6 +252,18 @@ def send_requests(session: zenoh.Session, key: str, items: list[tuple[str, bytes
     return sum(seen.values())
 
 
+def may(identity: str, name: str) -> bool:
+    """Whether the policy lets ``identity`` put (a topic) or ask (``service/op``) ``name``:
+    a key nobody may use (``model_store/snapshot``) is fuzzed all the same, and the router
+    must drop every payload."""
+    from bus.access import POLICY
+
+    grant = POLICY[identity]
+    if "/" not in name:
+        return name in grant.puts
+    return name.endswith("/status") or name in grant.calls
+
+
 def request_key(robot: str, name: str) -> str:
     service, op = name.split("/")
     return keys.svc(robot, service, op)

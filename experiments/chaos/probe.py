@@ -4,8 +4,9 @@ A bus client as the harness (``scenario``). It keeps the arm moving between rand
 new one every ``target_every_s`` of plant time, from the frames), and for every sensor frame:
 
 - checks the gateway's limits on the twin's state (the sim twin runs without noise or effects,
-  so a frame is its true state): every length inside the commandable range, no length moving
-  faster than the rate limit allows between consecutive frames, no tension over the maximum;
+  so a frame is its true state): every length inside the commandable range, no tension over
+  the maximum (the command the twin holds, range and rate, the gateway's own monitor checks
+  every step: ``hw_gateway.truth``);
 - times sensor → command: the wall time from the frame's arrival here to the arrival of the
   first command answering it (both through the same router), and counts a deadline miss when
   no command answered a frame before the next frame came.
@@ -40,11 +41,9 @@ from schemas.messages import (
     Status,
 )
 
-# slack on the limit checks: the twin's motor follows its command through a stiff position
-# servo, so a length may pass its commanded value by a little
+# slack on the length check: a float printed and parsed back
 RANGE_TOL_MM = 0.5
-RATE_TOL_MM = 0.5
-TENSION_TOL_N = 1.0
+TENSION_TOL_N = 0.0
 
 
 @dataclass
@@ -74,9 +73,9 @@ class Limits:
             bad.append("tension")
         if prev is not None and frame.seq > prev.seq:
             step = float(np.max(np.abs(l - np.asarray(prev.length_mm)))) / (frame.seq - prev.seq)
+            # shown, not judged: the rate limit is on the command (the twin holds it, the gateway
+            # checks it every step), the length follows the stiffness law
             self._worst("step_mm", step)
-            if step > self.step_mm + RATE_TOL_MM:
-                bad.append("rate")
         if bad and len(self.violations) < 50:
             self.violations.append({"seq": frame.seq, "t_ns": frame.t_ns, "limits": bad,
                                     "length_mm": l.round(2).tolist(),

@@ -76,8 +76,11 @@ def markdown(doc: dict[str, Any]) -> list[str]:
     h = doc.get("hostile") or {}
     lines += ["## Hostile commands", "",
               f"{h.get('commands')} commands from the controller identity over {h.get('steps')} "
-              f"checked steps: limit violations {h.get('limit_violations')}; gateway clips "
-              f"{h.get('clips')}; worst seen {h.get('worst')} against {h.get('limits')}.",
+              f"checked frames and {h.get('twin_steps')} twin steps: limit violations "
+              f"{h.get('limit_violations')} (frames {h.get('frame_violations')}, the twin's "
+              f"held command {h.get('twin_violations')}); gateway clips {h.get('clips')}; worst "
+              f"in frames {h.get('worst_frames')}, of the twin {h.get('worst_twin')}, against "
+              f"{h.get('limits')}.",
               ""]  # fmt: skip
     ld = doc.get("load")
     lines += ["## Load", ""]
@@ -98,7 +101,8 @@ def _fuzz_lines(fz: dict[str, Any]) -> list[str]:
     for name, r in keys.items():
         rejects = sum(r["rejects_by_reason"].values())
         top = sorted(r["rejects_by_reason"].items(), key=lambda kv: -kv[1])[:3]
-        rows.append([name, r["identity"], str(r["payloads"]), str(r["crashes"]),
+        who = r["identity"] if r.get("identity_allowed", True) else f"{r['identity']} (denied)"
+        rows.append([name, who, str(r["payloads"]), str(r["crashes"]),
                      str(r["actuations"]), str(rejects),
                      "; ".join(f"{k} {v}" for k, v in top)])  # fmt: skip
     lines = ["## Fuzz", "", f"Nominal afterwards: {_yes(fz.get('nominal_after'))}.", ""]

@@ -194,6 +194,7 @@ def run_fuzz(up: Any, probe: ChaosProbe, n: int, seed: int = 0) -> dict[str, Any
                 "payloads": n,
                 "payloads_unauthorised": n,
                 "identity": identity,
+                "identity_allowed": fuzz.may(identity, name),
                 "kinds": dict(gen.kinds),
                 "crashes": sum(restarts.values())
                 + sum(1 for k, alive in running.items() if not alive and k != "controller"),
@@ -238,6 +239,9 @@ def _ignored_delta(a: dict[str, Status | None], b: dict[str, Status | None]) -> 
 
 # --- hostile ---------------------------------------------------------------------------------
 def hostile(up: Any, probe: ChaosProbe, seconds: float) -> dict[str, Any]:
+    """Extreme commands from the controller identity; the limits on every step: the twin's
+    true lengths and tensions in every frame (the probe) and the command the twin holds, range
+    and rate (the gateway's monitor of its twin)."""
     assert probe.limits is not None and probe.spec is not None
     up.kill("controller")
     try:
@@ -251,17 +255,25 @@ def hostile(up: Any, probe: ChaosProbe, seconds: float) -> dict[str, Any]:
         n1, v1 = probe.limits.checked, len(probe.limits.violations)
     finally:
         up.restart("controller")
-    clips = {}
-    if gw0 is not None and gw1 is not None:
-        c0, c1 = gw0.detail.get("clips") or {}, gw1.detail.get("clips") or {}
-        clips = {k: int(v) - int(c0.get(k, 0)) for k, v in c1.items()}
+    d0 = {} if gw0 is None else gw0.detail
+    d1 = {} if gw1 is None else gw1.detail
+    clips = {k: int(v) - int((d0.get("clips") or {}).get(k, 0))
+             for k, v in (d1.get("clips") or {}).items()}  # fmt: skip
+    t0, t1 = d0.get("truth") or {}, d1.get("truth") or {}
+    twin = {k: int(v) - int((t0.get("violations") or {}).get(k, 0))
+            for k, v in (t1.get("violations") or {}).items()}  # fmt: skip
+    frames = probe.limits.violations[v0:v1]
     return {
         "steps": n1 - n0,
-        "limit_violations": v1 - v0,
-        "violations": probe.limits.violations[v0:v1][:10],
+        "twin_steps": int(t1.get("steps", 0)) - int(t0.get("steps", 0)),
+        "limit_violations": (v1 - v0) + sum(twin.values()),
+        "frame_violations": v1 - v0,
+        "twin_violations": twin,
+        "violations": frames[:10],
         "commands": sent["commands"],
         "clips": clips,
-        "worst": dict(probe.limits.worst),
+        "worst_frames": dict(probe.limits.worst),
+        "worst_twin": t1.get("worst"),
         "limits": {"length_mm": [probe.limits.lo_mm, probe.limits.hi_mm],
                    "step_mm": probe.limits.step_mm, "tension_n": probe.limits.f_max_n},
     }  # fmt: skip
