@@ -52,7 +52,12 @@ def markdown(doc: dict[str, Any]) -> list[str]:
         ])  # fmt: skip
     lines += md_table(["killed", "moment", "back [s]", "target [s]", "state recovered",
                        "authority back", "stale actuations", "lost", "error"], rows)  # fmt: skip
-    lines += ["", "![frames per second around each kill, with its events](kills.png)", ""]
+    kills = doc.get("kills") or []
+    met = [r for r in kills if r["back_to_nominal_s"] is not None
+           and r["back_to_nominal_s"] <= r["target_s"]]  # fmt: skip
+    lines += ["", f"{len(met)} of {len(kills)} kills back to nominal within their target "
+              "(3 s; the router 10 s).", ""]  # fmt: skip
+    lines += ["![frames per second around each kill, with its events](kills.png)", ""]
     sc, fd = doc["store_crashes"], doc["full_disk"]
     lines += ["## Model-store", "",
               f"Killed mid-write {sc['trials']} times at random moments: last good state intact "
