@@ -135,14 +135,17 @@ def test_a_one_sided_term_counts_only_entries_below_its_target() -> None:
     net, z, _ = _problem(1, 3, 2, seed=5)
     out = net.decode(z)
     f = out[:, 1:4]
-    bound = NormTerm(1, 4, 1.0, target=f + np.float32([-0.1, 0.0, 0.1]), below_only=True)
+    # the folded loss recomputes the output from h2 through W5 (another summation order than
+    # decode's on some BLAS kernels), so no entry sits exactly on its target: one above by 0.1,
+    # one above by 0.01, one below by 0.1
+    bound = NormTerm(1, 4, 1.0, target=f + np.float32([-0.1, -0.01, 0.1]), below_only=True)
     res = bound.residual(out[:, None, :])[:, 0, :]
     np.testing.assert_allclose(res, np.broadcast_to([0.0, 0.0, -0.1], res.shape), atol=1e-6)
     loss = FoldedLoss([bound], net.W[5], net.b[5], 2)
     h1, h2, _ = net.decode_acts(z)
     R = loss.residual(h2[:, None, :])[:, 0, :]
     JT = loss.inactive_t(residual_jacobian_t(net, h1, h2, loss.A), R)
-    # the entries above their target (or on it) give the Gauss-Newton system nothing
+    # the entries above their target give the Gauss-Newton system nothing
     assert not JT[:, :, :2].any() and JT[:, :, 2].any()
     # the search lifts the entry under its target and leaves the others free
     found = search(net, z, [bound])
