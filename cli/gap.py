@@ -14,25 +14,9 @@ app = typer.Typer(help="Sim-vs-measured gap: record excitation data, find the mi
 
 
 def _spec(robot: str) -> Any:
-    """The robot description; a JSON file that fails validation is refused with every error
-    pydantic found (which field, why), not only its first line."""
-    from pydantic import ValidationError
+    from cli.robots import robot_spec
 
-    from schemas.robots import available_robots, load_robot
-
-    try:
-        return load_robot(robot)
-    except KeyError:
-        msg = f"unknown robot {robot!r} (shipped: {', '.join(available_robots())})"
-        raise typer.BadParameter(msg, param_hint="--robot") from None
-    except ValidationError as exc:
-        lines = [f"{robot}: {exc.error_count()} validation error(s) for {exc.title}"]
-        for err in exc.errors(include_url=False):
-            where = ".".join(str(p) for p in err["loc"]) or "(top level)"
-            lines.append(f"  {where}: {err['msg']} (got {err.get('input')!r:.80})")
-        raise typer.BadParameter("\n".join(lines), param_hint="--robot") from None
-    except (OSError, ValueError) as exc:
-        raise typer.BadParameter(f"{robot}: {exc}", param_hint="--robot") from None
+    return robot_spec(robot)
 
 
 def _names(values: list[str], option: str) -> tuple[str, ...]:

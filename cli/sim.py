@@ -17,14 +17,9 @@ _RUPTURE = re.compile(r"^(\d+):([ab])@([0-9.eE+-]+)(?::([0-9.eE+-]+))?$")
 
 
 def _spec(robot: str) -> Any:
-    from schemas.robots import available_robots, load_robot
+    from cli.robots import robot_spec
 
-    try:
-        return load_robot(robot)
-    except (KeyError, OSError, ValueError) as exc:
-        msg = f"unknown robot {robot!r} (shipped: {', '.join(available_robots())})"
-        text = msg if isinstance(exc, KeyError) else str(exc).splitlines()[0]
-        raise typer.BadParameter(text, param_hint="--robot") from None
+    return robot_spec(robot)
 
 
 def _model(path: Path, robot: str) -> tuple[Any, list[Any]]:

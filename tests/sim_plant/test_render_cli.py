@@ -174,3 +174,17 @@ def test_run_with_a_model_file_switches_its_effects_on(tmp_path: Path) -> None:
     )
     _bad(["run", "--robot", "arm5", "--duration", "0.3", "--out", str(tmp_path / "y.mcap"),
           "--model", str(model)], "--model")  # fmt: skip
+
+
+def test_a_robot_file_that_fails_validation_is_refused_with_every_error(tmp_path: Path) -> None:
+    doc = json.loads(load_robot("elbow1").model_dump_json())
+    doc["bodies"][1]["mass_kg"] = -1.0
+    doc["joints"][0]["range_rad"] = "wide"
+    bad = tmp_path / "changed.json"
+    bad.write_text(json.dumps(doc))
+    res = runner.invoke(app, ["sim", "info", "--robot", str(bad)], terminal_width=200)
+    text = " ".join(res.output.replace("│", " ").split())
+    assert res.exit_code == 2
+    assert "2 validation error(s) for RobotSpec" in text
+    assert "bodies.1.mass_kg: Input should be greater than 0 (got -1.0)" in text
+    assert "joints.0.range_rad" in text
