@@ -199,7 +199,9 @@ def _run(up: Any, spec: RobotSpec, seconds: float) -> tuple[Probe, dict[str, Any
 TRACE_FRAMES = 4000  # stamps each service keeps for the frame profile (bus.profile)
 
 
-def _launcher(robot: str, state: Path, lockstep: bool, log: Any) -> Any:
+def _launcher(
+    robot: str, state: Path, lockstep: bool, log: Any, env: dict[str, str] | None = None
+) -> Any:
     from launcher.core import Launcher
 
     return Launcher(
@@ -209,7 +211,7 @@ def _launcher(robot: str, state: Path, lockstep: bool, log: Any) -> Any:
         state_dir=state,
         log=log,
         color=False,
-        env={"RMAE_TRACE_FRAMES": str(TRACE_FRAMES)},
+        env={"RMAE_TRACE_FRAMES": str(TRACE_FRAMES), **(env or {})},
     )
 
 
@@ -225,14 +227,19 @@ def _seed_store(up: Any, model: Any, robot: str) -> None:
 
 
 def _one(
-    robot: str, setup: Any, lockstep: bool, seconds: float, tmp: Path
+    robot: str,
+    setup: Any,
+    lockstep: bool,
+    seconds: float,
+    tmp: Path,
+    env: dict[str, str] | None = None,
 ) -> tuple[Probe, dict[str, Any]]:
     """One system run; raises with the log's tail when it cannot be had."""
     state = tmp / f"{robot}-{'lockstep' if lockstep else 'realtime'}"
     log_path = tmp / f"{state.name}.log"
     try:
         with log_path.open("w") as log:
-            up = _launcher(robot, state, lockstep, log)
+            up = _launcher(robot, state, lockstep, log, env)
             _seed_store(up, setup.model.copy(), robot)  # before the learner starts
             with up:
                 return _run(up, setup.spec, seconds)

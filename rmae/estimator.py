@@ -122,9 +122,13 @@ class Estimator:
         self._a_prime_t_s = None
 
     def _a_prime_due(self, t_s: float | None) -> bool:
-        """Whether this frame gets A' (else method A from the last estimate)."""
+        """Whether this frame gets A' (else method A from the last estimate, which is the plain
+        estimate while nothing is ruptured). With a muscle ruptured every frame gets A': method
+        A between A' frames leans on its own previous estimate (docs/system.md)."""
         last, period = self._a_prime_t_s, self.params.a_prime_period_s
         if period <= 0.0 or t_s is None or last is None or self.theta_prev_rad is None:
+            return True
+        if not self.r.all():
             return True
         return not 0.0 <= t_s - last < period  # a period passed, or time went backwards
 

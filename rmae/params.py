@@ -173,8 +173,9 @@ class EstimateParams:
     # as method A does. A cut wire's motor winds to its over-wind stop, and from that reading the
     # search can end in another basin (docs/system.md compares the two starts).
     a_prime_start: str = "reading"
-    # method A' once per this much plant time, method A from its answer on the frames between
-    # (the paper runs A at ≥ 100 Hz and A' at ≤ 10 Hz); 0 runs A' on every frame
+    # while nothing is ruptured, method A' once per this much plant time and method A (then
+    # the plain estimate) on the frames between (the paper runs A at ≥ 100 Hz, A' at ≤ 10 Hz);
+    # 0 runs A' on every frame, as every frame gets it once a muscle is ruptured
     a_prime_period_s: float = 0.0
 
     def __post_init__(self) -> None:

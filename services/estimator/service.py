@@ -20,9 +20,9 @@ class EstimatorSettings(ServiceSettings):
     a_prime_hz: float = Field(
         10.0,
         ge=0.0,
-        description="method A_prime: A' at most this often in plant time [Hz], method A from "
-        "its answer on the frames between (the paper's A at 100 Hz, A' at 10 Hz); 0: A' on "
-        "every frame",
+        description="method A_prime while nothing is ruptured: A' at most this often in plant "
+        "time [Hz], the plain estimate between (the paper's A at 100 Hz, A' at 10 Hz); with a "
+        "muscle ruptured, and at 0, A' on every frame",
     )
     a_prime_start: Literal["reading", "substituted"] = Field(
         "substituted",

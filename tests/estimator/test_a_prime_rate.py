@@ -1,5 +1,6 @@
-"""Method A' at a set rate, method A from its answer on the frames between (the paper's A at
-100 Hz and A' at 10 Hz), on a relearned elbow1 model with #2 cut."""
+"""Method A' at a set rate while nothing is ruptured, method A (the plain estimate) between (the
+paper's A at 100 Hz and A' at 10 Hz); with a muscle cut, A' on every frame. On a relearned elbow1
+model (#2 cut) and the twin."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from schemas.robots import load_robot
 
 MODEL = Path(__file__).parent / "data" / "elbow1_relearned_r101.rmae"
 R = np.array([1, 0, 1], np.float32)
+INTACT = np.ones(3, np.float32)
 
 
 @pytest.fixture(scope="module")
@@ -45,14 +47,14 @@ def test_a_prime_runs_once_per_period_and_a_between(
     model: RmaeModel, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     calls = _count_a_prime(monkeypatch)
-    est = Estimator(model, "A_prime", r=R, params=EstimateParams(a_prime_period_s=0.1))
+    est = Estimator(model, "A_prime", r=INTACT, params=EstimateParams(a_prime_period_s=0.1))
     f, l = _frames(30)
     prev = None
     for k in range(30):  # 0.3 s of 100 Hz frames: A' at 0.0, 0.1 and 0.2 s
         th = est.estimate(f[k], l[k], t_s=k * 0.01)
         if k % 10:
             # a frame between: exactly method A from the previous estimate
-            np.testing.assert_allclose(th, estimate_a(model, f[k], l[k], R, prev), atol=1e-6)
+            np.testing.assert_allclose(th, estimate_a(model, f[k], l[k], INTACT, prev), atol=1e-6)
         prev = th
     assert len(calls) == 3
 
@@ -61,7 +63,7 @@ def test_a_prime_again_at_once_after_a_reset_a_new_model_or_time_going_back(
     model: RmaeModel, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     calls = _count_a_prime(monkeypatch)
-    est = Estimator(model, "A_prime", r=R, params=EstimateParams(a_prime_period_s=0.1))
+    est = Estimator(model, "A_prime", r=INTACT, params=EstimateParams(a_prime_period_s=0.1))
     f, l = _frames(6)
     est.estimate(f[0], l[0], t_s=1.00)
     est.estimate(f[1], l[1], t_s=1.01)
@@ -87,3 +89,20 @@ def test_period_zero_and_no_time_keep_a_prime_on_every_frame(
     assert len(calls) == 10
     with pytest.raises(ValueError, match="a_prime_period_s"):
         EstimateParams(a_prime_period_s=-1.0)
+
+
+def test_with_a_muscle_cut_every_frame_gets_a_prime(
+    model: RmaeModel, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # with a muscle cut, method A between A' frames tracked θ three times worse on the twin
+    # (docs/system.md, "Measured behind the defaults")
+    calls = _count_a_prime(monkeypatch)
+    est = Estimator(model, "A_prime", r=INTACT, params=EstimateParams(a_prime_period_s=0.1))
+    f, l = _frames(20)
+    for k in range(10):
+        est.estimate(f[k], l[k], t_s=k * 0.01)
+    assert len(calls) == 1
+    est.set_rupture(R)
+    for k in range(10, 20):
+        est.estimate(f[k], l[k], t_s=k * 0.01)
+    assert len(calls) == 11

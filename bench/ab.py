@@ -1,0 +1,130 @@
+"""Before and after in the same run: the system with each frame-cost change switched off and on.
+
+    python -m bench.ab [--robot elbow1] [--rounds 3] [--seconds 10] [--out ab.json]
+
+Each round runs the whole system in lock-step twice, alternately: once as it was before the
+changes (``RMAE_ESTIMATOR_A_PRIME_HZ=0``: A' on every frame; ``RMAE_DETECTOR_REPORT_EVERY=1``: a
+report per frame), once with the defaults. Alternating rounds share the machine's moment, so the
+difference is the change, not the load. The one-frame forward pass is timed the same way, in
+this process: the batch path it used before, the folded path, and the plain numpy chain.
+Prints a table and writes JSON. A measurement, not a test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bench.bus import _one, _windows_rtf
+from bench.core import make_setup
+from rmae import RmaeModel, predict
+from rmae.infer import net_inputs, split_out
+from schemas.robots import load_robot
+
+VARIANTS: dict[str, dict[str, str]] = {
+    "before": {"RMAE_ESTIMATOR_A_PRIME_HZ": "0", "RMAE_DETECTOR_REPORT_EVERY": "1"},
+    "after": {},
+}
+
+
+def system_rounds(robot: str, rounds: int, seconds: float) -> dict[str, list[dict[str, Any]]]:
+    setup = make_setup(robot, train_epochs=2)
+    out: dict[str, list[dict[str, Any]]] = {name: [] for name in VARIANTS}
+    with tempfile.TemporaryDirectory(prefix="rmae-ab-", ignore_cleanup_errors=True) as tmp:
+        for k in range(rounds):
+            for name, env in VARIANTS.items():
+                where = Path(tmp) / f"{name}-{k}"
+                where.mkdir()
+                probe, info = _one(robot, setup, True, seconds, where, env)
+                cpu = info["cpu_per_frame_ms"]
+                out[name].append(
+                    {
+                        "lockstep_rtf": float(np.median(_windows_rtf(probe.frames))),
+                        "cpu_per_frame_ms": {p: row["total"] for p, row in cpu.items()},
+                        "load": info["machine_load"],
+                    }
+                )
+                print(f"{robot} round {k + 1} {name}: {out[name][-1]}", flush=True)
+    return out
+
+
+def forward_pass(robot: str, calls: int = 3000, rounds: int = 5) -> dict[str, float]:
+    """Median µs of one frame's h_dec(h_enc,ii(f, l)): the batch path, the folded path, and the
+    numpy chain of the same products, alternately."""
+    spec = load_robot(robot)
+    m = RmaeModel.new(spec.name, spec.D, spec.M)
+    net = m.net
+    rng = np.random.default_rng(0)
+    f, l = 30.0 + rng.normal(0, 5, spec.M), rng.normal(0, 20, spec.M)
+    W0, b0 = net._variant("ii")
+    Ws, bs = [W0, *net.W[1:]], [b0, *net.b[1:]]
+    x = np.concatenate((f / 200.0, l / 100.0)).astype(np.float32)
+
+    def batch_path() -> object:
+        a, c, single = net_inputs(m, "ii", None, f, l)
+        return split_out(net, net.decode(net.encode_parts("ii", a, c)), single)
+
+    def folded() -> object:
+        return predict(m, "ii", f_n=f, l_mm=l)
+
+    def chain() -> object:
+        h = x
+        for k in range(5):
+            h = np.tanh(h @ Ws[k] + bs[k])
+        return h @ Ws[5] + bs[5]
+
+    fns = {"batch_path": batch_path, "folded": folded, "numpy_chain": chain}
+    times: dict[str, list[float]] = {k: [] for k in fns}
+    for _ in range(rounds):
+        for name, fn in fns.items():
+            for _ in range(200):
+                fn()
+            t0 = time.thread_time_ns()
+            for _ in range(calls):
+                fn()
+            times[name].append((time.thread_time_ns() - t0) / calls * 1e-3)
+    return {k: float(np.median(v)) for k, v in times.items()}
+
+
+def _median(runs: list[dict[str, Any]], key: str, proc: str | None = None) -> float:
+    vals = [r[key] if proc is None else r[key].get(proc, float("nan")) for r in runs]
+    return float(np.median(vals))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robot", default="elbow1")
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--out", type=Path, default=None)
+    args = ap.parse_args()
+    doc: dict[str, Any] = {"robot": args.robot, "forward_pass_us": {}}
+    for robot in ("elbow1", "arm5"):
+        doc["forward_pass_us"][robot] = forward_pass(robot)
+        print(f"forward pass {robot} [µs]: {doc['forward_pass_us'][robot]}", flush=True)
+    doc["system"] = system_rounds(args.robot, args.rounds, args.seconds)
+    runs = doc["system"]
+    procs = sorted(runs["after"][0]["cpu_per_frame_ms"])
+    print(f"\n{args.robot}, lock-step, median of {args.rounds} alternating rounds")
+    print(f"{'':22s}{'before':>10s}{'after':>10s}")
+    print(
+        f"{'lock-step × real time':22s}"
+        + "".join(f"{_median(runs[v], 'lockstep_rtf'):10.2f}" for v in VARIANTS)
+    )
+    for p in procs:
+        print(
+            f"{p + ' [ms/frame]':22s}"
+            + "".join(f"{_median(runs[v], 'cpu_per_frame_ms', p):10.3f}" for v in VARIANTS)
+        )
+    if args.out is not None:
+        args.out.write_text(json.dumps(doc, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
