@@ -167,12 +167,26 @@ def arm5(
     no_gap: Annotated[
         bool, typer.Option("--no-gap", help="leave out the corrected-twin row")
     ] = False,
+    report_only: Annotated[
+        bool,
+        typer.Option(
+            "--report-only",
+            help="write the report from the seeds a run cut short left in OUT/partial/",
+        ),
+    ] = False,
 ) -> None:
     """The paper's arm tables and detection cases on the arm5 twin with hidden effects."""
-    from experiments.arm5.run import GapModelError, run_arm5
+    from experiments.arm5.run import GapModelError, report_from_partial, run_arm5
     from experiments.arm5.seed import Config
 
     cfg = Config.quick() if quick else Config()
+    if report_only:
+        try:
+            report_from_partial(out, cfg)
+        except FileNotFoundError as exc:
+            raise typer.BadParameter(str(exc), param_hint="--out") from None
+        typer.echo((out / "report.md").read_text())
+        return
     corrected = not no_gap and (not quick or gap_model is not None)
     try:
         res = run_arm5(

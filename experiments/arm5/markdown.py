@@ -131,8 +131,12 @@ def markdown(res: dict[str, Any], n: int) -> str:
     lines = [
         f"# arm5: the paper's arm experiments ({n} seeds{', quick' if res['quick'] else ''})",
         "",
-        f"Wall time {res['elapsed_s']:.0f} s. Mean ± std over seeds, the paper's number in "
-        "brackets.",
+        (
+            "Written from the seeds a run cut short left in partial/ (`--report-only`)."
+            if res.get("from_partial")
+            else f"Wall time {res['elapsed_s']:.0f} s."
+        )
+        + " Mean ± std over seeds, the paper's number in brackets.",
         "",
         f"Hidden effects (the twin has them, the geometric model does not): {hidden}.",
         "",

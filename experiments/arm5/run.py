@@ -82,6 +82,27 @@ def run_arm5(
     return write_report(out_dir, done, done_fixed, extra)
 
 
+def report_from_partial(out_dir: Path, cfg: Config) -> dict[str, Any]:
+    """The report from the seeds a run wrote to out_dir/partial/ (a run cut short); the gap
+    summary where out_dir/gap/report.json exists. Raises FileNotFoundError with no seed."""
+    part = out_dir / "partial"
+
+    def load(init: str) -> list[dict[str, Any]]:
+        files = sorted(part.glob(f"{init}_*.json"), key=lambda p: int(p.stem.rsplit("_", 1)[1]))
+        return [json.loads(f.read_text()) for f in files]
+
+    seeds, fixed = load("geometric"), load("corrected_twin")
+    if not seeds:
+        raise FileNotFoundError(f"{part}: no finished seed from the geometric model")
+    extra: dict[str, Any] = {"quick": cfg.is_quick, "config": _config(cfg), "timings_s": {}}
+    extra["elapsed_s"] = float("nan")  # not known from the files
+    extra["from_partial"] = True
+    report = out_dir / "gap" / "report.json"
+    if report.is_file():
+        extra["gap"] = {**summary(json.loads(report.read_text())), "source": "found in this run"}
+    return write_report(out_dir, seeds, fixed, extra)
+
+
 class _Inline:
     """A stand-in for the process pool with ``jobs`` = 1: runs each call when submitted."""
 

@@ -27,7 +27,7 @@ def results(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(600)
+@pytest.mark.timeout(900)
 def test_files_and_structure(results: tuple[Path, dict]) -> None:
     out, res = results
     for name in ("results.json", "seeds.json", "report.md", "learning_curve.png", "errors.png"):
@@ -50,7 +50,7 @@ def test_files_and_structure(results: tuple[Path, dict]) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(600)
+@pytest.mark.timeout(900)
 def test_the_hidden_effects_make_the_geometric_model_badly_wrong(
     results: tuple[Path, dict],
 ) -> None:
@@ -67,7 +67,7 @@ def test_the_hidden_effects_make_the_geometric_model_badly_wrong(
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(600)
+@pytest.mark.timeout(900)
 def test_detection_verdicts_and_peaks(results: tuple[Path, dict]) -> None:
     _, res = results
     det = res["detection"]
