@@ -62,9 +62,13 @@ REFERENCES: dict[str, Reference] = {
     ),
 }
 BUS_TARGETS = {
-    "bus_sensor_to_command_ms": ("bus sensor→command [ms]", 1.5, 10.0),
+    "bus_sensor_to_command_ms": ("bus sensor→command [ms]", 1.5, 5.0),
     "lockstep_rtf": ("lock-step system [× real time]", 5.0, None),
 }
+# lock-step per robot; sensor → command also against the floor: median ≤ 2 × (the zenoh round
+# trip + the controller's per-frame work), both measured in the same run
+LOCKSTEP_TARGETS = {"elbow1": 5.0, "arm5": 3.0}
+FLOOR_FACTOR = 2.0
 
 
 def target_for(name: str, robot: str) -> float | None:
@@ -137,6 +141,20 @@ def rows(doc: dict[str, Any]) -> Iterator[list[str]]:
         shown = _yes(met) if fig.get("median") is not None else "not measured"
         cells = [label, "elbow1", _fmt(fig.get("median")), _fmt(fig.get("p99"))]
         yield [*cells, "–", "–", "–", "–", "–", target, shown]
+        floor = (doc.get("floor") or {}).get("sensor_to_command_ms")
+        if key == "bus_sensor_to_command_ms" and floor and fig.get("median") is not None:
+            ok = fig["median"] <= FLOOR_FACTOR * floor and fig["p99"] <= t_p99
+            cells = [f"{label}, against the floor", "elbow1", _fmt(fig["median"]), _fmt(fig["p99"])]
+            text = f"≤ {FLOOR_FACTOR:g} × {_fmt(floor)} / p99 ≤ {t_p99}"
+            yield [*cells, "–", "–", "–", "–", "–", text, _yes(ok)]
+    for robot, fig in (doc.get("lockstep_rtf_by_robot") or {}).items():
+        if robot == "elbow1" or robot not in LOCKSTEP_TARGETS:
+            continue  # elbow1's is the row above
+        t = LOCKSTEP_TARGETS[robot]
+        med = fig.get("median")
+        cells = ["lock-step system [× real time]", robot, _fmt(med), _fmt(fig.get("p99"))]
+        met = None if med is None else med >= t
+        yield [*cells, "–", "–", "–", "–", "–", f"≥ {t}×", _yes(met)]
 
 
 def table(doc: dict[str, Any], console: Console | None = None) -> Table:
