@@ -37,7 +37,11 @@ def geometry() -> dict[str, Any]:
 
 
 def build_doc(
-    runs: list[dict[str, Any]], quick: bool, wall_s: float, phases: dict[str, float]
+    runs: list[dict[str, Any]],
+    quick: bool,
+    wall_s: float,
+    phases: dict[str, float],
+    geom: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     summary: dict[str, Any] = {}
     for v in (True, False):
@@ -55,7 +59,7 @@ def build_doc(
             for r in runs]  # fmt: skip
     return {
         "quick": quick,
-        "geometry": geometry(),
+        "geometry": geom or geometry(),
         "phases_s": phases,
         "n_thre": 2,
         "runs": slim,
@@ -223,9 +227,26 @@ def markdown(doc: dict[str, Any], strips: list[Path]) -> list[str]:
           else f"{r['after_cut']['t_drop_into_task_s']:.2f}", f"{r['wall_s']:.0f}"]
          for r in doc["runs"]],
     )]  # fmt: skip
+    lines += ["", "What the latest model makes of #9, and the arm's joint error at the end of each "
+              "target (means over 20 s before the cut, the 20 s after it, and the 20 s before the "
+              "second task; l: h_dec,l(h_enc,i(θ, f)) − reading, f: h_dec,f(h_enc,iii(θ, l))):",
+              ""]  # fmt: skip
+    spans = ("before_cut", "after_cut", "before_second_task")
+    lines += md_table(
+        ["seed", "verify", *(f"{k} {s}" for s in ("l9 err [mm]", "f9 pred [N]", "θ err [rad]")
+                             for k in ("before", "after", "2nd"))],
+        [[str(r["seed"]), ARM[r["verify"]],
+          *(_fmt(r["diagnostics"][sp][key]) for key in
+            ("l9_pred_minus_read_mm", "f9_pred_n", "joint_error_rad") for sp in spans)]
+         for r in doc["runs"]],
+    )  # fmt: skip
     lines += ["", "![tilt](tilt.png)", "", "![#9 and the joint error](cut_muscle.png)"]
     lines += [f"\n![{p.stem}]({p.name})" for p in strips]
     return lines
+
+
+def _fmt(x: float | None) -> str:
+    return "-" if x is None else f"{x:.2f}"
 
 
 def rewrite(out: Path, render: bool = True) -> dict[str, Any]:
@@ -238,6 +259,6 @@ def rewrite(out: Path, render: bool = True) -> dict[str, Any]:
     for r, tr in zip(doc["runs"], traces, strict=True):
         assert (r["seed"], r["verify"]) == (tr["seed"], tr["verify"])
         runs.append({**r, "traces": {k: v for k, v in tr.items() if k not in ("seed", "verify")}})
-    doc = build_doc(runs, doc["quick"], doc["wall_s"], doc["phases_s"])
+    doc = build_doc(runs, doc["quick"], doc["wall_s"], doc["phases_s"], doc["geometry"])
     write_outputs(out, doc, runs, render=render)
     return doc

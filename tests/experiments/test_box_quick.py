@@ -65,7 +65,7 @@ def test_the_schedule_cuts_at_rest_before_the_box_and_plans_the_hand_along_the_m
 
 @pytest.mark.slow
 def test_a_short_run_without_verification_learns_on_and_judges_the_box(tmp_path):
-    phases = {"learn_s": 6.0, "relearn_s": 9.0}
+    phases = {"learn_s": 3.0, "relearn_s": 6.0}
     run = run_once(tmp_path / "run", 0, verify=False, quick=True, echo=lambda *_: None,
                    phases=phases)  # fmt: skip
     # r never sent: no rupture state past version 0, the guard's alarm on #9 unacted
