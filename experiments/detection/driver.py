@@ -315,8 +315,10 @@ class DetectionDriver(ServiceBase[ScenarioSettings]):
         ev = self._settling
         assert ev is not None and self.spec is not None
         dt = self.t_s - ev["t_s"]
-        if dt > SLACK_WATCH_S:
-            self._settling = None
+        cell = self._cell()
+        cut_since = cell is not None and cell.injected_t_s is not None and self.phase == "cut"
+        if dt > SLACK_WATCH_S or (cut_since and ev["after"] == "repair"):
+            self._settling = None  # a new cut's own low tension is not slack
             return
         ev["watched_s"] = round(dt, 2)  # short when the run ends first
         r = self.state.r if self.state is not None else [1] * len(frame.tension_n)
