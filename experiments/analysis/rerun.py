@@ -136,7 +136,11 @@ def _frames_to_run(log: RecordedLog, choice: FrameChoice) -> tuple[set[int] | No
         return None, "all"
     if not log.live_anomaly:
         raise AnalyzeInputError("--frames answered: the log has no anomaly reports")
-    return {a.answers_seq for a in log.live_anomaly}, "answered"
+    # the live detector reports its first frame, then folds quiet frames into a later report
+    # (services/detector/core.py): every frame from its first report to its last was handled
+    seqs = [a.answers_seq for a in log.live_anomaly]
+    first, last = min(seqs), max(seqs)
+    return {f.seq for f in log.frames if first <= f.seq <= last}, "answered"
 
 
 def rerun(
