@@ -37,13 +37,19 @@ def _gap(cfg: Config, out_dir: Path, gap: str | Path | None) -> tuple[dict[str, 
         gap_dir = out_dir / "gap"
         doc = find_corrected(cfg, gap_dir)
         return {**doc, "source": "found in this run"}, gap_dir / "model.json"
+    model, report = _gap_files(gap)
+    doc = summary(json.loads(report.read_text()))
+    return {**doc, "source": f"taken from {model.parent}"}, model
+
+
+def _gap_files(gap: str | Path) -> tuple[Path, Path]:
+    """model.json and report.json of a gap-find folder (or of its model.json's folder)."""
     path = Path(gap)
     model = path / "model.json" if path.is_dir() else path
     report = model.parent / "report.json"
     if not model.is_file() or not report.is_file():
         raise GapModelError(f"{gap}: needs model.json and report.json of `rmae gap find`")
-    doc = summary(json.loads(report.read_text()))
-    return {**doc, "source": f"taken from {model.parent}"}, model
+    return model, report
 
 
 def run_arm5(
@@ -62,6 +68,8 @@ def run_arm5(
     finds the corrected twin, whose seeds then join the queue; each finished seed is also
     written to out_dir/partial/ at once, so a run cut short keeps what it did."""
     say = progress or (lambda _msg: None)
+    if corrected and gap is not None:
+        _gap_files(gap)  # refused before any seed starts: a pool waits for its seeds on the way out
     t0 = time.perf_counter()
     (out_dir / "partial").mkdir(parents=True, exist_ok=True)
     extra: dict[str, Any] = {"quick": cfg.is_quick, "config": _config(cfg), "timings_s": {}}

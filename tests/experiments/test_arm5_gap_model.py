@@ -16,10 +16,13 @@ from experiments.arm5.seed import Config
 
 def test_cli_refuses_a_gap_model_that_is_not_a_gap_find_folder(tmp_path) -> None:
     res = CliRunner().invoke(
-        app, ["arm5", "--out", str(tmp_path / "out"), "--gap-model", str(tmp_path)]
+        app,
+        ["arm5", "--out", str(tmp_path / "out"), "--gap-model", str(tmp_path)],
+        terminal_width=200,
     )
-    assert res.exit_code != 0 and "--gap-model" in res.output
-    assert "model.json and report.json" in res.output
+    text = " ".join(res.output.replace("│", " ").split())  # the error box may wrap the line
+    assert res.exit_code != 0 and "--gap-model" in text
+    assert "model.json and report.json" in text
     assert not (tmp_path / "out" / "results.json").exists()
 
 
