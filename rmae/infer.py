@@ -5,7 +5,6 @@ Inputs may be one vector or a (B, ·) batch; outputs follow (a single input give
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,7 +17,7 @@ from rmae.net import F32, RmaeNet
 VARIANTS = ("i", "ii", "iii")
 
 
-@dataclass
+@dataclass(slots=True)
 class Prediction:
     """Decoder output in physical units."""
 
@@ -90,16 +89,14 @@ _SCALES: dict[tuple[int, int], dict[str, tuple[np.ndarray, np.ndarray]]] = {}
 
 
 def _one_frame(model: RmaeModel, a: object, c: object, na: int) -> np.ndarray | None:
-    """The two parts of one frame as a finite float32 vector, or None where the checked batch
-    path must take the input (a batch, a wrong shape, NaN: it names what is wrong)."""
+    """The two parts of one frame as a float32 vector, or None where the checked batch path
+    must take the input (a batch, a wrong shape, a dtype that is not float: it names what is
+    wrong). Finiteness is checked on the first layer's product (``RmaeNet.forward_physical``)."""
     if type(a) is not np.ndarray or type(c) is not np.ndarray:
         return None
     if a.shape != (na,) or c.shape != (model.M,) or a.dtype.kind != "f" or c.dtype.kind != "f":
         return None
-    x = np.concatenate((a, c), dtype=F32, casting="same_kind")
-    # x·x is finite exactly when every value is (or falsely not, past ~1e19: then the checked
-    # path takes it)
-    return x if math.isfinite(x @ x) else None
+    return np.concatenate((a, c), dtype=F32, casting="same_kind")
 
 
 def predict(
@@ -121,8 +118,10 @@ def predict(
         x = None
     if x is not None:  # one frame: the unit scales are folded into the first and last layers
         scales = _SCALES.get((D, M)) or _SCALES.setdefault((D, M), _scales(D, M))
-        out = model.net.forward_physical(variant, x, scales[variant]).astype(np.float64)
-        return Prediction(out[:D], out[D : D + M], out[D + M :])
+        out = model.net.forward_physical(variant, x, scales[variant])
+        if out is not None:
+            out = out.astype(np.float64)
+            return Prediction(out[:D], out[D : D + M], out[D + M :])
     a, c, single = net_inputs(model, variant, theta_rad, f_n, l_mm)
     return split_out(model.net, model.net.decode(model.net.encode_parts(variant, a, c)), single)
 

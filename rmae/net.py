@@ -9,6 +9,8 @@ views into it. rmae.torch_ref holds the same function in torch; tests compare th
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from rmae.errors import RmaeInputError
@@ -154,14 +156,21 @@ class RmaeNet:
 
     def forward_physical(
         self, name: str, x: np.ndarray, scales: tuple[np.ndarray, np.ndarray]
-    ) -> np.ndarray:
+    ) -> np.ndarray | None:
         """One frame through encoder (mask ``name``) and decoder, physical units in and out:
-        ``x`` is the variant's two parts concatenated; ``scales`` are the network units per
-        physical unit of ``x`` and of the output (rmae.infer keeps them)."""
+        ``x`` is the variant's two parts concatenated; ``scales`` are the network
+        units per physical unit of ``x`` and of the output (rmae.infer keeps them).
+
+        None when ``x`` is not finite: a NaN or an inf in any x_i makes every element of
+        x @ W0 NaN or inf (inf · 0 is NaN), so the first element of that product tells, at no
+        extra cost (a finite x past ~1e37 that overflows it reads as not finite too)."""
         cached = self._physical.get(name)
         W0, b0, W5, b5 = cached if cached is not None else self._physical_layers(name, scales)
         W, b = self.W, self.b
-        h = np.tanh(x @ W0 + b0)
+        s = x @ W0
+        if not math.isfinite(s[0]):
+            return None
+        h = np.tanh(s + b0)
         h = np.tanh(h @ W[1] + b[1])
         h = np.tanh(h @ W[2] + b[2])
         h = np.tanh(h @ W[3] + b[3])

@@ -79,3 +79,27 @@ def test_bad_input_is_refused(k: int) -> None:
 def test_bad_online_params_are_refused(kwargs: dict) -> None:
     with pytest.raises(RmaeInputError):
         OnlineParams(**kwargs)
+
+
+@pytest.mark.parametrize("variant", ["i", "ii", "iii"])
+def test_one_frame_path_refuses_every_non_finite_value_and_matches_the_batch_path(variant):
+    # one numpy frame takes the fast path (finiteness read off the first layer's product);
+    # a bad value at any position must still be refused by name
+    m = RmaeModel.new("arm5", 5, 10, seed=0)
+    rng = np.random.default_rng(0)
+    parts = {"theta_rad": rng.uniform(-0.5, 0.5, 5), "f_n": rng.uniform(10, 50, 10),
+             "l_mm": rng.uniform(100, 200, 10)}  # fmt: skip
+    given = {"i": ("theta_rad", "f_n"), "ii": ("f_n", "l_mm"), "iii": ("theta_rad", "l_mm")}
+    good = {k: parts[k] for k in given[variant]}
+    one = predict(m, variant, **good)
+    batch = predict(m, variant, **{k: v[None] for k, v in good.items()})
+    for a, b in ((one.theta_rad, batch.theta_rad), (one.f_n, batch.f_n), (one.l_mm, batch.l_mm)):
+        assert a.shape == b.shape[1:] and a.dtype == np.float64
+        np.testing.assert_allclose(a, b[0], rtol=1e-5, atol=1e-4)
+    for name in given[variant]:
+        for i in range(len(good[name])):
+            for bad in (np.nan, np.inf, -np.inf):
+                arr = good[name].copy()
+                arr[i] = bad
+                with pytest.raises(RmaeInputError, match=name):
+                    predict(m, variant, **{**good, name: arr})
