@@ -1,10 +1,14 @@
 """Before and after in the same run: the system with each frame-cost change switched off and on.
 
     python -m bench.ab [--robot elbow1] [--rounds 3] [--seconds 10] [--out ab.json]
+    python -m bench.ab --compare rx          # zenoh's callback and a worker, against a ring channel
 
-Each round runs the whole system in lock-step twice, alternately: once as it was before the
-changes (``RMAE_ESTIMATOR_A_PRIME_HZ=0``: A' on every frame; ``RMAE_DETECTOR_REPORT_EVERY=1``: a
-report per frame), once with the defaults. Alternating rounds share the machine's moment, so the
+Each round runs the whole system in lock-step once per variant, alternately. ``--compare
+frame-cost`` (the default): as it was before the frame-cost changes
+(``RMAE_ESTIMATOR_A_PRIME_HZ=0``: A' on every frame; ``RMAE_DETECTOR_REPORT_EVERY=1``: a report
+per frame), then with the defaults. ``--compare rx``: every subscription decoded in zenoh's
+callback and handed to a worker thread (``RMAE_BUS_RX=callback``), then read from a ring channel
+by the inbox's own thread (the default). Alternating rounds share the machine's moment, so the
 difference is the change, not the load. The one-frame forward pass is timed the same way, in
 this process: the batch path it used before, the folded path, and the plain numpy chain.
 Prints a table and writes JSON. A measurement, not a test.
@@ -27,18 +31,23 @@ from rmae import RmaeModel, predict
 from rmae.infer import net_inputs, split_out
 from schemas.robots import load_robot
 
-VARIANTS: dict[str, dict[str, str]] = {
-    "before": {"RMAE_ESTIMATOR_A_PRIME_HZ": "0", "RMAE_DETECTOR_REPORT_EVERY": "1"},
-    "after": {},
+COMPARISONS: dict[str, dict[str, dict[str, str]]] = {
+    "frame-cost": {
+        "before": {"RMAE_ESTIMATOR_A_PRIME_HZ": "0", "RMAE_DETECTOR_REPORT_EVERY": "1"},
+        "after": {},
+    },
+    "rx": {"callback": {"RMAE_BUS_RX": "callback"}, "ring": {}},
 }
 
 
-def system_rounds(robot: str, rounds: int, seconds: float) -> dict[str, list[dict[str, Any]]]:
+def system_rounds(
+    robot: str, rounds: int, seconds: float, variants: dict[str, dict[str, str]]
+) -> dict[str, list[dict[str, Any]]]:
     setup = make_setup(robot, train_epochs=2)
-    out: dict[str, list[dict[str, Any]]] = {name: [] for name in VARIANTS}
+    out: dict[str, list[dict[str, Any]]] = {name: [] for name in variants}
     with tempfile.TemporaryDirectory(prefix="rmae-ab-", ignore_cleanup_errors=True) as tmp:
         for k in range(rounds):
-            for name, env in VARIANTS.items():
+            for name, env in variants.items():
                 where = Path(tmp) / f"{name}-{k}"
                 where.mkdir()
                 probe, info = _one(robot, setup, True, seconds, where, env)
@@ -103,24 +112,26 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--compare", choices=sorted(COMPARISONS), default="frame-cost")
     args = ap.parse_args()
-    doc: dict[str, Any] = {"robot": args.robot, "forward_pass_us": {}}
+    variants = COMPARISONS[args.compare]
+    doc: dict[str, Any] = {"robot": args.robot, "compare": args.compare, "forward_pass_us": {}}
     for robot in ("elbow1", "arm5"):
         doc["forward_pass_us"][robot] = forward_pass(robot)
         print(f"forward pass {robot} [µs]: {doc['forward_pass_us'][robot]}", flush=True)
-    doc["system"] = system_rounds(args.robot, args.rounds, args.seconds)
+    doc["system"] = system_rounds(args.robot, args.rounds, args.seconds, variants)
     runs = doc["system"]
-    procs = sorted(runs["after"][0]["cpu_per_frame_ms"])
+    procs = sorted(runs[list(variants)[-1]][0]["cpu_per_frame_ms"])
     print(f"\n{args.robot}, lock-step, median of {args.rounds} alternating rounds")
-    print(f"{'':22s}{'before':>10s}{'after':>10s}")
+    print(f"{'':22s}" + "".join(f"{v:>10s}" for v in variants))
     print(
         f"{'lock-step × real time':22s}"
-        + "".join(f"{_median(runs[v], 'lockstep_rtf'):10.2f}" for v in VARIANTS)
+        + "".join(f"{_median(runs[v], 'lockstep_rtf'):10.2f}" for v in variants)
     )
     for p in procs:
         print(
             f"{p + ' [ms/frame]':22s}"
-            + "".join(f"{_median(runs[v], 'cpu_per_frame_ms', p):10.3f}" for v in VARIANTS)
+            + "".join(f"{_median(runs[v], 'cpu_per_frame_ms', p):10.3f}" for v in variants)
         )
     if args.out is not None:
         args.out.write_text(json.dumps(doc, indent=1) + "\n")

@@ -73,16 +73,34 @@ class Checked(Generic[M]):
             return None
 
 
-def _counting_seq(handler: Callable[[Any], None], counters: Counters) -> Callable[[Any], None]:
+def _counting_seq(
+    handler: Callable[[Any], None], counters: Counters, count_gaps: bool
+) -> Callable[[Any], None]:
     def run(frame: SensorFrame) -> None:
+        last = counters.last_seq
         handler(frame)
         counters.last_seq = frame.seq
+        # a ring channel drops the oldest frames unseen: the seq numbers they skipped say how many
+        if count_gaps and last is not None and frame.seq > last + 1:
+            counters.drop(frame.seq - last - 1)
 
     return run
 
 
+RX_MODES = ("ring", "callback")
+
+
 class Inbox(Generic[M]):
-    """A checked subscription; ``handler(msg)`` runs on this inbox's worker thread."""
+    """A checked subscription; ``handler(msg)`` runs on this inbox's own thread.
+
+    ``rx`` says how samples reach it:
+    - ``callback``: zenoh's callback decodes each sample and queues it to a ``Worker`` thread;
+    - ``ring``: zenoh keeps the newest ``capacity`` samples in a ring channel (the oldest are
+      dropped), and this inbox's reader thread takes them, decodes and handles them in turn.
+      One Python thread wakes per sample instead of two (zenoh's callback thread, then the
+      worker): less CPU and one hand-over less on the frame path. Dropped sensor frames are
+      counted from the gaps in their seq numbers.
+    """
 
     def __init__(
         self,
@@ -93,15 +111,36 @@ class Inbox(Generic[M]):
         counters: Counters,
         spec: SpecGetter,
         capacity: int = 256,
+        rx: str = "callback",
     ) -> None:
+        if rx not in RX_MODES:
+            raise ValueError(f"rx must be one of {RX_MODES}, got {rx!r}")
         self.key = key
         self._topic = key.rsplit("/", 1)[-1]
         self._legs = counters.legs
         self._check = Checked(cls, counters, spec)
+        ring = rx == "ring"
         if cls is SensorFrame:  # the status reports the latest sensor frame handled
-            handler = _counting_seq(handler, counters)
-        self.worker = Worker(key, handler, counters, capacity)
-        self._sub = session.declare_subscriber(key, self._on_sample)
+            handler = _counting_seq(handler, counters, count_gaps=ring)
+        self.worker = Worker(key, handler, counters, capacity, thread=not ring)
+        self._reader: threading.Thread | None = None
+        self._sub: zenoh.Subscriber[Any]
+        if ring:
+            self._sub = session.declare_subscriber(key, zenoh.handlers.RingChannel(capacity))
+            self._reader = threading.Thread(
+                target=self._read, args=(self._sub.handler,), name=f"rmae-rx-{key}", daemon=True
+            )
+            self._reader.start()
+        else:
+            self._sub = session.declare_subscriber(key, self._on_sample)
+
+    def _read(self, channel: Any) -> None:
+        while True:
+            try:
+                sample = channel.recv()
+            except Exception:  # the subscription was undeclared or the session closed
+                return
+            self._on_sample(sample)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         if sample.kind != zenoh.SampleKind.PUT:
@@ -111,16 +150,23 @@ class Inbox(Generic[M]):
         c1 = thread_ns()
         msg = self._check(*parts)
         c2 = thread_ns()
-        if msg is not None:
-            self._legs.stamp(self._topic, "rx", msg, t_rx)
-            self.worker.put(msg)
         legs, topic = self._legs, self._topic
+        inline = self._reader is not None
+        if msg is not None:
+            legs.stamp(topic, "rx", msg, t_rx)
+            if not inline:
+                self.worker.put(msg)  # to the worker's queue
         legs.book(f"{topic}:decode", c2 - c1)
         legs.book(f"{topic}:receive", c1 - c0 + thread_ns() - c2)
+        if msg is not None and inline:
+            self.worker.put(msg)  # no thread of its own: handled here, no hand-over
 
     def close(self) -> None:
         self._sub.undeclare()  # type: ignore[no-untyped-call]
         self.worker.stop()
+        reader = self._reader
+        if reader is not None and threading.current_thread() is not reader:
+            reader.join(2.0)
 
 
 class Outbox(Generic[M]):

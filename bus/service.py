@@ -230,8 +230,18 @@ class ServiceBase(Generic[S]):
     def subscribe(
         self, key: str, cls: type[M], handler: Callable[[M], None], capacity: int = 256
     ) -> Inbox[M]:
-        """Checked subscription; ``handler`` gets only valid messages, on a worker thread."""
-        inbox = Inbox(self._session, key, cls, handler, self.counters, self._get_spec, capacity)
+        """Checked subscription; ``handler`` gets only valid messages, on the inbox's thread
+        (``bus_rx`` says how samples reach it)."""
+        inbox = Inbox(
+            self._session,
+            key,
+            cls,
+            handler,
+            self.counters,
+            self._get_spec,
+            capacity,
+            rx=self.settings.bus_rx,
+        )
         return self._track(inbox)  # type: ignore[no-any-return]
 
     def unsubscribe(self, inbox: Inbox[Any]) -> None:

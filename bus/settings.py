@@ -82,6 +82,12 @@ class ServiceSettings(BaseSettings):
         description="PEM certificate a tls/ router's certificate must chain to",
     )
     lockstep: bool = _common("RMAE_LOCKSTEP", default=False, description="lock-step sim time")
+    bus_rx: Literal["ring", "callback"] = _common(
+        "RMAE_BUS_RX",
+        default="ring",
+        description="how subscriptions take samples: ring (a zenoh ring channel that the"
+        " inbox's thread reads) or callback (zenoh's callback decodes, a worker handles)",
+    )
     log_level: str = _common("RMAE_LOG_LEVEL", default="INFO")
     trace_frames: int = _common(
         "RMAE_TRACE_FRAMES",

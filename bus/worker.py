@@ -49,9 +49,9 @@ class Counters:
         with self._lock:
             self.errors[where] += 1
 
-    def drop(self) -> None:
+    def drop(self, n: int = 1) -> None:
         with self._lock:
-            self.dropped += 1
+            self.dropped += n
 
     def snapshot(self) -> dict[str, Any]:
         with self._lock:
@@ -71,7 +71,10 @@ class Counters:
 
 
 class Worker:
-    """One daemon thread calling ``fn(item)`` for queued items, in order."""
+    """One daemon thread calling ``fn(item)`` for queued items, in order.
+
+    With ``thread=False`` it keeps no queue and no thread: the caller's own thread hands each
+    item to ``run`` (a ring-channel inbox's reader), with the same booking and error handling."""
 
     def __init__(
         self,
@@ -79,6 +82,7 @@ class Worker:
         fn: Callable[[Any], None],
         counters: Counters,
         capacity: int = 256,
+        thread: bool = True,
     ) -> None:
         self.name = name
         self._fn = fn
@@ -89,11 +93,18 @@ class Worker:
         self._cond = threading.Condition()
         self._stopped = False
         self._busy = False
-        self._thread = threading.Thread(target=self._loop, name=f"rmae-{name}", daemon=True)
-        self._thread.start()
+        self._thread: threading.Thread | None = None
+        if thread:
+            self._thread = threading.Thread(target=self._loop, name=f"rmae-{name}", daemon=True)
+            self._thread.start()
 
     def put(self, item: Any) -> None:
-        """Enqueue without blocking; drops the oldest item when full."""
+        """Enqueue without blocking; drops the oldest item when full (without a thread of its
+        own, the item is handled at once on the caller's thread)."""
+        if self._thread is None:
+            if not self._stopped:
+                self.run(item)
+            return
         with self._cond:
             if self._stopped:
                 return
@@ -111,21 +122,30 @@ class Worker:
                 if self._stopped:
                     return
                 item = self._items.popleft()
-                self._busy = True
-            legs = self._counters.legs
-            legs.stamp(self._topic, "core", item)
-            c0 = thread_ns()
-            try:
-                self._fn(item)
-            except Exception:
-                self._counters.error(self.name)
-                log.exception("handler of %s failed", self.name)
-            finally:
-                legs.book(f"{self._topic}:handle", thread_ns() - c0)
-                legs.stamp(self._topic, "done", item)
-                with self._cond:
-                    self._busy = False
-                    self._cond.notify_all()
+                self._busy = True  # under the lock: idle() never sees a popped, unhandled item
+            self._handle(item)
+
+    def run(self, item: Any) -> None:
+        """Handle one item on this thread: the handler's errors are counted and logged."""
+        with self._cond:
+            self._busy = True
+        self._handle(item)
+
+    def _handle(self, item: Any) -> None:
+        legs = self._counters.legs
+        legs.stamp(self._topic, "core", item)
+        c0 = thread_ns()
+        try:
+            self._fn(item)
+        except Exception:
+            self._counters.error(self.name)
+            log.exception("handler of %s failed", self.name)
+        finally:
+            legs.book(f"{self._topic}:handle", thread_ns() - c0)
+            legs.stamp(self._topic, "done", item)
+            with self._cond:
+                self._busy = False
+                self._cond.notify_all()
 
     def idle(self, timeout_s: float = 1.0) -> bool:
         """Wait until the queue is empty and no item is being handled (for tests)."""
@@ -137,5 +157,5 @@ class Worker:
             self._stopped = True
             self._items.clear()
             self._cond.notify_all()
-        if threading.current_thread() is not self._thread:
+        if self._thread is not None and threading.current_thread() is not self._thread:
             self._thread.join(timeout_s)

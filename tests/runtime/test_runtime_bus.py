@@ -11,6 +11,7 @@ from pathlib import Path
 
 import msgpack
 import numpy as np
+import pytest
 import zenoh
 
 from bus import (
@@ -81,8 +82,11 @@ def _rupture(version: int) -> m.RuptureState:
     )
 
 
-def test_malformed_payloads_are_counted_and_never_delivered(make_settings, endpoint, spec) -> None:
-    probe = Probe(make_settings())
+@pytest.mark.parametrize("rx", ["ring", "callback"])
+def test_malformed_payloads_are_counted_and_never_delivered(
+    make_settings, endpoint, spec, rx
+) -> None:
+    probe = Probe(make_settings(bus_rx=rx))
     with probe, _client(endpoint) as pub_session:
         probe.set_spec(spec)
         key = keys.sensors("toy")
@@ -283,10 +287,13 @@ def test_a_failing_status_detail_still_answers(make_settings, endpoint) -> None:
         assert status.detail["status_error"] == "RuntimeError: detail failed"
 
 
-def test_unsubscribe_at_run_time_stops_delivery_and_counting(make_settings, endpoint, spec) -> None:
+@pytest.mark.parametrize("rx", ["ring", "callback"])
+def test_unsubscribe_at_run_time_stops_delivery_and_counting(
+    make_settings, endpoint, spec, rx
+) -> None:
     """A subscription made and undeclared while the service runs, the last one from inside its
     own handler: nothing more is delivered, decoded or counted for its key."""
-    with Probe(make_settings()) as probe, _client(endpoint) as s:
+    with Probe(make_settings(bus_rx=rx)) as probe, _client(endpoint) as s:
         probe.set_spec(spec)
         probe.unsubscribe(probe.inbox)
         probe.unsubscribe(probe.inbox)  # twice: a no-op
@@ -327,3 +334,41 @@ def test_unsubscribe_at_run_time_stops_delivery_and_counting(make_settings, endp
         pub.put(cmd(6))
         assert _wait(lambda: [c.seq for c in got] == [1, 2, 3, 6])
         probe.unsubscribe(again)
+
+
+def test_a_ring_inbox_keeps_the_newest_frames_and_counts_the_dropped(
+    make_settings, endpoint, spec
+) -> None:
+    """rx=ring: a handler slower than the frames sees the newest ones in order, on the inbox's
+    own reader thread, and the frames the ring dropped are counted from the seq gaps."""
+    release = threading.Event()
+    seen: list[tuple[int, str]] = []
+
+    class Slow(ServiceBase):
+        name = "slow"
+        spec_from_bus = False
+
+        def setup(self) -> None:
+            self.subscribe(keys.sensors(self.robot), m.SensorFrame, self.on_frame, capacity=4)
+
+        def on_frame(self, frame: m.SensorFrame) -> None:
+            seen.append((frame.seq, threading.current_thread().name))
+            release.wait(5.0)
+
+    with Slow(make_settings(bus_rx="ring")) as slow, _client(endpoint) as s:
+        slow.set_spec(spec)
+        enc = zenoh.Encoding(codec.encoding_for(m.SensorFrame))
+        pub = s.declare_publisher(keys.sensors("toy"), encoding=enc)
+        assert _wait(lambda: pub.matching_status.matching)
+        pub.put(msgpack.packb(_frame(1)))
+        assert _wait(lambda: len(seen) == 1)  # its handler now holds the reader
+        for seq in range(2, 21):
+            pub.put(msgpack.packb(_frame(seq)))
+        time.sleep(0.3)
+        release.set()
+        assert _wait(lambda: seen and seen[-1][0] == 20)
+        seqs = [q for q, _ in seen]
+        assert seqs == sorted(seqs) and len(seqs) <= 1 + 4, seqs  # the ring holds 4
+        assert all(name.startswith("rmae-rx-") for _, name in seen)
+        snap = slow.counters.snapshot()
+        assert snap["dropped"] == 20 - len(seqs) and snap["last_seq"] == 20
