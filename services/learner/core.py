@@ -35,7 +35,6 @@ from rmae.detector import over_gate
 from rmae.model import RmaeModel
 from rmae.online import OnlineLearner
 from rmae.params import DetectParams, InitParams, OnlineParams
-from rmae.training import train_initial
 from robot.geometry import GeometricModel
 from robot.rupture import robot_changed
 from schemas._base import BusMessage
@@ -109,6 +108,10 @@ class LearnerCore(ServiceCore):
                 "test_loss": test,
                 "elapsed_s": round(time.monotonic() - t0, 2),
             }
+
+        # torch is imported only here: a learner that restarts onto a stored model never needs
+        # it, and its import is most of a cold start
+        from rmae.training import train_initial
 
         spec = self.spec
         model, report = train_initial(
