@@ -75,14 +75,14 @@ POLICY: dict[str, Grant] = {
         calls=("model_store/detector_state",),
     ),
     "learner": Grant(
-        puts=("model",),
-        answers=("model",),
+        puts=("model", "samples"),
+        answers=("model", "samples"),
         reads=("sensors", "anomaly", "target", "rupture"),
-        calls=("model_store/latest",),
+        calls=("model_store/latest", "model_store/learner_samples"),
     ),
     "model_store": Grant(
         puts=("model",),
-        reads=("model", "rupture", "detector"),
+        reads=("model", "rupture", "detector", "samples"),
         calls=("learner/load_model", "verifier/repaired"),
     ),
     "verifier": Grant(

@@ -96,6 +96,12 @@ class DetectorStateRequest(BusMessage):
     SCHEMA: ClassVar[str] = "rmae.DetectorStateRequest"
 
 
+class LearnerSamplesRequest(BusMessage):
+    """Ask the model-store for the learner's sample store it keeps (a learner starting anew)."""
+
+    SCHEMA: ClassVar[str] = "rmae.LearnerSamplesRequest"
+
+
 class SnapshotListRequest(BusMessage):
     """Ask the model-store for its snapshots."""
 

@@ -18,6 +18,7 @@ from schemas.messages import (
     Estimate,
     JointTarget,
     LatchedSpec,
+    LearnerSamples,
     LengthCommand,
     ModelUpdate,
     RuptureState,
@@ -38,8 +39,9 @@ TOPICS: dict[str, type[BusMessage]] = {
     "model": ModelUpdate,
     "spec": LatchedSpec,
     "detector": DetectorState,
+    "samples": LearnerSamples,
 }
-LATCHED_TOPICS = frozenset({"rupture", "model", "spec", "detector"})
+LATCHED_TOPICS = frozenset({"rupture", "model", "spec", "detector", "samples"})
 
 
 class BadKeyError(ValueError):
@@ -97,6 +99,10 @@ def model(robot: str) -> str:
 
 def detector_state(robot: str) -> str:
     return topic(robot, "detector")
+
+
+def learner_samples(robot: str) -> str:
+    return topic(robot, "samples")
 
 
 def spec(robot: str) -> str:

@@ -43,6 +43,7 @@ from schemas._services import (
     DetectorStateRequest,
     KeptRuptureRequest,
     LatestModelRequest,
+    LearnerSamplesRequest,
     MaintenanceRequest,
     Reply,
     ReplyCode,
@@ -200,6 +201,30 @@ class DetectorState(BusMessage):
                 need_len(f"{name}.{k}", row, spec.M, "M")
 
 
+class LearnerSamples(BusMessage):
+    """The learner's sample store (``rmae/<robot>/samples``, latched; kept by the model-store),
+    published whenever a sample is stored or the store is dropped, so that a restarted learner
+    carries on with the samples it had. Rows in physical units (θ [rad], f [N], l [mm])."""
+
+    SCHEMA: ClassVar[str] = "rmae.LearnerSamples"
+    t_ns: TimeNs
+    model_version: Version
+    rupture_version: Version | None = None
+    theta_rad: list[Row] = Field(default_factory=list, max_length=100_000)
+    tension_n: list[Row] = Field(default_factory=list, max_length=100_000)
+    length_mm: list[Row] = Field(default_factory=list, max_length=100_000)
+
+    def check(self, spec: RobotSpec) -> None:
+        n = len(self.theta_rad)
+        if not len(self.tension_n) == len(self.length_mm) == n:
+            raise MessageCheckError("tension_n", "not as many rows as theta_rad and length_mm")
+        for k, row in enumerate(self.theta_rad):
+            need_len(f"theta_rad.{k}", row, spec.D, "D")
+        for name, rows in (("tension_n", self.tension_n), ("length_mm", self.length_mm)):
+            for k, row in enumerate(rows):
+                need_len(f"{name}.{k}", row, spec.M, "M")
+
+
 MuscleState = Literal["intact", "a", "b", "c"]
 
 
@@ -296,11 +321,13 @@ ALL_MESSAGES: tuple[type[BusMessage], ...] = (
     ModelUpdate,
     LatchedSpec,
     DetectorState,
+    LearnerSamples,
     Status,
     Reply,
     LatestModelRequest,
     KeptRuptureRequest,
     DetectorStateRequest,
+    LearnerSamplesRequest,
     SnapshotListRequest,
     SnapshotRequest,
     SnapshotInfo,
@@ -326,6 +353,8 @@ __all__ = [
     "Estimate",
     "JointTarget",
     "LatchedSpec",
+    "LearnerSamples",
+    "LearnerSamplesRequest",
     "LengthCommand",
     "MaintenanceRequest",
     "MessageCheckError",

@@ -42,6 +42,8 @@ from schemas.messages import (
     KeptRuptureRequest,
     LatchedSpec,
     LatestModelRequest,
+    LearnerSamples,
+    LearnerSamplesRequest,
     LengthCommand,
     MaintenanceRequest,
     ModelUpdate,
@@ -70,6 +72,7 @@ TOPIC_KEYS: dict[str, tuple[type[BusMessage], str]] = {
     "rupture": (RuptureState, "verifier"),
     "model": (ModelUpdate, "learner"),
     "detector": (DetectorState, "detector"),
+    "samples": (LearnerSamples, "learner"),
     "spec": (LatchedSpec, "gateway"),
 }
 # service/op -> (request class or None for a status, the identity allowed to ask)
@@ -82,6 +85,7 @@ REQUEST_KEYS: dict[str, tuple[type[BusMessage] | None, str]] = {
     "model_store/latest": (LatestModelRequest, "learner"),
     "model_store/rupture": (KeptRuptureRequest, "verifier"),
     "model_store/detector_state": (DetectorStateRequest, "detector"),
+    "model_store/learner_samples": (LearnerSamplesRequest, "learner"),
     "model_store/list": (SnapshotListRequest, "scenario"),
     "model_store/restore": (RestoreRequest, "scenario"),
     "model_store/snapshot": (SnapshotRequest, "scenario"),
@@ -238,18 +242,17 @@ def send_topic(session: zenoh.Session, key: str, items: list[tuple[str, bytes, s
 
 
 def send_requests(session: zenoh.Session, key: str, items: list[tuple[str, bytes, str]]) -> int:
-    """Fire the requests (replies are not awaited one by one); returns the replies seen."""
-    seen = Counter[str]()
+    """Fire the requests (replies are not awaited one by one); returns the replies seen.
 
-    def on_reply(reply: zenoh.Reply) -> None:
-        seen["ok" if reply.ok is not None else "err"] += 1
-
+    Each get keeps its replies in its own channel, drained once all are sent: a get with a
+    callback costs a thread per call (ZENOH_NOTES), five times the CPU on a loaded machine."""
+    pending = []
     for k, (_, payload, enc) in enumerate(items):
-        session.get(key, on_reply, payload=payload, encoding=zenoh.Encoding(enc), timeout=2.0)
+        pending.append(session.get(key, payload=payload, encoding=zenoh.Encoding(enc), timeout=2.0))
         if k % 20 == 19:
             time.sleep(0.02)
-    time.sleep(0.5)
-    return sum(seen.values())
+    # a get that nobody answers (a payload the router dropped) ends at its timeout
+    return sum(1 for replies in pending for _ in replies)
 
 
 def may(identity: str, name: str) -> bool:

@@ -29,6 +29,8 @@ from schemas.messages import (
     KeptRuptureRequest,
     LatchedSpec,
     LatestModelRequest,
+    LearnerSamples,
+    LearnerSamplesRequest,
     LengthCommand,
     MaintenanceRequest,
     RestoreRequest,
@@ -125,6 +127,13 @@ def _templates(probe: ChaosProbe) -> dict[str, BusMessage]:
         "detector": DetectorState(
             t_ns=1, model_version=1, tension_n=[[15.0] * M], length_mm=[[0.0] * M]
         ),  # fmt: skip
+        "samples": LearnerSamples(
+            t_ns=1,
+            model_version=1,
+            theta_rad=[[0.1] * D],
+            tension_n=[[15.0] * M],
+            length_mm=[[0.0] * M],
+        ),  # fmt: skip
         "spec": LatchedSpec(spec=spec),
         "gateway/authority": AuthorityRequest(source="verifier", take=True),
         "gateway/set_offset": SetOffsetRequest(muscle=1, l_mm=0.0),
@@ -134,6 +143,7 @@ def _templates(probe: ChaosProbe) -> dict[str, BusMessage]:
         "model_store/latest": LatestModelRequest(),
         "model_store/rupture": KeptRuptureRequest(),
         "model_store/detector_state": DetectorStateRequest(),
+        "model_store/learner_samples": LearnerSamplesRequest(),
         "model_store/list": SnapshotListRequest(),
         "model_store/restore": RestoreRequest(),
         "model_store/snapshot": SnapshotRequest(),

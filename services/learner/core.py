@@ -1,7 +1,9 @@
 """The learner's core: online learning from sensor frames, and what pauses or resets it.
 
-It owns the one model every other service follows; ``on_frame`` and ``on_anomaly`` return True
-when an update changed it (the shell then publishes it, so versions only grow). A sample the rule
+It owns the one model every other service follows; ``on_frame`` and ``on_anomaly`` answer the
+model when an update changed it (the shell then publishes it, so versions only grow), and the
+sample store when that changed (``LearnerSamples``: the model-store keeps it, and a restarted
+learner takes it back instead of starting with none). A sample the rule
 picks waits for the detector's report on its frame: stored once that report is clean, dropped if
 it flags (check, then learn, as in the paper; a broken robot's frames must not reach the model
 before the detector has looked at them). A clean report whose d_j of an intact muscle is over
@@ -41,6 +43,7 @@ from schemas._base import BusMessage
 from schemas.messages import (
     AnomalyReport,
     JointTarget,
+    LearnerSamples,
     ModelUpdate,
     Reply,
     RuptureState,
@@ -83,6 +86,10 @@ class LearnerCore(ServiceCore):
 
     phase: Literal["starting", "training", "online"] = "starting"
     progress: dict[str, Any] = field(default_factory=dict)
+    # the sample store changed since it was last published (``LearnerSamples``, kept by the
+    # model-store); a kept store waiting for the model and the rupture state (after a restart)
+    samples_dirty: bool = False
+    kept_samples: LearnerSamples | None = None
 
     @property
     def model(self) -> RmaeModel | None:
@@ -163,9 +170,14 @@ class LearnerCore(ServiceCore):
             self.learner.set_model(model)
             if r is not None:
                 self.learner.set_rupture(np.asarray(r, dtype=np.float32))
+        self._load_kept()
         return model
 
-    def on_anomaly(self, report: AnomalyReport) -> ModelUpdate | None:
+    def on_anomaly(self, report: AnomalyReport) -> list[BusMessage] | ModelUpdate | None:
+        """``_on_anomaly``'s update, and the sample store when that changed."""
+        return self._with_samples(self._on_anomaly(report), report.t_ns)
+
+    def _on_anomaly(self, report: AnomalyReport) -> ModelUpdate | None:
         """A flag pauses learning and drops the waiting samples; a clean report stores those up
         to its frame. Reports come in frame order, so a clean one vouches for earlier frames.
         Answers the updated model when a stored sample updated it."""
@@ -226,6 +238,7 @@ class LearnerCore(ServiceCore):
         if res.taken:
             self.counts[kind] += 1
             self.stored.append((t_ns, self.rupture_version))
+            self.samples_dirty = True
         if res.updated:
             self.counts["updates"] += 1
             self.last_loss = res.loss
@@ -238,9 +251,11 @@ class LearnerCore(ServiceCore):
                 self.learner.reset()
                 self.pending.clear()
                 self.counts["resets"] += 1
+                self.samples_dirty = True
             self.learner.set_rupture(np.asarray(state.r, dtype=np.float32))
             self.learner.resume()
         self.paused_at_s = None
+        self._load_kept()
 
     def on_target(self, target: JointTarget) -> None:
         self.target_modes.append((target.t_ns, target.source != "evaluation"))
@@ -255,10 +270,52 @@ class LearnerCore(ServiceCore):
             allowed = ok
         return allowed
 
-    def on_frame(self, frame: SensorFrame) -> ModelUpdate | None:
+    def on_frame(self, frame: SensorFrame) -> list[BusMessage] | ModelUpdate | None:
         """Select a sample from ``frame`` and store the waiting samples that are checked (or
-        waited too long); answers the updated model when that updated it."""
-        return self._update(frame.t_ns) if self._learn(frame) else None
+        waited too long); answers the updated model when that updated it, and the sample store
+        when it changed (a rupture's reset included)."""
+        update = self._update(frame.t_ns) if self._learn(frame) else None
+        return self._with_samples(update, frame.t_ns)
+
+    # --- the sample store, kept across restarts ------------------------------------------------
+    def _with_samples(
+        self, update: ModelUpdate | None, t_ns: int
+    ) -> list[BusMessage] | ModelUpdate | None:
+        lrn = self.learner
+        if not self.samples_dirty or lrn is None or self.model_version is None:
+            return update
+        self.samples_dirty = False
+        th, f, l = lrn.samples()
+        store = LearnerSamples(
+            t_ns=t_ns,
+            model_version=self.model_version,
+            rupture_version=self.rupture_version,
+            theta_rad=th.tolist(),
+            tension_n=f.tolist(),
+            length_mm=l.tolist(),
+        )
+        return [store] if update is None else [update, store]
+
+    def adopt_samples(self, kept: LearnerSamples) -> bool:
+        """Take the sample store the model-store kept (after a restart); loaded once the model
+        and the rupture state it belongs to are here. False if it is of another robot state."""
+        if self.rupture is not None and kept.rupture_version != self.rupture.version:
+            self.counts["stored_samples_refused"] += 1
+            return False
+        self.kept_samples = kept
+        self._load_kept()
+        return True
+
+    def _load_kept(self) -> None:
+        kept, lrn = self.kept_samples, self.learner
+        if kept is None or lrn is None or self.rupture is None:
+            return
+        self.kept_samples = None
+        if kept.rupture_version != self.rupture.version or lrn.n_samples or not kept.theta_rad:
+            return  # another robot state, or the store already has samples of its own
+        n = lrn.extend_store(kept.theta_rad, kept.tension_n, kept.length_mm)
+        self.counts["stored_samples_loaded"] += 1
+        log.info("sample store of %d samples restored", n)
 
     def _learn(self, frame: SensorFrame) -> bool:
         lrn = self.learner

@@ -3,8 +3,10 @@
 At start it asks the model-store for the latest model; if there is none its core trains the
 initial model from the geometric model (progress on its status) and publishes it as version 1.
 Then it learns online from sensor frames, each sample once the detector reported its frame
-clean, and publishes every update with the next version. It pauses on an anomaly and, on a new
-rupture state, drops its data and switches to L'_online (services.learner.core).
+clean, and publishes every update with the next version, and its sample store whenever that
+changes (kept by the model-store; a restarted learner takes it back with the model). It pauses
+on an anomaly and, on a new rupture state, drops its data and switches to L'_online
+(services.learner.core).
 """
 
 from __future__ import annotations
@@ -25,6 +27,8 @@ from schemas.messages import (
     AnomalyReport,
     JointTarget,
     LatestModelRequest,
+    LearnerSamples,
+    LearnerSamplesRequest,
     ModelUpdate,
     ReplyCode,
     SensorFrame,
@@ -123,6 +127,7 @@ class LearnerService(CoreService[LearnerSettings, LearnerCore]):
     def bind(self) -> None:
         r = self.robot
         self.output(keys.model(r), ModelUpdate, latched=True)
+        self.output(keys.learner_samples(r), LearnerSamples, latched=True)
         self.feed(keys.anomaly(r), AnomalyReport, "on_anomaly", capacity=512)
         # every frame counts (samples, a rupture's first frames): a deep queue, not the latest only
         self.feed(keys.sensors(r), SensorFrame, "on_frame", capacity=512)
@@ -139,6 +144,7 @@ class LearnerService(CoreService[LearnerSettings, LearnerCore]):
                 model = decode_model(kept, self.core.spec)
                 self.emit(self.with_core("install", model, "online", kept.t_ns))
                 log.info("model v%d from the model-store", model.version)
+                self._adopt_kept_samples()
                 return
             except ModelRejectedError as exc:
                 log.warning("the model-store's model is unusable (%s): training anew", exc)
@@ -147,6 +153,22 @@ class LearnerService(CoreService[LearnerSettings, LearnerCore]):
         # outside the lock: the handlers find no model yet and skip their frames meanwhile
         model = self.core.train_initial(params, seed=s.seed)
         self.emit(self.with_core("install", model, "initial", 0))
+
+    def _adopt_kept_samples(self) -> None:
+        """The sample store the model-store kept, so that a restarted learner keeps its data."""
+        end = time.monotonic() + self.settings.store_wait_s
+        while not self.stop_event.is_set() and time.monotonic() < end:
+            try:
+                kept = self.request(
+                    "model_store", "learner_samples", LearnerSamplesRequest(), LearnerSamples, 1.0
+                )
+            except RequestError as exc:
+                if exc.code is ReplyCode.NOT_FOUND:
+                    return
+                time.sleep(0.2)
+                continue
+            self.with_core("adopt_samples", kept)
+            return
 
     def _from_store(self) -> ModelUpdate | None:
         end = time.monotonic() + self.settings.store_wait_s

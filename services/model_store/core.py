@@ -1,7 +1,8 @@
 """The model-store's core: what it keeps and answers, on disk through ``ModelStore``.
 
-It follows the latched model (the latest is written atomically with a checksum) and the latched
-rupture state (kept too, so that a restarted verifier resumes from it); a new (a) or (b)
+It follows the latched model (the latest is written atomically with a checksum), the latched
+rupture state (kept too, so that a restarted verifier resumes from it), the detector's window and
+the learner's sample store (so that either, restarted, carries on where it was); a new (a) or (b)
 snapshots the model with the reason and r. It answers the learner's ask for the latest model,
 the verifier's for the kept rupture state, snapshot and list requests, and turns a restore into
 the two calls that carry it out (the learner loads the snapshot; the verifier marks the
@@ -22,6 +23,7 @@ from schemas._base import BusMessage
 from schemas.codec import BusDecodeError, decode, encode
 from schemas.messages import (
     DetectorState,
+    LearnerSamples,
     ModelUpdate,
     Reply,
     ReplyCode,
@@ -49,6 +51,7 @@ class ModelStoreCore(ServiceCore):
     store: ModelStore
     latest: ModelUpdate | None = None
     window: DetectorState | None = None  # the detector's anomaly-model window
+    samples: LearnerSamples | None = None  # the learner's sample store
     snapshots_taken: int = 0
     corrupt: int = 0
     disk_full: int = 0  # writes refused by a full disk (each logged with what was not written)
@@ -66,6 +69,7 @@ class ModelStoreCore(ServiceCore):
             log.error("stored latest model refused: %s", exc)
         core.rupture = core._load(core._state_path, RuptureState)
         core.window = core._load(core._window_path, DetectorState)
+        core.samples = core._load(core._samples_path, LearnerSamples)
         if core.latest is not None:
             core.model_version = core.latest.version
         return core
@@ -81,6 +85,10 @@ class ModelStoreCore(ServiceCore):
     @property
     def _window_path(self) -> Path:
         return self.store.dir / "detector.msgpack"
+
+    @property
+    def _samples_path(self) -> Path:
+        return self.store.dir / "samples.msgpack"
 
     def _load(self, path: Path, cls: type[M]) -> M | None:
         if not path.exists():
@@ -101,6 +109,25 @@ class ModelStoreCore(ServiceCore):
             return
         self.window = state
         self._persist("detector window", lambda: atomic_write(self._window_path, encode(state)))
+
+    def on_samples(self, state: LearnerSamples) -> None:
+        """The learner's latest sample store, kept on disk for a learner that restarts."""
+        kept = self.samples
+        if kept is not None and state == kept:
+            return
+        if kept is not None and (state.model_version, state.t_ns) < (kept.model_version, kept.t_ns):
+            self.ignored["stale_samples"] += 1  # a replayed store must not replace the kept one
+            return
+        self.samples = state
+        self._persist("learner samples", lambda: atomic_write(self._samples_path, encode(state)))
+
+    def on_kept_samples(self, _req: object) -> LearnerSamples | Reply:
+        kept = self.samples
+        if kept is None or (
+            self.rupture is not None and kept.rupture_version != self.rupture.version
+        ):
+            return Reply.fail(ReplyCode.NOT_FOUND, "no learner samples for this rupture state")
+        return kept
 
     def _persist(self, what: str, write: Any) -> bool:
         """Run one write; a full disk is logged, counted and survived (the value stays served

@@ -1,7 +1,8 @@
 """The model-store process: keeps every model the learner publishes, snapshots on (a)/(b).
 
 Requests under ``svc/model_store/``: ``latest`` (the model for a learner starting without one),
-``rupture`` (the kept rupture state), ``snapshot``, ``list``, ``restore``. What is kept, and
+``rupture`` (the kept rupture state), ``detector_state`` and ``learner_samples`` (the kept
+detector window and learner sample store), ``snapshot``, ``list``, ``restore``. What is kept, and
 when, is the core's (services.model_store.core); a restore's calls to the learner and the
 verifier are the shell's.
 """
@@ -22,6 +23,8 @@ from schemas.messages import (
     DetectorStateRequest,
     KeptRuptureRequest,
     LatestModelRequest,
+    LearnerSamples,
+    LearnerSamplesRequest,
     ModelUpdate,
     Reply,
     ReplyCode,
@@ -55,11 +58,13 @@ class ModelStoreService(CoreService[ModelStoreSettings, ModelStoreCore]):
         self.feed(keys.model(r), ModelUpdate, "on_model", latched=True)
         self.feed(keys.rupture(r), RuptureState, "on_rupture", latched=True)
         self.feed(keys.detector_state(r), DetectorState, "on_window", latched=True)
+        self.feed(keys.learner_samples(r), LearnerSamples, "on_samples", latched=True)
         self.answer("latest", LatestModelRequest, "on_latest")
         self.answer("rupture", KeptRuptureRequest, "on_kept_rupture")
         self.answer("snapshot", SnapshotRequest, "on_snapshot")
         self.answer("list", SnapshotListRequest, "on_list")
         self.answer("detector_state", DetectorStateRequest, "on_kept_window")
+        self.answer("learner_samples", LearnerSamplesRequest, "on_kept_samples")
         self.serve("restore", RestoreRequest, self.on_restore)
 
     @property

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from schemas import keys
 from schemas.codec import decode
 from schemas.messages import AnomalyReport, ModelUpdate, RuptureState, SensorFrame
@@ -85,3 +87,62 @@ def test_online_step_size_comes_from_the_environment_and_bad_values_are_refused(
         monkeypatch.setenv("RMAE_LEARNER_ONLINE_LR", bad)
         with pytest.raises(pydantic.ValidationError):
             LearnerSettings(robot="elbow1")
+
+
+def test_a_restarted_learner_takes_back_its_samples_from_the_model_store(tmp_path):
+    """The learner's sample store reaches the model-store as it grows; a learner started anew
+    (a crash, a restart) takes the model and those samples back and does not train."""
+    from services.model_store.service import ModelStoreService, ModelStoreSettings
+    from tests.system.busutil import frame, model_update
+
+    def learner(ep: str) -> LearnerService:
+        return LearnerService(
+            LearnerSettings(robot="elbow1", zenoh_connect=[ep], store_wait_s=5.0, init_epochs=1)
+        )
+
+    with bus() as (ep, session):
+        serve_spec(session, SPEC)
+        store = ModelStoreService(
+            ModelStoreSettings(robot="elbow1", zenoh_connect=[ep], root=tmp_path)
+        )
+        with running(store):
+            state = rupture(SPEC, 0)
+            sent = model_update(SPEC, 2)
+            assert put_until(session, keys.model("elbow1"), sent, lambda: store.latest is not None)
+            assert put_until(
+                session,
+                keys.rupture("elbow1"),
+                state,
+                lambda: store.core.rupture is not None,
+            )
+            with running(learner(ep)) as first:
+                assert wait(lambda: first.core is not None and first.core.model_version == 2, 20)
+                assert put_until(
+                    session, keys.rupture("elbow1"), state, lambda: first.core.rupture is not None
+                )
+                seq = 0
+                for k in range(3):  # three still postures: one sample each
+                    for _ in range(25):
+                        put(session, keys.sensors("elbow1"), frame(SPEC, seq, theta=0.3 + 0.4 * k))
+                        seq += 1
+                    assert wait(lambda: first.core.pending or first.core.learner.n_samples > k)  # noqa: B023
+                    clean = AnomalyReport(
+                        answers_seq=seq - 1, t_ns=seq, d=[0.0] * 3, flagged=[], threshold=30.0
+                    )
+                    put(session, keys.anomaly("elbow1"), clean)
+                    assert wait(lambda: first.core.learner.n_samples == k + 1)  # noqa: B023
+                kept = lambda: store.core.samples  # noqa: E731
+                assert wait(lambda: kept() is not None and len(kept().theta_rad) == 3)
+                before = first.core.learner.samples()
+            with running(learner(ep)) as second:
+                assert wait(lambda: second.core is not None and second.core.model_version == 2, 20)
+                assert put_until(
+                    session, keys.rupture("elbow1"), state, lambda: second.core.rupture is not None
+                )
+                assert wait(lambda: second.core.learner.n_samples == 3, 10)
+                st = get_status(session, "elbow1", "learner")
+                assert st.detail["stored_samples_loaded"] == 1 and st.detail["phase"] == "online"
+                assert "training" not in st.detail["progress"] and st.detail["progress"] == {}
+                after = second.core.learner.samples()
+                for a, b in zip(before, after, strict=True):
+                    np.testing.assert_allclose(a, b, atol=1e-4)

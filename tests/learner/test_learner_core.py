@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from rmae.model import RmaeModel
 from schemas.messages import AnomalyReport, JointTarget
 from schemas.robots import load_robot
@@ -168,3 +170,44 @@ def test_a_frame_the_detector_calls_suspect_is_not_learned():
     d = core.detail()
     assert d["n_samples"] == 0 and d["samples_waiting"] == 0 and d["samples_gated"] == 1
     assert not d["paused"]
+
+
+def test_the_sample_store_is_published_when_it_changes_and_taken_back_after_a_restart():
+    from bus.core import answers
+    from schemas.messages import LearnerSamples
+
+    def published(answer) -> list[LearnerSamples]:
+        return [m for m in answers(answer) if isinstance(m, LearnerSamples)]
+
+    core = LearnerCore(SPEC)
+    m = RmaeModel.new(SPEC.name, SPEC.D, SPEC.M)
+    m.version = 1
+    core.install(m, "initial", 0)
+    assert core.on_rupture(rupture(SPEC, 0))
+    seq, stores = 0, []
+    for k in range(3):
+        for _ in range(25):
+            stores += published(core.on_frame(frame(SPEC, seq, theta=0.2 + 0.3 * k, f=20.0)))
+            stores += published(core.on_anomaly(_report(seq)))
+            seq += 1
+    # one store per stored sample, each the whole store at the time
+    assert [len(s.theta_rad) for s in stores] == [1, 2, 3]
+    last = stores[-1]
+    assert last.rupture_version == 0 and last.model_version == core.model_version
+    np.testing.assert_allclose([r[0] for r in last.theta_rad], [0.2, 0.5, 0.8], atol=1e-5)
+    # a learner started anew takes it back once it has a model and the rupture state
+    fresh = LearnerCore(SPEC)
+    assert fresh.adopt_samples(last)
+    assert fresh.detail()["n_samples"] == 0  # nothing to put it in yet
+    fresh.install(RmaeModel.new(SPEC.name, SPEC.D, SPEC.M), "online", 0)
+    assert fresh.on_rupture(rupture(SPEC, 0))
+    assert fresh.detail()["n_samples"] == 3 and fresh.counts["stored_samples_loaded"] == 1
+    np.testing.assert_allclose(fresh.learner.samples()[1], core.learner.samples()[1], atol=1e-4)
+    # a store of another robot state is refused
+    other = LearnerCore(SPEC)
+    assert other.on_rupture(rupture(SPEC, 1, broken=2))
+    assert not other.adopt_samples(last)
+    # a rupture's reset publishes the empty store with the new version
+    assert core.on_rupture(rupture(SPEC, 1, broken=2))
+    after = published(core.on_frame(frame(SPEC, seq, theta=0.5, f=20.0)))
+    assert len(after) == 1 and after[0].theta_rad == [] and after[0].rupture_version == 1

@@ -92,3 +92,29 @@ def test_the_detector_window_is_kept_on_disk_for_its_rupture_state(tmp_path):
     again.on_rupture(rupture(spec, 3, broken=2))
     refused = again.on_kept_window(None)
     assert refused.code is ReplyCode.NOT_FOUND, "a window of the robot before the break"
+
+
+def test_the_learner_s_samples_are_kept_on_disk_for_their_rupture_state(tmp_path):
+    from schemas.messages import LearnerSamples, ReplyCode
+    from schemas.robots import load_robot
+    from services.model_store.core import ModelStoreCore
+    from tests.system.busutil import rupture
+
+    spec = load_robot("elbow1")
+    core = ModelStoreCore.open(ModelStore(tmp_path, "elbow1"))
+    assert core.on_kept_samples(None).code is ReplyCode.NOT_FOUND
+    core.on_rupture(rupture(spec, 2))
+    kept = LearnerSamples(
+        t_ns=70, model_version=4, rupture_version=2, theta_rad=[[0.5], [0.9]],
+        tension_n=[[15.0] * 3] * 2, length_mm=[[1.0] * 3, [2.0] * 3],
+    )  # fmt: skip
+    core.on_samples(kept)
+    # a replayed older store (an earlier model, or the same model earlier) changes nothing
+    core.on_samples(kept.model_copy(update={"model_version": 3, "t_ns": 90}))
+    core.on_samples(kept.model_copy(update={"t_ns": 60, "theta_rad": [[0.1]] * 2}))
+    assert core.ignored["stale_samples"] == 2
+    again = ModelStoreCore.open(ModelStore(tmp_path, "elbow1"))  # a restarted store
+    assert again.on_kept_samples(None) == kept
+    again.on_rupture(rupture(spec, 3, broken=2))
+    refused = again.on_kept_samples(None)
+    assert refused.code is ReplyCode.NOT_FOUND, "samples of the robot before the break"

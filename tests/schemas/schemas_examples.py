@@ -101,6 +101,15 @@ def examples(spec: RobotSpec) -> list[m.BusMessage]:
             tension_n=[[15.0] * M, [16.0] * M],
             length_mm=[[1.0] * M, [2.0] * M],
         ),  # fmt: skip
+        m.LearnerSamplesRequest(),
+        m.LearnerSamples(
+            t_ns=5,
+            model_version=3,
+            rupture_version=0,
+            theta_rad=[[0.1] * D, [0.2] * D],
+            tension_n=[[15.0] * M, [16.0] * M],
+            length_mm=[[1.0] * M, [2.0] * M],
+        ),  # fmt: skip
         m.AnomalyReport(
             answers_seq=4,
             t_ns=1,
