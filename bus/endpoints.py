@@ -1,8 +1,9 @@
 """Typed bus endpoints over one zenoh session: checked subscriptions, publishers, latched values.
 
-- ``Inbox``: a subscriber that decodes with the codec in the zenoh callback, counts and logs
-  rejects (the log line names key, schema and field) and hands good messages to a ``Worker``;
-  the handler never sees bad data.
+- ``Inbox``: a subscriber that decodes with the codec (in zenoh's callback, or on its own thread
+  from a ring channel), counts and logs rejects (the log line names key, schema and field) and
+  hands good messages to its handler; the handler never sees bad data, nor a sensor frame older
+  than one it saw (``FrameOrder``).
 - ``Outbox``: a publisher tagging payloads with the schema's encoding.
 - ``Latched``: a publisher that also answers gets on its key with the current value, so a process
   that starts late (or restarts) fetches it at once; ``LatchedInbox`` subscribes and then asks
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from collections.abc import Callable
 from typing import Any, Generic, TypeVar
 
@@ -73,6 +75,39 @@ class Checked(Generic[M]):
             return None
 
 
+FUTURE_EPOCH_S = 300.0  # a gateway start further ahead of this host's clock is not believed
+
+
+class FrameOrder:
+    """Sensor frames of one gateway run (one ``epoch_ns``) come with growing seq numbers.
+
+    A frame of an earlier run, or of this run but no newer than the last one taken, is a stale
+    or replayed copy: refused as ``stale``. A later epoch is a restarted gateway, whose count
+    starts anew. An epoch further ahead of this host's clock than ``FUTURE_EPOCH_S`` is refused
+    as ``future_epoch``: taken, it would shut out every frame of the real gateway."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._last: tuple[int, int] | None = None  # (epoch_ns, seq) of the newest frame taken
+
+    def admit(self, frame: SensorFrame) -> str | None:
+        """None if ``frame`` is newer than every frame taken (it is then the newest), else why
+        it is refused."""
+        at = (frame.epoch_ns, frame.seq)
+        with self._lock:
+            last = self._last
+            if last is not None and at <= last:
+                return "stale"
+            if last is not None and at[0] > last[0] and at[0] > _wall_ns() + FUTURE_EPOCH_S * 1e9:
+                return "future_epoch"
+            self._last = at
+            return None
+
+
+def _wall_ns() -> int:
+    return time.time_ns()
+
+
 def _counting_seq(
     handler: Callable[[Any], None], counters: Counters, count_gaps: bool
 ) -> Callable[[Any], None]:
@@ -119,6 +154,8 @@ class Inbox(Generic[M]):
         self._topic = key.rsplit("/", 1)[-1]
         self._legs = counters.legs
         self._check = Checked(cls, counters, spec)
+        self._counters = counters
+        self._order = FrameOrder() if cls is SensorFrame else None
         ring = rx == "ring"
         if cls is SensorFrame:  # the status reports the latest sensor frame handled
             handler = _counting_seq(handler, counters, count_gaps=ring)
@@ -149,6 +186,11 @@ class Inbox(Generic[M]):
         parts = sample_parts(sample)
         c1 = thread_ns()
         msg = self._check(*parts)
+        if msg is not None and self._order is not None:
+            why = self._order.admit(msg)  # type: ignore[arg-type]
+            if why is not None:
+                self._refuse(msg, why)
+                msg = None
         c2 = thread_ns()
         legs, topic = self._legs, self._topic
         inline = self._reader is not None
@@ -160,6 +202,12 @@ class Inbox(Generic[M]):
         legs.book(f"{topic}:receive", c1 - c0 + thread_ns() - c2)
         if msg is not None and inline:
             self.worker.put(msg)  # no thread of its own: handled here, no hand-over
+
+    def _refuse(self, frame: Any, why: str) -> None:
+        err = BusDecodeError(
+            self.key, SensorFrame.SCHEMA, "seq", f"{why}: epoch {frame.epoch_ns}, seq {frame.seq}"
+        )
+        log_reject(err, self._counters.reject(f"{self._topic}:{why}"))
 
     def close(self) -> None:
         self._sub.undeclare()  # type: ignore[no-untyped-call]

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from collections import Counter
 from dataclasses import dataclass, field
 from typing import Literal
@@ -46,6 +47,9 @@ class GatewayCore(ServiceCore):
     offsets_mm: dict[int, float] = field(default_factory=dict)
     lock: threading.RLock = field(default_factory=threading.RLock)
     truth: TruthMonitor | None = None  # the twin's true state against the limits (sim only)
+    # this gateway run's start (wall clock) on every frame: a restarted gateway's seq starts
+    # over, and receivers tell its frames from stale or replayed ones of an earlier run by it
+    epoch_ns: int = field(default_factory=time.time_ns)
 
     def start(self) -> None:
         for step in (self.plant.configure, self.plant.activate):
@@ -71,7 +75,14 @@ class GatewayCore(ServiceCore):
             self.seq += 1
             self.frames += 1
             return sensor_frame(
-                self.spec.name, self.seq, r.t_ns, r.theta_rad, r.tension_n, r.length_mm, self.source
+                self.spec.name,
+                self.seq,
+                r.t_ns,
+                r.theta_rad,
+                r.tension_n,
+                r.length_mm,
+                self.source,
+                self.epoch_ns,
             )
 
     def step(self) -> None:

@@ -19,8 +19,10 @@ def sensor_frame(
     tension_n: np.ndarray,
     length_mm: np.ndarray,
     source: Source,
+    epoch_ns: int = 0,
 ) -> SensorFrame:
-    """A frame of what the robot measured; ``theta_rad`` None where joints are not measured."""
+    """A frame of what the robot measured; ``theta_rad`` None where joints are not measured;
+    ``epoch_ns`` is when the gateway sending it started (its seq count starts there)."""
     theta = None if theta_rad is None else [float(x) for x in np.asarray(theta_rad).reshape(-1)]
     return SensorFrame(
         robot=robot,
@@ -30,4 +32,5 @@ def sensor_frame(
         tension_n=[float(x) for x in np.asarray(tension_n).reshape(-1)],
         length_mm=[float(x) for x in np.asarray(length_mm).reshape(-1)],
         source=source,
+        epoch_ns=int(epoch_ns),
     )

@@ -76,6 +76,9 @@ class SensorFrame(BusMessage):
     tension_n: list[Float]
     length_mm: list[Float]
     source: Literal["sim", "hw", "replay"]
+    epoch_ns: TimeNs = Field(
+        0, description="when the gateway that sent it started (wall clock): seq counts anew"
+    )
 
     @model_validator(mode="after")
     def _lengths(self) -> SensorFrame:

@@ -10,9 +10,10 @@ on loopback); an old or replayed seq (an old frame, version or answered frame); 
 backwards (t_ns of plant start).
 The first five are kept only when they fail to decode here as this key's message for this
 robot: every one must be rejected by whoever receives it, and is counted there by reason. The
-last two are well formed but stale: the gateway refuses such commands (``command:stale``), a
-latched key's core ignores an older version (``stale_model``, ``stale_rupture``), a request
-key gets them as random bytes.
+last two are well formed but stale: the gateway refuses such commands (``command:stale``),
+every receiver of sensor frames refuses a frame no newer than the last one of its gateway run
+(``sensors:stale``), a latched key's core ignores an older version (``stale_model``,
+``stale_rupture``), a request key gets them as random bytes.
 
 While the command key is fuzzed the controller is stopped, so that any command the gateway
 applies in that time would be the fuzz's (``actuations``); the other keys are fuzzed with the

@@ -372,3 +372,30 @@ def test_a_ring_inbox_keeps_the_newest_frames_and_counts_the_dropped(
         assert all(name.startswith("rmae-rx-") for _, name in seen)
         snap = slow.counters.snapshot()
         assert snap["dropped"] == 20 - len(seqs) and snap["last_seq"] == 20
+
+
+@pytest.mark.parametrize("rx", ["ring", "callback"])
+def test_a_stale_or_replayed_sensor_frame_is_refused_and_a_restarted_gateway_is_taken(
+    make_settings, endpoint, spec, rx
+) -> None:
+    now = time.time_ns()
+    with Probe(make_settings(bus_rx=rx)) as probe, _client(endpoint) as s:
+        probe.set_spec(spec)
+        enc = zenoh.Encoding(codec.encoding_for(m.SensorFrame))
+        pub = s.declare_publisher(keys.sensors("toy"), encoding=enc)
+        assert _wait(lambda: pub.matching_status.matching)
+        sent = [
+            (now, 1), (now, 2), (now, 2), (now, 1), (now, 3),  # a copy, a replay
+            (now - 10**9, 50),  # a frame of an earlier gateway run
+            (now + 10**9, 0),  # the gateway restarted: its count starts anew
+            (now + 10**9, 1),
+            (now + 10**15, 5),  # a start 11 days ahead of this clock
+            (now + 10**9, 2),
+        ]  # fmt: skip
+        for epoch, seq in sent:
+            pub.put(msgpack.packb({**_frame(seq), "epoch_ns": epoch}))
+        assert _wait(lambda: len(probe.got) == 6 and probe.counters.rejected_total == 4)
+        assert [(f.epoch_ns, f.seq) for f in probe.got] == [
+            (now, 1), (now, 2), (now, 3), (now + 10**9, 0), (now + 10**9, 1), (now + 10**9, 2)
+        ]  # fmt: skip
+        assert probe.counters.rejects == {"sensors:stale": 3, "sensors:future_epoch": 1}
