@@ -89,16 +89,18 @@ def forward_pass(robot: str, calls: int = 3000, rounds: int = 5) -> dict[str, fl
         return h @ Ws[5] + bs[5]
 
     fns = {"batch_path": batch_path, "folded": folded, "numpy_chain": chain}
-    times: dict[str, list[float]] = {k: [] for k in fns}
-    for _ in range(rounds):
+    for fn in fns.values():
+        for _ in range(200):
+            fn()
+    # call by call in turn: the three share every moment of the machine (whose speed can drift
+    # 2x within minutes on a shared host), so their ratio is the code's, not the moment's
+    times: dict[str, list[int]] = {k: [] for k in fns}
+    for _ in range(rounds * calls):
         for name, fn in fns.items():
-            for _ in range(200):
-                fn()
-            t0 = time.thread_time_ns()
-            for _ in range(calls):
-                fn()
-            times[name].append((time.thread_time_ns() - t0) / calls * 1e-3)
-    return {k: float(np.median(v)) for k, v in times.items()}
+            t0 = time.perf_counter_ns()
+            fn()
+            times[name].append(time.perf_counter_ns() - t0)
+    return {k: float(np.median(v)) * 1e-3 for k, v in times.items()}
 
 
 def _median(runs: list[dict[str, Any]], key: str, proc: str | None = None) -> float:
@@ -118,7 +120,9 @@ def main() -> None:
     doc: dict[str, Any] = {"robot": args.robot, "compare": args.compare, "forward_pass_us": {}}
     for robot in ("elbow1", "arm5"):
         doc["forward_pass_us"][robot] = forward_pass(robot)
-        print(f"forward pass {robot} [µs]: {doc['forward_pass_us'][robot]}", flush=True)
+        fp = doc["forward_pass_us"][robot]
+        ratio = fp["folded"] / fp["numpy_chain"]
+        print(f"forward pass {robot} [µs]: {fp}; folded / chain {ratio:.2f}", flush=True)
     doc["system"] = system_rounds(args.robot, args.rounds, args.seconds, variants)
     runs = doc["system"]
     procs = sorted(runs[list(variants)[-1]][0]["cpu_per_frame_ms"])
