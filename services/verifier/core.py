@@ -7,6 +7,13 @@ the new latched ``RuptureState``. The gateway's replies come back through ``on_a
 and ``on_offset_reply``. The pull test itself and the L_verify re-initialisation are
 rmae.verifier's.
 
+An interrupted pull (beyond the paper): the test reads the muscle's answer to its own commands,
+so frames that stop coming (a router restart) or come from a gateway that started anew (a
+gateway restart, whose twin never got those commands) would read as a muscle that does not
+answer, a false (a). A frame of another gateway run, or a seq gap over ``MAX_FRAME_GAP``, ends
+the verification with no verdict and hands authority back (``interrupted``); the alarm, if it
+is real, starts a new one.
+
 A persisting alarm (beyond the paper): one corrupted muscle drags the reconstruction of its
 synergists along, so the detector may flag a working muscle first. The pull test then finds it
 working, (c); the alarm comes back on the
@@ -71,6 +78,9 @@ def step_kind(msg: BusMessage) -> str:
     return "command"
 
 
+MAX_FRAME_GAP = 25  # frames missed in a row (0.25 s at 100 Hz) that end a pull test
+
+
 @dataclass
 class VerifierCore(ServiceCore):
     spec: RobotSpec
@@ -95,6 +105,7 @@ class VerifierCore(ServiceCore):
     counts: Counter[str] = field(default_factory=Counter)
     events: list[dict[str, Any]] = field(default_factory=list)  # the protocol's steps, recent
     t_ns: int = 0  # plant time of the latest frame (or, while none are followed, report)
+    feed: tuple[int, int] | None = None  # (epoch_ns, seq) of the last frame of this pull
 
     @classmethod
     def for_spec(cls, spec: RobotSpec, **overrides: object) -> VerifierCore:
@@ -169,7 +180,7 @@ class VerifierCore(ServiceCore):
         self.queue, self.verdicts, self.offsets, self.reason = list(muscles), {}, {}, reason
         self.queue += [n for n in backups if n not in self.queue]
         self.backups = set(backups)
-        self.phase = "acquiring"
+        self.phase, self.feed = "acquiring", None
         self.counts["verifications"] += 1
         log.info("verifying muscles %s (%s)", muscles, reason)
         return [TAKE]
@@ -214,6 +225,9 @@ class VerifierCore(ServiceCore):
         self.t_ns = frame.t_ns
         if self.phase != "testing":
             return []
+        why = self._feed_broken(frame)
+        if why is not None:
+            return self._interrupt(why)
         f = np.asarray(frame.tension_n, dtype=float)
         l = np.asarray(frame.length_mm, dtype=float)
         if self.hold_mm is None:
@@ -240,6 +254,26 @@ class VerifierCore(ServiceCore):
                 )
             )
         return out + concluded
+
+    def _feed_broken(self, frame: SensorFrame) -> str | None:
+        """Why the frames no longer answer this pull's commands, if they do not."""
+        last, self.feed = self.feed, (frame.epoch_ns, frame.seq)
+        if last is None:
+            return None
+        if frame.epoch_ns != last[0]:
+            return "the gateway started anew during the pull"
+        if frame.seq - last[1] > MAX_FRAME_GAP:
+            return f"{frame.seq - last[1] - 1} frames missed during the pull"
+        return None
+
+    def _interrupt(self, why: str) -> list[Step]:
+        """End the verification without a verdict: the rupture state stays as it was."""
+        log.warning("verification of %s interrupted: %s", self.queue, why)
+        self.counts["interrupted"] += 1
+        self.event("verification_interrupted", why=why, muscles=list(self.queue))
+        self.phase, self.queue, self.backups = "idle", [], set()
+        self.test, self.hold_mm, self.feed = None, None, None
+        return [RELEASE]
 
     def _conclude(self, verdict: Verdict, frame: SensorFrame) -> list[Step]:
         assert self.test is not None

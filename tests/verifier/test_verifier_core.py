@@ -218,3 +218,43 @@ def test_a_dead_motor_reads_a_on_the_twin(robot, number):
             break
     assert core.verdicts == {number: "a"}
     assert core.state.r[spec.muscle_index(number)] == 0
+
+
+@pytest.mark.parametrize("break_", ["gateway_restart", "frames_lost"])
+def test_a_pull_whose_frames_stop_answering_ends_without_a_verdict(spec, break_):
+    """A router or gateway restart in the middle of a pull: the frames after it do not answer
+    the pull's commands, and reading them would give an intact muscle a false (a)."""
+    gw, cmd = _gateway(spec)
+    core = VerifierCore.for_spec(spec)
+    core.model = RmaeModel.new(spec.name, spec.D, spec.M)
+    core.on_command(cmd)
+    assert core.start([2], "manual") == [TAKE]
+    core.authority_granted(gw.take_authority("verifier", True)[0])
+    for _ in range(5):  # the pull is under way
+        for a in core.on_frame(gw.frame()):
+            assert isinstance(a, LengthCommand) and gw.on_command(a).applied
+        gw.step()
+    if break_ == "gateway_restart":
+        gw, _ = _gateway(spec)  # a new run: its own epoch, its count from 0
+        gw.epoch_ns += 1  # two starts within one clock tick still differ
+    else:
+        for _ in range(30):  # frames the verifier never saw
+            gw.frame()
+            gw.step()
+    out = core.on_frame(gw.frame())
+    assert [step_kind(a) for a in out] == ["release"]
+    assert not core.busy and core.counts["interrupted"] == 1 and core.verdicts == {}
+    assert core.state.version == 0 and core.state.r == [1, 1, 1]
+    assert core.events[-1]["event"] == "verification_interrupted"
+    # the next alarm starts a verification from scratch, which concludes as usual
+    gw.take_authority("verifier", False)
+    assert core.start([2], "manual") == [TAKE]
+    core.authority_granted(gw.take_authority("verifier", True)[0])
+    for _ in range(300):
+        for a in core.on_frame(gw.frame()):
+            if isinstance(a, LengthCommand):
+                assert gw.on_command(a).applied
+        gw.step()
+        if not core.busy:
+            break
+    assert core.verdicts == {2: "c"}
