@@ -75,7 +75,7 @@ class Checked(Generic[M]):
             return None
 
 
-FUTURE_EPOCH_S = 300.0  # a gateway start further ahead of this host's clock is not believed
+SILENT_RUN_S = 2.0  # a gateway run that sent nothing for this long has ended
 
 
 class FrameOrder:
@@ -83,29 +83,28 @@ class FrameOrder:
 
     A frame of an earlier run, or of this run but no newer than the last one taken, is a stale
     or replayed copy: refused as ``stale``. A later epoch is a restarted gateway, whose count
-    starts anew. An epoch further ahead of this host's clock than ``FUTURE_EPOCH_S`` is refused
-    as ``future_epoch``: taken, it would shut out every frame of the real gateway."""
+    starts anew. Once the run being followed has been silent for ``SILENT_RUN_S``, a frame of
+    any other run starts a new one: a gateway restarted after its clock was set back is not
+    refused for good, and a run that sent one frame and stopped (a forged epoch far ahead, from
+    a process holding the gateway's credentials) shuts the real one out for that long at most.
+    No clock is compared across machines."""
 
-    def __init__(self) -> None:
+    def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
         self._lock = threading.Lock()
+        self._clock = clock
         self._last: tuple[int, int] | None = None  # (epoch_ns, seq) of the newest frame taken
+        self._at = 0.0  # when it was taken (clock)
 
     def admit(self, frame: SensorFrame) -> str | None:
-        """None if ``frame`` is newer than every frame taken (it is then the newest), else why
-        it is refused."""
-        at = (frame.epoch_ns, frame.seq)
+        """None if ``frame`` is to be taken (it is then the newest), else why it is refused."""
+        at, now = (frame.epoch_ns, frame.seq), self._clock()
         with self._lock:
             last = self._last
-            if last is not None and at <= last:
+            ended = last is not None and at[0] != last[0] and now - self._at > SILENT_RUN_S
+            if last is not None and not ended and at <= last:
                 return "stale"
-            if last is not None and at[0] > last[0] and at[0] > _wall_ns() + FUTURE_EPOCH_S * 1e9:
-                return "future_epoch"
-            self._last = at
+            self._last, self._at = at, now
             return None
-
-
-def _wall_ns() -> int:
-    return time.time_ns()
 
 
 def _counting_seq(

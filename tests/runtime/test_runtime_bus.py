@@ -389,7 +389,7 @@ def test_a_stale_or_replayed_sensor_frame_is_refused_and_a_restarted_gateway_is_
             (now - 10**9, 50),  # a frame of an earlier gateway run
             (now + 10**9, 0),  # the gateway restarted: its count starts anew
             (now + 10**9, 1),
-            (now + 10**15, 5),  # a start 11 days ahead of this clock
+            (now, 4),  # the run before the restart
             (now + 10**9, 2),
         ]  # fmt: skip
         for epoch, seq in sent:
@@ -398,4 +398,25 @@ def test_a_stale_or_replayed_sensor_frame_is_refused_and_a_restarted_gateway_is_
         assert [(f.epoch_ns, f.seq) for f in probe.got] == [
             (now, 1), (now, 2), (now, 3), (now + 10**9, 0), (now + 10**9, 1), (now + 10**9, 2)
         ]  # fmt: skip
-        assert probe.counters.rejects == {"sensors:stale": 3, "sensors:future_epoch": 1}
+        assert probe.counters.rejects == {"sensors:stale": 4}
+
+
+def test_frame_order_follows_one_run_until_it_falls_silent() -> None:
+    from bus.endpoints import SILENT_RUN_S, FrameOrder
+
+    t = [0.0]
+    order = FrameOrder(clock=lambda: t[0])
+
+    def admit(epoch: int, seq: int) -> str | None:
+        return order.admit(m.SensorFrame.model_validate({**_frame(seq), "epoch_ns": epoch}))
+
+    assert [admit(100, q) for q in (1, 2, 2, 1)] == [None, None, "stale", "stale"]
+    assert admit(10**18, 0) is None  # one frame of a run far ahead (forged, or a clock ahead)
+    t[0] += 0.5
+    assert admit(100, 3) == "stale"  # the run followed is the newer one while it is live
+    t[0] += SILENT_RUN_S
+    assert admit(100, 4) is None  # it fell silent: the real gateway is followed again
+    assert admit(100, 4) == "stale"
+    t[0] += SILENT_RUN_S + 0.1
+    assert admit(50, 0) is None  # restarted after its clock was set back: taken once silent
+    assert [admit(50, 1), admit(50, 1)] == [None, "stale"]
