@@ -38,6 +38,7 @@ from rmae.model import RmaeModel
 from rmae.online import OnlineLearner
 from rmae.params import DetectParams, InitParams, OnlineParams
 from robot.geometry import GeometricModel
+from robot.guard import RuptureGuard
 from robot.rupture import robot_changed
 from schemas._base import BusMessage
 from schemas.messages import (
@@ -90,6 +91,14 @@ class LearnerCore(ServiceCore):
     # model-store); a kept store waiting for the model and the rupture state (after a restart)
     samples_dirty: bool = False
     kept_samples: LearnerSamples | None = None
+    # the model-free guard's floor (robot.guard): a still frame with an intact muscle under it
+    # is suspect and gives no sample, whether or not a detector report on it ever comes (a
+    # detector restarting, a sample stored unchecked after check_wait_s); None: from the spec
+    f_low_n: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.f_low_n is None:
+            self.f_low_n = RuptureGuard.for_control(self.spec.control).f_low_n
 
     @property
     def model(self) -> RmaeModel | None:
@@ -335,6 +344,9 @@ class LearnerCore(ServiceCore):
             self.paused_at_s = None
             self.counts["verify_timeouts"] += 1
         row = lrn.select(frame.theta_rad, frame.tension_n, frame.length_mm)
+        if row is not None and self.verify and self._suspect(frame):
+            self.counts["samples_suspect"] += 1
+            row = None
         if row is not None and self.check_wait_s <= 0:
             return self._store(row, "samples_unchecked", frame.t_ns)
         if row is not None and frame.seq in self.over_gate:
@@ -355,6 +367,12 @@ class LearnerCore(ServiceCore):
                 )
             updated |= self._commit(lambda _seq, since: since < stale, "samples_unchecked")
         return updated
+
+    def _suspect(self, frame: SensorFrame) -> bool:
+        """An intact muscle under the guard's floor in ``frame``."""
+        assert self.f_low_n is not None
+        r = self.rupture.r if self.rupture is not None else [1] * len(frame.tension_n)
+        return any(rj and f < self.f_low_n for f, rj in zip(frame.tension_n, r, strict=True))
 
     def detail(self) -> dict[str, Any]:
         lrn = self.learner

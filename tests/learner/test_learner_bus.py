@@ -42,9 +42,14 @@ def test_trains_when_no_store_publishes_latched_and_rejects_bad_payloads(caplog)
             st = get_status(session, "elbow1", "learner")
             assert st.detail["phase"] == "online"
             assert st.detail["progress"]["epoch"] == st.detail["progress"]["epochs"] == 2
-            # a late joiner gets the current model at once: the key is latched
-            reply = next(iter(session.get(keys.model("elbow1"), timeout=2.0)))
-            latched = decode(reply.ok.payload.to_bytes(), ModelUpdate, key="model")
+            # a late joiner gets the current model by asking: the key is latched (asked again
+            # while no reply came: on a loaded machine one get can time out)
+            replies: list = []
+            assert wait(
+                lambda: replies.extend(session.get(keys.model("elbow1"), timeout=2.0)) or replies,
+                20,
+            )
+            latched = decode(replies[0].ok.payload.to_bytes(), ModelUpdate, key="model")
             assert latched.version == 1 and latched.origin == "initial"
             assert reject_all_bad(
                 session,

@@ -211,3 +211,26 @@ def test_the_sample_store_is_published_when_it_changes_and_taken_back_after_a_re
     assert core.on_rupture(rupture(SPEC, 1, broken=2))
     after = published(core.on_frame(frame(SPEC, seq, theta=0.5, f=20.0)))
     assert len(after) == 1 and after[0].theta_rad == [] and after[0].rupture_version == 1
+
+
+def test_a_still_frame_with_an_intact_muscle_under_the_guard_floor_gives_no_sample():
+    """Checked or not: a sample stored unchecked (no report within check_wait_s, e.g. while
+    the detector restarts) must not be a frame of a cut muscle either."""
+    from tests.system.busutil import frame as make_frame
+
+    for verify, stored in ((True, 0), (False, 1)):
+        core = _core(check_wait_s=0.0, verify=verify)
+        assert core.f_low_n == 0.2 * SPEC.control.f_bias_n
+        for seq in range(25):  # still, #2 slack at 0 N
+            f = make_frame(SPEC, seq, theta=0.5, f=20.0)
+            core.on_frame(f.model_copy(update={"tension_n": [20.0, 0.0, 20.0]}))
+        d = core.detail()
+        assert d["n_samples"] == stored, verify
+        assert d.get("samples_suspect", 0) == (1 - stored), verify
+    # a muscle known to be ruptured (r_j = 0) is not watched: the others' samples are taken
+    core = _core(check_wait_s=0.0)
+    assert core.on_rupture(rupture(SPEC, 1, broken=2))
+    for seq in range(25):
+        f = make_frame(SPEC, seq, theta=0.5, f=20.0)
+        core.on_frame(f.model_copy(update={"tension_n": [20.0, 0.0, 20.0]}))
+    assert core.detail()["n_samples"] == 1
