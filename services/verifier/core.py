@@ -92,7 +92,7 @@ class VerifierCore(ServiceCore):
     backups: set[int] = field(default_factory=set)  # queued only as near C (backup_ratio)
     test: PullTest | None = None
     hold_mm: np.ndarray | None = None
-    phase: Literal["idle", "acquiring", "testing"] = "idle"
+    phase: Literal["idle", "acquiring", "testing", "releasing"] = "idle"
     verdicts: dict[int, str] = field(default_factory=dict)
     offsets: dict[int, float] = field(default_factory=dict)
     reason: str = ""
@@ -106,6 +106,7 @@ class VerifierCore(ServiceCore):
     events: list[dict[str, Any]] = field(default_factory=list)  # the protocol's steps, recent
     t_ns: int = 0  # plant time of the latest frame (or, while none are followed, report)
     feed: tuple[int, int] | None = None  # (epoch_ns, seq) of the last frame of this pull
+    pending: RuptureState | None = None  # the verdict, published once the release confirms it
 
     @classmethod
     def for_spec(cls, spec: RobotSpec, **overrides: object) -> VerifierCore:
@@ -185,7 +186,10 @@ class VerifierCore(ServiceCore):
         log.info("verifying muscles %s (%s)", muscles, reason)
         return [TAKE]
 
-    def on_authority_reply(self, req: AuthorityRequest, reply: Reply) -> None:
+    def on_authority_reply(self, req: AuthorityRequest, reply: Reply) -> list[Step]:
+        """A take starts the test; the release that ends one confirms its verdict: the new
+        state is published only if the verifier still held authority, i.e. every command of
+        the pull reached the robot."""
         if req.take:
             self.authority_granted(reply.ok)
         self.event(
@@ -193,6 +197,19 @@ class VerifierCore(ServiceCore):
             ok=reply.ok,
             holder=reply.detail.get("holder"),
         )
+        if req.take or self.pending is None:
+            return []
+        pending, self.pending = self.pending, None
+        self.phase = "idle"
+        if not reply.ok:
+            # authority went back to the controller during the pull (the router or the
+            # gateway restarted, the verifier left the bus for a moment): its commands were
+            # refused, so what it read is not the muscle's answer to them
+            # (released once more: a release whose reply was lost must not leave the
+            # gateway with a holder that has stopped commanding)
+            return self._interrupt(f"authority lost during the pull ({reply.error or 'refused'})")
+        self.state = pending
+        return [pending]
 
     def on_offset_reply(self, req: SetOffsetRequest, reply: Reply) -> None:
         self.event("offset_reinitialised", muscle=req.muscle, l_mm=round(req.l_mm, 2), ok=reply.ok)
@@ -272,7 +289,7 @@ class VerifierCore(ServiceCore):
         self.counts["interrupted"] += 1
         self.event("verification_interrupted", why=why, muscles=list(self.queue))
         self.phase, self.queue, self.backups = "idle", [], set()
-        self.test, self.hold_mm, self.feed = None, None, None
+        self.test, self.hold_mm, self.feed, self.verdicts = None, None, None, {}
         return [RELEASE]
 
     def _conclude(self, verdict: Verdict, frame: SensorFrame) -> list[Step]:
@@ -303,8 +320,11 @@ class VerifierCore(ServiceCore):
             # a break explains the alarm: the backups were dragged along by it
             self.queue = [n for n in self.queue if n not in self.backups]
         if not self.queue:
-            actions += [self._new_state(frame.t_ns), RELEASE]
-            self.phase, self.hold_mm = "idle", None
+            # released first: the state goes out when the gateway confirms the verifier held
+            # authority to the end (on_authority_reply)
+            self.pending = self._next_state(frame.t_ns)
+            actions.append(RELEASE)
+            self.phase, self.hold_mm = "releasing", None
         return actions
 
     def _reinit(self, i: int, frame: SensorFrame) -> float:
@@ -382,7 +402,8 @@ class VerifierCore(ServiceCore):
         )
         return self.state
 
-    def _new_state(self, t_ns: int) -> RuptureState:
+    def _next_state(self, t_ns: int) -> RuptureState:
+        """The state the verdicts give, from the current one (not yet adopted)."""
         states: list[Any] = list(self.state.states)
         offsets = list(self.state.offsets_mm)
         for number, v in self.verdicts.items():
@@ -392,7 +413,7 @@ class VerifierCore(ServiceCore):
             if number in self.offsets:
                 offsets[i] = self.offsets[number]
         r = [0 if s == "a" else 1 for s in states]
-        self.state = RuptureState(
+        return RuptureState(
             version=self.state.version + 1,
             t_ns=t_ns,
             r=r,
@@ -400,4 +421,3 @@ class VerifierCore(ServiceCore):
             offsets_mm=offsets,
             reason=f"{self.reason}: " + ", ".join(f"#{n}={v}" for n, v in self.verdicts.items()),
         )
-        return self.state

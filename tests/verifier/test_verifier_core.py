@@ -12,7 +12,7 @@ from hw_gateway.core import GatewayCore
 from hw_gateway.safety import Arbiter
 from rmae.model import RmaeModel
 from schemas import load_robot
-from schemas.messages import AnomalyReport, LengthCommand
+from schemas.messages import AnomalyReport, LengthCommand, Reply, ReplyCode
 from services.verifier.core import TAKE, VerifierCore, step_kind
 
 
@@ -30,6 +30,16 @@ def _gateway(spec):
     g.on_command(cmd)
     g.step()
     return g, cmd
+
+
+def _release(core, gw, req):
+    """Hand authority back at the gateway; the core's answer to its reply (the new state, if
+    the verifier still held authority)."""
+    ok, holder = gw.take_authority("verifier", False)
+    if ok:
+        return core.on_authority_reply(req, Reply(ok=True, detail={"holder": holder}))
+    refused = Reply.fail(ReplyCode.REFUSED, f"authority is held by {holder}", holder=holder)
+    return core.on_authority_reply(req, refused)
 
 
 def _run(spec, kind: str | None, d=(0.0, 99.0, 0.0), flagged=(2,), backup_ratio=1.0):
@@ -57,7 +67,7 @@ def _run(spec, kind: str | None, d=(0.0, 99.0, 0.0), flagged=(2,), backup_ratio=
             if step_kind(a) == "offset":
                 assert gw.set_offset(a.muscle, a.l_mm).ok
             if step_kind(a) == "release":
-                gw.take_authority("verifier", False)
+                done += _release(core, gw, a)
         gw.step()
         if not core.busy:
             break
@@ -69,9 +79,9 @@ def test_pull_test_classifies(spec, kind, verdict):
     core, done, gw = _run(spec, kind)
     assert core.verdicts == {2: verdict}
     kinds = [step_kind(a) for a in done]
-    assert kinds[-2:] == ["publish", "release"]
+    assert kinds[-2:] == ["release", "publish"]  # published once the release confirms it
     assert ("offset" in kinds) == (verdict == "b")
-    state = done[-2]
+    state = done[-1]
     assert state.version == 1 and state.states[1] == verdict
     assert state.r == ([1, 0, 1] if verdict == "a" else [1, 1, 1])
     assert gw.arbiter.authority.holder == "controller"
@@ -213,6 +223,8 @@ def test_a_dead_motor_reads_a_on_the_twin(robot, number):
         for a in core.on_frame(gw.frame()):
             if isinstance(a, LengthCommand):
                 assert gw.on_command(a).applied
+            elif step_kind(a) == "release":
+                _release(core, gw, a)
         gw.step()
         if not core.busy:
             break
@@ -254,7 +266,36 @@ def test_a_pull_whose_frames_stop_answering_ends_without_a_verdict(spec, break_)
         for a in core.on_frame(gw.frame()):
             if isinstance(a, LengthCommand):
                 assert gw.on_command(a).applied
+            elif step_kind(a) == "release":
+                assert [step_kind(b) for b in _release(core, gw, a)] == ["publish"]
         gw.step()
         if not core.busy:
             break
-    assert core.verdicts == {2: "c"}
+    assert core.verdicts == {2: "c"} and core.state.version == 1
+
+
+def test_a_verdict_is_not_published_when_authority_was_lost_during_the_pull(spec):
+    """The router restarted mid-pull: the gateway saw the verifier leave and gave authority
+    back to the controller, so the pull's commands were refused and an intact muscle read as
+    if it did not answer. The release is refused, and the verdict with it."""
+    gw, cmd = _gateway(spec)
+    core = VerifierCore.for_spec(spec)
+    core.model = RmaeModel.new(spec.name, spec.D, spec.M)
+    core.on_command(cmd)
+    assert core.start([2], "manual") == [TAKE]
+    core.authority_granted(gw.take_authority("verifier", True)[0])
+    assert gw.holder_left("verifier")  # its liveliness token vanished with the router
+    out = []
+    for _ in range(800):
+        for a in core.on_frame(gw.frame()):
+            if isinstance(a, LengthCommand):
+                assert not gw.on_command(a).applied  # refused: not the authority
+            elif step_kind(a) == "release":
+                out += _release(core, gw, a)
+        gw.step()
+        if not core.busy:
+            break
+    assert [step_kind(a) for a in out] == ["release"]  # released again, nothing published
+    assert core.counts["interrupted"] == 1 and core.verdicts == {}
+    assert core.state.version == 0 and core.state.r == [1, 1, 1]
+    assert "authority lost" in core.events[-1]["detail"]["why"]
