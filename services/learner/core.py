@@ -260,7 +260,9 @@ class LearnerCore(ServiceCore):
                 self.learner.reset()
                 self.pending.clear()
                 self.counts["resets"] += 1
-                self.samples_dirty = True
+            # published again under the new version, reset or not: the model-store serves a
+            # restarted learner only a store of the current rupture state
+            self.samples_dirty = True
             self.learner.set_rupture(np.asarray(state.r, dtype=np.float32))
             self.learner.resume()
         self.paused_at_s = None

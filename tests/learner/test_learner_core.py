@@ -190,8 +190,9 @@ def test_the_sample_store_is_published_when_it_changes_and_taken_back_after_a_re
             stores += published(core.on_frame(frame(SPEC, seq, theta=0.2 + 0.3 * k, f=20.0)))
             stores += published(core.on_anomaly(_report(seq)))
             seq += 1
-    # one store per stored sample, each the whole store at the time
-    assert [len(s.theta_rad) for s in stores] == [1, 2, 3]
+    # the (empty) store under the first rupture state, then one per stored sample, each the
+    # whole store at the time
+    assert [len(s.theta_rad) for s in stores] == [0, 1, 2, 3]
     last = stores[-1]
     assert last.rupture_version == 0 and last.model_version == core.model_version
     np.testing.assert_allclose([r[0] for r in last.theta_rad], [0.2, 0.5, 0.8], atol=1e-5)
@@ -234,3 +235,25 @@ def test_a_still_frame_with_an_intact_muscle_under_the_guard_floor_gives_no_samp
         f = make_frame(SPEC, seq, theta=0.5, f=20.0)
         core.on_frame(f.model_copy(update={"tension_n": [20.0, 0.0, 20.0]}))
     assert core.detail()["n_samples"] == 1
+
+
+def test_a_new_rupture_state_that_changes_nothing_republishes_the_store_under_its_version():
+    """A (c) after an (a) bumps the version without changing the robot: the store is kept, and
+    published again tagged with the new version (a restarted learner is served only a store of
+    the current rupture state)."""
+    from bus.core import answers
+    from schemas.messages import LearnerSamples
+
+    core = LearnerCore(SPEC, check_wait_s=0.0)
+    core.install(RmaeModel.new(SPEC.name, SPEC.D, SPEC.M), "initial", 0)
+    assert core.on_rupture(rupture(SPEC, 0))
+    seq = _hold(core, 0, theta=0.5, f=20.0)
+    assert core.learner.n_samples == 1
+    same = rupture(SPEC, 0).model_copy(update={"version": 1})
+    assert core.on_rupture(same)
+    out = [
+        m
+        for m in answers(core.on_frame(frame(SPEC, seq, theta=0.5)))
+        if isinstance(m, LearnerSamples)
+    ]
+    assert len(out) == 1 and out[0].rupture_version == 1 and len(out[0].theta_rad) == 1
