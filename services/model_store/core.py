@@ -115,8 +115,10 @@ class ModelStoreCore(ServiceCore):
         kept = self.samples
         if kept is not None and state == kept:
             return
-        if kept is not None and (state.model_version, state.t_ns) < (kept.model_version, kept.t_ns):
-            self.ignored["stale_samples"] += 1  # a replayed store must not replace the kept one
+        # an older model's store is a replay and must not replace the kept one; plant time is
+        # no guide (a restarted sim gateway starts it again from 0)
+        if kept is not None and state.model_version < kept.model_version:
+            self.ignored["stale_samples"] += 1
             return
         self.samples = state
         self._persist("learner samples", lambda: atomic_write(self._samples_path, encode(state)))

@@ -109,10 +109,22 @@ def test_the_learner_s_samples_are_kept_on_disk_for_their_rupture_state(tmp_path
         tension_n=[[15.0] * 3] * 2, length_mm=[[1.0] * 3, [2.0] * 3],
     )  # fmt: skip
     core.on_samples(kept)
-    # a replayed older store (an earlier model, or the same model earlier) changes nothing
+    # a replayed store of an earlier model changes nothing
     core.on_samples(kept.model_copy(update={"model_version": 3, "t_ns": 90}))
-    core.on_samples(kept.model_copy(update={"t_ns": 60, "theta_rad": [[0.1]] * 2}))
-    assert core.ignored["stale_samples"] == 2
+    assert core.ignored["stale_samples"] == 1
+    # the same model's store at an earlier plant time is taken: a restarted sim gateway starts
+    # plant time again from 0
+    later = kept.model_copy(
+        update={
+            "t_ns": 5,
+            "theta_rad": [[0.5], [0.9], [1.1]],
+            "tension_n": [[15.0] * 3] * 3,
+            "length_mm": [[1.0] * 3] * 3,
+        }
+    )
+    core.on_samples(later)
+    assert core.samples == later
+    kept = later
     again = ModelStoreCore.open(ModelStore(tmp_path, "elbow1"))  # a restarted store
     assert again.on_kept_samples(None) == kept
     again.on_rupture(rupture(spec, 3, broken=2))
