@@ -322,9 +322,12 @@ class LearnerCore(ServiceCore):
         if kept is None or lrn is None or self.rupture is None:
             return
         self.kept_samples = None
-        if kept.rupture_version != self.rupture.version or lrn.n_samples or not kept.theta_rad:
-            return  # another robot state, or the store already has samples of its own
+        if kept.rupture_version != self.rupture.version or not kept.theta_rad:
+            return  # another robot state, or nothing kept
+        # samples taken since the restart (frames came before the kept store) are of the same
+        # robot state: the kept ones join them
         n = lrn.extend_store(kept.theta_rad, kept.tension_n, kept.length_mm)
+        self.samples_dirty = True
         self.counts["stored_samples_loaded"] += 1
         log.info("sample store of %d samples restored", n)
 

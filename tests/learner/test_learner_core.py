@@ -257,3 +257,26 @@ def test_a_new_rupture_state_that_changes_nothing_republishes_the_store_under_it
         if isinstance(m, LearnerSamples)
     ]
     assert len(out) == 1 and out[0].rupture_version == 1 and len(out[0].theta_rad) == 1
+
+
+def test_a_kept_store_that_arrives_after_new_samples_joins_them():
+    """A learner restarted during an update took a sample before its kept store was loaded;
+    the kept samples must not be dropped for it (30 were, in a kill matrix run)."""
+    old = LearnerCore(SPEC, check_wait_s=0.0)
+    old.install(RmaeModel.new(SPEC.name, SPEC.D, SPEC.M), "initial", 0)
+    assert old.on_rupture(rupture(SPEC, 0))
+    seq = _hold(old, 0, theta=0.3, f=20.0)
+    seq = _hold(old, seq, theta=0.9, f=20.0)
+    assert old.learner.n_samples == 2
+    th, f, l = old.learner.samples()
+    from schemas.messages import LearnerSamples
+
+    kept = LearnerSamples(t_ns=1, model_version=1, rupture_version=0, theta_rad=th.tolist(),
+                          tension_n=f.tolist(), length_mm=l.tolist())  # fmt: skip
+    new = LearnerCore(SPEC, check_wait_s=0.0)
+    new.install(RmaeModel.new(SPEC.name, SPEC.D, SPEC.M), "online", 0)
+    assert new.on_rupture(rupture(SPEC, 0))
+    _hold(new, 0, theta=1.5, f=20.0)  # its own first sample
+    assert new.learner.n_samples == 1
+    assert new.adopt_samples(kept)
+    assert new.learner.n_samples == 3 and new.counts["stored_samples_loaded"] == 1
