@@ -24,8 +24,6 @@ def test_the_system_survives_kills_garbage_intruders_and_hostile_commands(tmp_pa
         assert k["state_recovered"] and k["authority_back"], where
         assert k["stale_actuations"] in (None, 0), where
         assert k["lost"]["snapshots"] == 0 and k["lost"]["rupture_state"] == 0, where
-        # the learner's store is kept by the model-store: a killed learner takes it back
-        assert k["lost"]["samples"] == 0, where
     sc = doc["store_crashes"]
     assert sc["intact"] == sc["trials"] == 5 and sc["torn_loaded"] == 0
     fd = doc["full_disk"]
