@@ -27,16 +27,18 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from collections.abc import Callable
 from typing import Any, ClassVar, Generic, Literal, TypeVar
 
+from bus.calls import RequestError
 from bus.core import Answer, ServiceCore, answers
 from bus.model_codec import ModelRejectedError, decode_model
 from bus.service import ServiceBase
 from bus.settings import ServiceSettings
 from schemas import keys
 from schemas._base import BusMessage
-from schemas.messages import ModelUpdate, Reply, RuptureState
+from schemas.messages import ModelUpdate, Reply, ReplyCode, RuptureState
 from schemas.robot import RobotSpec
 
 log = logging.getLogger("rmae.shell")
@@ -106,6 +108,23 @@ class CoreService(ServiceBase[S], Generic[S, C]):
         if latched:
             return self.subscribe_latched(key, cls, handle)
         return self.subscribe(key, cls, handle, capacity)
+
+    def adopt_kept(
+        self, op: str, req: BusMessage, cls: type[M], method: str, wait_s: float
+    ) -> None:
+        """Ask the model-store for what it kept for this process (``svc/model_store/<op>``) until
+        it answers, says it has none, or ``wait_s`` passes; an answer goes to ``core.<method>``."""
+        end = time.monotonic() + wait_s
+        while not self.stop_event.is_set() and time.monotonic() < end:
+            try:
+                kept = self.request("model_store", op, req, cls, 1.0)
+            except RequestError as exc:
+                if exc.code is ReplyCode.NOT_FOUND:
+                    return
+                time.sleep(0.2)
+                continue
+            self.with_core(method, kept)
+            return
 
     def answer(self, op: str, cls: type[M], method: str) -> None:
         """Requests on ``svc/<name>/<op>`` go to ``core.<method>``, which returns the reply

@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import threading
-import time
 
 from pydantic import Field
 
-from bus import CoreService, RequestError, ServiceSettings, service_config
+from bus import CoreService, ServiceSettings, service_config
 from rmae.params import DetectParams
 from robot.guard import ALARM_FRAMES, LOW_FRAC, SETTLE_FRAMES, RuptureGuard
 from schemas import keys
@@ -15,7 +14,6 @@ from schemas.messages import (
     AnomalyReport,
     DetectorState,
     DetectorStateRequest,
-    ReplyCode,
     SensorFrame,
 )
 from schemas.robot import RobotSpec
@@ -78,16 +76,5 @@ class DetectorService(CoreService[DetectorSettings, DetectorCore]):
 
     def _adopt_kept_window(self) -> None:
         """The window the model-store kept, so that a restarted detector is ready at once."""
-        end = time.monotonic() + self.settings.store_wait_s
-        while not self.stop_event.is_set() and time.monotonic() < end:
-            try:
-                kept = self.request(
-                    "model_store", "detector_state", DetectorStateRequest(), DetectorState, 1.0
-                )
-            except RequestError as exc:
-                if exc.code is ReplyCode.NOT_FOUND:
-                    return
-                time.sleep(0.2)
-                continue
-            self.with_core("adopt", kept)
-            return
+        wait_s = self.settings.store_wait_s
+        self.adopt_kept("detector_state", DetectorStateRequest(), DetectorState, "adopt", wait_s)

@@ -156,19 +156,8 @@ class LearnerService(CoreService[LearnerSettings, LearnerCore]):
 
     def _adopt_kept_samples(self) -> None:
         """The sample store the model-store kept, so that a restarted learner keeps its data."""
-        end = time.monotonic() + self.settings.store_wait_s
-        while not self.stop_event.is_set() and time.monotonic() < end:
-            try:
-                kept = self.request(
-                    "model_store", "learner_samples", LearnerSamplesRequest(), LearnerSamples, 1.0
-                )
-            except RequestError as exc:
-                if exc.code is ReplyCode.NOT_FOUND:
-                    return
-                time.sleep(0.2)
-                continue
-            self.with_core("adopt_samples", kept)
-            return
+        req, wait_s = LearnerSamplesRequest(), self.settings.store_wait_s
+        self.adopt_kept("learner_samples", req, LearnerSamples, "adopt_samples", wait_s)
 
     def _from_store(self) -> ModelUpdate | None:
         end = time.monotonic() + self.settings.store_wait_s
