@@ -111,20 +111,22 @@ class CoreService(ServiceBase[S], Generic[S, C]):
 
     def adopt_kept(
         self, op: str, req: BusMessage, cls: type[M], method: str, wait_s: float
-    ) -> None:
+    ) -> bool:
         """Ask the model-store for what it kept for this process (``svc/model_store/<op>``) until
-        it answers, says it has none, or ``wait_s`` passes; an answer goes to ``core.<method>``."""
+        it answers, says it has none, or ``wait_s`` passes; an answer goes to ``core.<method>``.
+        False when no answer came (the time passed, or the process is stopping)."""
         end = time.monotonic() + wait_s
         while not self.stop_event.is_set() and time.monotonic() < end:
             try:
                 kept = self.request("model_store", op, req, cls, 1.0)
             except RequestError as exc:
                 if exc.code is ReplyCode.NOT_FOUND:
-                    return
+                    return True
                 time.sleep(0.2)
                 continue
             self.with_core(method, kept)
-            return
+            return True
+        return False
 
     def answer(self, op: str, cls: type[M], method: str) -> None:
         """Requests on ``svc/<name>/<op>`` go to ``core.<method>``, which returns the reply

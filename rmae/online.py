@@ -122,10 +122,14 @@ class OnlineLearner:
         self._last = row
         return self._take(row)
 
-    def extend_store(self, theta_rad: object, f_n: object, l_mm: object) -> int:
+    def extend_store(
+        self, theta_rad: object, f_n: object, l_mm: object, older: bool = False
+    ) -> int:
         """Append stored samples (rows of θ [rad], f [N], l [mm], e.g. ``samples()`` of an earlier
         learner) without an update: a store carried over, as a learner that never heard of a
-        rupture would keep it. Returns the number of samples now held."""
+        rupture would keep it; ``older`` puts them before the samples held (a kept store that
+        arrives after a restarted learner took new ones), so that the store stays in the order
+        taken and the size limit drops the oldest. Returns the number of samples now held."""
         D, M = self.model.D, self.model.M
         th, _ = validate.batch("extend_store: theta_rad", theta_rad, D)
         f, _ = validate.batch("extend_store: f_n", f_n, M)
@@ -133,7 +137,10 @@ class OnlineLearner:
         if not th.shape[0] == f.shape[0] == l.shape[0]:
             raise RmaeInputError("extend_store: theta_rad, f_n and l_mm differ in length")
         rows = np.concatenate((units.theta_to_net(th), units.f_to_net(f), units.l_to_net(l)), 1)
-        self._data.extend(rows)
+        if older:
+            self._data[:0] = list(rows)
+        else:
+            self._data.extend(rows)
         del self._data[: max(0, len(self._data) - self.params.max_samples)]
         self._last = None
         return len(self._data)

@@ -69,6 +69,11 @@ class DetectorCore(ServiceCore):
     counts: Counter[str] = field(default_factory=Counter)
     guard: RuptureGuard | None = None
     stored: DetectorState | None = None  # a kept window waiting for the model and rupture state
+    # a starting detector publishes no window until it has taken back the kept one (or heard
+    # there is none): the model-store keeps the latest window it gets, so one published before
+    # would replace the kept window; ``window_dirty``: a window to publish once released
+    window_held: bool = False
+    window_dirty: bool = False
     raised: list[int] = field(default_factory=list)  # muscles alarmed since the last verdict
     report_every: int = 1  # one report per this many quiet frames (every unquiet one is sent)
     _quiet_run: int = 0  # quiet frames since the last report
@@ -91,11 +96,22 @@ class DetectorCore(ServiceCore):
             self.detector.set_model(model)
         self._load_stored()
 
+    def hold_window(self) -> None:
+        """Publish no window until ``release_window`` (the kept one is being asked for)."""
+        self.window_held = True
+
+    def release_window(self) -> None:
+        """The kept window was asked for (answered, none kept, or no answer in time); a kept
+        window still waiting for the model or the rupture state holds it until it is loaded."""
+        if self.stored is None:
+            self.window_held = False
+
     def adopt(self, state: DetectorState) -> bool:
         """Take a kept window (after a restart); loaded once the model and the rupture state
         it belongs to are here. False if the window is of another robot state."""
         if self.rupture is not None and state.rupture_version != self.rupture.version:
             self.counts["stored_window_refused"] += 1
+            self.window_held = False
             return False
         self.stored = state
         self._load_stored()
@@ -106,19 +122,35 @@ class DetectorCore(ServiceCore):
         if st is None or det is None or self.rupture is None:
             return
         self.stored = None
-        if st.rupture_version != self.rupture.version or det.n_samples or not st.tension_n:
-            return  # another robot state, or the window already has samples of its own
-        det.load_samples(st.tension_n, st.length_mm)
+        self.window_held = False
+        if st.rupture_version != self.rupture.version or not st.tension_n:
+            return  # another robot state, or nothing kept
+        # samples taken since the start (frames came before the kept window) are newer: they
+        # follow the kept ones, and the window keeps the latest
+        own_f, own_l = det.samples()
+        det.load_samples(
+            np.concatenate(
+                (np.asarray(st.tension_n, dtype=np.float64).reshape(-1, self.spec.M), own_f)
+            ),
+            np.concatenate(
+                (np.asarray(st.length_mm, dtype=np.float64).reshape(-1, self.spec.M), own_l)
+            ),
+        )
+        self.window_dirty = True
         self.counts["stored_window_loaded"] += 1
         log.info(
             "anomaly model window of %d samples restored (ready: %s)", det.n_samples, det.ready
         )
 
     def window(self, t_ns: int) -> DetectorState | None:
-        """The window as a message to keep (None before a model)."""
+        """The window as a message to keep (None before a model, or while held)."""
         det = self.detector
         if det is None or self.model_version is None:
             return None
+        if self.window_held:
+            self.window_dirty = True
+            return None
+        self.window_dirty = False
         f, l = det.samples()
         return DetectorState(
             t_ns=t_ns,
@@ -194,7 +226,7 @@ class DetectorCore(ServiceCore):
         if flagged:
             self._flag(flagged, guard, t_s, d)
         ready = bool(det is not None and det.ready)
-        kept = self.window(frame.t_ns) if grew else None
+        kept = self.window(frame.t_ns) if grew or self.window_dirty else None
         if not self._worth_saying(flagged, suspect, d, r, ready):
             self.counts["reports_folded"] += 1
             return [] if kept is None else [kept]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import threading
 
 from pydantic import Field
@@ -18,6 +19,8 @@ from schemas.messages import (
 )
 from schemas.robot import RobotSpec
 from services.detector.core import DetectorCore
+
+log = logging.getLogger("services.detector")
 
 
 class DetectorSettings(ServiceSettings):
@@ -70,6 +73,7 @@ class DetectorService(CoreService[DetectorSettings, DetectorCore]):
         # every frame counts (samples, a rupture's first frames): a deep queue, not the latest only
         self.feed(keys.sensors(r), SensorFrame, "on_frame", capacity=512)
         # the kept window is asked for beside the frames: the guard watches from the first one
+        self.with_core("hold_window")
         threading.Thread(
             target=self._adopt_kept_window, name="detector-window", daemon=True
         ).start()
@@ -77,4 +81,8 @@ class DetectorService(CoreService[DetectorSettings, DetectorCore]):
     def _adopt_kept_window(self) -> None:
         """The window the model-store kept, so that a restarted detector is ready at once."""
         wait_s = self.settings.store_wait_s
-        self.adopt_kept("detector_state", DetectorStateRequest(), DetectorState, "adopt", wait_s)
+        if not self.adopt_kept(
+            "detector_state", DetectorStateRequest(), DetectorState, "adopt", wait_s
+        ):
+            log.warning("no answer from the model-store in %.0f s: the window starts empty", wait_s)
+        self.with_core("release_window")

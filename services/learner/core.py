@@ -91,6 +91,10 @@ class LearnerCore(ServiceCore):
     # model-store); a kept store waiting for the model and the rupture state (after a restart)
     samples_dirty: bool = False
     kept_samples: LearnerSamples | None = None
+    # a restarted learner publishes no store until it has taken back the kept one (or heard
+    # there is none): the model-store keeps the latest store it gets, so one published before
+    # (a new sample, the latched rupture state's republish) would replace the kept store
+    samples_held: bool = False
     # the model-free guard's floor (robot.guard): a still frame with an intact muscle under it
     # is suspect and gives no sample, whether or not a detector report on it ever comes (a
     # detector restarting, a sample stored unchecked after check_wait_s); None: from the spec
@@ -293,7 +297,7 @@ class LearnerCore(ServiceCore):
         self, update: ModelUpdate | None, t_ns: int
     ) -> list[BusMessage] | ModelUpdate | None:
         lrn = self.learner
-        if not self.samples_dirty or lrn is None or self.model_version is None:
+        if self.samples_held or not self.samples_dirty or lrn is None or self.model_version is None:
             return update
         self.samples_dirty = False
         th, f, l = lrn.samples()
@@ -307,11 +311,24 @@ class LearnerCore(ServiceCore):
         )
         return [store] if update is None else [update, store]
 
+    def hold_samples(self) -> None:
+        """Publish no sample store until ``release_samples`` (a restart that will ask the
+        model-store for the kept one): what is taken meanwhile joins the kept store."""
+        self.samples_held = True
+
+    def release_samples(self) -> None:
+        """The kept store was asked for (answered, none kept, or no answer in time): the store
+        is published again, at once if it changed; a kept store still waiting for the rupture
+        state holds it until it is loaded."""
+        if self.kept_samples is None:
+            self.samples_held = False
+
     def adopt_samples(self, kept: LearnerSamples) -> bool:
         """Take the sample store the model-store kept (after a restart); loaded once the model
         and the rupture state it belongs to are here. False if it is of another robot state."""
         if self.rupture is not None and kept.rupture_version != self.rupture.version:
             self.counts["stored_samples_refused"] += 1
+            self.samples_held = False
             return False
         self.kept_samples = kept
         self._load_kept()
@@ -322,11 +339,12 @@ class LearnerCore(ServiceCore):
         if kept is None or lrn is None or self.rupture is None:
             return
         self.kept_samples = None
+        self.samples_held = False
         if kept.rupture_version != self.rupture.version or not kept.theta_rad:
             return  # another robot state, or nothing kept
         # samples taken since the restart (frames came before the kept store) are of the same
-        # robot state: the kept ones join them
-        n = lrn.extend_store(kept.theta_rad, kept.tension_n, kept.length_mm)
+        # robot state: the kept ones join them, before them as the older
+        n = lrn.extend_store(kept.theta_rad, kept.tension_n, kept.length_mm, older=True)
         self.samples_dirty = True
         self.counts["stored_samples_loaded"] += 1
         log.info("sample store of %d samples restored", n)
@@ -387,6 +405,7 @@ class LearnerCore(ServiceCore):
             "paused": bool(lrn is not None and lrn.paused),
             "n_samples": 0 if lrn is None else lrn.n_samples,
             "samples_waiting": len(self.pending),
+            "samples_held": self.samples_held,
             "stored_recent": [list(x) for x in self.stored],
             "anchor": self.params.anchor_kind,
             "rupture_aware": bool(lrn is not None and not lrn.r.all()),

@@ -142,6 +142,7 @@ class LearnerService(CoreService[LearnerSettings, LearnerCore]):
         if kept is not None:
             try:
                 model = decode_model(kept, self.core.spec)
+                self.with_core("hold_samples")
                 self.emit(self.with_core("install", model, "online", kept.t_ns))
                 log.info("model v%d from the model-store", model.version)
                 self._adopt_kept_samples()
@@ -157,7 +158,13 @@ class LearnerService(CoreService[LearnerSettings, LearnerCore]):
     def _adopt_kept_samples(self) -> None:
         """The sample store the model-store kept, so that a restarted learner keeps its data."""
         req, wait_s = LearnerSamplesRequest(), self.settings.store_wait_s
-        self.adopt_kept("learner_samples", req, LearnerSamples, "adopt_samples", wait_s)
+        if not self.adopt_kept("learner_samples", req, LearnerSamples, "adopt_samples", wait_s):
+            log.warning(
+                "the model-store kept a model but answered no sample store in %.0f s: the "
+                "store starts from the samples taken since the restart",
+                wait_s,
+            )
+        self.with_core("release_samples")
 
     def _from_store(self) -> ModelUpdate | None:
         end = time.monotonic() + self.settings.store_wait_s

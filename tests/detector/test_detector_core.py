@@ -171,6 +171,53 @@ def test_the_window_is_kept_and_adopted_by_a_restarted_detector():
     assert not other.adopt(kept), "a window of another robot state is refused"
 
 
+def test_a_starting_detector_publishes_no_window_before_it_took_back_the_kept_one():
+    """The model-store keeps the latest window it gets: one published by a restarted detector
+    before its ask was answered would replace the kept window. Samples it took meanwhile are
+    the newest: they follow the kept ones."""
+    from schemas.messages import DetectorState
+
+    def kept_of(answer):
+        return [m for m in answer if isinstance(m, DetectorState)]
+
+    core = _ready_core(DetectParams(n_data=50, min_samples=5))
+    core.on_rupture(rupture(SPEC, 0))
+    for k, th in enumerate(np.linspace(0.4, 1.9, 6)):
+        _rest(core, 3000 + 25 * k, float(th), 31.0 + k)
+    kept = core.window(123)
+    assert kept is not None and kept.rupture_version == 0
+    n_kept = len(kept.tension_n)
+    again = DetectorCore(SPEC, DetectParams(n_data=50, min_samples=5))
+    again.hold_window()
+    m = RmaeModel.new(SPEC.name, SPEC.D, SPEC.M)
+    m.version = 1
+    again.on_model(m)
+    again.on_rupture(rupture(SPEC, 0))
+    out = []
+    for k in range(25):  # its own first sample, before the kept window came
+        out += kept_of(again.on_frame(frame(SPEC, 5000 + k, theta=2.2, f=44.0, l=22.0)))
+    assert again.detail()["n_samples"] == 1 and out == []
+    assert again.adopt(kept)
+    again.release_window()
+    assert again.detail()["n_samples"] == n_kept + 1
+    out = kept_of(again.on_frame(frame(SPEC, 6000, theta=2.2, f=44.0, l=22.0)))
+    assert len(out) == 1 and len(out[0].tension_n) == n_kept + 1
+    assert out[0].tension_n[:n_kept] == kept.tension_n  # the kept ones first, its own last
+    assert np.allclose(out[0].tension_n[-1], 44.0, atol=1e-3)
+    # nothing kept: released, and the window it held back is published on the next frame
+    lone = DetectorCore(SPEC, DetectParams(n_data=50, min_samples=5))
+    lone.hold_window()
+    lone.on_model(m)
+    lone.on_rupture(rupture(SPEC, 0))
+    held = []
+    for k in range(25):
+        held += kept_of(lone.on_frame(frame(SPEC, k, theta=0.7, f=30.0, l=7.0)))
+    assert held == []
+    lone.release_window()
+    out = kept_of(lone.on_frame(frame(SPEC, 25, theta=0.7, f=30.0, l=7.0)))
+    assert len(out) == 1 and len(out[0].tension_n) == 1
+
+
 def _said(answer):
     return [m for m in answer if isinstance(m, AnomalyReport)]
 

@@ -280,3 +280,55 @@ def test_a_kept_store_that_arrives_after_new_samples_joins_them():
     assert new.learner.n_samples == 1
     assert new.adopt_samples(kept)
     assert new.learner.n_samples == 3 and new.counts["stored_samples_loaded"] == 1
+
+
+def test_a_restarted_learner_publishes_no_store_before_it_took_back_the_kept_one():
+    """The model-store keeps the latest store it gets: a store published by a restarted learner
+    before it asked for the kept one (the latched rupture state's republish, a new sample)
+    replaced the kept store, and the kill matrix lost 13–30 samples on a learner kill."""
+    from bus.core import answers
+    from schemas.messages import LearnerSamples
+
+    def published(answer) -> list[LearnerSamples]:
+        return [m for m in answers(answer) if isinstance(m, LearnerSamples)]
+
+    old = LearnerCore(SPEC, check_wait_s=0.0)
+    old.install(RmaeModel.new(SPEC.name, SPEC.D, SPEC.M), "initial", 0)
+    assert old.on_rupture(rupture(SPEC, 0))
+    seq = _hold(old, 0, theta=0.3, f=20.0)
+    seq = _hold(old, seq, theta=0.9, f=20.0)
+    th, f, l = old.learner.samples()
+    kept = LearnerSamples(t_ns=1, model_version=1, rupture_version=0, theta_rad=th.tolist(),
+                          tension_n=f.tolist(), length_mm=l.tolist())  # fmt: skip
+
+    new = LearnerCore(SPEC, check_wait_s=0.0)
+    new.hold_samples()
+    new.install(RmaeModel.new(SPEC.name, SPEC.D, SPEC.M), "online", 0)
+    assert new.on_rupture(rupture(SPEC, 0))
+    out = []
+    for s in range(25):  # its own first sample, taken before the kept store came
+        out += published(new.on_frame(frame(SPEC, s, theta=1.5, f=20.0)))
+    assert new.learner.n_samples == 1 and out == [] and new.detail()["samples_held"]
+    assert new.adopt_samples(kept)
+    new.release_samples()
+    out = published(new.on_frame(frame(SPEC, 25, theta=1.5, f=20.0)))
+    assert len(out) == 1 and not new.samples_held
+    # the whole store: the kept samples first (the older), then its own
+    np.testing.assert_allclose([r[0] for r in out[0].theta_rad], [0.3, 0.9, 1.5], atol=1e-5)
+
+    # nothing kept (the model-store answered none, or no answer in time): released, and the
+    # store held back meanwhile is published on the next frame
+    lone = LearnerCore(SPEC, check_wait_s=0.0)
+    lone.hold_samples()
+    lone.install(RmaeModel.new(SPEC.name, SPEC.D, SPEC.M), "online", 0)
+    assert lone.on_rupture(rupture(SPEC, 0))
+    assert published(lone.on_frame(frame(SPEC, 0, theta=0.5))) == []
+    lone.release_samples()
+    out = published(lone.on_frame(frame(SPEC, 1, theta=0.5)))
+    assert len(out) == 1 and out[0].theta_rad == []
+
+    # a kept store of another robot state is refused, and releases the hold at once
+    other = LearnerCore(SPEC)
+    other.hold_samples()
+    assert other.on_rupture(rupture(SPEC, 1, broken=2))
+    assert not other.adopt_samples(kept) and not other.samples_held
