@@ -18,7 +18,7 @@ from typing import Any, TypeVar
 
 from bus.core import ServiceCore
 from rmae.files import atomic_write
-from robot.rupture import new_breaks
+from robot.rupture import new_breaks, robot_changed
 from schemas._base import BusMessage
 from schemas.codec import BusDecodeError, decode, encode
 from schemas.messages import (
@@ -163,6 +163,22 @@ class ModelStoreCore(ServiceCore):
         )
         if new_breaks(old, state) and self.latest is not None:
             self._snapshot(self.latest, state)
+        if old is not None and not robot_changed(old, state):
+            self._carry_over(old, state)
+
+    def _carry_over(self, old: RuptureState, state: RuptureState) -> None:
+        """A new rupture state that changed nothing (a (c) verdict): the kept sample store and
+        window still describe this robot and are served under the new version. Their owner
+        republishes them too, but one that was down meanwhile (killed during the verification)
+        would otherwise be refused its own data on restart."""
+        if self.samples is not None and self.samples.rupture_version == old.version:
+            self.samples = self.samples.model_copy(update={"rupture_version": state.version})
+            kept = self.samples
+            self._persist("learner samples", lambda: atomic_write(self._samples_path, encode(kept)))
+        if self.window is not None and self.window.rupture_version == old.version:
+            self.window = self.window.model_copy(update={"rupture_version": state.version})
+            win = self.window
+            self._persist("detector window", lambda: atomic_write(self._window_path, encode(win)))
 
     def _snapshot(self, latest: ModelUpdate, state: RuptureState) -> None:
         try:

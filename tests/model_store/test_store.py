@@ -130,3 +130,35 @@ def test_the_learner_s_samples_are_kept_on_disk_for_their_rupture_state(tmp_path
     again.on_rupture(rupture(spec, 3, broken=2))
     refused = again.on_kept_samples(None)
     assert refused.code is ReplyCode.NOT_FOUND, "samples of the robot before the break"
+
+
+def test_a_rupture_state_that_changes_nothing_carries_the_kept_samples_and_window_over(tmp_path):
+    """A (c) verdict bumps the version and changes no muscle: a learner or detector killed
+    during that verification gets its kept data back under the new version (the kill matrix
+    lost 9 samples there); a break does not carry them over."""
+    from schemas.messages import DetectorState, LearnerSamples
+    from schemas.robots import load_robot
+    from services.model_store.core import ModelStoreCore
+    from tests.system.busutil import rupture
+
+    spec = load_robot("elbow1")
+    core = ModelStoreCore.open(ModelStore(tmp_path, "elbow1"))
+    core.on_rupture(rupture(spec, 2))
+    samples = LearnerSamples(
+        t_ns=70, model_version=4, rupture_version=2, theta_rad=[[0.5]],
+        tension_n=[[15.0] * 3], length_mm=[[1.0] * 3],
+    )  # fmt: skip
+    window = DetectorState(t_ns=70, model_version=4, rupture_version=2,
+                           tension_n=[[15.0] * 3], length_mm=[[1.0] * 3])  # fmt: skip
+    core.on_samples(samples)
+    core.on_window(window)
+    core.on_rupture(rupture(spec, 3))  # (c): nothing changed
+    got = core.on_kept_samples(None)
+    assert got.rupture_version == 3 and got.theta_rad == samples.theta_rad
+    assert core.on_kept_window(None).rupture_version == 3
+    again = ModelStoreCore.open(ModelStore(tmp_path, "elbow1"))  # kept on disk as carried
+    assert again.on_kept_samples(None).rupture_version == 3
+    assert again.on_kept_window(None).rupture_version == 3
+    again.on_rupture(rupture(spec, 4, broken=2))  # a break: another robot
+    assert again.samples.rupture_version == 3
+    assert again.on_kept_samples(None).code.name == "NOT_FOUND"
