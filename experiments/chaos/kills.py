@@ -59,6 +59,7 @@ class KillRunner:
     # --- one kill ------------------------------------------------------------------------------
     def run(self, target: str, moment: str) -> dict[str, Any]:
         self.events = []
+        self._backoff_reset(target)
         base = self.wait_nominal(None, time.monotonic(), 90.0)
         if base is None:
             return self._result(target, moment, None, {}, error="not nominal before the kill")
@@ -78,8 +79,13 @@ class KillRunner:
         time.sleep(1.0)  # the timeline goes on a little past nominal
         after = self._state()
         lost = self._lost(before, after)
+        # every service on one rupture state (nominal) no older than before and with the same r:
+        # the verification a "verifying" kill interrupts may end in (c), which bumps the version
+        # and changes no muscle
         recovered = (
-            got["rupture_version"] == before["rupture_version"]
+            got["rupture_version"] is not None
+            and got["rupture_version"] >= (before["rupture_version"] or 0)
+            and after["rupture_r"] == before["rupture_r"]
             and got["model_version"] is not None
             and (before["model_version"] is None or got["model_version"] >= before["model_version"])
         )
@@ -158,6 +164,18 @@ class KillRunner:
         # a verifier killed mid-test answers nothing: the kill's own figures say what followed
         with contextlib.suppress(Exception):
             request(self.operator, key, VerifyRequest(muscles=[1]), Reply, timeout_s=30.0)
+
+    def _backoff_reset(self, target: str) -> None:
+        """Wait until ``target`` has run the launcher's ``restart_reset_s`` since its last start.
+        The restart backoff doubles for a service that crashes again sooner (0.5, 1, 2 s … as
+        compose does): the matrix kills each process three times in a row, and each kill is to
+        measure a crash, not a crash loop."""
+        run = self.up.states().get(_proc(target))
+        if target == "router" or run is None:
+            return
+        wait = run.started_at + self.up.restart_reset_s - time.monotonic()
+        if wait > 0:
+            time.sleep(wait)
 
     # --- the kill ------------------------------------------------------------------------------
     def _kill(self, target: str) -> None:
