@@ -188,6 +188,10 @@ def arm5(
         typer.echo((out / "report.md").read_text())
         return
     corrected = not no_gap and (not quick or gap_model is not None)
+    if corrected and gap_model is None:
+        from cli.gap import progress_to_stderr
+
+        progress_to_stderr()  # the gap find of the corrected twin takes minutes
     try:
         res = run_arm5(
             out, cfg, seeds, jobs, gap=gap_model, corrected=corrected,

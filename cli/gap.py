@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import logging
+import sys
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -11,6 +13,16 @@ import typer
 from cli.sim import RobotOpt, _effects
 
 app = typer.Typer(help="Sim-vs-measured gap: record excitation data, find the missing effects.")
+
+
+def progress_to_stderr() -> None:
+    """The search's round-by-round progress (minutes on arm5) on stderr; stdout keeps the JSON."""
+    gap_log = logging.getLogger("sim_plant.gap")
+    if not gap_log.handlers:
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("gap find: %(message)s"))
+        gap_log.addHandler(handler)
+        gap_log.setLevel(logging.INFO)
 
 
 def _spec(robot: str) -> Any:
@@ -112,6 +124,7 @@ def find(
     skip = () if not exclude else _names(exclude, "--exclude")
     if not measured.is_file():
         raise typer.BadParameter(f"{measured}: no such file", param_hint="--measured")
+    progress_to_stderr()
     try:
         doc = run_find(spec, read_measured(measured, spec), out, only=only, exclude=skip,
                        rmae_check=rmae_check)  # fmt: skip

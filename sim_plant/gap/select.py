@@ -7,11 +7,15 @@ accept/reject loop with joint refits, and states the verdict.
 
 from __future__ import annotations
 
+import logging
 import math
+import time
 from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 from sim_plant.gap.stats import bic
+
+log = logging.getLogger("sim_plant.gap")
 
 
 @dataclass(frozen=True, order=True)
@@ -284,6 +288,8 @@ def greedy(engine: Engine, library: list[Candidate], rules: Rules | None = None)
     ties: dict[str, list[str]] = {}
     accepted: list[str] = []
     alikes: dict[str, list[str]] = {}
+    t0 = time.monotonic()
+    log.info("nominal twin: held-out chi2/N %.4g; %d candidates", base.held_chi2n, len(library))
     for k in range(rules.max_effects):
         if k > 0 and at_floor(base.held_chi2n, current.held_chi2n, rules):
             break
@@ -292,6 +298,8 @@ def greedy(engine: Engine, library: list[Candidate], rules: Rules | None = None)
         all_trials.extend(trials)
         passing = [t for t in trials if t.passed]
         if not passing:
+            log.info("round %d: %d screened, %d fitted, none passes (%.0f s)", k + 1, len(rows),
+                     len(trials), time.monotonic() - t0)  # fmt: skip
             break
         best = min(passing, key=lambda t: t.fit.held_chi2n)
         margin = rules.tie_rel * best.fit.held_chi2n
@@ -309,7 +317,13 @@ def greedy(engine: Engine, library: list[Candidate], rules: Rules | None = None)
         ]
         current = best.fit
         accepted.append(best.candidate.key)
+        log.info("round %d: %d screened, %d fitted, took %s: held-out chi2/N %.4g (%.0f s)",
+                 k + 1, len(rows), len(trials), best.candidate.key, current.held_chi2n,
+                 time.monotonic() - t0)  # fmt: skip
     current, pruned = prune(engine, current, rules)
+    if pruned:
+        log.info("backward step dropped %s: held-out chi2/N %.4g", ", ".join(pruned),
+                 current.held_chi2n)  # fmt: skip
     for gone in pruned:
         ties.pop(gone, None)
         alikes.pop(gone, None)
