@@ -252,6 +252,9 @@ class RuptureState(BusMessage):
         for i, (r, s) in enumerate(zip(self.r, self.states, strict=True)):
             if (r == 0) != (s == "a"):
                 raise ValueError(f"muscle index {i}: r={r} contradicts state {s!r}")
+        if self.r and not any(self.r):
+            # RMAE masks a ruptured muscle's inputs: with none left there is no robot to drive
+            raise ValueError("every muscle is marked ruptured (r all 0)")
         return self
 
     def check(self, spec: RobotSpec) -> None:

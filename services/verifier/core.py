@@ -320,12 +320,41 @@ class VerifierCore(ServiceCore):
             # a break explains the alarm: the backups were dragged along by it
             self.queue = [n for n in self.queue if n not in self.backups]
         if not self.queue:
+            if not any(self._next_r()):
+                return actions + self._refuse_all_ruptured()
             # released first: the state goes out when the gateway confirms the verifier held
             # authority to the end (on_authority_reply)
             self.pending = self._next_state(frame.t_ns)
             actions.append(RELEASE)
             self.phase, self.hold_mm = "releasing", None
         return actions
+
+    def _refuse_all_ruptured(self) -> list[Step]:
+        """Every muscle would read (a): no such state is published (RMAE has no muscle left to
+        drive the robot by, and no service can take it). More likely than every wire cut at
+        once is a cause the pull cannot tell from a cut, such as every wire paid out by a
+        command far beyond its route; the robot is held for maintenance (``rmae repair`` or a
+        maintenance end lifts it)."""
+        verdicts = ", ".join(f"#{n}={v}" for n, v in self.verdicts.items())
+        why = f"every muscle reads ruptured ({verdicts}): no rupture state published"
+        log.error("%s; alarms are held until maintenance ends", why)
+        self.counts["all_ruptured_refused"] += 1
+        self.event("all_ruptured_refused", verdicts=dict(self.verdicts))
+        out = self._interrupt(why)
+        self.hold_reason = why
+        return out
+
+    def _next_r(self) -> list[int]:
+        return [0 if s == "a" else 1 for s in self._next_states()]
+
+    def _next_states(self) -> list[Any]:
+        """Each muscle's state after the verdicts (a false alarm does not undo an earlier (b))."""
+        states: list[Any] = list(self.state.states)
+        for number, v in self.verdicts.items():
+            i = self.spec.muscle_index(number)
+            if v != "c" or states[i] == "intact":
+                states[i] = v
+        return states
 
     def _reinit(self, i: int, frame: SensorFrame) -> float:
         if self.model is None or frame.theta_rad is None:
@@ -404,14 +433,11 @@ class VerifierCore(ServiceCore):
 
     def _next_state(self, t_ns: int) -> RuptureState:
         """The state the verdicts give, from the current one (not yet adopted)."""
-        states: list[Any] = list(self.state.states)
+        states = self._next_states()
         offsets = list(self.state.offsets_mm)
-        for number, v in self.verdicts.items():
-            i = self.spec.muscle_index(number)
-            if v != "c" or states[i] == "intact":
-                states[i] = v  # a false alarm does not undo an earlier (b)
+        for number in self.verdicts:
             if number in self.offsets:
-                offsets[i] = self.offsets[number]
+                offsets[self.spec.muscle_index(number)] = self.offsets[number]
         r = [0 if s == "a" else 1 for s in states]
         return RuptureState(
             version=self.state.version + 1,

@@ -42,9 +42,11 @@ def _release(core, gw, req):
     return core.on_authority_reply(req, refused)
 
 
-def _run(spec, kind: str | None, d=(0.0, 99.0, 0.0), flagged=(2,), backup_ratio=1.0):
+def _run(spec, kind: str | None, d=(0.0, 99.0, 0.0), flagged=(2,), backup_ratio=1.0, state=None):
     gw, cmd = _gateway(spec)
     core = VerifierCore.for_spec(spec)
+    if state is not None:
+        core.state = state
     core.params = replace(core.params, backup_ratio=backup_ratio)
     model = RmaeModel.new(spec.name, spec.D, spec.M)
     core.model = model
@@ -299,3 +301,23 @@ def test_a_verdict_is_not_published_when_authority_was_lost_during_the_pull(spec
     assert core.counts["interrupted"] == 1 and core.verdicts == {}
     assert core.state.version == 0 and core.state.r == [1, 1, 1]
     assert "authority lost" in core.events[-1]["detail"]["why"]
+
+
+def test_every_muscle_reading_ruptured_publishes_no_state_and_holds_for_maintenance(spec):
+    """No service can take r = 0 everywhere (RMAE has no muscle left): the verifier does not
+    publish it, hands authority back and holds alarms until maintenance ends."""
+    from schemas.messages import RuptureState
+
+    before = RuptureState(version=4, t_ns=0, r=[0, 1, 0], states=["a", "intact", "a"],
+                          offsets_mm=[0.0] * 3)  # fmt: skip
+    core, done, gw = _run(spec, "a", state=before)
+    kinds = [step_kind(a) for a in done]
+    assert "publish" not in kinds and kinds[-1] == "release"
+    assert core.state == before and not core.busy
+    assert core.counts["all_ruptured_refused"] == 1
+    assert core.hold_reason is not None and "every muscle reads ruptured" in core.hold_reason
+    assert gw.arbiter.authority.holder == "controller"
+    report = AnomalyReport(answers_seq=9, t_ns=0, d=[0.0, 99.0, 0.0], flagged=[2], threshold=30.0)
+    assert core.on_anomaly(report, 5.0) == [] and core.counts["alarms_held"] == 1
+    with pytest.raises(ValueError, match="every muscle is marked ruptured"):
+        RuptureState(version=5, t_ns=0, r=[0, 0, 0], states=["a"] * 3, offsets_mm=[0.0] * 3)
