@@ -51,10 +51,19 @@ class PullTest:
     """Non-blocking pull test of one muscle (index ``i``, 0-based)."""
 
     def __init__(
-        self, i: int, l_ref_before_mm: float, params: VerifyParams = _VERIFYPARAMS
+        self,
+        i: int,
+        l_ref_before_mm: float,
+        params: VerifyParams = _VERIFYPARAMS,
+        start_mm: float | None = None,
     ) -> None:
         self.i = validate.count("i", i, minimum=0)
         self.l_ref_before_mm = float(validate.vector("l_ref_before_mm", [l_ref_before_mm], 1)[0])
+        # the pull starts Δl_pull short of l_cur,i, or of ``start_mm`` where that is shorter (a
+        # wire paid out beyond its route: the slack is taken up first, see services.verifier)
+        self.start_mm = (
+            None if start_mm is None else float(validate.vector("start_mm", [start_mm], 1)[0])
+        )
         self.params = params
         self.frames = 0
         self.f0_n: float | None = None
@@ -84,7 +93,8 @@ class PullTest:
             if self._winding(li):
                 return VerifyStep(None, None, 0.0, dl)
             self.f0_n = fi
-            self.l_pull_mm = max(li - p.dl_pull_mm, self.l_ref_before_mm - p.dl_max_mm)
+            base = li if self.start_mm is None else min(li, self.start_mm)
+            self.l_pull_mm = max(base - p.dl_pull_mm, self.l_ref_before_mm - p.dl_max_mm)
             return VerifyStep(self.l_pull_mm, None, 0.0, dl)
         self.frames += 1
         df = fi - self.f0_n

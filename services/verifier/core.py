@@ -14,6 +14,16 @@ answer, a false (a). A frame of another gateway run, or a seq gap over ``MAX_FRA
 the verification with no verdict and hands authority back (``interrupted``); the alarm, if it
 is real, starts a new one.
 
+A wire paid out by command (beyond the paper): a command that pays a wire out far beyond its
+route (a faulty or hostile controller; the twin's motors pay out to their stop, ~80 mm of
+slack on elbow1) leaves it slack, and a pull of Δl_pull from there shows no tension: a false
+(a), and judged against that command a taut wire read as (b). Where the command lies over
+``PAID_OUT_MM`` beyond the straight-line taut length at the frame's posture (robot.geometry,
+f_bias; a working controller commands within the elastic stretch of it), the test holds that
+muscle at its taut length instead, pulls from there (or from its reading, if shorter) and judges
+(b)/(c) against the taut length. A cut wire wound back to it still shows no tension, (a); a wire
+end that came off and caught short still reads short of it, (b).
+
 A persisting alarm (beyond the paper): one corrupted muscle drags the reconstruction of its
 synergists along, so the detector may flag a working muscle first. The pull test then finds it
 working, (c); the alarm comes back on the
@@ -44,6 +54,7 @@ from bus.core import ServiceCore
 from rmae.model import RmaeModel
 from rmae.params import VerifyParams
 from rmae.verifier import PullTest, Verdict, reinit_length, verification_order
+from robot.geometry import GeometricModel
 from schemas._base import BusMessage
 from schemas.messages import (
     AnomalyReport,
@@ -79,6 +90,10 @@ def step_kind(msg: BusMessage) -> str:
 
 
 MAX_FRAME_GAP = 25  # frames missed in a row (0.25 s at 100 Hz) that end a pull test
+# a command this far beyond the straight-line taut length pays the wire out: more than the
+# geometric model's error where routes wrap (≤ 15 mm on arm5) and an encoder offset (25 mm in
+# arm5's hidden effects) together
+PAID_OUT_MM = 40.0
 
 
 @dataclass
@@ -107,6 +122,12 @@ class VerifierCore(ServiceCore):
     t_ns: int = 0  # plant time of the latest frame (or, while none are followed, report)
     feed: tuple[int, int] | None = None  # (epoch_ns, seq) of the last frame of this pull
     pending: RuptureState | None = None  # the verdict, published once the release confirms it
+    geometry: GeometricModel | None = None  # the taut lengths a paid-out wire is wound back to
+    taut_mm: np.ndarray | None = None  # this pull's hold of the paid-out muscles (NaN: others)
+
+    def __post_init__(self) -> None:
+        if self.geometry is None:
+            self.geometry = GeometricModel(self.spec)
 
     @classmethod
     def for_spec(cls, spec: RobotSpec, **overrides: object) -> VerifierCore:
@@ -249,10 +270,12 @@ class VerifierCore(ServiceCore):
         l = np.asarray(frame.length_mm, dtype=float)
         if self.hold_mm is None:
             self.hold_mm = l.copy() if self.last_l_ref_mm is None else self.last_l_ref_mm.copy()
+            self._take_up_slack(frame, l)
         if self.test is None:
             number = self.queue[0]
             i = self.spec.muscle_index(number)
-            self.test = PullTest(i, float(self.hold_mm[i]), self.params)
+            taut = None if self.taut_mm is None or np.isnan(self.taut_mm[i]) else self.taut_mm[i]
+            self.test = PullTest(i, float(self.hold_mm[i]), self.params, start_mm=taut)
         step = self.test.step(f, l)
         concluded = [] if step.verdict is None else self._conclude(step.verdict, frame)
         out: list[Step] = []
@@ -272,6 +295,33 @@ class VerifierCore(ServiceCore):
             )
         return out + concluded
 
+    def _take_up_slack(self, frame: SensorFrame, l: np.ndarray) -> None:
+        """Hold every intact muscle commanded out beyond its route at its taut length (see
+        the module docstring)."""
+        self.taut_mm = None
+        if frame.theta_rad is None or self.geometry is None:
+            return
+        assert self.hold_mm is not None
+        theta = np.asarray(frame.theta_rad, dtype=float)[None]
+        f_bias = np.full((1, self.spec.M), self.spec.control.f_bias_n)
+        taut = self.geometry.lengths_mm(theta, f_bias)[0]
+        intact = np.asarray(self.state.r) == 1
+        paid = intact & (self.hold_mm > taut + PAID_OUT_MM)
+        if not paid.any():
+            return
+        numbers = [self.spec.muscles[j].number for j in np.flatnonzero(paid)]
+        log.warning(
+            "muscles %s commanded out beyond their routes (reading %s mm, taut %s mm): held "
+            "taut for the pull",
+            numbers,
+            np.round(l[paid], 1).tolist(),
+            np.round(taut[paid], 1).tolist(),
+        )
+        self.counts["paid_out_taken_up"] += len(numbers)
+        self.event("paid_out_taken_up", muscles=numbers)
+        self.hold_mm[paid] = taut[paid]
+        self.taut_mm = np.where(paid, taut, np.nan)
+
     def _feed_broken(self, frame: SensorFrame) -> str | None:
         """Why the frames no longer answer this pull's commands, if they do not."""
         last, self.feed = self.feed, (frame.epoch_ns, frame.seq)
@@ -290,6 +340,7 @@ class VerifierCore(ServiceCore):
         self.event("verification_interrupted", why=why, muscles=list(self.queue))
         self.phase, self.queue, self.backups = "idle", [], set()
         self.test, self.hold_mm, self.feed, self.verdicts = None, None, None, {}
+        self.taut_mm = None
         return [RELEASE]
 
     def _conclude(self, verdict: Verdict, frame: SensorFrame) -> list[Step]:
@@ -326,7 +377,7 @@ class VerifierCore(ServiceCore):
             # authority to the end (on_authority_reply)
             self.pending = self._next_state(frame.t_ns)
             actions.append(RELEASE)
-            self.phase, self.hold_mm = "releasing", None
+            self.phase, self.hold_mm, self.taut_mm = "releasing", None, None
         return actions
 
     def _refuse_all_ruptured(self) -> list[Step]:

@@ -321,3 +321,54 @@ def test_every_muscle_reading_ruptured_publishes_no_state_and_holds_for_maintena
     assert core.on_anomaly(report, 5.0) == [] and core.counts["alarms_held"] == 1
     with pytest.raises(ValueError, match="every muscle is marked ruptured"):
         RuptureState(version=5, t_ns=0, r=[0, 0, 0], states=["a"] * 3, offsets_mm=[0.0] * 3)
+
+
+def _twin_gateway(spec):
+    from hw_gateway.backends.sim import SimConfig
+
+    gw = GatewayCore(spec, SimConfig().build(spec), Arbiter.for_control(spec.control, 0.5))
+    gw.start()
+    return gw
+
+
+def _verify_on_twin(core, gw, number, frames=1500):
+    report = AnomalyReport(answers_seq=1, t_ns=0, d=[0.0] * gw.spec.M, flagged=[number],
+                           threshold=30.0)  # fmt: skip
+    assert [step_kind(a) for a in core.on_anomaly(report, 0.0)] == ["take"]
+    core.authority_granted(gw.take_authority("verifier", True)[0])
+    published = []
+    for _ in range(frames):
+        for a in core.on_frame(gw.frame()):
+            if isinstance(a, LengthCommand):
+                assert gw.on_command(a).applied
+            elif step_kind(a) == "release":
+                published += _release(core, gw, a)
+        gw.step()
+        if not core.busy:
+            break
+    return published
+
+
+@pytest.mark.parametrize("cut", [False, True])
+def test_a_wire_paid_out_by_command_is_taken_up_before_the_pull(spec, cut):
+    """Commands that pay every wire out to the motors' stop (a hostile controller) leave them
+    ~80 mm slack on the twin: a pull of 10 mm from there read (a) for each. The verifier holds
+    a paid-out muscle at its taut length and pulls from there: (c). A cut wire still reads (a)."""
+    gw = _twin_gateway(spec)
+    l_ref = np.asarray(gw.reading.length_mm, dtype=float)
+    if cut:
+        assert gw.sim_controls().inject_rupture(2, "a").ok
+    for seq in range(1, 81):  # release: 4 mm per frame (the rate limit) up to the range's top
+        l_ref = np.minimum(l_ref + 4.0, 200.0)
+        last = LengthCommand(seq=seq, answers_seq=gw.frame().seq, t_ns=0,
+                             l_ref_mm=l_ref.tolist(), source="controller")  # fmt: skip
+        gw.on_command(last)
+        gw.step()
+    reading = gw.frame()
+    assert max(reading.tension_n) < 1.0 and min(reading.length_mm) > 60.0  # every wire slack
+    core = VerifierCore.for_spec(spec)
+    core.on_command(last)
+    published = _verify_on_twin(core, gw, 2)
+    assert core.verdicts == {2: "a" if cut else "c"}
+    assert core.counts["paid_out_taken_up"] == 3
+    assert len(published) == 1 and published[0].r == ([1, 0, 1] if cut else [1, 1, 1])
