@@ -86,6 +86,11 @@ def markdown(doc: dict[str, Any]) -> list[str]:
               f"held command {h.get('twin_violations')}); gateway clips {h.get('clips')}; worst "
               f"in frames {h.get('worst_frames')}, of the twin {h.get('worst_twin')}, against "
               f"{h.get('limits')}.",
+              "",
+              f"Verdicts during the hostile commands: {h.get('verdicts')}; rupture states "
+              f"published {h.get('rupture_states_published')}, false ones (a muscle (a) or "
+              f"(b)) {h.get('false_rupture_states')}; all-ruptured states refused "
+              f"{h.get('all_ruptured_refused')}.",
               ""]  # fmt: skip
     ld = doc.get("load")
     lines += ["## Load", ""]

@@ -17,6 +17,7 @@ from bus.zconfig import build_config
 from experiments.chaos import fuzz
 from experiments.chaos.hostile import run_hostile
 from experiments.chaos.probe import ChaosProbe
+from robot.rupture import new_breaks
 from schemas import keys
 from schemas._base import BusMessage
 from schemas.codec import encode, encoding_for
@@ -257,11 +258,14 @@ def hostile(up: Any, probe: ChaosProbe, seconds: float) -> dict[str, Any]:
     try:
         time.sleep(0.5)
         n0, v0 = probe.limits.checked, len(probe.limits.violations)
-        gw0 = probe.status_of("gateway", 2.0)
+        gw0, ver0 = probe.status_of("gateway", 2.0), probe.status_of("verifier", 2.0)
+        r0 = len(probe.ruptures)
+        base = probe.ruptures[-1] if probe.ruptures else None
         with up.session("controller") as ctl:
             sent = run_hostile(ctl, probe.spec, seconds)
         time.sleep(0.3)
-        gw1 = probe.status_of("gateway", 2.0)
+        gw1, ver1 = probe.status_of("gateway", 2.0), probe.status_of("verifier", 2.0)
+        states = probe.ruptures[r0:]
         n1, v1 = probe.limits.checked, len(probe.limits.violations)
     finally:
         up.restart("controller")
@@ -273,7 +277,17 @@ def hostile(up: Any, probe: ChaosProbe, seconds: float) -> dict[str, Any]:
     twin = {k: int(v) - int((t0.get("violations") or {}).get(k, 0))
             for k, v in (t1.get("violations") or {}).items()}  # fmt: skip
     frames = probe.limits.violations[v0:v1]
+    c0 = {} if ver0 is None else ver0.detail
+    c1 = {} if ver1 is None else ver1.detail
+    verdicts = {v: int(c1.get(f"verdict_{v}", 0)) - int(c0.get(f"verdict_{v}", 0)) for v in "abc"}
+    # no muscle breaks meanwhile: a state that breaks one (a) or (b) is a false one
+    false_states = [st.version for st in states if new_breaks(base, st)]
     return {
+        "verdicts": verdicts,
+        "rupture_states_published": len(states),
+        "false_rupture_states": false_states,
+        "all_ruptured_refused": int(c1.get("all_ruptured_refused", 0))
+        - int(c0.get("all_ruptured_refused", 0)),
         "steps": n1 - n0,
         "twin_steps": int(t1.get("steps", 0)) - int(t0.get("steps", 0)),
         "limit_violations": (v1 - v0) + sum(twin.values()),

@@ -23,7 +23,7 @@ def test_the_system_survives_kills_garbage_intruders_and_hostile_commands(tmp_pa
         assert k["error"] is None and k["back_to_nominal_s"] is not None, where
         assert k["state_recovered"] and k["authority_back"], where
         assert k["stale_actuations"] in (None, 0), where
-        assert k["lost"]["snapshots"] == 0 and k["lost"]["rupture_state"] == 0, where
+        assert k["lost"] == {"snapshots": 0, "rupture_state": 0, "samples": 0}, where
     sc = doc["store_crashes"]
     assert sc["intact"] == sc["trials"] == 5 and sc["torn_loaded"] == 0
     fd = doc["full_disk"]
@@ -46,8 +46,10 @@ def test_the_system_survives_kills_garbage_intruders_and_hostile_commands(tmp_pa
     h = doc["hostile"]
     assert h["steps"] > 300 and h["twin_steps"] > 300, h
     assert h["limit_violations"] == 0, h
-    # the limits are the requirement; the motion such commands force may draw an anomaly and a
-    # verdict, so the system is not asked to be nominal right after them (chaos.json says)
+    # the motion such commands force draws anomalies and pull tests ((c): the wires they pay
+    # out are held taut for the pull), so the system is not asked to be nominal right after
+    # them; no muscle may be declared broken
+    assert h["false_rupture_states"] == [] and h["verdicts"]["a"] == h["verdicts"]["b"] == 0, h
     assert set(h["clips"]) >= {"range", "rate"}
     saved = json.loads((tmp_path / "chaos.json").read_text())
     assert saved["kills"] == kills
