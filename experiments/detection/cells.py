@@ -28,6 +28,9 @@ class Cell:
     when: When
     mode: str = "lockstep"
     offset_mm: float = 57.0  # (b): the paper's #8 caught 57 mm short of l_ref
+    # joints held at these angles [rad] by the motion before the cut, which waits until they are
+    # there (the paper takes #8's end point off with the elbow bent)
+    bend: dict[str, float] = field(default_factory=dict)
     # filled in by the run
     injected_t_s: float | None = None
     detected_t_s: float | None = None
@@ -50,6 +53,7 @@ class Cell:
             "kind": self.kind,
             "when": self.when,
             "mode": self.mode,
+            "bend": dict(self.bend),
             "detected": self.detected_t_s is not None,
             "latency_s": latency,
             "verdict": self.verdict,

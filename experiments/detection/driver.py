@@ -177,6 +177,9 @@ class DetectionDriver(ServiceBase[ScenarioSettings]):
 
     def _enter(self, phase: str) -> None:
         self.phase, self.phase_since_s = phase, self.t_s
+        cell = self._cell()
+        if phase == "wait" and cell is not None and cell.bend:
+            self.next_target_s = self.t_s  # the next target bends the joints at once
 
     def _advance(self) -> None:
         if self.phase == "intact":
@@ -220,9 +223,21 @@ class DetectionDriver(ServiceBase[ScenarioSettings]):
             self._enter("wait")
 
     def _cut_now(self, cell: Cell) -> bool:
+        if not self._bent(cell):
+            return False
         if cell.when in RESTARTED:  # 2 s after the restarted service is back
             return self.phase == "restarted" and self.t_s - self.phase_since_s >= 2.0
         return self.phase == "wait" and self._due(cell)
+
+    def _bent(self, cell: Cell) -> bool:
+        """The cell's bent joints are there (within 0.15 rad); True for a cell with none."""
+        frame = self.last_frame
+        if not cell.bend:
+            return True
+        if self.spec is None or frame is None or frame.theta_rad is None:
+            return False
+        names = self.spec.joint_names
+        return all(abs(frame.theta_rad[names.index(j)] - a) < 0.15 for j, a in cell.bend.items())
 
     def _due(self, cell: Cell) -> bool:
         waited = self.t_s - self.phase_since_s
@@ -356,6 +371,10 @@ class DetectionDriver(ServiceBase[ScenarioSettings]):
     def _send_target(self, t_ns: int) -> None:
         assert self.spec is not None
         theta = sample_postures(self.spec, 1, self.rng)[0]
+        cell = self._cell()
+        if cell is not None and cell.bend and self.phase in ("wait", "restarting", "restarted"):
+            for joint, angle in cell.bend.items():
+                theta[self.spec.joint_names.index(joint)] = angle
         self.target_seq += 1
         self.targets.put(
             JointTarget(seq=self.target_seq, t_ns=t_ns, theta_ref_rad=[float(x) for x in theta])

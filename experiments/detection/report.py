@@ -58,7 +58,7 @@ def _markdown(doc: dict[str, Any]) -> list[str]:
         [
             f"#{c['muscle']}",
             c["kind"],
-            c["when"],
+            c["when"] + "".join(f", {j} at {a:g} rad" for j, a in (c.get("bend") or {}).items()),
             c["mode"],
             "yes" if c["detected"] else "no",
             "" if c["latency_s"] is None else f"{c['latency_s']:.2f}",

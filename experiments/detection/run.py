@@ -29,6 +29,8 @@ MATRIX: dict[str, list[tuple[int, str]]] = {
     "elbow1": [(2, "a"), (2, "b")],
     "arm5": [(9, "a"), (9, "motor_off"), (8, "b"), (2, "a")],
 }
+# the paper's #8 case: its end point taken off with the elbow bent (the arm5 experiment's 1.4 rad)
+BEND: dict[tuple[str, int, str], dict[str, float]] = {("arm5", 8, "b"): {"E-p": 1.4}}
 QUICK_WHENS = ("ready_1s", "warmup", "built")
 KINDS = ("a", "b", "motor_off")
 
@@ -69,7 +71,11 @@ def plan_cells(
             raise ValueError(f"{robot} has muscles {numbers}, not {wrong}")
     else:
         pairs = MATRIX[robot][:2] if quick else MATRIX[robot]
-    return [Cell(m, k, w, mode) for w in whens for m, k in pairs]  # type: ignore[arg-type]
+    return [
+        Cell(m, k, w, mode, bend=dict(BEND.get((robot, m, k), {})))  # type: ignore[arg-type]
+        for w in whens
+        for m, k in pairs
+    ]
 
 
 def run_detection(

@@ -28,6 +28,27 @@ def test_cuts_pick_the_pairs_of_the_matrix():
     default = plan_cells("arm5", False, "realtime", ("built",))
     assert [(c.muscle, c.kind) for c in default] == [(9, "a"), (9, "motor_off"), (8, "b"), (2, "a")]
     assert {c.mode for c in default} == {"realtime"}
+    # the paper's #8 case: its end taken off with the elbow bent
+    assert [c.bend for c in default] == [{}, {}, {"E-p": 1.4}, {}]
+
+
+def test_a_bent_cell_is_cut_only_once_its_joints_are_there():
+    from experiments.detection.driver import DetectionDriver
+    from schemas.robots import load_robot
+    from tests.system.busutil import frame
+
+    spec = load_robot("arm5")
+    (cell,) = plan_cells("arm5", True, "lockstep", ("ready_1s",), ("8:b",))
+    drv = DetectionDriver.__new__(DetectionDriver)  # the cut rule alone, no bus
+    drv.spec, drv.last_frame = spec, None
+    assert not drv._bent(cell)
+    e = spec.joint_names.index("E-p")
+    theta = [0.0] * spec.D
+    drv.last_frame = frame(spec, 1).model_copy(update={"theta_rad": theta})
+    assert not drv._bent(cell)
+    theta[e] = 1.45
+    drv.last_frame = frame(spec, 2).model_copy(update={"theta_rad": theta})
+    assert drv._bent(cell)
 
 
 def test_a_muscle_the_robot_lacks_is_named():
