@@ -221,6 +221,12 @@ class VerifyParams:
     # after the flagged muscles, the other intact muscles with d_j > backup_ratio · C at the
     # alarm are tested too, until one reads (a) or (b) (rmae.verifier.verification_order)
     backup_ratio: float = 1.0
+    # Beyond the paper: a muscle that already carries this much at the pull's start [N] has its
+    # wire on, whatever the pull shows: at the gateway's tension clip (a controller commanding
+    # every wire in as far as it may) the pull cannot raise it, and "no rise" read as (a). Its
+    # verdict is (b) or (c) by Δl_thre. ``from_control``: half the robot's tension_max; inf
+    # (never) as the paper.
+    loaded_n: float = float("inf")
     w8: float = 1.0
     w9: float = 1.0
     w10: float = 1.0
@@ -248,6 +254,7 @@ class VerifyParams:
             df_thre_n=float(control.df_verify_thre_n),  # type: ignore[attr-defined]
             dl_thre_mm=float(control.dl_verify_thre_mm),  # type: ignore[attr-defined]
             dl_max_mm=float(control.dl_verify_max_mm),  # type: ignore[attr-defined]
+            loaded_n=0.5 * float(control.tension_max_n),  # type: ignore[attr-defined]
         )
         base.update(overrides)  # type: ignore[arg-type]
         return cls(**base)  # type: ignore[arg-type]

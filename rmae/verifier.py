@@ -9,7 +9,9 @@ below the l_ref it had before the test minus Δl_max: the winding safety limit).
 more than Δf_thre within ``settle_frames`` the muscle works: (b) when |l_cur,i − l_ref,i| >
 Δl_thre, l_ref,i being the command the muscle had before the test (the wire end fell off and the
 motor wound it in), else (c).
-No rise: (a), ruptured. ``reinit_length`` runs the z-update loop on
+No rise: (a), ruptured, unless f_i carried ``loaded_n`` at the start (beyond the paper: a wire
+at the gateway's tension clip cannot rise, and carries load, so it is on: (b)/(c) as above).
+``reinit_length`` runs the z-update loop on
 L_verify = w8‖θ − θ_cur‖ + w9‖f − f_cur‖ + w10‖r_offset⊗(l − l_cur)‖ from z = h_enc,i(θ_cur, f_cur)
 and returns l_est = h_dec,l(z).
 """
@@ -98,7 +100,8 @@ class PullTest:
             return VerifyStep(self.l_pull_mm, None, 0.0, dl)
         self.frames += 1
         df = fi - self.f0_n
-        if df > p.df_thre_n:
+        if df > p.df_thre_n or (self.f0_n >= p.loaded_n and self.frames >= p.settle_frames):
+            # a rise, or a wire that carried ``loaded_n`` from the start: the muscle works
             self.verdict = Verdict.OFFSET if abs(dl) > p.dl_thre_mm else Verdict.FALSE_ALARM
         elif self.frames >= p.settle_frames:
             self.verdict = Verdict.RUPTURED

@@ -14,31 +14,16 @@ answer, a false (a). A frame of another gateway run, or a seq gap over ``MAX_FRA
 the verification with no verdict and hands authority back (``interrupted``); the alarm, if it
 is real, starts a new one.
 
-A wire paid out by command (beyond the paper): a command that pays a wire out far beyond its
-route (a faulty or hostile controller; the twin's motors pay out to their stop, ~80 mm of
-slack on elbow1) leaves it slack, and a pull of Δl_pull from there shows no tension: a false
-(a), and judged against that command a taut wire read as (b). Where the command lies over
-``PAID_OUT_MM`` beyond the straight-line taut length at the frame's posture (robot.geometry,
-f_bias; a working controller commands within the elastic stretch of it), the test holds that
-muscle at its taut length instead, pulls from there (or from its reading, if shorter) and judges
-(b)/(c) against the taut length. A cut wire wound back to it still shows no tension, (a); a wire
-end that came off and caught short still reads short of it, (b).
-
-A persisting alarm (beyond the paper): one corrupted muscle drags the reconstruction of its
-synergists along, so the detector may flag a working muscle first. The pull test then finds it
-working, (c); the alarm comes back on the
-next frame, on the same muscle. Testing it again would loop until the detector absorbs the broken
-robot into its anomaly model and falls silent. Instead, an alarm that names only muscles found
-working within ``recheck_s`` is put on the most anomalous intact muscle not yet cleared.
-
-Backups (beyond the paper, which tests every muscle with d_j > C): the detector's isolation flags
-the one muscle whose exclusion best explains the frame, but the others near C (over
-``VerifyParams.backup_ratio`` · C, the service's ``backup_ratio`` setting) are muscles with an
-anomaly too. They are queued after the flagged ones as backups, most anomalous first, and tested
-only while no break has been found: once a muscle reads (a) or (b) it explains the alarm, and a
-working synergist dragged along is not pulled. If the flagged muscle is a working synergist, its
-(c) is followed straight away by the test of the broken one instead of waiting for an alarm that
-may not come again (docs/system.md has the d_j of both cases on elbow1).
+A command far from the route (beyond the paper): a faulty or hostile controller may command a
+wire far out (the twin's motors pay out to their stop, ~80 mm of slack on elbow1) or far in
+(every wire at the gateway's tension clip). From a slack wire a pull of Δl_pull shows no
+tension, a false (a); a wire at the clip cannot rise, (a) again; and judged against such a
+command a taut wire reads (b). Where the command held lies more than ``PAID_OUT_MM`` from the
+straight-line taut length at the frame's posture (robot.geometry at f_bias; a working
+controller commands within the elastic stretch of it), the test holds that muscle at its taut
+length instead, pulls from ``TAUT_TOL_MM`` short of it (or from its reading, if shorter) and
+judges (b)/(c) against it. A cut wire wound back still shows no tension, (a); a wire end that
+came off and caught short still reads short of it, (b).
 """
 
 from __future__ import annotations
@@ -90,10 +75,12 @@ def step_kind(msg: BusMessage) -> str:
 
 
 MAX_FRAME_GAP = 25  # frames missed in a row (0.25 s at 100 Hz) that end a pull test
-# a command this far beyond the straight-line taut length pays the wire out: more than the
-# geometric model's error where routes wrap (≤ 15 mm on arm5) and an encoder offset (25 mm in
-# arm5's hidden effects) together
+# a command this far from the straight-line taut length is not a working controller's: more
+# than the geometric model's error where routes wrap (≤ 15 mm on arm5) and an encoder offset
+# (25 mm in arm5's hidden effects) together
 PAID_OUT_MM = 40.0
+# such a muscle's pull starts this far short of its taut length: the geometric model's error
+TAUT_TOL_MM = 20.0
 
 
 @dataclass
@@ -274,8 +261,9 @@ class VerifierCore(ServiceCore):
         if self.test is None:
             number = self.queue[0]
             i = self.spec.muscle_index(number)
-            taut = None if self.taut_mm is None or np.isnan(self.taut_mm[i]) else self.taut_mm[i]
-            self.test = PullTest(i, float(self.hold_mm[i]), self.params, start_mm=taut)
+            far = self.taut_mm is not None and not np.isnan(self.taut_mm[i])
+            start = float(self.taut_mm[i]) - TAUT_TOL_MM if far else None  # type: ignore[index]
+            self.test = PullTest(i, float(self.hold_mm[i]), self.params, start_mm=start)
         step = self.test.step(f, l)
         concluded = [] if step.verdict is None else self._conclude(step.verdict, frame)
         out: list[Step] = []
@@ -296,8 +284,8 @@ class VerifierCore(ServiceCore):
         return out + concluded
 
     def _take_up_slack(self, frame: SensorFrame, l: np.ndarray) -> None:
-        """Hold every intact muscle commanded out beyond its route at its taut length (see
-        the module docstring)."""
+        """Hold every intact muscle commanded far from its route at its taut length (see the
+        module docstring)."""
         self.taut_mm = None
         if frame.theta_rad is None or self.geometry is None:
             return
@@ -306,19 +294,20 @@ class VerifierCore(ServiceCore):
         f_bias = np.full((1, self.spec.M), self.spec.control.f_bias_n)
         taut = self.geometry.lengths_mm(theta, f_bias)[0]
         intact = np.asarray(self.state.r) == 1
-        paid = intact & (self.hold_mm > taut + PAID_OUT_MM)
+        paid = intact & (np.abs(self.hold_mm - taut) > PAID_OUT_MM)
         if not paid.any():
             return
         numbers = [self.spec.muscles[j].number for j in np.flatnonzero(paid)]
         log.warning(
-            "muscles %s commanded out beyond their routes (reading %s mm, taut %s mm): held "
-            "taut for the pull",
+            "muscles %s commanded far from their routes (command %s mm, reading %s mm, taut "
+            "%s mm): held taut for the pull",
             numbers,
+            np.round(self.hold_mm[paid], 1).tolist(),
             np.round(l[paid], 1).tolist(),
             np.round(taut[paid], 1).tolist(),
         )
-        self.counts["paid_out_taken_up"] += len(numbers)
-        self.event("paid_out_taken_up", muscles=numbers)
+        self.counts["far_commands_held"] += len(numbers)
+        self.event("far_commands_held", muscles=numbers)
         self.hold_mm[paid] = taut[paid]
         self.taut_mm = np.where(paid, taut, np.nan)
 

@@ -349,26 +349,50 @@ def _verify_on_twin(core, gw, number, frames=1500):
     return published
 
 
-@pytest.mark.parametrize("cut", [False, True])
-def test_a_wire_paid_out_by_command_is_taken_up_before_the_pull(spec, cut):
-    """Commands that pay every wire out to the motors' stop (a hostile controller) leave them
-    ~80 mm slack on the twin: a pull of 10 mm from there read (a) for each. The verifier holds
-    a paid-out muscle at its taut length and pulls from there: (c). A cut wire still reads (a)."""
+@pytest.mark.parametrize(("direction", "cut"), [("out", False), ("out", True), ("in", False)])
+def test_a_wire_commanded_far_from_its_route_is_held_taut_for_the_pull(spec, direction, cut):
+    """A hostile controller's commands: every wire paid out to the motors' stop (~80 mm slack on
+    the twin: a pull of 10 mm read (a), and judged against the command a taut wire read (b)),
+    or every wire wound in to the gateway's tension clip (no rise possible: (a)). The verifier
+    holds such a muscle at its taut length and pulls from there: (c). A cut wire still reads
+    (a)."""
     gw = _twin_gateway(spec)
-    l_ref = np.asarray(gw.reading.length_mm, dtype=float)
     if cut:
         assert gw.sim_controls().inject_rupture(2, "a").ok
-    for seq in range(1, 81):  # release: 4 mm per frame (the rate limit) up to the range's top
-        l_ref = np.minimum(l_ref + 4.0, 200.0)
-        last = LengthCommand(seq=seq, answers_seq=gw.frame().seq, t_ns=0,
-                             l_ref_mm=l_ref.tolist(), source="controller")  # fmt: skip
+    l_ref = np.asarray(gw.reading.length_mm, dtype=float)
+    for seq in range(1, 121):
+        fr = gw.frame()
+        if direction == "out":  # 4 mm per frame (the rate limit) up to the range's top
+            l_ref = np.minimum(l_ref + 4.0, 200.0)
+        else:  # 400 mm in from the reading: the gateway clips to its tension limit
+            l_ref = np.asarray(fr.length_mm) - 400.0
+        last = LengthCommand(seq=seq, answers_seq=fr.seq, t_ns=0, l_ref_mm=l_ref.tolist(),
+                             source="controller")  # fmt: skip
         gw.on_command(last)
         gw.step()
     reading = gw.frame()
-    assert max(reading.tension_n) < 1.0 and min(reading.length_mm) > 60.0  # every wire slack
+    if direction == "out":
+        assert max(reading.tension_n) < 1.0 and min(reading.length_mm) > 60.0  # all slack
+    else:
+        assert min(reading.tension_n) > 0.5 * spec.control.tension_max_n  # all at the clip
     core = VerifierCore.for_spec(spec)
     core.on_command(last)
-    published = _verify_on_twin(core, gw, 2)
-    assert core.verdicts == {2: "a" if cut else "c"}
-    assert core.counts["paid_out_taken_up"] == 3
+    published = _verify_on_twin(core, gw, 2 if cut else 1)
+    assert core.verdicts == ({2: "a"} if cut else {1: "c"})
+    assert core.counts["far_commands_held"] == 3
     assert len(published) == 1 and published[0].r == ([1, 0, 1] if cut else [1, 1, 1])
+
+
+def test_a_wire_that_carries_load_from_the_start_of_the_pull_is_on():
+    """At the gateway's tension clip a working wire cannot rise: no rise is not (a) then."""
+    from rmae.params import VerifyParams
+    from rmae.verifier import PullTest, Verdict
+
+    p = VerifyParams.from_control(load_robot("elbow1").control, wind_in_frames=0)
+    assert p.loaded_n == 150.0
+    for f0, verdict in ((260.0, Verdict.FALSE_ALARM), (0.5, Verdict.RUPTURED)):
+        t = PullTest(0, 10.0, p)
+        step = t.step([f0, 20.0, 20.0], [10.0, 0.0, 0.0])
+        while step.verdict is None:
+            step = t.step([f0, 20.0, 20.0], [10.0, 0.0, 0.0])
+        assert step.verdict is verdict and t.frames == p.settle_frames
