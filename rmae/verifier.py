@@ -57,14 +57,16 @@ class PullTest:
         i: int,
         l_ref_before_mm: float,
         params: VerifyParams = _VERIFYPARAMS,
-        start_mm: float | None = None,
+        taut_mm: float | None = None,
     ) -> None:
         self.i = validate.count("i", i, minimum=0)
         self.l_ref_before_mm = float(validate.vector("l_ref_before_mm", [l_ref_before_mm], 1)[0])
-        # the pull starts Δl_pull short of l_cur,i, or of ``start_mm`` where that is shorter (a
-        # wire paid out beyond its route: the slack is taken up first, see services.verifier)
-        self.start_mm = (
-            None if start_mm is None else float(validate.vector("start_mm", [start_mm], 1)[0])
+        # the muscle's taut length where the command before the test is no reference (far from
+        # its route, services.verifier): the pull winds up to Δl_max past it (or past the
+        # reading, if shorter), which takes up any slack, and a rise reads (c): there is no
+        # command to measure an offset against
+        self.taut_mm = (
+            None if taut_mm is None else float(validate.vector("taut_mm", [taut_mm], 1)[0])
         )
         self.params = params
         self.frames = 0
@@ -95,14 +97,17 @@ class PullTest:
             if self._winding(li):
                 return VerifyStep(None, None, 0.0, dl)
             self.f0_n = fi
-            base = li if self.start_mm is None else min(li, self.start_mm)
-            self.l_pull_mm = max(base - p.dl_pull_mm, self.l_ref_before_mm - p.dl_max_mm)
+            if self.taut_mm is None:
+                self.l_pull_mm = max(li - p.dl_pull_mm, self.l_ref_before_mm - p.dl_max_mm)
+            else:
+                self.l_pull_mm = min(li, self.taut_mm) - p.dl_max_mm
             return VerifyStep(self.l_pull_mm, None, 0.0, dl)
         self.frames += 1
         df = fi - self.f0_n
         if df > p.df_thre_n or (self.f0_n >= p.loaded_n and self.frames >= p.settle_frames):
             # a rise, or a wire that carried ``loaded_n`` from the start: the muscle works
-            self.verdict = Verdict.OFFSET if abs(dl) > p.dl_thre_mm else Verdict.FALSE_ALARM
+            offset = self.taut_mm is None and abs(dl) > p.dl_thre_mm
+            self.verdict = Verdict.OFFSET if offset else Verdict.FALSE_ALARM
         elif self.frames >= p.settle_frames:
             self.verdict = Verdict.RUPTURED
         return VerifyStep(self.l_pull_mm, self.verdict, df, dl)

@@ -18,12 +18,13 @@ A command far from the route (beyond the paper): a faulty or hostile controller 
 wire far out (the twin's motors pay out to their stop, ~80 mm of slack on elbow1) or far in
 (every wire at the gateway's tension clip). From a slack wire a pull of Δl_pull shows no
 tension, a false (a); a wire at the clip cannot rise, (a) again; and judged against such a
-command a taut wire reads (b). Where the command held lies more than ``PAID_OUT_MM`` from the
-straight-line taut length at the frame's posture (robot.geometry at f_bias; a working
-controller commands within the elastic stretch of it), the test holds that muscle at its taut
-length instead, pulls from ``TAUT_TOL_MM`` short of it (or from its reading, if shorter) and
-judges (b)/(c) against it. A cut wire wound back still shows no tension, (a); a wire end that
-came off and caught short still reads short of it, (b).
+command a taut wire reads (b). Where the command held lies more than Δl_max from the
+straight-line taut length at the frame's posture (robot.geometry at f_bias; a working controller
+commands within the elastic stretch of the true length, which the straight lines miss by up to
+~70 mm where routes wrap), the test holds that muscle at its taut length instead, and the
+tested one is pulled up to Δl_max past it (``PullTest(taut_mm=...)``): an attached wire's
+tension rises on the way, (c); a cut wire shows none, (a). No (b) is read from such a test: the
+command before it gives nothing to measure an offset against.
 """
 
 from __future__ import annotations
@@ -75,12 +76,6 @@ def step_kind(msg: BusMessage) -> str:
 
 
 MAX_FRAME_GAP = 25  # frames missed in a row (0.25 s at 100 Hz) that end a pull test
-# a command this far from the straight-line taut length is not a working controller's: more
-# than the geometric model's error where routes wrap (≤ 15 mm on arm5) and an encoder offset
-# (25 mm in arm5's hidden effects) together
-PAID_OUT_MM = 40.0
-# such a muscle's pull starts this far short of its taut length: the geometric model's error
-TAUT_TOL_MM = 20.0
 
 
 @dataclass
@@ -262,8 +257,8 @@ class VerifierCore(ServiceCore):
             number = self.queue[0]
             i = self.spec.muscle_index(number)
             far = self.taut_mm is not None and not np.isnan(self.taut_mm[i])
-            start = float(self.taut_mm[i]) - TAUT_TOL_MM if far else None  # type: ignore[index]
-            self.test = PullTest(i, float(self.hold_mm[i]), self.params, start_mm=start)
+            taut = float(self.taut_mm[i]) if far else None  # type: ignore[index]
+            self.test = PullTest(i, float(self.hold_mm[i]), self.params, taut_mm=taut)
         step = self.test.step(f, l)
         concluded = [] if step.verdict is None else self._conclude(step.verdict, frame)
         out: list[Step] = []
@@ -294,7 +289,7 @@ class VerifierCore(ServiceCore):
         f_bias = np.full((1, self.spec.M), self.spec.control.f_bias_n)
         taut = self.geometry.lengths_mm(theta, f_bias)[0]
         intact = np.asarray(self.state.r) == 1
-        paid = intact & (np.abs(self.hold_mm - taut) > PAID_OUT_MM)
+        paid = intact & (np.abs(self.hold_mm - taut) > self.params.dl_max_mm)
         if not paid.any():
             return
         numbers = [self.spec.muscles[j].number for j in np.flatnonzero(paid)]
