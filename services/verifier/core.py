@@ -14,6 +14,22 @@ answer, a false (a). A frame of another gateway run, or a seq gap over ``MAX_FRA
 the verification with no verdict and hands authority back (``interrupted``); the alarm, if it
 is real, starts a new one.
 
+A persisting alarm (beyond the paper): one corrupted muscle drags the reconstruction of its
+synergists along, so the detector may flag a working muscle first. The pull test then finds it
+working, (c); the alarm comes back on the
+next frame, on the same muscle. Testing it again would loop until the detector absorbs the broken
+robot into its anomaly model and falls silent. Instead, an alarm that names only muscles found
+working within ``recheck_s`` is put on the most anomalous intact muscle not yet cleared.
+
+Backups (beyond the paper, which tests every muscle with d_j > C): the detector's isolation flags
+the one muscle whose exclusion best explains the frame, but the others near C (over
+``VerifyParams.backup_ratio`` · C, the service's ``backup_ratio`` setting) are muscles with an
+anomaly too. They are queued after the flagged ones as backups, most anomalous first, and tested
+only while no break has been found: once a muscle reads (a) or (b) it explains the alarm, and a
+working synergist dragged along is not pulled. If the flagged muscle is a working synergist, its
+(c) is followed straight away by the test of the broken one instead of waiting for an alarm that
+may not come again (docs/system.md has the d_j of both cases on elbow1).
+
 A command far from the route (beyond the paper): a faulty or hostile controller may command a
 wire far out (the twin's motors pay out to their stop, ~80 mm of slack on elbow1) or far in
 (every wire at the gateway's tension clip). From a slack wire a pull of Δl_pull shows no
@@ -104,8 +120,8 @@ class VerifierCore(ServiceCore):
     t_ns: int = 0  # plant time of the latest frame (or, while none are followed, report)
     feed: tuple[int, int] | None = None  # (epoch_ns, seq) of the last frame of this pull
     pending: RuptureState | None = None  # the verdict, published once the release confirms it
-    geometry: GeometricModel | None = None  # the taut lengths a paid-out wire is wound back to
-    taut_mm: np.ndarray | None = None  # this pull's hold of the paid-out muscles (NaN: others)
+    geometry: GeometricModel | None = None  # taut lengths, for commands far from the route
+    taut_mm: np.ndarray | None = None  # this pull's taut holds of such muscles (NaN: others)
 
     def __post_init__(self) -> None:
         if self.geometry is None:
@@ -252,7 +268,7 @@ class VerifierCore(ServiceCore):
         l = np.asarray(frame.length_mm, dtype=float)
         if self.hold_mm is None:
             self.hold_mm = l.copy() if self.last_l_ref_mm is None else self.last_l_ref_mm.copy()
-            self._take_up_slack(frame, l)
+            self._hold_far_commands(frame, l)
         if self.test is None:
             number = self.queue[0]
             i = self.spec.muscle_index(number)
@@ -278,7 +294,7 @@ class VerifierCore(ServiceCore):
             )
         return out + concluded
 
-    def _take_up_slack(self, frame: SensorFrame, l: np.ndarray) -> None:
+    def _hold_far_commands(self, frame: SensorFrame, l: np.ndarray) -> None:
         """Hold every intact muscle commanded far from its route at its taut length (see the
         module docstring)."""
         self.taut_mm = None
@@ -289,22 +305,22 @@ class VerifierCore(ServiceCore):
         f_bias = np.full((1, self.spec.M), self.spec.control.f_bias_n)
         taut = self.geometry.lengths_mm(theta, f_bias)[0]
         intact = np.asarray(self.state.r) == 1
-        paid = intact & (np.abs(self.hold_mm - taut) > self.params.dl_max_mm)
-        if not paid.any():
+        far = intact & (np.abs(self.hold_mm - taut) > self.params.dl_max_mm)
+        if not far.any():
             return
-        numbers = [self.spec.muscles[j].number for j in np.flatnonzero(paid)]
+        numbers = [self.spec.muscles[j].number for j in np.flatnonzero(far)]
         log.warning(
             "muscles %s commanded far from their routes (command %s mm, reading %s mm, taut "
             "%s mm): held taut for the pull",
             numbers,
-            np.round(self.hold_mm[paid], 1).tolist(),
-            np.round(l[paid], 1).tolist(),
-            np.round(taut[paid], 1).tolist(),
+            np.round(self.hold_mm[far], 1).tolist(),
+            np.round(l[far], 1).tolist(),
+            np.round(taut[far], 1).tolist(),
         )
         self.counts["far_commands_held"] += len(numbers)
         self.event("far_commands_held", muscles=numbers)
-        self.hold_mm[paid] = taut[paid]
-        self.taut_mm = np.where(paid, taut, np.nan)
+        self.hold_mm[far] = taut[far]
+        self.taut_mm = np.where(far, taut, np.nan)
 
     def _feed_broken(self, frame: SensorFrame) -> str | None:
         """Why the frames no longer answer this pull's commands, if they do not."""
