@@ -234,16 +234,22 @@ def test_a_dead_motor_reads_a_on_the_twin(robot, number):
     assert core.state.r[spec.muscle_index(number)] == 0
 
 
-@pytest.mark.parametrize("break_", ["gateway_restart", "frames_lost"])
-def test_a_pull_whose_frames_stop_answering_ends_without_a_verdict(spec, break_):
-    """A router or gateway restart in the middle of a pull: the frames after it do not answer
-    the pull's commands, and reading them would give an intact muscle a false (a)."""
+def _pull_started(spec):
+    """A verifier that took authority for a manual pull of #2 at a mirror gateway."""
     gw, cmd = _gateway(spec)
     core = VerifierCore.for_spec(spec)
     core.model = RmaeModel.new(spec.name, spec.D, spec.M)
     core.on_command(cmd)
     assert core.start([2], "manual") == [TAKE]
     core.authority_granted(gw.take_authority("verifier", True)[0])
+    return gw, core
+
+
+@pytest.mark.parametrize("break_", ["gateway_restart", "frames_lost"])
+def test_a_pull_whose_frames_stop_answering_ends_without_a_verdict(spec, break_):
+    """A router or gateway restart in the middle of a pull: the frames after it do not answer
+    the pull's commands, and reading them would give an intact muscle a false (a)."""
+    gw, core = _pull_started(spec)
     for _ in range(5):  # the pull is under way
         for a in core.on_frame(gw.frame()):
             assert isinstance(a, LengthCommand) and gw.on_command(a).applied
@@ -280,12 +286,7 @@ def test_a_verdict_is_not_published_when_authority_was_lost_during_the_pull(spec
     """The router restarted mid-pull: the gateway saw the verifier leave and gave authority
     back to the controller, so the pull's commands were refused and an intact muscle read as
     if it did not answer. The release is refused, and the verdict with it."""
-    gw, cmd = _gateway(spec)
-    core = VerifierCore.for_spec(spec)
-    core.model = RmaeModel.new(spec.name, spec.D, spec.M)
-    core.on_command(cmd)
-    assert core.start([2], "manual") == [TAKE]
-    core.authority_granted(gw.take_authority("verifier", True)[0])
+    gw, core = _pull_started(spec)
     assert gw.holder_left("verifier")  # its liveliness token vanished with the router
     out = []
     for _ in range(800):
