@@ -128,14 +128,7 @@ class DetectorCore(ServiceCore):
         # samples taken since the start (frames came before the kept window) are newer: they
         # follow the kept ones, and the window keeps the latest
         own_f, own_l = det.samples()
-        det.load_samples(
-            np.concatenate(
-                (np.asarray(st.tension_n, dtype=np.float64).reshape(-1, self.spec.M), own_f)
-            ),
-            np.concatenate(
-                (np.asarray(st.length_mm, dtype=np.float64).reshape(-1, self.spec.M), own_l)
-            ),
-        )
+        det.load_samples(np.vstack((st.tension_n, own_f)), np.vstack((st.length_mm, own_l)))
         self.window_dirty = True
         self.counts["stored_window_loaded"] += 1
         log.info(
