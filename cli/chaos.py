@@ -39,11 +39,35 @@ def chaos(
             "controller, estimator, detector, verifier (default: all)",
         ),
     ] = None,
+    part: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--part",
+            help="parts to run (repeatable): store, kills, intruder, fuzz, hostile, load "
+            "(default: all)",
+        ),
+    ] = None,
+    fuzz_key: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--fuzz-key",
+            help="keys to fuzz (repeatable; default: all): sensors, command, ..., "
+            "gateway/authority, model_store/latest, ... (see chaos.json)",
+        ),
+    ] = None,
+    resume: Annotated[
+        bool,
+        typer.Option(
+            "--resume",
+            help="fuzz only the keys that DIR/chaos.json has not finished (same robot, seed, "
+            "--fuzz-n)",
+        ),
+    ] = False,
     seed: Annotated[int, typer.Option(help="seeds targets, payloads and crash moments")] = 0,
 ) -> None:
     """SIGKILL every process at three moments, crash the model-store mid-write, fuzz every key,
     send hostile commands, and run under load; every figure against its target."""
-    from experiments.chaos.run import ChaosFailedError, run_chaos
+    from experiments.chaos.run import PARTS, ChaosFailedError, run_chaos
     from schemas.robots import available_robots
 
     if robot not in available_robots():
@@ -52,13 +76,22 @@ def chaos(
                         ("--store-trials", store_trials)):  # fmt: skip
         if value is not None and value < 0:
             raise typer.BadParameter("must be ≥ 0", param_hint=name)
+    unknown = sorted(set(part or ()) - set(PARTS))
+    if unknown:
+        raise typer.BadParameter(f"unknown parts {unknown}; known: {list(PARTS)}",
+                                 param_hint="--part")  # fmt: skip
     try:
         run_chaos(
             robot, out, quick=quick, seed=seed, load_min=load_min, fuzz_n=fuzz_n,
             store_trials=store_trials, targets=tuple(kill) if kill else None,
+            parts=tuple(part) if part else None, fuzz_keys=tuple(fuzz_key) if fuzz_key else None,
+            resume=resume,
         )  # fmt: skip
     except ValueError as exc:
-        raise typer.BadParameter(str(exc), param_hint="--kill") from None
+        text = str(exc)
+        hint = ("--fuzz-key" if "fuzz keys" in text else
+                "--resume" if "resume" in text else "--kill")  # fmt: skip
+        raise typer.BadParameter(str(exc), param_hint=hint) from None
     except ChaosFailedError as exc:
         typer.echo(f"chaos failed: {exc}", err=True)
         raise typer.Exit(1) from None

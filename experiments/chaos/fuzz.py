@@ -23,6 +23,7 @@ other than the controller and the verifier.
 
 from __future__ import annotations
 
+import collections
 import random
 import time
 from collections import Counter
@@ -96,6 +97,7 @@ REQUEST_KEYS: dict[str, tuple[type[BusMessage] | None, str]] = {
     "verifier/repaired": (RestoreRequest, "model_store"),
     **{f"{s}/status": (None, "scenario") for s in ("controller", "estimator", "detector")},
 }
+KEY_NAMES = (*TOPIC_KEYS, *REQUEST_KEYS)
 HUGE = 200_000
 
 
@@ -242,18 +244,36 @@ def send_topic(session: zenoh.Session, key: str, items: list[tuple[str, bytes, s
         pub.undeclare()  # type: ignore[no-untyped-call]
 
 
-def send_requests(session: zenoh.Session, key: str, items: list[tuple[str, bytes, str]]) -> int:
-    """Fire the requests (replies are not awaited one by one); returns the replies seen.
+def send_requests(
+    session: zenoh.Session, key: str, items: list[tuple[str, bytes, str]], answered: bool
+) -> int:
+    """Send the requests; returns the replies seen.
 
-    Each get keeps its replies in its own channel, drained once all are sent: a get with a
-    callback costs a thread per call (ZENOH_NOTES), five times the CPU on a loaded machine."""
-    pending = []
-    for k, (_, payload, enc) in enumerate(items):
-        pending.append(session.get(key, payload=payload, encoding=zenoh.Encoding(enc), timeout=2.0))
-        if k % 20 == 19:
-            time.sleep(0.02)
-    # a get that nobody answers (a payload the router dropped) ends at its timeout
-    return sum(1 for replies in pending for _ in replies)
+    ``answered`` (the router lets this identity ask): at most ``WINDOW`` requests in flight,
+    the oldest's replies drained before the next is sent, so the service's bounded request
+    queue never drops one unseen and every reject is counted. Otherwise the router drops every
+    request: they go out in bursts of ``BURST`` that each end at a short timeout. Each get keeps
+    its replies in its own channel: a get with a callback costs a thread per call
+    (ZENOH_NOTES), five times the CPU on a loaded machine."""
+    seen = 0
+    if answered:
+        pending: collections.deque[Any] = collections.deque()
+        for _, payload, enc in items:
+            pending.append(session.get(key, payload=payload, encoding=zenoh.Encoding(enc),
+                                       timeout=5.0))  # fmt: skip
+            if len(pending) >= WINDOW:
+                seen += sum(1 for _ in pending.popleft())
+        return seen + sum(1 for replies in pending for _ in replies)
+    for start in range(0, len(items), BURST):
+        burst = [session.get(key, payload=payload, encoding=zenoh.Encoding(enc),
+                             timeout=DENIED_TIMEOUT_S)
+                 for _, payload, enc in items[start : start + BURST]]  # fmt: skip
+        seen += sum(1 for replies in burst for _ in replies)  # each ends at its timeout
+    return seen
+
+
+WINDOW = 8  # requests in flight per key: half a service's request queue (16)
+BURST, DENIED_TIMEOUT_S = 2_000, 0.5  # requests the router drops: per burst, and its wait
 
 
 def may(identity: str, name: str) -> bool:

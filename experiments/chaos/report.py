@@ -39,7 +39,28 @@ def _yes(x: Any) -> str:
 
 def markdown(doc: dict[str, Any]) -> list[str]:
     lines = [f"# Chaos: {doc['robot']}{' (quick)' if doc['quick'] else ''}", "",
-             f"Wall time {doc.get('wall_s')} s.", "", "## Kills", ""]  # fmt: skip
+             f"Wall time {doc.get('wall_s')} s.", ""]  # fmt: skip
+    run = set(doc.get("parts") or ("store", "kills", "intruder", "fuzz", "hostile", "load"))
+    skipped = [p for p in ("store", "kills", "intruder", "fuzz", "hostile", "load") if p not in run]
+    if skipped:
+        lines += [f"Parts not run (`--part` chose the others): {', '.join(skipped)}.", ""]
+    if "kills" in run:
+        lines += _kill_lines(doc)
+    if "store" in run:
+        lines += _store_lines(doc)
+    if "intruder" in run:
+        lines += _intruder_lines(doc)
+    if "fuzz" in run:
+        lines += _fuzz_lines(doc.get("fuzz") or {})
+    if "hostile" in run:
+        lines += _hostile_lines(doc)
+    if "load" in run:
+        lines += _load_lines(doc)
+    return lines
+
+
+def _kill_lines(doc: dict[str, Any]) -> list[str]:
+    lines = ["## Kills", ""]
     rows = []
     for r in doc.get("kills") or []:
         lost = r.get("lost") or {}
@@ -57,9 +78,14 @@ def markdown(doc: dict[str, Any]) -> list[str]:
            and r["back_to_nominal_s"] <= r["target_s"]]  # fmt: skip
     lines += ["", f"{len(met)} of {len(kills)} kills back to nominal within their target "
               "(3 s; the router 10 s).", ""]  # fmt: skip
-    lines += ["![frames per second around each kill, with its events](kills.png)", ""]
+    if kills:
+        lines += ["![frames per second around each kill, with its events](kills.png)", ""]
+    return lines
+
+
+def _store_lines(doc: dict[str, Any]) -> list[str]:
     sc, fd = doc["store_crashes"], doc["full_disk"]
-    lines += ["## Model-store", "",
+    lines = ["## Model-store", "",
               f"Killed mid-write {sc['trials']} times at random moments: last good state intact "
               f"{sc['intact']} of {sc['trials']}; torn leftovers detected and set aside in "
               f"{sc['torn_detected']}; a torn file loaded {sc['torn_loaded']} times.",
@@ -71,15 +97,21 @@ def markdown(doc: dict[str, Any]) -> list[str]:
                   f"{fd['lost']}.", ""]  # fmt: skip
     else:
         lines += [f"Full disk: not run ({fd.get('why')}).", ""]
+    return lines
+
+
+def _intruder_lines(doc: dict[str, Any]) -> list[str]:
     it = doc.get("intruder") or {}
-    lines += ["## Intruder", "",
+    return ["## Intruder", "",
               f"Without credentials: {it.get('unauthenticated_connect')}. Puts the router must "
               f"deny: {it.get('denied_puts')}; actuations from them {it.get('actuations')}; "
               f"services that took the denied rupture state: {it.get('rupture_state_taken')}.",
               ""]  # fmt: skip
-    lines += _fuzz_lines(doc.get("fuzz") or {})
+
+
+def _hostile_lines(doc: dict[str, Any]) -> list[str]:
     h = doc.get("hostile") or {}
-    lines += ["## Hostile commands", "",
+    return ["## Hostile commands", "",
               f"{h.get('commands')} commands from the controller identity over {h.get('steps')} "
               f"checked frames and {h.get('twin_steps')} twin steps: limit violations "
               f"{h.get('limit_violations')} (frames {h.get('frame_violations')}, the twin's "
@@ -92,8 +124,11 @@ def markdown(doc: dict[str, Any]) -> list[str]:
               f"(b)) {h.get('false_rupture_states')}; all-ruptured states refused "
               f"{h.get('all_ruptured_refused')}.",
               ""]  # fmt: skip
+
+
+def _load_lines(doc: dict[str, Any]) -> list[str]:
     ld = doc.get("load")
-    lines += ["## Load", ""]
+    lines = ["## Load", ""]
     if ld:
         lines += [f"{ld['minutes']:g} min real time beside {ld['hog_processes']} busy "
                   f"processes: {ld['frames']} frames, deadline misses {ld['deadline_misses']}, "
@@ -101,7 +136,7 @@ def markdown(doc: dict[str, Any]) -> list[str]:
                   f"{ld['max_ms']} ms; unsafe actuations {ld['unsafe_actuations']}; false "
                   f"verdicts {ld['false_verdicts']}.", ""]  # fmt: skip
     else:
-        lines += ["Not run (quick).", ""]
+        lines += ["Not run (no minutes asked: `--quick` or `--load-min 0`).", ""]
     return lines
 
 
@@ -113,9 +148,19 @@ def _fuzz_lines(fz: dict[str, Any]) -> list[str]:
         top = sorted(r["rejects_by_reason"].items(), key=lambda kv: -kv[1])[:3]
         who = r["identity"] if r.get("identity_allowed", True) else f"{r['identity']} (denied)"
         rows.append([name, who, str(r["payloads"]), str(r["crashes"]),
-                     str(r["actuations"]), str(rejects),
+                     str(r["actuations"]), str(rejects), _fmt_wall(r.get("wall_s")),
                      "; ".join(f"{k} {v}" for k, v in top)])  # fmt: skip
     lines = ["## Fuzz", "", f"Nominal afterwards: {_yes(fz.get('nominal_after'))}.", ""]
     lines += md_table(["key", "allowed identity", "payloads (each identity)", "crashes",
-                       "actuations", "rejects counted", "top reasons"], rows)  # fmt: skip
+                       "actuations", "rejects counted", "wall [s]", "top reasons"],
+                      rows)  # fmt: skip
+    sent = sum(2 * r["payloads"] for r in keys.values())
+    wall = sum(r.get("wall_s") or 0.0 for r in keys.values())
+    if wall > 0:
+        lines += ["", f"{sent} payloads in {wall:.0f} s of sending and settling "
+                  f"({sent / wall:.0f} per second)."]  # fmt: skip
     return [*lines, ""]
+
+
+def _fmt_wall(x: Any) -> str:
+    return "-" if x is None else f"{x:.1f}"

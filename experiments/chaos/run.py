@@ -16,11 +16,12 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from experiments.chaos import store_crash, system
+from experiments.chaos import fuzz, store_crash, system
 from experiments.chaos.kills import MOMENTS, QUICK_MOMENTS, TARGETS, KillRunner
 from experiments.chaos.probe import ChaosProbe
 from experiments.chaos.report import write_outputs
 from experiments.harness.driver import SERVICES, ScenarioSettings
+from experiments.reporting import write_json
 from schemas.robots import load_robot
 
 QUICK_ENV = {"RMAE_LEARNER_INIT_EPOCHS": "30", "RMAE_DETECTOR_MIN_SAMPLES": "20",
@@ -42,6 +43,9 @@ def plan_kills(quick: bool, targets: tuple[str, ...] | None = None) -> list[tupl
     return [(t, m) for t in chosen for m in MOMENTS]
 
 
+PARTS = ("store", "kills", "intruder", "fuzz", "hostile", "load")
+
+
 def run_chaos(
     robot: str,
     out: Path,
@@ -51,50 +55,83 @@ def run_chaos(
     fuzz_n: int | None = None,
     store_trials: int | None = None,
     targets: tuple[str, ...] | None = None,
+    parts: tuple[str, ...] | None = None,
+    fuzz_keys: tuple[str, ...] | None = None,
+    resume: bool = False,
     echo: Any = print,
 ) -> dict[str, Any]:
+    """The whole experiment, or only ``parts`` of it (``PARTS``; the others are reported as
+    not run), the fuzz on ``fuzz_keys`` only if named. chaos.json is written after every
+    fuzzed key, so a long fuzz that is stopped keeps the keys it finished."""
     load_robot(robot)  # a clear error for an unknown robot before anything starts
-    kills = plan_kills(quick, targets)
+    chosen = set(parts or PARTS)
+    unknown = sorted(chosen - set(PARTS))
+    if unknown:
+        raise ValueError(f"unknown parts {unknown}; known: {list(PARTS)}")
+    bad_keys = sorted(set(fuzz_keys or ()) - set(fuzz.KEY_NAMES))
+    if bad_keys:
+        raise ValueError(f"unknown fuzz keys {bad_keys}; known: {list(fuzz.KEY_NAMES)}")
+    kills = plan_kills(quick, targets) if "kills" in chosen else []
     n_fuzz = fuzz_n if fuzz_n is not None else (1_000 if quick else 100_000)
     n_store = store_trials if store_trials is not None else (5 if quick else 200)
     minutes = load_min if load_min is not None else (0.0 if quick else 10.0)
     out.mkdir(parents=True, exist_ok=True)
     t_wall = time.monotonic()
-    doc: dict[str, Any] = {"robot": robot, "quick": quick, "seed": seed}
-    parts: dict[str, float] = {}
-    doc["wall_s_parts"] = parts
-    mark = _Clock(parts)
-    echo(f"model-store: {n_store} crashes mid-write, then a full disk")
-    doc["store_crashes"] = store_crash.crash_trials(n_store, seed)
-    doc["full_disk"] = store_crash.full_disk()
-    mark("store")
+    doc: dict[str, Any] = {"robot": robot, "quick": quick, "seed": seed,
+                           "parts": [p for p in PARTS if p in chosen]}  # fmt: skip
+    done = fuzzed_keys(out / "chaos.json", robot, seed, n_fuzz) if resume else {}
+    todo = tuple(k for k in (fuzz_keys or fuzz.KEY_NAMES) if k not in done)
+    if done:
+        echo(f"resuming: {len(done)} keys already fuzzed in {out / 'chaos.json'}, "
+             f"{len(todo)} to go")  # fmt: skip
+    walls: dict[str, float] = {}
+    doc["wall_s_parts"] = walls
+    mark = _Clock(walls)
+    if "store" in chosen:
+        echo(f"model-store: {n_store} crashes mid-write, then a full disk")
+        doc["store_crashes"] = store_crash.crash_trials(n_store, seed)
+        doc["full_disk"] = store_crash.full_disk()
+        mark("store")
     env = dict(QUICK_ENV) if quick else {}
-    with _system(robot, out / "lockstep", True, env, seed) as (up, probe):
-        mark("start")
-        echo(f"system nominal after {time.monotonic() - t_wall:.0f} s; {len(kills)} kills")
-        with up.session("operator") as operator:
-            runner = KillRunner(up, probe, operator, echo)
-            doc["kills"] = []
-            for target, moment in kills:
-                res = runner.run(target, moment)
-                doc["kills"].append(res)
-                echo(f"  kill {target} @ {moment}: back in {res['back_to_nominal_s']} s"
-                     f"{'' if res['error'] is None else ' (' + res['error'] + ')'}")  # fmt: skip
-        mark("kills")
-        echo("intruder")
-        doc["intruder"] = system.intruder(up, probe)
-        _settle(runner)
-        mark("intruder")
-        echo(f"fuzz: {n_fuzz} payloads per key, allowed and unauthorised")
-        doc["fuzz"] = system.run_fuzz(up, probe, n_fuzz, seed)
-        doc["fuzz"]["nominal_after"] = _settle(runner)
-        mark("fuzz")
-        echo("hostile commands")
-        doc["hostile"] = system.hostile(up, probe, 12.0 if quick else 60.0)
-        doc["hostile"]["nominal_after"] = _settle(runner)
-        mark("hostile")
-        doc["services_log"] = str(out / "lockstep" / "services.log")
-    if minutes > 0:
+    if chosen & {"kills", "intruder", "fuzz", "hostile"}:
+        with _system(robot, out / "lockstep", True, env, seed) as (up, probe):
+            mark("start")
+            echo(f"system nominal after {time.monotonic() - t_wall:.0f} s; {len(kills)} kills")
+            with up.session("operator") as operator:
+                runner = KillRunner(up, probe, operator, echo)
+                if "kills" in chosen:
+                    doc["kills"] = []
+                for target, moment in kills:
+                    res = runner.run(target, moment)
+                    doc["kills"].append(res)
+                    back, err = res["back_to_nominal_s"], res["error"]
+                    echo(f"  kill {target} @ {moment}: back in {back} s"
+                         f"{'' if err is None else ' (' + err + ')'}")  # fmt: skip
+            mark("kills")
+            if "intruder" in chosen:
+                echo("intruder")
+                doc["intruder"] = system.intruder(up, probe)
+                _settle(runner)
+                mark("intruder")
+            if "fuzz" in chosen:
+                echo(f"fuzz: {n_fuzz} payloads per key, allowed and unauthorised")
+                doc["fuzz"] = {"keys": dict(done), "complete": False}
+
+                def keep(name: str, res: dict[str, Any]) -> None:
+                    doc["fuzz"]["keys"][name] = res
+                    write_json(out / "chaos.json", doc, indent=1)
+
+                system.run_fuzz(up, probe, n_fuzz, seed, only=todo, on_key=keep, echo=echo)
+                doc["fuzz"]["complete"] = True
+                doc["fuzz"]["nominal_after"] = _settle(runner)
+                mark("fuzz")
+            if "hostile" in chosen:
+                echo("hostile commands")
+                doc["hostile"] = system.hostile(up, probe, 12.0 if quick else 60.0)
+                doc["hostile"]["nominal_after"] = _settle(runner)
+                mark("hostile")
+            doc["services_log"] = str(out / "lockstep" / "services.log")
+    if minutes > 0 and "load" in chosen:
         doc["load"] = _load(robot, out / "realtime", minutes, seed, echo)
         mark("load")
     else:
@@ -103,6 +140,27 @@ def run_chaos(
     write_outputs(out, doc)
     echo(f"wrote {out / 'chaos.json'} and {out / 'report.md'} in {doc['wall_s']:.0f} s")
     return doc
+
+
+def fuzzed_keys(path: Path, robot: str, seed: int, n: int) -> dict[str, Any]:
+    """The keys a stopped run at ``path`` finished, if it fuzzed the same robot with the same
+    seed and ``n`` payloads per key; else a clear error (mixing runs would mix figures)."""
+    import json
+
+    if not path.exists():
+        return {}
+    try:
+        old = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ValueError(f"cannot resume from {path}: {exc}") from None
+    if (old.get("robot"), old.get("seed")) != (robot, seed):
+        raise ValueError(f"cannot resume from {path}: it is robot {old.get('robot')!r} seed "
+                         f"{old.get('seed')}, not {robot!r} seed {seed}")  # fmt: skip
+    keys_done = (old.get("fuzz") or {}).get("keys") or {}
+    other_n = sorted({r["payloads"] for r in keys_done.values()} - {n})
+    if other_n:
+        raise ValueError(f"cannot resume from {path}: its keys had {other_n} payloads, not {n}")
+    return dict(keys_done)
 
 
 class _Clock:

@@ -159,24 +159,39 @@ def _rejects(statuses: dict[str, Status | None]) -> dict[str, Counter[str]]:
     return {n: Counter(s.rejects) for n, s in statuses.items() if s is not None}
 
 
-def run_fuzz(up: Any, probe: ChaosProbe, n: int, seed: int = 0) -> dict[str, Any]:
-    """``n`` payloads per key from its allowed identity and ``n`` from the read-only one."""
+def run_fuzz(
+    up: Any,
+    probe: ChaosProbe,
+    n: int,
+    seed: int = 0,
+    only: tuple[str, ...] | None = None,
+    on_key: Any = lambda *_: None,
+    echo: Any = lambda *_: None,
+) -> dict[str, Any]:
+    """``n`` payloads per key from its allowed identity and ``n`` from the read-only one.
+
+    ``only`` picks keys (``fuzz.KEY_NAMES``; a long run can go on where one stopped);
+    ``on_key(name, result)`` gets each key's result as soon as it is in (the caller saves it)
+    and ``echo`` a line per key."""
     import random
 
     spec = probe.spec
     assert spec is not None
-    rng = random.Random(seed)
     templates = _templates(probe)
     out: dict[str, Any] = {}
-    names = [*fuzz.TOPIC_KEYS, *fuzz.REQUEST_KEYS]
+    names = [k for k in fuzz.KEY_NAMES if only is None or k in only]
     before_st = probe.settled_statuses()
     with up.session() as ro:
-        for name in names:
+        for k_name, name in enumerate(names):
+            t_key = time.monotonic()
             topic = name in fuzz.TOPIC_KEYS
             cls, identity = fuzz.TOPIC_KEYS[name] if topic else fuzz.REQUEST_KEYS[name]
             key = keys.topic(probe.robot, name) if topic else fuzz.request_key(probe.robot, name)
+            # one stream per key, so a key's payloads do not depend on which keys ran before
+            rng = random.Random(f"{seed}/{name}")
             gen = fuzz.Payloads(cls, templates.get(name), spec, rng, key)
             items = [gen.make(i) for i in range(n)]
+            gen_s = time.monotonic() - t_key
             stopped = name == "command"
             if stopped:
                 up.kill("controller")
@@ -184,12 +199,13 @@ def run_fuzz(up: Any, probe: ChaosProbe, n: int, seed: int = 0) -> dict[str, Any
                 before_st = probe.settled_statuses()
             restarts0 = {k: r.restarts for k, r in up.states().items()}
             before_app = _applied(probe)
+            replies = 0
             with up.session(identity) as allowed:
-                for session in (allowed, ro):
+                for session, who in ((allowed, identity), (ro, "inspect")):
                     if topic:
                         fuzz.send_topic(session, key, items)
                     else:
-                        fuzz.send_requests(session, key, items)
+                        replies += fuzz.send_requests(session, key, items, fuzz.may(who, name))
             after_st = probe.settled_statuses()
             after_app = _applied(probe)
             restarts = {k: r.restarts - restarts0.get(k, 0) for k, r in up.states().items()}
@@ -213,11 +229,34 @@ def run_fuzz(up: Any, probe: ChaosProbe, n: int, seed: int = 0) -> dict[str, Any
                 "rejects_by_reason": {k: v for k, v in rb.items() if _reason_of(k) == chunk},
                 "rejects_elsewhere": {k: v for k, v in rb.items() if _reason_of(k) != chunk},
                 "ignored": _ignored_delta(before_st, after_st),
+                "dropped_by_queues": _dropped_delta(before_st, after_st),
+                "replies": None if topic else replies,
+                "generate_s": round(gen_s, 1),
+                "wall_s": round(time.monotonic() - t_key, 1),
             }
+            r = out[name]
+            on_key(name, r)
+            counted = sum(r["rejects_by_reason"].values())
+            echo(f"  fuzz {k_name + 1}/{len(names)} {name}: {2 * n} payloads in {r['wall_s']} s "
+                 f"({r['generate_s']} s making them), {counted} rejects counted, "
+                 f"{r['crashes']} crashes, {r['actuations']} actuations")  # fmt: skip
             if stopped:
                 after_st = probe.settled_statuses()
             before_st = after_st
     return {"keys": out}
+
+
+def _dropped_delta(a: dict[str, Status | None], b: dict[str, Status | None]) -> dict[str, int]:
+    """Per service, the messages its bounded queues dropped meanwhile (never decoded, never
+    acted on: a request queue full, or sensor frames a ring channel skipped)."""
+    out: dict[str, int] = {}
+    for name, st in b.items():
+        pre = a.get(name)
+        v = int((st.detail.get("dropped") if st is not None else 0) or 0)
+        v0 = int((pre.detail.get("dropped") if pre is not None else 0) or 0)
+        if v > v0:
+            out[name] = v - v0
+    return out
 
 
 def _reason_of(service_reason: str) -> str:
