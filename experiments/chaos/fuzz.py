@@ -98,6 +98,7 @@ REQUEST_KEYS: dict[str, tuple[type[BusMessage] | None, str]] = {
     **{f"{s}/status": (None, "scenario") for s in ("controller", "estimator", "detector")},
 }
 KEY_NAMES = (*TOPIC_KEYS, *REQUEST_KEYS)
+CHUNK = 1_000  # payloads made and sent at a time
 HUGE = 200_000
 
 

@@ -190,8 +190,6 @@ def run_fuzz(
             # one stream per key, so a key's payloads do not depend on which keys ran before
             rng = random.Random(f"{seed}/{name}")
             gen = fuzz.Payloads(cls, templates.get(name), spec, rng, key)
-            items = [gen.make(i) for i in range(n)]
-            gen_s = time.monotonic() - t_key
             stopped = name == "command"
             if stopped:
                 up.kill("controller")
@@ -199,13 +197,19 @@ def run_fuzz(
                 before_st = probe.settled_statuses()
             restarts0 = {k: r.restarts for k, r in up.states().items()}
             before_app = _applied(probe)
-            replies = 0
+            replies, gen_s = 0, 0.0
             with up.session(identity) as allowed:
-                for session, who in ((allowed, identity), (ro, "inspect")):
-                    if topic:
-                        fuzz.send_topic(session, key, items)
-                    else:
-                        replies += fuzz.send_requests(session, key, items, fuzz.may(who, name))
+                # made and sent a chunk at a time: 10^5 model-sized payloads would not fit in
+                # memory; each chunk goes out from the allowed identity, then the read-only one
+                for start in range(0, n, fuzz.CHUNK):
+                    t_gen = time.monotonic()
+                    items = [gen.make(i) for i in range(start, min(n, start + fuzz.CHUNK))]
+                    gen_s += time.monotonic() - t_gen
+                    for session, who in ((allowed, identity), (ro, "inspect")):
+                        if topic:
+                            fuzz.send_topic(session, key, items)
+                        else:
+                            replies += fuzz.send_requests(session, key, items, fuzz.may(who, name))
             after_st = probe.settled_statuses()
             after_app = _applied(probe)
             restarts = {k: r.restarts - restarts0.get(k, 0) for k, r in up.states().items()}
