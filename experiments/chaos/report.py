@@ -159,6 +159,17 @@ def _fuzz_lines(fz: dict[str, Any]) -> list[str]:
     if wall > 0:
         lines += ["", f"{sent} payloads in {wall:.0f} s of sending and settling "
                   f"({sent / wall:.0f} per second)."]  # fmt: skip
+    lines += ["", "Each payload from the allowed identity reaches every service that subscribes "
+              "to its key (the read-only identity's are dropped by the router); a receiver "
+              "counts a reject for each it decodes. An inbox holds at most its capacity of unread "
+              "messages (a ring channel that keeps the newest: 8 frames for the controller and "
+              "the estimator), so under a flood the oldest are dropped unread and fewer "
+              "rejects are counted than payloads sent; none of those is decoded or acted on. "
+              "Requests go out a few at a time, so every allowed one is answered and "
+              "counted."]  # fmt: skip
+    if fz.get("complete") is False:
+        lines += ["", f"**Incomplete**: {len(keys)} keys finished (`rmae chaos --part fuzz "
+                  "--resume` goes on with the others)."]  # fmt: skip
     return [*lines, ""]
 
 

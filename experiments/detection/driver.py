@@ -96,6 +96,7 @@ class DetectionDriver(ServiceBase[ScenarioSettings]):
         # floor (the slack its settling waits out)
         self.settle_events: list[dict[str, Any]] = []
         self._settling: dict[str, Any] | None = None
+        self._low_from_mm: dict[int, float] = {}  # a low muscle's length when it went low
         self.f_low_n = 0.0
 
     # --- wiring --------------------------------------------------------------------------------
@@ -323,7 +324,11 @@ class DetectionDriver(ServiceBase[ScenarioSettings]):
             "muscle": None if cell is None else cell.muscle,
             "t_s": round(self.t_s, 3),
             "low_until_s": {},  # muscle number → the last time after it under the floor [s]
+            # muscle number → the most it wound in while under the floor [mm] (a slack wire
+            # taken up; a wire off its end winds its whole slack, 57 mm in the paper's (b))
+            "wound_mm": {},
         }
+        self._low_from_mm = {}
         self.settle_events.append(self._settling)
 
     def _note_slack(self, frame: SensorFrame) -> None:
@@ -337,9 +342,15 @@ class DetectionDriver(ServiceBase[ScenarioSettings]):
             return
         ev["watched_s"] = round(dt, 2)  # short when the run ends first
         r = self.state.r if self.state is not None else [1] * len(frame.tension_n)
-        for m, f, rj in zip(self.spec.muscles, frame.tension_n, r, strict=True):
+        for m, f, l, rj in zip(self.spec.muscles, frame.tension_n, frame.length_mm, r,
+                               strict=True):  # fmt: skip
             if rj and f < self.f_low_n:
                 ev["low_until_s"][str(m.number)] = round(dt, 2)
+                start = self._low_from_mm.setdefault(m.number, l)
+                wound = round(max(abs(start - l), ev["wound_mm"].get(str(m.number), 0.0)), 1)
+                ev["wound_mm"][str(m.number)] = wound
+            else:
+                self._low_from_mm.pop(m.number, None)
 
     def _ask(self, service: str, op: str, msg: Any, timeout_s: float = 5.0) -> Reply:
         """One step of the repair; a service busy with a verification (a synergist the cut
