@@ -193,6 +193,12 @@ def markdown(
                   f"measured rest frames: RMSE {rc['theta_rmse_nominal_rad']:.4f} rad from the "
                   f"nominal twin, {rc['theta_rmse_corrected_rad']:.4f} rad from the corrected "
                   f"twin ({rc['samples']} training frames each)."]  # fmt: skip
+        if "theta_rmse_geometric_nominal_rad" in rc:
+            lines += ["", "The same from the geometric model the learner trains on "
+                      f"({rc['geometric_samples']} samples each): RMSE "
+                      f"{rc['theta_rmse_geometric_nominal_rad']:.4f} rad from the nominal "
+                      f"description, {rc['theta_rmse_geometric_corrected_rad']:.4f} rad from "
+                      "the corrected one."]  # fmt: skip
     lines += ["", "## Candidates tried", "", "| round | candidate | screen chi2 | held-out chi2/N "
               "| BIC | result |", "|---|---|---|---|---|---|"]  # fmt: skip
     for t in sel.trials:

@@ -10,11 +10,14 @@ be on the robot).
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from rmae.estimator import estimate_plain
 from rmae.params import InitParams
 from rmae.training import train_initial
+from robot.geometry import GeometricModel
 from schemas.robot import RobotSpec
 from sim_plant.effects import Effect
 from sim_plant.gap.data import Measured
@@ -42,19 +45,22 @@ def twin_samples(
     return tuple(np.array([row[k] for row in rows]) for k in range(3))  # type: ignore[return-value]
 
 
-def _theta_rmse(
-    spec: RobotSpec,
-    samples: tuple[np.ndarray, np.ndarray, np.ndarray],
-    m: Measured,
-    params: InitParams,
-    seed: int,
-) -> float:
+Sampler = Callable[[int, np.random.Generator], tuple[np.ndarray, np.ndarray, np.ndarray]]
+
+
+def _frames_sampler(samples: tuple[np.ndarray, np.ndarray, np.ndarray]) -> Sampler:
     data = samples
 
     def sampler(k: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         idx = rng.permutation(len(data[0]))[:k]
         return data[0][idx], data[1][idx], data[2][idx]
 
+    return sampler
+
+
+def _theta_rmse(
+    spec: RobotSpec, sampler: Sampler, m: Measured, params: InitParams, seed: int
+) -> float:
     model, _ = train_initial(spec.name, spec.D, spec.M, sampler, params, seed=seed, show_bar=False)
     rest = rest_mask(m.l_ref_mm)
     est = estimate_plain(model, m.tension_n[rest], m.length_mm[rest])
@@ -63,13 +69,30 @@ def _theta_rmse(
 
 def rmae_check(
     spec: RobotSpec, corrected: list[Effect], m: Measured, programs: int = 3, seed: int = 0,
-    epochs: int = 40,
+    epochs: int = 40, geometric_samples: int = 20_000,
 ) -> dict[str, float]:  # fmt: skip
-    """θ RMSE [rad] on the measured rest frames after initial training from each twin."""
+    """θ RMSE [rad] on the measured rest frames after initial training from each twin.
+
+    Where the correction includes geometry (``Effect.geometry``: it edits the description), also
+    from the geometric model (``robot.geometry``) of the nominal and of the corrected description:
+    that is what the learner trains its initial model from (``geometric_samples`` of each)."""
     nominal = twin_samples(spec, [], programs, seed)
     fixed = twin_samples(spec, corrected, programs, seed)
     n = len(nominal[0])
     params = InitParams(n_samples=n, epochs=epochs)
-    before = _theta_rmse(spec, nominal, m, params, seed)
-    after = _theta_rmse(spec, fixed, m, params, seed)
-    return {"theta_rmse_nominal_rad": before, "theta_rmse_corrected_rad": after, "samples": n}
+    out: dict[str, float] = {
+        "theta_rmse_nominal_rad": _theta_rmse(spec, _frames_sampler(nominal), m, params, seed),
+        "theta_rmse_corrected_rad": _theta_rmse(spec, _frames_sampler(fixed), m, params, seed),
+        "samples": n,
+    }
+    geo = [e for e in corrected if e.geometry]
+    if geo:
+        fixed_spec = spec
+        for e in geo:
+            fixed_spec = e.on_spec(fixed_spec)
+        gp = InitParams(n_samples=geometric_samples, epochs=epochs)
+        for tag, s in (("nominal", spec), ("corrected", fixed_spec)):
+            rmse = _theta_rmse(s, GeometricModel(s).sample, m, gp, seed)
+            out[f"theta_rmse_geometric_{tag}_rad"] = rmse
+        out["geometric_samples"] = geometric_samples
+    return out

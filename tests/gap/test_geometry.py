@@ -60,3 +60,23 @@ def test_outside_the_library_it_is_unexplained_and_placed(moved, tmp_path: Path)
     assert "## Where the gap lives" in md and "Verdict: **unexplained**" in md
     model = json.loads((tmp_path / "model.json").read_text())
     assert model.get("partial") is True or not doc["partial"]
+
+
+@pytest.mark.slow
+def test_the_corrected_description_trains_a_better_initial_model(moved) -> None:
+    """The RMAE check trains from the geometric model of each description, as the learner
+    does: the moved insertion's correction lowers θ's error on the measured rest frames."""
+    from sim_plant.gap.useful import rmae_check
+
+    elbow, hidden, m = moved
+    check = rmae_check(elbow, [hidden], m, programs=1, epochs=40, geometric_samples=20_000)
+    nominal, fixed = (
+        check["theta_rmse_geometric_nominal_rad"],
+        check["theta_rmse_geometric_corrected_rad"],
+    )
+    assert fixed < 0.7 * nominal, check
+    assert check["geometric_samples"] == 20_000
+    # an effect that does not touch the description trains no geometric comparison
+    plain = rmae_check(elbow, [make_effect("payload_mass", mass_kg=0.1)], m, programs=1,
+                       epochs=5, geometric_samples=1000)  # fmt: skip
+    assert "theta_rmse_geometric_nominal_rad" not in plain
