@@ -218,13 +218,17 @@ class ChaosProbe(ServiceBase[ScenarioSettings]):
             got = list(pool.map(lambda n: self.status_of(n, timeout_s), names))
         return dict(zip(names, got, strict=True))
 
-    def settled_statuses(self, timeout_s: float = 15.0) -> dict[str, Status | None]:
-        """Statuses once every service answers and no reject count moved between two polls
-        0.3 s apart (their queues have drained); the last poll at the deadline."""
+    def settled_statuses(
+        self, timeout_s: float = 15.0, without: tuple[str, ...] = ()
+    ) -> dict[str, Status | None]:
+        """Statuses once every service (but those ``without``: stopped on purpose) answers and
+        no reject count moved between two polls 0.3 s apart (their queues have drained); the
+        last poll at the deadline."""
         end = time.monotonic() + timeout_s
         last: dict[str, Status | None] | None = None
+        names = [n for n in SERVICES if n not in without]
         while True:
-            now = self.statuses(SERVICES, timeout_s=2.0)
+            now = self.statuses(names, timeout_s=2.0)
             complete = all(s is not None for s in now.values())
             if complete and last is not None and _rejects(now) == _rejects(last):
                 return now

@@ -194,7 +194,7 @@ def run_fuzz(
             if stopped:
                 up.kill("controller")
                 time.sleep(0.3)
-                before_st = probe.settled_statuses()
+                before_st = probe.settled_statuses(without=("controller",))
             restarts0 = {k: r.restarts for k, r in up.states().items()}
             before_app = _applied(probe)
             replies, gen_s = 0, 0.0
@@ -210,7 +210,7 @@ def run_fuzz(
                             fuzz.send_topic(session, key, items)
                         else:
                             replies += fuzz.send_requests(session, key, items, fuzz.may(who, name))
-            after_st = probe.settled_statuses()
+            after_st = probe.settled_statuses(without=("controller",) if stopped else ())
             after_app = _applied(probe)
             restarts = {k: r.restarts - restarts0.get(k, 0) for k, r in up.states().items()}
             running = up.running()
