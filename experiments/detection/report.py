@@ -75,6 +75,11 @@ def _markdown(doc: dict[str, Any]) -> list[str]:
          "versions ok", "learned w/o r", "re-init error [mm]"],
         rows,
     )  # fmt: skip
+    failed = [(k, c) for k, c in enumerate(doc["cells"], 1) if c.get("error")]
+    if failed:
+        lines += ["", "Cells that did not run to a verdict:", ""]
+        lines += [f"- cell {k} (#{c['muscle']} {c['kind']} @ {c['when']}): {c['error']}"
+                  for k, c in failed]  # fmt: skip
     lines += ["", "False alarms in the intact period from a cold start:", ""]
     lines += md_table(
         ["robot", "minutes", "mode", "hidden effects", "CPU hog", "alarms", "cleared (c)",
@@ -92,9 +97,10 @@ def _markdown(doc: dict[str, Any]) -> list[str]:
             "",
         ]
         lines += md_table(
-            ["after", "cell", "muscle", "under the floor until"],
+            ["after", "cell", "muscle", "under the floor until", "wound in [mm]"],
             [[e["after"], str(e["cell"] + 1), f"#{e['muscle']}",
-              ", ".join(f"#{m}: {t:.2f}" for m, t in e["low_until_s"].items()) or "none"]
+              ", ".join(f"#{m}: {t:.2f}" for m, t in e["low_until_s"].items()) or "none",
+              ", ".join(f"#{m}: {w:.1f}" for m, w in (e.get("wound_mm") or {}).items()) or "-"]
              for e in events],
         )  # fmt: skip
     if doc["cells"]:
