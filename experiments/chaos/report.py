@@ -167,6 +167,9 @@ def _fuzz_lines(fz: dict[str, Any]) -> list[str]:
               "rejects are counted than payloads sent; none of those is decoded or acted on. "
               "Requests go out a few at a time, so every allowed one is answered and "
               "counted."]  # fmt: skip
+    for k, run in enumerate(fz.get("runs") or [], 1):
+        lines += ["", f"Run {k} (a system of its own, started fresh): {len(run['keys'])} keys, "
+                  f"{run['wall_s']:.0f} s in all ({', '.join(run['keys'])})."]  # fmt: skip
     if fz.get("complete") is False:
         lines += ["", f"**Incomplete**: {len(keys)} keys finished (`rmae chaos --part fuzz "
                   "--resume` goes on with the others)."]  # fmt: skip
