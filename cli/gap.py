@@ -112,12 +112,25 @@ def find(
     rmae_check: Annotated[
         bool, typer.Option("--rmae-check", help="also compare RMAE trained from both twins")
     ] = False,
+    floor: Annotated[
+        float | None,
+        typer.Option(
+            "--floor",
+            help="held-out chi2/N the verdict accepts as the noise (default "
+            "1.1); loosen it for noise that is not white",
+        ),  # fmt: skip
+    ] = None,
 ) -> None:
     """Replay the measured commands through the nominal twin, name the missing effects, fit them
     and write the report and the corrected model."""
     from sim_plant.gap.data import read_measured
     from sim_plant.gap.find import find as run_find
+    from sim_plant.gap.select import Rules
     from sim_plant.gap.stats import GapDataError
+
+    if floor is not None and not floor >= 1.0:  # below 1 asks for less than the noise itself
+        raise typer.BadParameter(f"{floor}: the floor is a chi2/N >= 1", param_hint="--floor")
+    rules = Rules() if floor is None else Rules(verdict_floor=floor)
 
     spec = _spec(robot)
     only = None if candidates is None else _names([candidates], "--candidates")
@@ -126,12 +139,12 @@ def find(
         raise typer.BadParameter(f"{measured}: no such file", param_hint="--measured")
     progress_to_stderr()
     try:
-        doc = run_find(spec, read_measured(measured, spec), out, only=only, exclude=skip,
-                       rmae_check=rmae_check)  # fmt: skip
+        doc = run_find(spec, read_measured(measured, spec), out, rules=rules, only=only,
+                       exclude=skip, rmae_check=rmae_check)  # fmt: skip
     except GapDataError as exc:
         raise typer.BadParameter(str(exc), param_hint="--measured") from None
-    keys = ("verdict", "effects", "partial", "held_out_gap_before", "held_out_gap_after",
-            "look_alikes", "not_tried", "seconds", "rmae_check")  # fmt: skip
+    keys = ("verdict", "verdict_floor", "effects", "partial", "held_out_gap_before",
+            "held_out_gap_after", "look_alikes", "not_tried", "seconds", "rmae_check")  # fmt: skip
     summary = {k: doc[k] for k in keys if k in doc}
     summary["remaining"] = doc["remaining"]["line"]
     typer.echo(json.dumps(summary, indent=1))

@@ -165,6 +165,7 @@ def find(
         "look_alikes": _look_alikes(sel, effects, exclude),
         "pruned": sel.pruned,
         "excluded": sorted(exclude),
+        "verdict_floor": rules.verdict_floor,
         "not_tried": {n: "the recording has no temperature channel" for n in not_tried},
         "trials": _trials(sel),
         "screening": _screening(sel),
@@ -204,7 +205,7 @@ def _remaining(spec: RobotSpec, engine: TwinEngine, final_pred: dict[int, np.nda
         res, theta = held(pred)
         meas = np.vstack([engine.Y[engine.scored(k)] for k in engine.held])
         return remaining(spec, res, engine.sigma, channels, theta, engine.m.period_s, chi2n,
-                         rules.floor_chi2n, meas)  # fmt: skip
+                         rules.verdict_floor, meas)  # fmt: skip
 
     left = where(final_pred, sel.final.held_chi2n)
     first = where(nominal_pred, sel.baseline.held_chi2n) if sel.final.candidates else left
@@ -237,8 +238,8 @@ def _look_alikes(
     and the recording that aims at it (``program``; None where no recording of this kind can):
 
     - ``tie``: a candidate within ``Rules.tie_rel`` of the taken one, held out;
-    - ``at_floor``: a candidate that also brings the held-out gap to the noise floor by the
-      verdict's criterion (the taken one is preferred by its lower held-out χ²/N, but the verdict
+    - ``at_floor``: a candidate that also brings the held-out gap to the verdict's floor
+      (``select.at_noise``) (the taken one is preferred by its lower held-out χ²/N, but the verdict
       would have taken either);
     - ``exact``: an effect that gives the very same sensor data (encoder offset and slack);
     - ``excluded``: a known look-alike of the taken effect (``library.SEPARATE_BY``,

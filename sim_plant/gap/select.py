@@ -106,7 +106,9 @@ class Rules:
     # χ² is within this factor of that fit's χ² on the screening data (else it cannot tie)
     screen_margin: float = 1.1
     max_effects: int = 3
-    floor_chi2n: float = 1.5  # a held-out gap at or below this is at the noise floor
+    # the search's floor: once the held-out gap is within the suite's criterion (``at_floor``)
+    # the greedy stops, and a runner-up that screens worse than such a fit is not fitted
+    floor_chi2n: float = 1.5
     # the suite's criterion for a closed gap (``at_floor``): where the gap starts clearly above
     # the noise it must also fall by ``closed_drop``; where it starts small, that fraction of
     # its excess over the floor 1 must be gone, or it must end within ``floor_tol`` of 1 (the
@@ -114,6 +116,15 @@ class Rules:
     clearly_above_noise: float = 5.0
     closed_drop: float = 0.8
     floor_tol: float = 1.1
+    # the verdict's floor (``at_noise``): "effects" only when the corrected model's held-out
+    # χ²/N is the noise itself, 1 within the error of the σ estimate from the rest frames. A
+    # stand-in (a look-alike effect in place of the missing one) can pass the search's floor
+    # with a residual still measurably above the noise; the verdict then says "unexplained" and
+    # lists it as partial. A significance bound on χ²/N from the held-out residual's effective
+    # sample count (1 + 3 sqrt(2 tau / N), thousands of frames per channel) is below 1.1 for
+    # white noise: the σ error is what limits. ``gap find --floor`` loosens it for noise that is
+    # not white, or a σ that the rest frames estimate poorly.
+    verdict_floor: float = 1.1
     tie_rel: float = 0.01  # alternatives within this relative held-out margin are reported as ties
 
 
@@ -156,7 +167,7 @@ class Selection:
     ties: dict[str, list[str]]
     accepted: list[str] = field(default_factory=list)  # key taken in each round, in order
     # per taken key: the other passing candidates of its round that also bring the held-out gap
-    # to the noise floor (``at_floor``), beyond the ties: the verdict would take either of them
+    # to the verdict's floor (``at_noise``), beyond the ties: the verdict would take either one
     alikes: dict[str, list[str]] = field(default_factory=dict)
     # taken in a round, then dropped: the joint refits that followed left it redundant
     pruned: list[str] = field(default_factory=list)
@@ -180,6 +191,13 @@ def at_floor(before: float, after: float, rules: Rules) -> bool:
     if before >= rules.clearly_above_noise:
         return after <= (1.0 - rules.closed_drop) * before
     return before - after >= rules.closed_drop * (before - 1.0)
+
+
+def at_noise(before: float, after: float, rules: Rules) -> bool:
+    """True when a correction brings the held-out χ²/N to the verdict's floor: ``at_floor``
+    with ``verdict_floor`` in place of the search's ``floor_chi2n`` (at the default 1.1, simply
+    ≤ 1.1; a looser ``--floor`` keeps the suite's 80 % rule above ``floor_tol``)."""
+    return at_floor(before, after, replace(rules, floor_chi2n=rules.verdict_floor))
 
 
 def judge(current: FitResult, new: FitResult, rules: Rules) -> list[str]:
@@ -313,7 +331,7 @@ def greedy(engine: Engine, library: list[Candidate], rules: Rules | None = None)
             for t in passing
             if t is not best
             and t.candidate.key not in ties[best.candidate.key]
-            and at_floor(base.held_chi2n, t.fit.held_chi2n, rules)
+            and at_noise(base.held_chi2n, t.fit.held_chi2n, rules)
         ]
         current = best.fit
         accepted.append(best.candidate.key)
@@ -327,11 +345,12 @@ def greedy(engine: Engine, library: list[Candidate], rules: Rules | None = None)
     for gone in pruned:
         ties.pop(gone, None)
         alikes.pop(gone, None)
-    # "effects" only when the corrected model reaches the floor; accepted effects that leave a
-    # gap above it are a partial correction of something the library does not hold
-    if current.candidates and at_floor(base.held_chi2n, current.held_chi2n, rules):
+    # "effects" only when the corrected model reaches the verdict's floor; accepted effects that
+    # leave a gap above it (a stand-in the search stopped at, or no fit at its floor) are a
+    # partial correction of something the library does not hold
+    if current.candidates and at_noise(base.held_chi2n, current.held_chi2n, rules):
         verdict = "effects"
-    elif not current.candidates and base.held_chi2n <= rules.floor_chi2n:
+    elif not current.candidates and base.held_chi2n <= rules.verdict_floor:
         verdict = "none"
     else:
         verdict = "unexplained"

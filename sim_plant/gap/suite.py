@@ -31,7 +31,7 @@ from sim_plant.gap.engine import TwinEngine
 from sim_plant.gap.find import find
 from sim_plant.gap.library import EQUIVALENT, selector_choices
 from sim_plant.gap.record import record
-from sim_plant.gap.select import Candidate
+from sim_plant.gap.select import Candidate, Rules
 
 # hidden at magnitudes a real robot shows; per-muscle ones get a muscle by seed, effects with a
 # selector (joint, wrap, body) a part by seed where the robot has more than one
@@ -300,7 +300,7 @@ def excluded_outcome(
     ``miss`` ("effects" without that), ``effects_above_floor`` (never allowed), ``none``."""
     if doc["verdict"] != "effects":
         return doc["verdict"], None
-    if doc["held_out_gap_after"] > 1.5:
+    if doc["held_out_gap_after"] > doc.get("verdict_floor", Rules().verdict_floor):
         return "effects_above_floor", None
     hidden = {n for n, _m, _p in case["hidden"]} | set(case.get("exclude", ()))
     for la in doc.get("look_alikes", []):
@@ -324,7 +324,7 @@ def run_case(case: dict[str, Any]) -> dict[str, Any]:
             "hidden": [_split(n, mm, p)[0] for n, mm, p in case["hidden"]],
             "verdict": doc["verdict"], "outcome": outcome, "look_alike": alike,
             "identified": outcome in ("unexplained", "look_alike"),
-            "false_effects": doc["verdict"] == "effects" and after > 1.5,
+            "false_effects": outcome == "effects_above_floor",
             "partial": [key(e["name"], e.get("muscle"), e.get("where")) for e in doc["partial"]],
             "named": [(key(e["name"], e.get("muscle"), e.get("where")), e["params"])
                       for e in doc["effects"]],

@@ -75,3 +75,28 @@ def test_exclude_and_program_name_registry_effects(tmp_path: Path) -> None:
     res = runner.invoke(app, ["record", "--robot", "elbow1", "--out", out, "--program",
                               "separate:payload_mass"])  # fmt: skip
     assert res.exit_code == 2 and "separate:A,B" in _text(res.output)
+
+
+def test_the_floor_option_reaches_the_verdicts_rule(tmp_path: Path, monkeypatch) -> None:
+    import sim_plant.gap.data as data
+    import sim_plant.gap.find as find_mod
+
+    seen = {}
+
+    def fake_find(spec, m, out, rules=None, **kw):
+        seen["rules"] = rules
+        left = {"line": "Remaining gap: none."}
+        return {"verdict": "none", "verdict_floor": rules.verdict_floor, "remaining": left}
+
+    monkeypatch.setattr(data, "read_measured", lambda path, spec: None)
+    monkeypatch.setattr(find_mod, "find", fake_find)
+    got = tmp_path / "m.mcap"
+    got.write_bytes(b"")
+    args = ["find", "--robot", "elbow1", "--measured", str(got), "--out", str(tmp_path / "g")]
+    res = runner.invoke(app, [*args, "--floor", "1.4"])
+    assert res.exit_code == 0, res.output
+    assert seen["rules"].verdict_floor == 1.4 and json.loads(res.output)["verdict_floor"] == 1.4
+    res = runner.invoke(app, args)
+    assert res.exit_code == 0 and seen["rules"].verdict_floor == 1.1
+    res = runner.invoke(app, [*args, "--floor", "0.8"])
+    assert res.exit_code == 2 and "the floor is a chi2/N >= 1" in _text(res.output)

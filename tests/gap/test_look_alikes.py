@@ -1,6 +1,7 @@
 """Look-alikes: candidates that fit the measured data as well as (or, judged as the verdict
-judges, as much to the noise floor as) the effect taken are named with what separates them, and
-``gap record --program separate:A,B`` records data on which a second find tells them apart."""
+judges, as much to the noise floor as) the effect taken are named with what separates them; a
+stand-in that only reaches the search's floor is not one. ``gap record --program separate:A,B``
+records data on which a second find tells them apart."""
 
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ from sim_plant.effects import make_effect
 from sim_plant.gap.data import read_measured
 from sim_plant.gap.excitation import ExcitationConfig
 from sim_plant.gap.find import _look_alikes, find
+from sim_plant.gap.library import separating_program, separation
 from sim_plant.gap.select import Candidate, Rules, greedy
 from tests.gap.test_select import LinearEngine
 
@@ -37,9 +39,10 @@ def _alike(doc: dict[str, Any], a: str, b: str) -> list[dict[str, Any]]:
 def test_a_second_fit_at_the_floor_is_a_look_alike_not_a_silent_runner_up() -> None:
     eng = LinearEngine({"c": 3.0}, seed=7)
     rng = np.random.default_rng(70)
-    eng.X["d"] = eng.X["c"] + 0.2 * rng.normal(size=len(eng.y))  # almost the same regressor
-    # the default screen_margin (1.1) would not fit a runner-up screened 1.3 times worse
-    sel = greedy(eng, [Candidate(k) for k in eng.keys], Rules(screen_margin=2.0))
+    # almost the same regressor: its fit ends 1.2 % above the taken one's, within the verdict's
+    # floor (a regressor four times further off leaves 1.25, a stand-in, not a look-alike)
+    eng.X["d"] = eng.X["c"] + 0.06 * rng.normal(size=len(eng.y))
+    sel = greedy(eng, [Candidate(k) for k in eng.keys], Rules())
     assert sel.verdict == "effects" and [c.key for c in sel.final.candidates] == ["c"]
     d = next(t for t in sel.trials if t.candidate.key == "d")
     assert d.passed and d.fit.held_chi2n > 1.01 * sel.final.held_chi2n  # not a 1 % tie
@@ -80,25 +83,24 @@ def record_short(elbow: Any) -> Any:
 
 
 @pytest.mark.slow
-def test_a_longer_forearm_and_a_payload_are_named_as_look_alikes(longer_forearm) -> None:
+def test_a_payload_mimics_a_longer_forearm_only_down_to_the_searchs_floor(longer_forearm) -> None:
     doc = longer_forearm
     assert doc["verdict"] == "effects"
     assert [e["name"] for e in doc["effects"]] == ["link_length"]
-    found = _alike(doc, *PAIR)
-    assert found, doc["look_alikes"]
-    la = found[0]
-    assert la["kind"] in ("tie", "at_floor")
-    assert la["program"] in (
-        "separate:link_length,payload_mass",
-        "separate:payload_mass,link_length",
-    )
-    assert "inertia" in la["separate_by"]
-    assert max(la["held_out_chi2n"]) <= 1.5
+    # the payload passes every test and reaches the search's floor, but leaves a gap above the
+    # verdict's: alone it would be a stand-in ("unexplained"), so it is not a look-alike
+    (payload,) = [t for t in doc["trials"] if t["candidate"] == "payload_mass"]
+    assert not payload["rejected_because"]
+    assert doc["verdict_floor"] < payload["held_out_chi2n"] <= 1.5
+    assert doc["held_out_gap_after"] <= doc["verdict_floor"]
+    assert not _alike(doc, *PAIR), doc["look_alikes"]
+    assert "inertia" in separation(*PAIR)
 
 
 @pytest.mark.slow
 def test_the_separating_program_tells_them_apart(longer_forearm, tmp_path: Path) -> None:
-    program = _alike(longer_forearm, *PAIR)[0]["program"]
+    program = separating_program(*PAIR)
+    assert program == "separate:link_length,payload_mass"
     out = tmp_path / "sep.mcap"
     res = CliRunner().invoke(app, ["record", "--robot", "elbow1", "--effect",
                                    "link_length:scale=1.1", "--seed", "100", "--program", program,

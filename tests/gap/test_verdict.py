@@ -9,7 +9,7 @@ import pytest
 from schemas.robots import load_robot
 from sim_plant.gap.fit import FreeParam, fit
 from sim_plant.gap.remaining import autocorrelation_time, band_excess, remaining
-from sim_plant.gap.select import Candidate, Rules, at_floor, greedy
+from sim_plant.gap.select import Candidate, Rules, at_floor, at_noise, greedy
 from tests.gap.test_select import LinearEngine
 
 
@@ -74,3 +74,42 @@ def test_the_remaining_gap_is_placed_on_its_channel_muscle_and_posture() -> None
     assert left["worst_posture"]["to_deg"] < 45.0
     assert left["above_floor"] and "l_1" in left["line"] and "muscle #1" in left["line"]
     assert left["autocorrelation_time"] > 5.0
+
+
+def _stand_in() -> LinearEngine:
+    """The missing effect is "d" (left out of the library); "c" is its stand-in: nearly the same
+    regressor, so fitting it leaves a gap above the noise but within the search's floor."""
+    eng = LinearEngine({"d": 3.0}, seed=11)
+    rng = np.random.default_rng(110)
+    eng.X["c"] = eng.X["d"] + 0.18 * rng.normal(size=len(eng.y))
+    return eng
+
+
+def test_a_stand_in_above_the_noise_is_unexplained_and_listed_as_partial() -> None:
+    sel = greedy(_stand_in(), [Candidate(k) for k in "abce"])
+    assert [c.key for c in sel.final.candidates] == ["c"]
+    after = sel.final.held_chi2n
+    assert 1.2 < after < 1.4  # within the search's floor: the search stops there
+    assert at_floor(sel.baseline.held_chi2n, after, Rules())
+    assert not at_noise(sel.baseline.held_chi2n, after, Rules())
+    assert sel.verdict == "unexplained" and sel.partial
+    assert sel.alikes["c"] == []  # nothing reached the verdict's floor, so no look-alike either
+    # a user who loosens the floor (noise that is not white) gets the stand-in as the answer
+    loose = greedy(_stand_in(), [Candidate(k) for k in "abce"], Rules(verdict_floor=1.5))
+    assert loose.verdict == "effects" and not loose.partial
+
+
+def test_a_true_fix_at_the_noise_is_effects() -> None:
+    eng = LinearEngine({"d": 3.0}, seed=11)
+    # the noise a few % above the σ the fit assumes (as the σ estimate from rest frames can be)
+    eng.y = eng.y + 0.3 * np.sin(np.arange(len(eng.y)) * 0.7)
+    sel = greedy(eng, [Candidate(k) for k in "abcde"])
+    assert [c.key for c in sel.final.candidates] == ["d"]
+    assert 1.02 < sel.final.held_chi2n <= 1.06
+    assert sel.verdict == "effects" and not sel.partial
+
+
+@pytest.mark.parametrize(("after", "ok"), [(1.04, True), (1.1, True), (1.12, False), (1.28, False)])
+def test_the_verdicts_floor_is_the_noise_within_the_sigma_error(after: float, ok: bool) -> None:
+    assert at_noise(25.0, after, Rules()) is ok
+    assert at_noise(25.0, after, Rules(verdict_floor=1.5)) is (after <= 0.2 * 25.0)
