@@ -18,7 +18,7 @@ from multiprocessing import Pool
 from pathlib import Path
 from typing import Any
 
-from sim_plant.gap.suite import cases, run_case
+from sim_plant.gap.suite import cases, hidden_keys, run_case
 
 RESULTS = Path(__file__).resolve().parents[1] / "sim_plant" / "gap" / "results"
 
@@ -43,6 +43,11 @@ def main() -> None:
         action="store_true",
         help="hide each effect and leave it out of the library: the answer must be unexplained",
     )
+    ap.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep the results already in --out and run only the cases missing there",
+    )
     args = ap.parse_args()
     out = Path(args.out or RESULTS / f"{args.robot}.json")
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -57,7 +62,11 @@ def main() -> None:
         )
         if c["seed"] >= 100 + args.first_seed and _kind(c) in kinds
     ]
-    results = []
+    results: list[dict[str, Any]] = []
+    if args.resume and out.exists():  # the case list is built whole, so placements stay the same
+        results = json.loads(out.read_text())["results"]
+        done = {(tuple(r["hidden"]), r["seed"]) for r in results}
+        todo = [c for c in todo if (tuple(hidden_keys(c)), c["seed"]) not in done]
     with Pool(args.jobs) as pool:
         for r in pool.imap_unordered(run_case, todo):
             results.append(r)

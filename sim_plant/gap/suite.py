@@ -167,6 +167,11 @@ def _split(name: str, muscle: int | None, params: dict[str, float]) -> tuple[str
     return key(name, muscle, sel), rest
 
 
+def hidden_keys(case: dict[str, Any]) -> list[str]:
+    """The case's hidden effects as candidate keys (as its result names them)."""
+    return [_split(n, m, p)[0] for n, m, p in case["hidden"]]
+
+
 def _close(params: dict[str, float], got: dict[str, float], where: str) -> str | None:
     effect = where.split("#")[0].split("@")[0]
     size = max(abs(v) for v in params.values()) if params else 0.0
