@@ -121,8 +121,8 @@ class Rules:
     # stand-in (a look-alike effect in place of the missing one) can pass the search's floor
     # with a residual still measurably above the noise; the verdict then says "unexplained" and
     # lists it as partial. A significance bound on χ²/N from the held-out residual's effective
-    # sample count (1 + 3 sqrt(2 tau / N), thousands of frames per channel) is below 1.1 for
-    # white noise: the σ error is what limits. ``gap find --floor`` loosens it for noise that is
+    # sample count (1 + 3 sqrt(2 tau / N)) is below this for white noise over a default
+    # recording: the σ error is what limits. ``gap find --floor`` loosens it for noise that is
     # not white, or a σ that the rest frames estimate poorly.
     verdict_floor: float = 1.1
     tie_rel: float = 0.01  # alternatives within this relative held-out margin are reported as ties
@@ -350,7 +350,9 @@ def greedy(engine: Engine, library: list[Candidate], rules: Rules | None = None)
     # partial correction of something the library does not hold
     if current.candidates and at_noise(base.held_chi2n, current.held_chi2n, rules):
         verdict = "effects"
-    elif not current.candidates and base.held_chi2n <= rules.verdict_floor:
+    elif not current.candidates and base.held_chi2n <= rules.floor_chi2n:
+        # nothing passed: no stand-in to tell from the truth, and a gap within the search's floor
+        # is the noise as this recording can measure it (its σ error grows as it gets shorter)
         verdict = "none"
     else:
         verdict = "unexplained"
