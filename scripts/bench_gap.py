@@ -44,6 +44,12 @@ def main() -> None:
         help="hide each effect and leave it out of the library: the answer must be unexplained",
     )
     ap.add_argument(
+        "--skip",
+        default="",
+        help="comma-separated effect names not to run now; unlike --only, the other cases keep "
+        "the placement (muscle, point) they have in the whole list",
+    )
+    ap.add_argument(
         "--resume",
         action="store_true",
         help="keep the results already in --out and run only the cases missing there",
@@ -62,6 +68,8 @@ def main() -> None:
         )
         if c["seed"] >= 100 + args.first_seed and _kind(c) in kinds
     ]
+    skip = set(filter(None, args.skip.split(",")))
+    todo = [c for c in todo if not skip & {n for n, _m, _p in c["hidden"]}]
     results: list[dict[str, Any]] = []
     if args.resume and out.exists():  # the case list is built whole, so placements stay the same
         results = json.loads(out.read_text())["results"]
