@@ -19,12 +19,9 @@ verifier cleared as (c) is muted until its tension is back over the threshold fo
 watched. After a repair, or a (b) verdict that moved a length origin, the guard raises nothing
 for ``settle_frames``: the muscle is re-tensioned or re-zeroed and the controller re-plans for
 the whole robot, and a synergist goes slack for a moment, which is not a break (its frames stay
-suspect). Within that window a low muscle is raised all the same once it has wound in more than
-``wind_mm`` (the description's dl_verify_thre_mm, the length past which the pull test reads (b))
-since its tension fell: a slack wire is taken up within a few millimetres, a wire whose end came
-off winds its whole slack (57 mm in the paper's (b)) and a cut one towards the over-wind stop.
-A motor that went off in the window winds nothing and is raised when the window ends. The
-thresholds come from the robot's description alone.
+suspect). A cut in that window that keeps its
+tension at 0 ((a), motor off) is raised when it ends; a wire end that comes off and catches
+again within it (b) is not. The thresholds come from the robot's description alone.
 """
 
 from __future__ import annotations
@@ -59,9 +56,7 @@ class RuptureGuard:
     recovered: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     muted: set[int] = field(default_factory=set)
     settle_frames: int = SETTLE_FRAMES
-    quiet: int = 0  # frames left in which nothing is raised but a muscle winding past wind_mm
-    wind_mm: float = float("inf")
-    low_from_mm: np.ndarray = field(default_factory=lambda: np.zeros(0))  # length when it fell
+    quiet: int = 0  # frames left in which nothing is raised
 
     @classmethod
     def for_control(
@@ -77,37 +72,21 @@ class RuptureGuard:
             raise ValueError(f"alarm_frames must be at least 1, got {alarm_frames}")
         if settle_frames < 0:
             raise ValueError(f"settle_frames must be at least 0, got {settle_frames}")
-        return cls(
-            low_frac * control.f_bias_n,
-            alarm_frames,
-            settle_frames=settle_frames,
-            wind_mm=control.dl_verify_thre_mm,
-        )
+        return cls(low_frac * control.f_bias_n, alarm_frames, settle_frames=settle_frames)
 
     @classmethod
     def off(cls) -> RuptureGuard:
         """A guard that never calls a muscle low (the learned detector alone, e.g. offline)."""
         return cls(float("-inf"))
 
-    def check(
-        self, tension_n: object, r: object | None = None, length_mm: object | None = None
-    ) -> GuardCheck:
-        """One frame. ``length_mm`` (the measured lengths) lets a muscle that winds in past
-        ``wind_mm`` while low be raised within the settling window too."""
+    def check(self, tension_n: object, r: object | None = None) -> GuardCheck:
         f = np.asarray(tension_n, dtype=float).reshape(-1)
         if self.low.shape != f.shape:
             self.low = np.zeros(f.shape, dtype=int)
             self.recovered = np.zeros(f.shape, dtype=int)
-            self.low_from_mm = np.full(f.shape, np.nan)
         watched = np.ones(f.shape, dtype=bool) if r is None else np.asarray(r).reshape(-1) > 0
         is_low = (f < self.f_low_n) & watched
         self.low = np.where(is_low, self.low + 1, 0)
-        wound = np.zeros(f.shape)
-        if length_mm is not None:
-            l = np.asarray(length_mm, dtype=float).reshape(-1)
-            start = np.where(np.isnan(self.low_from_mm), l, self.low_from_mm)
-            self.low_from_mm = np.where(is_low, start, np.nan)
-            wound = np.where(is_low, np.abs(l - start), 0.0)
         self.recovered = np.where(is_low, 0, self.recovered + 1)
         for j in list(self.muted):
             if self.recovered[j] >= self.alarm_frames:
@@ -117,7 +96,7 @@ class RuptureGuard:
         ]
         if self.quiet > 0:
             self.quiet -= 1
-            raised = [j for j in raised if wound[j] > self.wind_mm]
+            raised = []
         suspect = [int(j) for j in np.flatnonzero(is_low) if j not in self.muted]
         return GuardCheck(raised, suspect, self.low.copy())
 
@@ -132,5 +111,4 @@ class RuptureGuard:
     def reset(self) -> None:
         self.low = np.zeros(0, dtype=int)
         self.recovered = np.zeros(0, dtype=int)
-        self.low_from_mm = np.zeros(0)
         self.muted.clear()

@@ -189,7 +189,7 @@ class DetectorCore(ServiceCore):
         t_s = frame.t_ns * 1e-9
         f, l = np.asarray(frame.tension_n), np.asarray(frame.length_mm)
         r = None if self.rupture is None else self.rupture.r
-        seen = self.guard.check(f, r, l)
+        seen = self.guard.check(f, r)
         numbers = self.spec.muscles
         guard = [numbers[j].number for j in seen.raised]
         suspect = {numbers[j].number for j in seen.suspect}

@@ -85,23 +85,3 @@ def test_after_a_new_rupture_state_the_guard_settles_before_it_raises() -> None:
     seen = [g.check([15.0, 0.0, 30.0]) for _ in range(60)]
     assert all(s.suspect == [1] for s in seen), "its frames stay suspect"
     assert not any(s.raised for s in seen[:50]) and seen[50].raised == [1]
-
-
-def test_in_the_settling_window_a_muscle_winding_past_the_b_length_is_raised() -> None:
-    """A slack wire taken up (a few mm) stays quiet in the window; a wire whose end came off
-    winds its slack in and is raised once past dl_verify_thre_mm, before the window ends."""
-    wind = SPEC.control.dl_verify_thre_mm
-    g = RuptureGuard.for_control(SPEC.control, settle_frames=200)
-    assert g.wind_mm == wind
-    g.settle()
-    slack = [g.check([15.0, 0.0, 30.0], length_mm=[0.0, -0.1 * k, 0.0]) for k in range(50)]
-    assert not any(s.raised for s in slack), "5 mm of slack taken up is no break"
-    g.check([15.0, 16.0, 30.0], length_mm=[0.0, -5.0, 0.0])  # taut again: a new episode
-    off = [g.check([15.0, 0.0, 30.0], length_mm=[0.0, -5.0 - 1.0 * k, 0.0]) for k in range(60)]
-    first = next(k for k, s in enumerate(off) if s.raised)
-    assert off[first].raised == [1] and first == int(wind) + 1, first
-    assert g.quiet > 0, "raised inside the window"
-    # without lengths the window is as before: nothing until it ends
-    g2 = RuptureGuard.for_control(SPEC.control, settle_frames=50)
-    g2.settle()
-    assert not any(g2.check([15.0, 0.0, 30.0]).raised for _ in range(50))
