@@ -67,7 +67,7 @@ def chaos(
 ) -> None:
     """SIGKILL every process at three moments, crash the model-store mid-write, fuzz every key,
     send hostile commands, and run under load; every figure against its target."""
-    from experiments.chaos.run import PARTS, ChaosFailedError, run_chaos
+    from experiments.chaos.run import ChaosFailedError, ChaosOptionError, run_chaos
     from schemas.robots import available_robots
 
     if robot not in available_robots():
@@ -76,10 +76,6 @@ def chaos(
                         ("--store-trials", store_trials)):  # fmt: skip
         if value is not None and value < 0:
             raise typer.BadParameter("must be ≥ 0", param_hint=name)
-    unknown = sorted(set(part or ()) - set(PARTS))
-    if unknown:
-        raise typer.BadParameter(f"unknown parts {unknown}; known: {list(PARTS)}",
-                                 param_hint="--part")  # fmt: skip
     try:
         run_chaos(
             robot, out, quick=quick, seed=seed, load_min=load_min, fuzz_n=fuzz_n,
@@ -87,11 +83,8 @@ def chaos(
             parts=tuple(part) if part else None, fuzz_keys=tuple(fuzz_key) if fuzz_key else None,
             resume=resume,
         )  # fmt: skip
-    except ValueError as exc:
-        text = str(exc)
-        hint = ("--fuzz-key" if "fuzz keys" in text else
-                "--resume" if "resume" in text else "--kill")  # fmt: skip
-        raise typer.BadParameter(str(exc), param_hint=hint) from None
+    except ChaosOptionError as exc:
+        raise typer.BadParameter(str(exc), param_hint=exc.option) from None
     except ChaosFailedError as exc:
         typer.echo(f"chaos failed: {exc}", err=True)
         raise typer.Exit(1) from None

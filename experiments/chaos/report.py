@@ -7,6 +7,8 @@ from typing import Any
 
 from experiments.reporting import md_table, save_figure, subplots, write_json
 
+PARTS = ("store", "kills", "intruder", "fuzz", "hostile", "load")  # in the order they run
+
 
 def write_outputs(out: Path, doc: dict[str, Any]) -> None:
     write_json(out / "chaos.json", doc, indent=1)
@@ -33,6 +35,10 @@ def _plot(path: Path, kills: list[dict[str, Any]]) -> None:
     save_figure(fig, path)
 
 
+def _fuzz_section(doc: dict[str, Any]) -> list[str]:
+    return _fuzz_lines(doc.get("fuzz") or {})
+
+
 def _yes(x: Any) -> str:
     return "-" if x is None else ("yes" if x else "no")
 
@@ -40,22 +46,16 @@ def _yes(x: Any) -> str:
 def markdown(doc: dict[str, Any]) -> list[str]:
     lines = [f"# Chaos: {doc['robot']}{' (quick)' if doc['quick'] else ''}", "",
              f"Wall time {doc.get('wall_s')} s.", ""]  # fmt: skip
-    run = set(doc.get("parts") or ("store", "kills", "intruder", "fuzz", "hostile", "load"))
-    skipped = [p for p in ("store", "kills", "intruder", "fuzz", "hostile", "load") if p not in run]
+    run = set(doc.get("parts") or PARTS)
+    skipped = [p for p in PARTS if p not in run]
     if skipped:
         lines += [f"Parts not run (`--part` chose the others): {', '.join(skipped)}.", ""]
-    if "kills" in run:
-        lines += _kill_lines(doc)
-    if "store" in run:
-        lines += _store_lines(doc)
-    if "intruder" in run:
-        lines += _intruder_lines(doc)
-    if "fuzz" in run:
-        lines += _fuzz_lines(doc.get("fuzz") or {})
-    if "hostile" in run:
-        lines += _hostile_lines(doc)
-    if "load" in run:
-        lines += _load_lines(doc)
+    sections = (("kills", _kill_lines), ("store", _store_lines), ("intruder", _intruder_lines),
+                ("fuzz", _fuzz_section), ("hostile", _hostile_lines),
+                ("load", _load_lines))  # fmt: skip
+    for part, section in sections:
+        if part in run:
+            lines += section(doc)
     return lines
 
 

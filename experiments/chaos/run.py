@@ -19,7 +19,7 @@ from typing import Any
 from experiments.chaos import fuzz, store_crash, system
 from experiments.chaos.kills import MOMENTS, QUICK_MOMENTS, TARGETS, KillRunner
 from experiments.chaos.probe import ChaosProbe
-from experiments.chaos.report import write_outputs
+from experiments.chaos.report import PARTS, write_outputs
 from experiments.harness.driver import SERVICES, ScenarioSettings
 from experiments.reporting import write_json
 from schemas.robots import load_robot
@@ -32,18 +32,24 @@ class ChaosFailedError(RuntimeError):
     """The system did not come up, or a part could not run."""
 
 
+class ChaosOptionError(ValueError):
+    """A choice that names nothing known (a kill target, a part, a fuzz key), or a run that
+    cannot be resumed; ``option`` is the command-line option it came from."""
+
+    def __init__(self, option: str, message: str) -> None:
+        super().__init__(message)
+        self.option = option
+
+
 def plan_kills(quick: bool, targets: tuple[str, ...] | None = None) -> list[tuple[str, str]]:
     """Every target × every moment (quick: one kill per process, at its most telling moment)."""
     chosen = targets or TARGETS
     unknown = sorted(set(chosen) - set(TARGETS))
     if unknown:
-        raise ValueError(f"unknown kill targets {unknown}; known: {list(TARGETS)}")
+        raise ChaosOptionError("--kill", f"unknown kill targets {unknown}; known: {list(TARGETS)}")
     if quick:
         return [(t, QUICK_MOMENTS[t]) for t in chosen]
     return [(t, m) for t in chosen for m in MOMENTS]
-
-
-PARTS = ("store", "kills", "intruder", "fuzz", "hostile", "load")
 
 
 def run_chaos(
@@ -67,10 +73,12 @@ def run_chaos(
     chosen = set(parts or PARTS)
     unknown = sorted(chosen - set(PARTS))
     if unknown:
-        raise ValueError(f"unknown parts {unknown}; known: {list(PARTS)}")
+        raise ChaosOptionError("--part", f"unknown parts {unknown}; known: {list(PARTS)}")
     bad_keys = sorted(set(fuzz_keys or ()) - set(fuzz.KEY_NAMES))
     if bad_keys:
-        raise ValueError(f"unknown fuzz keys {bad_keys}; known: {list(fuzz.KEY_NAMES)}")
+        raise ChaosOptionError(
+            "--fuzz-key", f"unknown fuzz keys {bad_keys}; known: {list(fuzz.KEY_NAMES)}"
+        )
     kills = plan_kills(quick, targets) if "kills" in chosen else []
     n_fuzz = fuzz_n if fuzz_n is not None else (1_000 if quick else 100_000)
     n_store = store_trials if store_trials is not None else (5 if quick else 200)
@@ -107,7 +115,8 @@ def run_chaos(
                     back, err = res["back_to_nominal_s"], res["error"]
                     echo(f"  kill {target} @ {moment}: back in {back} s"
                          f"{'' if err is None else ' (' + err + ')'}")  # fmt: skip
-            mark("kills")
+            if "kills" in chosen:
+                mark("kills")
             if "intruder" in chosen:
                 echo("intruder")
                 doc["intruder"] = system.intruder(up, probe)
@@ -152,14 +161,17 @@ def fuzzed_keys(path: Path, robot: str, seed: int, n: int) -> dict[str, Any]:
     try:
         old = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as exc:
-        raise ValueError(f"cannot resume from {path}: {exc}") from None
+        raise ChaosOptionError("--resume", f"cannot resume from {path}: {exc}") from None
     if (old.get("robot"), old.get("seed")) != (robot, seed):
-        raise ValueError(f"cannot resume from {path}: it is robot {old.get('robot')!r} seed "
-                         f"{old.get('seed')}, not {robot!r} seed {seed}")  # fmt: skip
+        raise ChaosOptionError("--resume", f"cannot resume from {path}: it is robot "
+                               f"{old.get('robot')!r} seed {old.get('seed')}, not {robot!r} "
+                               f"seed {seed}")  # fmt: skip
     keys_done = (old.get("fuzz") or {}).get("keys") or {}
     other_n = sorted({r["payloads"] for r in keys_done.values()} - {n})
     if other_n:
-        raise ValueError(f"cannot resume from {path}: its keys had {other_n} payloads, not {n}")
+        raise ChaosOptionError(
+            "--resume", f"cannot resume from {path}: its keys had {other_n} payloads, not {n}"
+        )
     return dict(keys_done)
 
 
