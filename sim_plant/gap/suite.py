@@ -326,7 +326,7 @@ def run_case(case: dict[str, Any]) -> dict[str, Any]:
         outcome, alike = excluded_outcome(case, doc)
         return {
             "robot": case["robot"], "seed": case["seed"], "excluded": case["exclude"],
-            "hidden": [_split(n, mm, p)[0] for n, mm, p in case["hidden"]],
+            "hidden": hidden_keys(case),
             "verdict": doc["verdict"], "outcome": outcome, "look_alike": alike,
             "identified": outcome in ("unexplained", "look_alike"),
             "false_effects": outcome == "effects_above_floor",
@@ -347,7 +347,7 @@ def run_case(case: dict[str, Any]) -> dict[str, Any]:
     before, after = doc["held_out_gap_before"], doc["held_out_gap_after"]
     truth = truth_held_chi2n(spec, m, doc, case) if case["hidden"] else before
     return {
-        "robot": case["robot"], "hidden": [_split(n, mm, p)[0] for n, mm, p in case["hidden"]],
+        "robot": case["robot"], "hidden": hidden_keys(case),
         "seed": case["seed"], "verdict": doc["verdict"],
         "named": [(key(e["name"], e.get("muscle"), e.get("where")), e["params"])
                   for e in doc["effects"]],
