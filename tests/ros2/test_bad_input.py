@@ -157,10 +157,23 @@ def test_a_restarted_robot_needs_a_new_activation(start_robot, make_gateway):
     first.stop()
     start_robot(lockstep=False)  # a new process: new zenoh id, new GID, new clock
     time.sleep(0.1)  # the new robot's frames are flowing
-    for _ in range(5):
+    # until the old robot's withdrawal reaches the gateway (under load it can come after the
+    # new robot's first frames) those frames are refused as another publisher's; either way
+    # none is taken, and the departure is named once it arrives
+    reasons = []
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline:
         rr = plant.read()
         assert not rr.result.ok, "frames of the restarted robot were taken unchecked"
-        assert "left the ROS graph" in rr.result.reason
+        reasons.append(rr.result.reason)
+        if "left the ROS graph" in rr.result.reason:
+            break
+        assert "ForeignSourceError" in rr.result.reason, rr.result.reason
+        time.sleep(0.02)
+    assert "left the ROS graph" in reasons[-1], reasons[-3:]
+    for _ in range(5):  # and it stays refused until a new activation
+        rr = plant.read()
+        assert not rr.result.ok and "left the ROS graph" in rr.result.reason
     assert plant.deactivate().ok and plant.activate().ok
     assert plant.advance().ok and plant.read().result.ok
 
