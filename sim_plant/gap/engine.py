@@ -9,6 +9,7 @@ trajectory is replayed from a reset at its measured starting posture; its first 
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -72,6 +73,9 @@ class EngineConfig:
     starts: int = 2
     budget_per_start: int = 24
     screen_trajectories: int | None = 1  # training trajectories the screen replays (None: all)
+    # a start whose training χ²/N ends at or below this ends the multi-start (``fit.fit``); the
+    # truth scores 0.91-1.05 held out, and a second start costs a whole fit
+    enough_chi2n: float | None = 1.05
 
 
 class TwinEngine:
@@ -229,14 +233,16 @@ class TwinEngine:
                 out.setdefault(p.key, {})[p.name] = float(np.clip(v, p.lo, p.hi))
             return out
 
-        kw = {"max_iters": self.cfg.max_iters, "budget_per_start": self.cfg.budget_per_start}
-        stage = fit(new_free, lambda x: self.train_residual(cands, unpack(x, new_free)),
-                    self._starts(new, new_free), **kw)  # fmt: skip
+        fit_from = functools.partial(fit, max_iters=self.cfg.max_iters,
+                                     budget_per_start=self.cfg.budget_per_start,
+                                     enough_chi2n=self.cfg.enough_chi2n)  # fmt: skip
+        stage = fit_from(new_free, lambda x: self.train_residual(cands, unpack(x, new_free)),
+                         self._starts(new, new_free))  # fmt: skip
         res = stage
         if len(free) > len(new_free):
             x0 = np.array([base[p.key][p.name] if p.key in base else 0.0 for p in free])
             x0[-len(new_free) :] = stage.values
-            res = fit(free, lambda x: self.train_residual(cands, unpack(x, free)), [x0], **kw)
+            res = fit_from(free, lambda x: self.train_residual(cands, unpack(x, free)), [x0])
         params = unpack(res.values, free)
         ci: Params = {}
         insignificant = []

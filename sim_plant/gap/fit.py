@@ -110,8 +110,12 @@ def fit(
     rel_step: float = 0.02,
     budget_per_start: int = 40,
     bound_tol: float = 0.02,
+    enough_chi2n: float | None = None,
 ) -> FitOutput:
     """Fit from every start with sysid.optimize (mujoco backend), keep the lowest cost.
+
+    ``enough_chi2n``: once a start ends with cost / residuals at or below it (a whitened
+    residual at the noise), the later starts are skipped: none can do measurably better.
 
     The CI comes from sysid.calculate_intervals on a fresh Jacobian at the optimum, with the
     residual variance estimated from the fit (so it stays honest if σ was misjudged).
@@ -124,7 +128,11 @@ def fit(
     scale = np.array([p.scale for p in free])
     best_x, best_cost, best_jac, best_x0 = None, math.inf, None, None
     margin = 0.02 * (hi - lo)  # starts are kept this far inside the box (sysid's advice)
+    tried, n_res = 0, 0
     for x0 in starts:
+        if tried and enough_chi2n is not None and best_cost <= enough_chi2n * n_res:
+            break
+        tried += 1
         x0 = np.clip(np.asarray(x0, dtype=float), lo + margin, hi - margin)
         tracked = _Tracked(free, residual, budget_per_start)
         jac = None
@@ -141,7 +149,7 @@ def fit(
         except _OutOfBudgetError:
             x = tracked.best_x if tracked.best_x is not None else x0
         r = residual(x)
-        cost = float(r @ r)
+        cost, n_res = float(r @ r), r.size
         if tracked.best_x is not None and tracked.best_cost < cost:
             x, cost, jac = tracked.best_x, tracked.best_cost, None
         if cost < best_cost:
@@ -167,4 +175,4 @@ def fit(
         near = min(v - p.lo, p.hi - v) <= m + bound_tol * p.scale
         if stuck and near and p.label not in at_bound:
             at_bound.append(f"{p.label} (never moved from its start next to a bound)")
-    return FitOutput(best_x, best_cost, np.asarray(ci), at_bound, r0.size, len(starts))
+    return FitOutput(best_x, best_cost, np.asarray(ci), at_bound, r0.size, tried)
