@@ -18,12 +18,14 @@ from multiprocessing import Pool
 from pathlib import Path
 from typing import Any
 
-from sim_plant.gap.suite import cases, hidden_keys, run_case
+from sim_plant.gap.suite import cases, geometry_pairs, hidden_keys, run_case
 
 RESULTS = Path(__file__).resolve().parents[1] / "sim_plant" / "gap" / "results"
 
 
 def _kind(case: dict[str, Any]) -> str:
+    if case.get("geometry_pair"):
+        return "geometry_pair"
     return {0: "none", 1: "single"}.get(len(case["hidden"]), "pair")
 
 
@@ -35,7 +37,10 @@ def main() -> None:
     ap.add_argument("--only", default="", help="comma-separated effect names to hide (default all)")
     ap.add_argument("--first-seed", type=int, default=0, help="skip the seeds before this one")
     ap.add_argument(
-        "--kinds", default="single,none,pair", help="which cases: single, none, pair (comma list)"
+        "--kinds",
+        default="single,none,pair",
+        help="which cases: single, none, pair, geometry_pair (each geometry effect with a "
+        "registry effect; comma list)",
     )
     ap.add_argument("--out", default="", help="default sim_plant/gap/results/<robot>.json")
     ap.add_argument(
@@ -68,6 +73,15 @@ def main() -> None:
         )
         if c["seed"] >= 100 + args.first_seed and _kind(c) in kinds
     ]
+    if "geometry_pair" in kinds and not args.exclude_hidden:
+        pairs = geometry_pairs(args.robot, args.first_seed + args.seeds)
+        only = set(filter(None, args.only.split(",")))
+        todo += [
+            {**c, "geometry_pair": True}
+            for c in pairs
+            if c["seed"] >= 100 + args.first_seed
+            and (not only or only & {n for n, _m, _p in c["hidden"]})
+        ]
     skip = set(filter(None, args.skip.split(",")))
     todo = [c for c in todo if not skip & {n for n, _m, _p in c["hidden"]}]
     results: list[dict[str, Any]] = []

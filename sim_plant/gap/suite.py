@@ -68,6 +68,16 @@ ABS_TOL: dict[str, float] = {"attachment_offset": 5.0}
 DEVIATION = {"link_length": 1.0, "link_mass": 1.0}
 VECTOR = {"joint_axis_tilt"}
 PAIRS = [("joint_damping", "loadcell_bias"), ("payload_mass", "loadcell_gain")]
+# each geometry effect hidden with an effect of the registry that acts on other channels or
+# another part (``geometry_pairs``)
+GEOMETRY_PAIRS = [
+    ("attachment_offset", "joint_friction"),
+    ("link_length", "loadcell_bias"),
+    ("link_mass", "sensor_delay"),
+    ("joint_axis_tilt", "loadcell_gain"),
+    ("joint_encoder_offset", "joint_damping"),
+    ("backlash", "encoder_offset"),
+]
 
 # On elbow1 the extensor (#3) runs over the elbow cylinder along the whole range, so its moment
 # arm is the constant radius: route friction F there is joint friction F R, exactly. The two
@@ -158,6 +168,17 @@ def cases(
                 hidden = [_hidden(robot, n, seed + k + 1) for k, n in enumerate((a, b))]
                 out.append({"robot": robot, "seed": 100 + seed, "hidden": hidden})
     return out
+
+
+def geometry_pairs(robot: str, seeds: int) -> list[dict[str, Any]]:
+    """Each geometry effect with a partner from the registry (``GEOMETRY_PAIRS``), per seed;
+    kept apart from ``cases`` so that its placements stay as they were."""
+    return [
+        {"robot": robot, "seed": 100 + seed,
+         "hidden": [_hidden(robot, n, seed + i + k + 1) for k, n in enumerate(pair)]}
+        for seed in range(seeds)
+        for i, pair in enumerate(GEOMETRY_PAIRS)
+    ]  # fmt: skip
 
 
 def _split(name: str, muscle: int | None, params: dict[str, float]) -> tuple[str, dict[str, float]]:

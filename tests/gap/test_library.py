@@ -8,6 +8,7 @@ import pytest
 
 from schemas.robots import load_robot
 from sim_plant.effects import make_effect
+from sim_plant.gap import suite
 from sim_plant.gap.engine import build_effects
 from sim_plant.gap.excitation import ExcitationConfig
 from sim_plant.gap.library import (
@@ -93,3 +94,17 @@ def test_route_friction_over_a_constant_moment_arm_is_reported_as_joint_friction
     assert same["params"]["friction_nm"] == pytest.approx(0.09, rel=1e-6)
     # the flexors' moment arms change with the angle: no exact equivalent
     assert route_friction_as_joint_friction(elbow, 1, 3.0, theta) is None
+
+
+@pytest.mark.parametrize("robot", ["elbow1", "arm5"])
+def test_every_geometry_effect_is_hidden_in_a_pair_with_a_registry_effect(robot: str) -> None:
+    spec = load_robot(robot)
+    pairs = suite.geometry_pairs(robot, 2)
+    assert [c["seed"] for c in pairs] == [100] * 6 + [101] * 6
+    for seed in (100, 101):
+        hidden = [c["hidden"] for c in pairs if c["seed"] == seed]
+        assert sorted(h[0][0] for h in hidden) == sorted(suite.GEOMETRY)
+        assert not {h[1][0] for h in hidden} & set(suite.GEOMETRY)
+        for case in hidden:
+            for name, muscle, params in case:  # each placement is one the twin accepts
+                make_effect(name, **({"muscle": muscle} if muscle else {}), **params).check(spec)
