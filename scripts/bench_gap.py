@@ -49,6 +49,12 @@ def main() -> None:
         help="hide each effect and leave it out of the library: the answer must be unexplained",
     )
     ap.add_argument(
+        "--exclude-look-alikes",
+        action="store_true",
+        help="with --exclude-hidden: also leave out the hidden effect's declared look-alikes "
+        "(library.SEPARATE_BY), so that no stand-in at the noise stays in the library",
+    )
+    ap.add_argument(
         "--skip",
         default="",
         help="comma-separated effect names not to run now; unlike --only, the other cases keep "
@@ -70,6 +76,7 @@ def main() -> None:
             args.first_seed + args.seeds,
             args.only.split(",") if args.only else None,
             exclude_hidden=args.exclude_hidden,
+            exclude_look_alikes=args.exclude_look_alikes,
         )
         if c["seed"] >= 100 + args.first_seed and _kind(c) in kinds
     ]

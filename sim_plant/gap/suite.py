@@ -29,7 +29,7 @@ from sim_plant.effects import REGISTRY, make_effect
 from sim_plant.gap.data import Measured
 from sim_plant.gap.engine import TwinEngine
 from sim_plant.gap.find import find
-from sim_plant.gap.library import EQUIVALENT, selector_choices
+from sim_plant.gap.library import EQUIVALENT, SEPARATE_BY, selector_choices
 from sim_plant.gap.record import record
 from sim_plant.gap.select import Candidate, Rules
 
@@ -120,10 +120,12 @@ def _hidden(
     return name, None, params
 
 
-def excluded_with(name: str, robot: str) -> list[str]:
+def excluded_with(name: str, robot: str, look_alikes: bool = False) -> list[str]:
     """What a pass that hides ``name`` leaves out of the library with it: the effect, and those
     that give the very same data (``library.EQUIVALENT``, both ways) or are declared not
-    separable from it on this robot (``NOT_SEPARABLE``); else the right answer would be those."""
+    separable from it on this robot (``NOT_SEPARABLE``); else the right answer would be those.
+    ``look_alikes``: also its declared look-alikes (``library.SEPARATE_BY``), which a recording
+    of the default program may not tell from it, so that no stand-in at the noise is left."""
     out = {name}
     for of, eqs in EQUIVALENT.items():
         for eq in eqs:
@@ -133,11 +135,17 @@ def excluded_with(name: str, robot: str) -> list[str]:
         names = {k.split("#")[0].split("@")[0] for k in pair}
         if name in names:
             out |= names
+    if look_alikes:  # of the effect and of its equivalents (slack is an encoder offset)
+        out |= {n for pair in SEPARATE_BY if pair & out for n in pair}
     return sorted(out)
 
 
 def cases(
-    robot: str, seeds: int, effects: list[str] | None = None, exclude_hidden: bool = False
+    robot: str,
+    seeds: int,
+    effects: list[str] | None = None,
+    exclude_hidden: bool = False,
+    exclude_look_alikes: bool = False,
 ) -> list[dict[str, Any]]:
     """Every effect alone on every seed, no effect, and the pairs. ``exclude_hidden``: the
     pass where each hidden effect is also left out of the library (only effects alone), whose
@@ -145,7 +153,7 @@ def cases(
     if exclude_hidden:
         single = [c for c in cases(robot, seeds, effects or list(TRUTH)) if len(c["hidden"]) == 1]
         for c in single:
-            c["exclude"] = excluded_with(c["hidden"][0][0], robot)
+            c["exclude"] = excluded_with(c["hidden"][0][0], robot, exclude_look_alikes)
         return single
     spec = load_robot(robot)
     out: list[dict[str, Any]] = []

@@ -108,3 +108,17 @@ def test_every_geometry_effect_is_hidden_in_a_pair_with_a_registry_effect(robot:
         for case in hidden:
             for name, muscle, params in case:  # each placement is one the twin accepts
                 make_effect(name, **({"muscle": muscle} if muscle else {}), **params).check(spec)
+
+
+def test_the_exclude_pass_leaves_out_equivalents_and_on_request_look_alikes() -> None:
+    assert suite.excluded_with("encoder_offset", "elbow1") == ["encoder_offset", "slack"]
+    assert suite.excluded_with("payload_mass", "elbow1") == ["payload_mass"]
+    # slack is an encoder offset, so it takes the encoder offset's look-alikes with it
+    strict = suite.excluded_with("slack", "elbow1", look_alikes=True)
+    assert {"attachment_offset", "joint_encoder_offset", "encoder_offset"} <= set(strict)
+    assert suite.excluded_with("payload_mass", "elbow1", look_alikes=True) == [
+        "link_length", "link_mass", "payload_mass"
+    ]  # fmt: skip
+    cases = suite.cases("elbow1", 1, ["payload_mass"], exclude_hidden=True,
+                        exclude_look_alikes=True)  # fmt: skip
+    assert [c["exclude"] for c in cases] == [["link_length", "link_mass", "payload_mass"]]
