@@ -76,6 +76,8 @@ class EngineConfig:
     # a start whose training χ²/N ends at or below this ends the multi-start (``fit.fit``); the
     # truth scores 0.91-1.05 held out, and a second start costs a whole fit
     enough_chi2n: float | None = 1.05
+    # a screened step that goes past its probe is checked by one replay there (``screen``)
+    check_extrapolation: bool = True
 
 
 class TwinEngine:
@@ -180,6 +182,7 @@ class TwinEngine:
         if cand.effect in sc.SENSOR_ONLY:
             i = None if cand.muscle is None else self.spec.muscle_index(cand.muscle)
             J = sc.sensor_columns(base, cand, i)
+            chi2, est = sc.linear_step(cand, base.r0, J)
         else:
             cands = (*current.candidates, cand)
             trajs = self.screen_trajs
@@ -188,7 +191,15 @@ class TwinEngine:
                 return self.residual(cands, {**current.params, cand.key: vals}, trajs)
 
             J = sc.secant_columns(cand, base.r0, res)
-        chi2, est = sc.linear_step(cand, base.r0, J)
+            chi2, est = sc.linear_step(cand, base.r0, J)
+            step = sc.credible(cand, est)
+            if self.cfg.check_extrapolation and sc.extrapolates(cand, step):
+                # a step past the probe leans on the secant far from where it was taken (a point
+                # moved 15 mm, probed at 5: arm5's insertion screened 4th, behind an encoder
+                # offset): one replay at the step (where the fit would start) says what it
+                # gives, and the better one ranks
+                r = res(step)
+                chi2 = min(chi2, float(r @ r))
         self._estimates[cand.key] = est
         return Screened(chi2, est, self.evaluations - n0)
 
@@ -196,15 +207,12 @@ class TwinEngine:
         """Screening estimate, probe value, then further out: the cost surface is not convex."""
         probe = lib.probe(cand)
         guesses = []
+        est = sc.credible(cand, self._estimates[cand.key]) if cand.key in self._estimates else None
         for g in range(self.cfg.starts):
             x = []
             for p in free:
-                if g == 0 and cand.key in self._estimates:
-                    est = self._estimates[cand.key][p.name]
-                    # a linearised step that ran into the box edge is no credible start (a
-                    # point moved along the hinge axis has a second-order column only)
-                    edge = 0.02 * (p.hi - p.lo)
-                    x.append(p.nominal if min(est - p.lo, p.hi - est) <= edge else est)
+                if g == 0 and est is not None:
+                    x.append(est[p.name])
                 else:
                     far = p.nominal + (probe[p.name] - p.nominal) * (0.5 + g)
                     x.append(probe[p.name] if g == 1 else far)

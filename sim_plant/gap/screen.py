@@ -78,6 +78,28 @@ def linear_step(cand: Candidate, r0: np.ndarray, J: np.ndarray) -> tuple[float, 
     return float(r @ r), values
 
 
+def credible(cand: Candidate, estimate: dict[str, float]) -> dict[str, float]:
+    """The estimate with every component that ran into its box edge put back to nominal: a
+    linearised step there is no credible value (a point moved along the hinge axis has a
+    second-order column only)."""
+    out = dict(estimate)
+    for p in lib.free_params(cand):
+        edge = 0.02 * (p.hi - p.lo)
+        if min(out[p.name] - p.lo, p.hi - out[p.name]) <= edge:
+            out[p.name] = p.nominal
+    return out
+
+
+def extrapolates(cand: Candidate, estimate: dict[str, float], factor: float = 1.5) -> bool:
+    """True when the linear step moves some parameter more than ``factor`` times as far from
+    nominal as the probe the secant was taken at: the linearisation is then a guess."""
+    nominal, probe = lib.nominal(cand), lib.probe(cand)
+    return any(
+        abs(estimate[p.name] - nominal[p.name]) > factor * abs(probe[p.name] - nominal[p.name])
+        for p in lib.free_params(cand)
+    )
+
+
 def secant_columns(
     cand: Candidate,
     r0: np.ndarray,

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from schemas.robots import load_robot
+from sim_plant.effects import make_effect
 from sim_plant.gap import screen as sc
 from sim_plant.gap.engine import EngineConfig, TwinEngine
 from sim_plant.gap.excitation import ExcitationConfig
@@ -68,3 +69,23 @@ def test_a_probe_far_past_the_optimum_is_refined_at_half_the_step() -> None:
     calls.clear()
     sc.secant_columns(cand, r0, lambda v: residual({"scale": 1.0 + (v["scale"] - 1.0) / 4}))
     assert len(calls) == 1
+
+
+def test_a_step_far_past_its_probe_is_checked_by_a_replay_there() -> None:
+    point = Candidate("attachment_offset", 1, "point", 2)  # probed 5 mm along each axis
+    assert sc.extrapolates(point, {"dx_mm": 4.0, "dy_mm": 0.0, "dz_mm": -15.0})
+    assert not sc.extrapolates(point, {"dx_mm": 4.0, "dy_mm": -3.0, "dz_mm": 7.0})
+    spec = load_robot("elbow1")
+    moved = make_effect("attachment_offset", muscle=1, point=2, dx_mm=4.0, dz_mm=-15.0)
+    m = record(spec, [moved], seed=5, config=SHORT)
+    sigma = np.full(spec.D + 2 * spec.M, 0.05)
+    screened = {}
+    for check in (False, True):
+        cfg = EngineConfig(screen_trajectories=1, check_extrapolation=check)
+        eng = TwinEngine(spec, m, sigma, [0, 1], [2], cfg)
+        screened[check] = eng.screen(eng.baseline(), point)
+    plain, checked = screened[False], screened[True]
+    assert plain.estimate == checked.estimate and sc.extrapolates(point, plain.estimate)
+    assert checked.replays == plain.replays + 1
+    # the replay at the step did better than the line predicted: that is what ranks
+    assert checked.chi2 < plain.chi2
