@@ -99,7 +99,15 @@ def record(
 @app.command()
 def find(
     robot: RobotOpt,
-    measured: Annotated[Path, typer.Option("--measured", help="MCAP recording to explain")],
+    measured: Annotated[
+        list[Path],
+        typer.Option(
+            "--measured",
+            help="MCAP recording to explain; repeat it for several recordings of the robot: each "
+            "is explained in OUT/<n>-<name>/, and OUT/agreement.md says which effects they all "
+            "take and which are uncertain",
+        ),
+    ],
     out: Annotated[Path, typer.Option("--out", help="directory for report.json/model.json/.md")],
     candidates: Annotated[
         str | None,
@@ -135,16 +143,58 @@ def find(
     spec = _spec(robot)
     only = None if candidates is None else _names([candidates], "--candidates")
     skip = () if not exclude else _names(exclude, "--exclude")
-    if not measured.is_file():
-        raise typer.BadParameter(f"{measured}: no such file", param_hint="--measured")
+    for f in measured:
+        if not f.is_file():
+            raise typer.BadParameter(f"{f}: no such file", param_hint="--measured")
+    several = len(measured) > 1
+    dirs = [out / f"{i + 1}-{f.stem}" for i, f in enumerate(measured)] if several else [out]
     progress_to_stderr()
-    try:
-        doc = run_find(spec, read_measured(measured, spec), out, rules=rules, only=only,
-                       exclude=skip, rmae_check=rmae_check)  # fmt: skip
-    except GapDataError as exc:
-        raise typer.BadParameter(str(exc), param_hint="--measured") from None
+    docs = []
+    for f, d in zip(measured, dirs, strict=True):
+        try:  # every recording is read (and refused) before a long search runs
+            m = read_measured(f, spec)
+        except GapDataError as exc:
+            raise typer.BadParameter(f"{f}: {exc}", param_hint="--measured") from None
+        try:
+            docs.append(run_find(spec, m, d, rules=rules, only=only, exclude=skip,
+                                 rmae_check=rmae_check))  # fmt: skip
+        except GapDataError as exc:
+            raise typer.BadParameter(f"{f}: {exc}", param_hint="--measured") from None
     keys = ("verdict", "verdict_floor", "effects", "partial", "held_out_gap_before",
             "held_out_gap_after", "look_alikes", "not_tried", "seconds", "rmae_check")  # fmt: skip
-    summary = {k: doc[k] for k in keys if k in doc}
-    summary["remaining"] = doc["remaining"]["line"]
-    typer.echo(json.dumps(summary, indent=1))
+    summaries = []
+    for doc in docs:
+        summary = {k: doc[k] for k in keys if k in doc}
+        summary["remaining"] = doc["remaining"]["line"]
+        summaries.append(summary)
+    if not several:
+        typer.echo(json.dumps(summaries[0], indent=1))
+        return
+    from sim_plant.gap import agree
+
+    doc = agree.agreement(docs, [d.name for d in dirs])
+    agree.write(out, doc)
+    typer.echo(json.dumps({"verdict": doc["verdict"], "verdicts": doc["verdicts"],
+                           "uncertain": doc["uncertain"], "out": str(out / "agreement.md")},
+                          indent=1))  # fmt: skip
+
+
+@app.command("agree")
+def agree_cmd(
+    finds: Annotated[
+        list[Path], typer.Argument(help="directories of earlier finds (or their report.json)")
+    ],
+    out: Annotated[Path, typer.Option("--out", help="directory for agreement.json/.md")],
+) -> None:
+    """Compare finds run on several recordings of one robot: which effects all of them take,
+    which only some (uncertain), and whether their values agree within their intervals."""
+    from sim_plant.gap import agree
+    from sim_plant.gap.stats import GapDataError
+
+    try:
+        docs, names = agree.read_reports(list(finds))
+        doc = agree.agreement(docs, names)
+    except GapDataError as exc:
+        raise typer.BadParameter(str(exc), param_hint="FINDS") from None
+    agree.write(out, doc)
+    typer.echo(agree.markdown(doc))
