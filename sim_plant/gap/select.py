@@ -338,7 +338,12 @@ def greedy(engine: Engine, library: list[Candidate], rules: Rules | None = None)
         log.info("round %d: %d screened, %d fitted, took %s: held-out chi2/N %.4g (%.0f s)",
                  k + 1, len(rows), len(trials), best.candidate.key, current.held_chi2n,
                  time.monotonic() - t0)  # fmt: skip
-    current, pruned = prune(engine, current, rules)
+    pruned: list[str] = []
+    if at_noise(base.held_chi2n, current.held_chi2n, rules):
+        # the backward step makes a named set minimal; a partial correction (above the noise)
+        # is reported as the search found it, and the step's refits (a multi-effect fit per
+        # taken effect, a quarter of an "unexplained" search) are not spent on it
+        current, pruned = prune(engine, current, rules)
     if pruned:
         log.info("backward step dropped %s: held-out chi2/N %.4g", ", ".join(pruned),
                  current.held_chi2n)  # fmt: skip

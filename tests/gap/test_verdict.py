@@ -113,3 +113,21 @@ def test_a_true_fix_at_the_noise_is_effects() -> None:
 def test_the_verdicts_floor_is_the_noise_within_the_sigma_error(after: float, ok: bool) -> None:
     assert at_noise(25.0, after, Rules()) is ok
     assert at_noise(25.0, after, Rules(verdict_floor=1.5)) is (after <= 0.2 * 25.0)
+
+
+def test_the_backward_step_runs_only_on_a_correction_at_the_noise(monkeypatch) -> None:
+    from sim_plant.gap import select
+
+    calls = []
+    real = select.prune
+
+    def spy(engine, current, rules):
+        calls.append([c.key for c in current.candidates])
+        return real(engine, current, rules)
+
+    monkeypatch.setattr(select, "prune", spy)
+    partial = greedy(_stand_in(), [Candidate(k) for k in "abce"])
+    assert partial.verdict == "unexplained" and calls == []
+    eng = LinearEngine({"d": 3.0}, seed=11)
+    named = greedy(eng, [Candidate(k) for k in "abcde"])
+    assert named.verdict == "effects" and calls == [["d"]]
