@@ -256,7 +256,7 @@ def _round(
     rows = rank_screen(engine.screen_chi2(current), {c: engine.screen(current, c) for c in pool},
                        rules, k)  # fmt: skip
     trials: list[Trial] = []
-    floor_chi2: float | None = None  # the first passing fit at the floor, on the screening data
+    floor_chi2: float | None = None  # the first passing fit at the noise, on the screening data
     for row in (r for r in rows if r.fitted):
         if floor_chi2 is not None and row.screened.chi2 > rules.screen_margin * floor_chi2:
             row.fitted = False
@@ -266,7 +266,10 @@ def _round(
         res = engine.fit((*current.candidates, row.candidate), warm=current)
         trial = Trial(k, row.candidate, row.screened.chi2, res, judge(current, res, rules))
         trials.append(trial)
-        if floor_chi2 is None and trial.passed and res.held_chi2n <= rules.floor_chi2n:
+        # only a fit at the verdict's floor makes worse screens pointless: a stand-in between
+        # the two floors (arm5: an encoder offset at 1.48 for an origin point moved 15 mm, which
+        # screened 2nd at 95 % of its drop) must not keep the truth from being fitted
+        if floor_chi2 is None and trial.passed and res.held_chi2n <= rules.verdict_floor:
             floor_chi2 = engine.screen_chi2(res)
     return rows, trials
 

@@ -131,3 +131,22 @@ def test_the_backward_step_runs_only_on_a_correction_at_the_noise(monkeypatch) -
     eng = LinearEngine({"d": 3.0}, seed=11)
     named = greedy(eng, [Candidate(k) for k in "abcde"])
     assert named.verdict == "effects" and calls == [["d"]]
+
+
+def test_a_stand_in_screened_first_does_not_keep_the_truth_from_being_fitted() -> None:
+    class Misranked(LinearEngine):
+        """The screen puts the stand-in "c" well ahead of the truth "d" (as a secant far from
+        its probe can): the fits must still get to "d"."""
+
+        def screen(self, current, candidate):
+            out = super().screen(current, candidate)
+            if candidate.key == "d":
+                out.chi2 = 1.5 * super().screen(current, Candidate("c")).chi2
+            return out
+
+    eng = Misranked({"d": 3.0}, seed=11)
+    eng.X["c"] = _stand_in().X["c"]
+    sel = greedy(eng, [Candidate(k) for k in "abcde"])
+    first = sel.screens[0]
+    assert [r.candidate.key for r in first[:2]] == ["c", "d"] and first[1].fitted
+    assert [c.key for c in sel.final.candidates] == ["d"] and sel.verdict == "effects"
