@@ -312,7 +312,10 @@ def greedy(engine: Engine, library: list[Candidate], rules: Rules | None = None)
     t0 = time.monotonic()
     log.info("nominal twin: held-out chi2/N %.4g; %d candidates", base.held_chi2n, len(library))
     for k in range(rules.max_effects):
-        if k > 0 and at_floor(base.held_chi2n, current.held_chi2n, rules):
+        # on while the gap is above the verdict's floor: a stand-in between the two floors
+        # (elbow1, a longer forearm and a loadcell bias hidden together, stopped at 1.37) may
+        # leave room for the effect it stands in for, or for the second of a pair
+        if k > 0 and at_noise(base.held_chi2n, current.held_chi2n, rules):
             break
         rows, trials = _round(engine, current, library, rules, k)
         screens.append(rows)
