@@ -16,6 +16,7 @@ from sim_plant.gap import report as rep
 from sim_plant.gap.data import Measured
 from sim_plant.gap.engine import EngineConfig, TwinEngine, replay
 from sim_plant.gap.library import (
+    declared_alike,
     known_look_alikes,
     library,
     needs_missing_input,
@@ -123,7 +124,7 @@ def find(
         why = f"; {not_tried} need a temperature channel" if not_tried else ""
         raise GapDataError(f"no candidate effects left (only={only}, exclude={exclude}){why}")
     rules = rules or Rules()
-    sel = greedy(engine, cands, rules)
+    sel = greedy(engine, cands, rules, related=declared_alike)
     final_pred = engine.predict(sel.final.candidates, sel.final.params, everything)
     r0, meas = _stack(engine, nominal_pred, everything)
     r1, _ = _stack(engine, final_pred, everything)

@@ -147,15 +147,25 @@ GENERIC_SEPARATION = (
 INSEPARABLE: set[frozenset[str]] = {frozenset({"encoder_offset", "slack"})}
 
 
+# the same effect in two places (two route points of one muscle): no program of two effects
+SAME_EFFECT_SEPARATION = (
+    "the same effect in two places: over a constant moment arm (a wire on its wrap through the "
+    "whole range) a move of either end along the wire changes its length by the same constant; "
+    "postures where the wire leaves its wrap separate them, or measure the points on the robot"
+)
+
+
 def separation(a: str, b: str) -> str:
     """What data would tell effects ``a`` and ``b`` apart."""
+    if a == b:
+        return SAME_EFFECT_SEPARATION
     return SEPARATE_BY.get(frozenset({a, b}), GENERIC_SEPARATION)
 
 
 def separating_program(a: str, b: str) -> str | None:
     """The ``gap record --program`` value aimed at telling ``a`` and ``b`` apart (None where no
-    recording of this kind can)."""
-    return None if frozenset({a, b}) in INSEPARABLE else f"separate:{a},{b}"
+    recording of this kind can, and for one effect in two places)."""
+    return None if a == b or frozenset({a, b}) in INSEPARABLE else f"separate:{a},{b}"
 
 
 def known_look_alikes(effect: str) -> list[str]:
@@ -166,6 +176,20 @@ def known_look_alikes(effect: str) -> list[str]:
             if effect in (of, eq.name):
                 out |= {of, eq.name}
     return sorted(out - {effect})
+
+
+def declared_alike(a: Candidate, b: Candidate) -> bool:
+    """True when candidate ``b`` is a declared look-alike of ``a`` (``known_look_alikes``, on the
+    same muscle where both sit on one), or another route point of the same muscle: a wire over
+    a constant moment arm (elbow1's extensor over its cylinder) changes length the same way
+    whichever end moves."""
+    if a.key == b.key:
+        return False
+    if a.muscle is not None and b.muscle is not None and a.muscle != b.muscle:
+        return False
+    if a.effect == b.effect:
+        return a.muscle is not None and a.selector == "point"
+    return b.effect in known_look_alikes(a.effect)
 
 
 _MIN_LINK_M = 0.05  # a body this short (a gimbal between two hinges) holds no payload

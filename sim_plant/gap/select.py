@@ -10,6 +10,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Protocol
 
@@ -248,8 +249,16 @@ def rank_screen(
     return rows
 
 
+Related = Callable[[Candidate, Candidate], bool]
+
+
 def _round(
-    engine: Engine, current: FitResult, library: list[Candidate], rules: Rules, k: int
+    engine: Engine,
+    current: FitResult,
+    library: list[Candidate],
+    rules: Rules,
+    k: int,
+    related: Related | None = None,
 ) -> tuple[list[ScreenRow], list[Trial]]:
     taken = {c.key for c in current.candidates}
     pool = [c for c in library if c.key not in taken]
@@ -257,8 +266,19 @@ def _round(
                        rules, k)  # fmt: skip
     trials: list[Trial] = []
     floor_chi2: float | None = None  # the first passing fit at the noise, on the screening data
+    at_noise_fit: Candidate | None = None
     for row in (r for r in rows if r.fitted):
-        if floor_chi2 is not None and row.screened.chi2 > rules.screen_margin * floor_chi2:
+        # a declared look-alike of the fit at the noise is fitted whatever it screened (within
+        # the shortlist): only a fit says whether this recording tells the two apart (elbow1's
+        # extensor over its cylinder: its origin moved 15 mm fits its moved insertion at 0.97,
+        # and both screened within 2.2x)
+        alike = (
+            at_noise_fit is not None
+            and related is not None
+            and related(at_noise_fit, row.candidate)
+        )
+        if (floor_chi2 is not None and not alike
+                and row.screened.chi2 > rules.screen_margin * floor_chi2):  # fmt: skip
             row.fitted = False
             row.why = (f"screened chi2 {row.screened.chi2:.4g} > {rules.screen_margin} x "
                        f"{floor_chi2:.4g} of a passing fit at the noise floor")  # fmt: skip
@@ -270,7 +290,7 @@ def _round(
         # the two floors (arm5: an encoder offset at 1.48 for an origin point moved 15 mm, which
         # screened 2nd at 95 % of its drop) must not keep the truth from being fitted
         if floor_chi2 is None and trial.passed and res.held_chi2n <= rules.verdict_floor:
-            floor_chi2 = engine.screen_chi2(res)
+            floor_chi2, at_noise_fit = engine.screen_chi2(res), row.candidate
     return rows, trials
 
 
@@ -299,8 +319,14 @@ def prune(engine: Engine, current: FitResult, rules: Rules) -> tuple[FitResult, 
     return current, pruned
 
 
-def greedy(engine: Engine, library: list[Candidate], rules: Rules | None = None) -> Selection:
-    """Add the best passing candidate, refit all accepted jointly, until none passes."""
+def greedy(
+    engine: Engine,
+    library: list[Candidate],
+    rules: Rules | None = None,
+    related: Related | None = None,
+) -> Selection:
+    """Add the best passing candidate, refit all accepted jointly, until none passes.
+    ``related(a, b)``: b is a declared look-alike of a (fitted even where it screens worse)."""
     rules = rules or Rules()
     base = engine.baseline()
     current = base
@@ -317,7 +343,7 @@ def greedy(engine: Engine, library: list[Candidate], rules: Rules | None = None)
         # leave room for the effect it stands in for, or for the second of a pair
         if k > 0 and at_noise(base.held_chi2n, current.held_chi2n, rules):
             break
-        rows, trials = _round(engine, current, library, rules, k)
+        rows, trials = _round(engine, current, library, rules, k, related)
         screens.append(rows)
         all_trials.extend(trials)
         passing = [t for t in trials if t.passed]

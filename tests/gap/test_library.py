@@ -122,3 +122,25 @@ def test_the_exclude_pass_leaves_out_equivalents_and_on_request_look_alikes() ->
     cases = suite.cases("elbow1", 1, ["payload_mass"], exclude_hidden=True,
                         exclude_look_alikes=True)  # fmt: skip
     assert [c["exclude"] for c in cases] == [["link_length", "link_mass", "payload_mass"]]
+
+
+def test_declared_look_alikes_sit_on_the_same_muscle() -> None:
+    from sim_plant.gap.library import declared_alike
+
+    p1, p2 = (
+        Candidate("attachment_offset", 3, "point", 1),
+        Candidate("attachment_offset", 3, "point", 2),
+    )
+    assert declared_alike(p1, p2) and declared_alike(p2, p1) and not declared_alike(p1, p1)
+    assert declared_alike(p1, Candidate("encoder_offset", 3))
+    assert not declared_alike(p1, Candidate("encoder_offset", 2))  # another muscle's offset
+    assert not declared_alike(p1, Candidate("attachment_offset", 2, "point", 1))
+    assert declared_alike(Candidate("payload_mass"), Candidate("link_length"))
+    assert not declared_alike(Candidate("payload_mass"), Candidate("loadcell_bias", 1))
+    # two joints' frictions are one effect in two places, but no look-alike by declaration
+    assert not declared_alike(Candidate("joint_friction", None, "joint", 1),
+                              Candidate("joint_friction", None, "joint", 2))  # fmt: skip
+    from sim_plant.gap.library import separating_program, separation
+
+    assert separating_program("attachment_offset", "attachment_offset") is None
+    assert "two places" in separation("attachment_offset", "attachment_offset")

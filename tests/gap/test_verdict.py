@@ -150,3 +150,26 @@ def test_a_stand_in_screened_first_does_not_keep_the_truth_from_being_fitted() -
     first = sel.screens[0]
     assert [r.candidate.key for r in first[:2]] == ["c", "d"] and first[1].fitted
     assert [c.key for c in sel.final.candidates] == ["d"] and sel.verdict == "effects"
+
+
+def test_a_declared_look_alike_of_a_fit_at_the_noise_is_fitted_whatever_it_screened() -> None:
+    class Twins(LinearEngine):
+        """ "e" is the very regressor of the truth "d" but screens 1.5x worse."""
+
+        def screen(self, current, candidate):
+            out = super().screen(current, candidate)
+            if candidate.key == "e":
+                out.chi2 = 1.5 * super().screen(current, Candidate("d")).chi2
+            return out
+
+    def make() -> Twins:
+        eng = Twins({"d": 3.0}, seed=11)
+        eng.X["e"] = eng.X["d"].copy()
+        return eng
+
+    lib = [Candidate(k) for k in "abcde"]
+    plain = greedy(make(), lib)
+    assert [t.candidate.key for t in plain.trials] == ["d"] and plain.ties["d"] == []
+    told = greedy(make(), lib, related=lambda a, b: {a.key, b.key} == {"d", "e"})
+    assert [t.candidate.key for t in told.trials] == ["d", "e"]
+    assert told.ties["d"] == ["e"] and told.verdict == "effects"
