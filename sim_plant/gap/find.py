@@ -275,7 +275,8 @@ def _trials(sel: Selection) -> list[dict[str, Any]]:
     return [
         {"round": t.round, "candidate": t.candidate.key, "screen_chi2": t.screen_chi2,
          "held_out_chi2n": t.fit.held_chi2n, "bic": t.fit.bic,
-         "params": t.fit.params.get(t.candidate.key, {}), "rejected_because": t.reasons}
+         "params": t.fit.params.get(t.candidate.key, {}), "rejected_because": t.reasons,
+         "replaced": t.dropped}
         for t in sel.trials
     ]  # fmt: skip
 

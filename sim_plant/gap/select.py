@@ -138,6 +138,7 @@ class Trial:
     screen_chi2: float
     fit: FitResult
     reasons: list[str]
+    dropped: list[str] = field(default_factory=list)  # accepted effects it replaced
 
     @property
     def passed(self) -> bool:
@@ -285,6 +286,7 @@ def _round(
             continue
         res = engine.fit((*current.candidates, row.candidate), warm=current)
         trial = Trial(k, row.candidate, row.screened.chi2, res, judge(current, res, rules))
+        trial = _replacing(engine, current, trial, rules)
         trials.append(trial)
         # only a fit at the verdict's floor makes worse screens pointless: a stand-in between
         # the two floors (arm5: an encoder offset at 1.48 for an origin point moved 15 mm, which
@@ -292,6 +294,27 @@ def _round(
         if floor_chi2 is None and trial.passed and res.held_chi2n <= rules.verdict_floor:
             floor_chi2, at_noise_fit = engine.screen_chi2(res), row.candidate
     return rows, trials
+
+
+def _replacing(engine: Engine, current: FitResult, trial: Trial, rules: Rules) -> Trial:
+    """A candidate that pushes an accepted effect to a bound of its range explains what that
+    effect stood in for (elbow1, a lighter forearm and a sensor delay hidden: joint damping, taken
+    first for the delay, went to 0 when the delay was fitted, 9.31 -> 1.05 held out, and the
+    trial was rejected "at a bound"). The candidate is refitted without those effects, and that
+    fit is judged against the current model instead."""
+    new = trial.candidate.key
+    stuck = {label.rsplit(".", 1)[0] for label in trial.fit.at_bound}
+    if trial.passed or not stuck or new in stuck:
+        return trial
+    rest = tuple(c for c in current.candidates if c.key not in stuck)
+    params = {k: v for k, v in current.params.items() if k not in stuck}
+    res = engine.fit(
+        (*rest, trial.candidate), warm=replace(current, candidates=rest, params=params)
+    )
+    reasons = judge(current, res, rules)
+    if reasons:
+        return trial
+    return Trial(trial.round, trial.candidate, trial.screen_chi2, res, reasons, sorted(stuck))
 
 
 def prune(engine: Engine, current: FitResult, rules: Rules) -> tuple[FitResult, list[str]]:
@@ -367,6 +390,9 @@ def greedy(
         ]
         current = best.fit
         accepted.append(best.candidate.key)
+        for gone in best.dropped:  # replaced by the one taken
+            ties.pop(gone, None)
+            alikes.pop(gone, None)
         log.info("round %d: %d screened, %d fitted, took %s: held-out chi2/N %.4g (%.0f s)",
                  k + 1, len(rows), len(trials), best.candidate.key, current.held_chi2n,
                  time.monotonic() - t0)  # fmt: skip

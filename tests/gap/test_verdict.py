@@ -173,3 +173,31 @@ def test_a_declared_look_alike_of_a_fit_at_the_noise_is_fitted_whatever_it_scree
     told = greedy(make(), lib, related=lambda a, b: {a.key, b.key} == {"d", "e"})
     assert [t.candidate.key for t in told.trials] == ["d", "e"]
     assert told.ties["d"] == ["e"] and told.verdict == "effects"
+
+
+def test_an_accepted_stand_in_pushed_to_its_bound_is_replaced_by_the_truth() -> None:
+    class FirstScreenMisled(LinearEngine):
+        """The first screen puts the truth "d" behind its stand-in "c"; the second sees what d
+        can do (a screen holds the accepted effects where they are, as the twin's does)."""
+
+        def screen(self, current, candidate):
+            out = super().screen(current, candidate)
+            if candidate.key == "d" and not current.candidates:
+                out.chi2 = 2.0 * super().screen(current, Candidate("c")).chi2
+            elif candidate.key == "d":
+                out.chi2 = self._score((candidate,)).train_chi2
+            return out
+
+    # y = 3 d - 0.3 n (+ noise); the stand-in c = d + 0.18 n is taken first (alone: 2.85 c).
+    # With d added the joint fit wants c at -1.7, below its bound 0: that trial is rejected at
+    # the bound, and d refitted in c's place passes
+    eng = FirstScreenMisled({"d": 3.0}, seed=11)
+    n = np.random.default_rng(5).normal(size=len(eng.y))
+    eng.y = eng.y - 0.3 * n
+    eng.X["c"] = eng.X["d"] + 0.18 * n
+    sel = greedy(eng, [Candidate(k) for k in "abcde"], Rules(shortlist=1))
+    story = [(t.round, t.candidate.key, t.reasons, t.dropped) for t in sel.trials]
+    assert [c.key for c in sel.final.candidates] == ["d"], story
+    taken = next(t for t in sel.trials if t.round == 1 and t.candidate.key == "d")
+    assert taken.dropped == ["c"] and taken.passed, story
+    assert sel.accepted == ["c", "d"]
