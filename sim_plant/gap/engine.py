@@ -73,8 +73,8 @@ class EngineConfig:
     starts: int = 2
     budget_per_start: int = 24
     screen_trajectories: int | None = 1  # training trajectories the screen replays (None: all)
-    # a start whose training χ²/N ends at or below this ends the multi-start (``fit.fit``); the
-    # truth scores 0.91-1.05 held out, and a second start costs a whole fit
+    # a start whose training χ²/N ends at or below this (the noise) ends the multi-start
+    # (``fit.fit``): a second start costs a whole fit
     enough_chi2n: float | None = 1.05
     # a screened step that goes past its probe is checked by one replay there (``screen``)
     check_extrapolation: bool = True
@@ -195,9 +195,8 @@ class TwinEngine:
             step = sc.credible(cand, est)
             if self.cfg.check_extrapolation and sc.extrapolates(cand, step):
                 # a step past the probe leans on the secant far from where it was taken (a point
-                # moved 15 mm, probed at 5: arm5's insertion screened 4th, behind an encoder
-                # offset): one replay at the step (where the fit would start) says what it
-                # gives, and the better one ranks
+                # moved three probes' worth): one replay at the step (where the fit would start)
+                # says what it gives, and the better one ranks
                 r = res(step)
                 chi2 = min(chi2, float(r @ r))
         self._estimates[cand.key] = est

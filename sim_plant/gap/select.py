@@ -270,9 +270,8 @@ def _round(
     at_noise_fit: Candidate | None = None
     for row in (r for r in rows if r.fitted):
         # a declared look-alike of the fit at the noise is fitted whatever it screened (within
-        # the shortlist): only a fit says whether this recording tells the two apart (elbow1's
-        # extensor over its cylinder: its origin moved 15 mm fits its moved insertion at 0.97,
-        # and both screened within 2.2x)
+        # the shortlist): only a fit says whether this recording tells the two apart (a wire
+        # over a constant moment arm changes length alike whichever end moves)
         alike = (
             at_noise_fit is not None
             and related is not None
@@ -289,8 +288,8 @@ def _round(
         trial = _replacing(engine, current, trial, rules)
         trials.append(trial)
         # only a fit at the verdict's floor makes worse screens pointless: a stand-in between
-        # the two floors (arm5: an encoder offset at 1.48 for an origin point moved 15 mm, which
-        # screened 2nd at 95 % of its drop) must not keep the truth from being fitted
+        # the two floors (an encoder offset for a moved origin point) must not keep the truth,
+        # screened just behind it, from being fitted
         if floor_chi2 is None and trial.passed and res.held_chi2n <= rules.verdict_floor:
             floor_chi2, at_noise_fit = engine.screen_chi2(res), row.candidate
     return rows, trials
@@ -298,10 +297,9 @@ def _round(
 
 def _replacing(engine: Engine, current: FitResult, trial: Trial, rules: Rules) -> Trial:
     """A candidate that pushes an accepted effect to a bound of its range explains what that
-    effect stood in for (elbow1, a lighter forearm and a sensor delay hidden: joint damping, taken
-    first for the delay, went to 0 when the delay was fitted, 9.31 -> 1.05 held out, and the
-    trial was rejected "at a bound"). The candidate is refitted without those effects, and that
-    fit is judged against the current model instead."""
+    effect stood in for (joint damping taken first for a sensor delay goes to 0 once the delay
+    is fitted, and the trial would be rejected "at a bound"). The candidate is refitted without
+    those effects, and that fit is judged against the current model instead."""
     new = trial.candidate.key
     stuck = {label.rsplit(".", 1)[0] for label in trial.fit.at_bound}
     if trial.passed or not stuck or new in stuck:
@@ -361,8 +359,7 @@ def greedy(
     t0 = time.monotonic()
     log.info("nominal twin: held-out chi2/N %.4g; %d candidates", base.held_chi2n, len(library))
     for k in range(rules.max_effects):
-        # on while the gap is above the verdict's floor: a stand-in between the two floors
-        # (elbow1, a longer forearm and a loadcell bias hidden together, stopped at 1.37) may
+        # on while the gap is above the verdict's floor: a stand-in between the two floors may
         # leave room for the effect it stands in for, or for the second of a pair
         if k > 0 and at_noise(base.held_chi2n, current.held_chi2n, rules):
             break
@@ -400,7 +397,7 @@ def greedy(
     if at_noise(base.held_chi2n, current.held_chi2n, rules):
         # the backward step makes a named set minimal; a partial correction (above the noise)
         # is reported as the search found it, and the step's refits (a multi-effect fit per
-        # taken effect, a quarter of an "unexplained" search) are not spent on it
+        # taken effect) are not spent on it
         current, pruned = prune(engine, current, rules)
     if pruned:
         log.info("backward step dropped %s: held-out chi2/N %.4g", ", ".join(pruned),
