@@ -131,6 +131,10 @@ def main() -> None:
     summary = {
         "cases": len(results), "identified": n_ok, "rate": n_ok / max(1, len(results)),
         "single_rate": sum(r["identified"] for r in single) / max(1, len(single)),
+        # misses whose report lists the hidden effect as a look-alike of the one it took
+        "missed_but_said_alike": sum(
+            1 for r in results if not r["identified"] and r.get("truth_as_look_alike")
+        ),
         "gap_closed": sum(r["closed"] for r in results if r["hidden"]),
         "gap_cases": sum(1 for r in results if r["hidden"]),
         "at_floor": sum(r["at_floor"] for r in results),

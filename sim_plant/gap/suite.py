@@ -258,6 +258,13 @@ def judge(case: dict[str, Any], doc: dict[str, Any]) -> tuple[bool, str]:
     return True, "; ".join(notes)
 
 
+def truth_as_look_alike(case: dict[str, Any], doc: dict[str, Any]) -> list[str]:
+    """The hidden effects the report lists as a look-alike of one it took (a tie, at the floor,
+    exact): a miss of this kind is a recording that cannot tell the two apart, said as such."""
+    alikes = {x["alike"] for x in doc.get("look_alikes", [])}
+    return [k for k in hidden_keys(case) if k in alikes]
+
+
 def gap_closed(before: float, after: float, truth: float) -> dict[str, Any]:
     """The issue's 'back near the floor and ≥ 80 % smaller', judged as the module doc says.
 
@@ -383,5 +390,6 @@ def run_case(case: dict[str, Any]) -> dict[str, Any]:
         "identified": ok, "note": why, "held_before": before, "held_after": after,
         **gap_closed(before, after, truth), "find_s": doc["seconds"], "record_s": t1 - t0,
         "cpu_find_s": doc.get("cpu_seconds"), "screen_rank": screen_ranks(case, doc),
+        "truth_as_look_alike": truth_as_look_alike(case, doc),
         "full_fits": len(doc["fit_log"]), "evaluations": doc["evaluations"],
     }  # fmt: skip

@@ -144,3 +144,11 @@ def test_declared_look_alikes_sit_on_the_same_muscle() -> None:
 
     assert separating_program("attachment_offset", "attachment_offset") is None
     assert "two places" in separation("attachment_offset", "attachment_offset")
+
+
+def test_a_miss_whose_report_lists_the_truth_as_a_look_alike_is_told_apart() -> None:
+    case = {"robot": "elbow1", "seed": 100, "hidden": [("encoder_offset", 2, {"offset_mm": 4.0})]}
+    doc = {"look_alikes": [{"taken": "attachment_offset#2@point=1", "alike": "encoder_offset#2",
+                            "kind": "tie"}]}  # fmt: skip
+    assert suite.truth_as_look_alike(case, doc) == ["encoder_offset#2"]
+    assert suite.truth_as_look_alike(case, {"look_alikes": []}) == []
