@@ -165,6 +165,7 @@ def find(
         "not_separable": {k: v for k, v in sel.ties.items() if v},
         "look_alikes": _look_alikes(sel, effects, exclude),
         "pruned": sel.pruned,
+        "swapped": [{"taken": a, "now": b} for a, b in sel.swapped],
         "excluded": sorted(exclude),
         "verdict_floor": rules.verdict_floor,
         "not_tried": {n: "the recording has no temperature channel" for n in not_tried},

@@ -173,6 +173,8 @@ class Selection:
     alikes: dict[str, list[str]] = field(default_factory=dict)
     # taken in a round, then dropped: the joint refits that followed left it redundant
     pruned: list[str] = field(default_factory=list)
+    # (taken, put in its place): a declared look-alike refitted with the final set did better
+    swapped: list[tuple[str, str]] = field(default_factory=list)
 
     @property
     def partial(self) -> bool:
@@ -315,6 +317,50 @@ def _replacing(engine: Engine, current: FitResult, trial: Trial, rules: Rules) -
     return Trial(trial.round, trial.candidate, trial.screen_chi2, res, reasons, sorted(stuck))
 
 
+def recheck_alikes(
+    engine: Engine,
+    base: FitResult,
+    current: FitResult,
+    trials: list[Trial],
+    related: Related,
+    rules: Rules,
+) -> tuple[FitResult, dict[str, list[str]], dict[str, list[str]], list[tuple[str, str]]]:
+    """Each taken effect against the declared look-alikes that passed in the rounds, refitted
+    with the final set in its place: in an early round the look-alike lost to it while another
+    effect was still missing (an encoder offset lost 3 % to a point moved along the wire before
+    the backlash was fitted), and the comparison that counts is the one with everything else in.
+    Returns the model (a look-alike better by more than the tie margin takes the place), the
+    ties and at-floor look-alikes found, and the swaps."""
+    ties: dict[str, list[str]] = {}
+    alikes: dict[str, list[str]] = {}
+    swapped: list[tuple[str, str]] = []
+    for c in list(current.candidates):
+        if c not in current.candidates:
+            continue
+        taken = {x.key for x in current.candidates}
+        alts = {
+            t.candidate.key: t.candidate
+            for t in trials
+            if t.passed and t.candidate.key not in taken and related(c, t.candidate)
+        }
+        for a in alts.values():
+            rest = tuple(x for x in current.candidates if x != c)
+            params = {k: v for k, v in current.params.items() if k != c.key}
+            res = engine.fit((*rest, a), warm=replace(current, candidates=rest, params=params))
+            ok = not res.at_bound and not res.insignificant and res.ci_finite
+            if not ok or not at_noise(base.held_chi2n, res.held_chi2n, rules):
+                continue
+            margin = rules.tie_rel * current.held_chi2n
+            if res.held_chi2n < current.held_chi2n - margin:
+                swapped.append((c.key, a.key))
+                alikes.setdefault(a.key, []).append(c.key)
+                current = res
+                break
+            kind = ties if abs(res.held_chi2n - current.held_chi2n) <= margin else alikes
+            kind.setdefault(c.key, []).append(a.key)
+    return current, ties, alikes, swapped
+
+
 def prune(engine: Engine, current: FitResult, rules: Rules) -> tuple[FitResult, list[str]]:
     """The backward step of the greedy: an effect taken early can be left redundant by the joint
     refits that followed (arm5: an encoder offset taken before the moved attachment point that
@@ -399,6 +445,17 @@ def greedy(
         # is reported as the search found it, and the step's refits (a multi-effect fit per
         # taken effect) are not spent on it
         current, pruned = prune(engine, current, rules)
+    swapped: list[tuple[str, str]] = []
+    if related is not None and at_noise(base.held_chi2n, current.held_chi2n, rules):
+        current, more_ties, more_alikes, swapped = recheck_alikes(
+            engine, base, current, all_trials, related, rules
+        )
+        for src, dst in ((more_ties, ties), (more_alikes, alikes)):
+            for key, found in src.items():
+                dst[key] = sorted(set(dst.get(key, [])) | set(found))
+        for old_key, _new_key in swapped:
+            ties.pop(old_key, None)
+            alikes.pop(old_key, None)
     if pruned:
         log.info("backward step dropped %s: held-out chi2/N %.4g", ", ".join(pruned),
                  current.held_chi2n)  # fmt: skip
@@ -416,4 +473,6 @@ def greedy(
         verdict = "none"
     else:
         verdict = "unexplained"
-    return Selection(verdict, base, current, all_trials, screens, ties, accepted, alikes, pruned)
+    return Selection(
+        verdict, base, current, all_trials, screens, ties, accepted, alikes, pruned, swapped
+    )

@@ -201,3 +201,30 @@ def test_an_accepted_stand_in_pushed_to_its_bound_is_replaced_by_the_truth() -> 
     taken = next(t for t in sel.trials if t.round == 1 and t.candidate.key == "d")
     assert taken.dropped == ["c"] and taken.passed, story
     assert sel.accepted == ["c", "d"]
+
+
+def test_a_look_alike_that_lost_before_the_second_effect_came_is_checked_again() -> None:
+    # y = 3 d + 2 b; e = d + 0.3 b. With b missing, e fits better than d (it carries part of
+    # b) and is taken; with b in, e + b and d + b span the same columns: the same fit
+    def make() -> LinearEngine:
+        eng = LinearEngine({"d": 3.0, "b": 2.0}, seed=3)
+        eng.X["e"] = eng.X["d"] + 0.3 * eng.X["b"]
+        return eng
+
+    lib = [Candidate(k) for k in "abcde"]
+    plain = greedy(make(), lib)
+    assert [c.key for c in plain.final.candidates] == ["e", "b"] and plain.ties["e"] == []
+    told = greedy(make(), lib, related=lambda a, b: {a.key, b.key} == {"d", "e"})
+    assert told.verdict == "effects" and told.ties["e"] == ["d"] and told.swapped == []
+
+
+def test_a_look_alike_better_with_everything_in_takes_the_place() -> None:
+    eng = LinearEngine({"d": 3.0, "b": 2.0}, seed=3)
+    z = np.random.default_rng(8).normal(size=len(eng.y))
+    eng.X["e"] = eng.X["d"] + 0.3 * eng.X["b"] + 0.1 * z  # e + b leaves 0.3 z unexplained
+    sel = greedy(eng, [Candidate(k) for k in "abcde"],
+                 related=lambda a, b: {a.key, b.key} == {"d", "e"})  # fmt: skip
+    story = [(t.round, t.candidate.key, round(t.fit.held_chi2n, 3)) for t in sel.trials]
+    assert sel.trials[0].candidate.key == "e", story
+    assert sel.swapped == [("e", "d")], story
+    assert sorted(c.key for c in sel.final.candidates) == ["b", "d"] and sel.verdict == "effects"
