@@ -114,7 +114,7 @@ def test_rupture_a_detected_classified_and_relearned(tmp_path, elbow1_update):
     # the issue's target is RMSE_control after relearning within 2x of before the rupture. One
     # run's RMSE is a noisy figure: single targets' errors are heavy-tailed (0.17 rad on one of
     # twenty in runs that passed), and the error before the rupture, after 20 s of learning,
-    # ranged 0.010-0.031 over the same plan. The RMSE ratio was 0.20-1.32 in ten runs, 2.28 and
+    # ranged 0.010-0.059 over the same plan. The RMSE ratio was 0.20-1.32 in ten runs, 2.28 and
     # 3.97 (0.010 -> 0.040) in two CI runs. Checked here: the typical target (the median) within
     # 2x, and no collapse of the model (the paper's warning: learning on without r ended at
     # 0.24 rad through the ROS 2 gateway)
