@@ -149,12 +149,14 @@ def find(
     several = len(measured) > 1
     dirs = [out / f"{i + 1}-{f.stem}" for i, f in enumerate(measured)] if several else [out]
     progress_to_stderr()
-    docs = []
-    for f, d in zip(measured, dirs, strict=True):
-        try:  # every recording is read (and refused) before a long search runs
-            m = read_measured(f, spec)
+    recordings = []
+    for f in measured:  # every recording is read (and refused) before a long search runs
+        try:
+            recordings.append(read_measured(f, spec))
         except GapDataError as exc:
             raise typer.BadParameter(f"{f}: {exc}", param_hint="--measured") from None
+    docs = []
+    for f, m, d in zip(measured, recordings, dirs, strict=True):
         try:
             docs.append(run_find(spec, m, d, rules=rules, only=only, exclude=skip,
                                  rmae_check=rmae_check))  # fmt: skip

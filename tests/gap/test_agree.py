@@ -110,3 +110,17 @@ def test_find_over_two_recordings_writes_each_find_and_their_agreement(tmp_path:
     assert again["effects"] == doc["effects"]
     res = runner.invoke(app, ["agree", str(out / "1-session3"), "--out", str(tmp_path / "x")])
     assert res.exit_code == 2 and "two or more" in res.output
+
+
+def test_a_bad_second_recording_is_refused_before_any_search(tmp_path: Path) -> None:
+    spec = load_robot("elbow1")
+    good = tmp_path / "good.mcap"
+    short = ExcitationConfig(trajectories=2, moves_per_trajectory=1)
+    write_measured(good, spec, record(spec, [], seed=1, config=short))
+    torn = tmp_path / "torn.mcap"
+    torn.write_bytes(good.read_bytes()[:200])
+    out = tmp_path / "gap"
+    res = runner.invoke(app, ["find", "--robot", "elbow1", "--out", str(out),
+                              "--measured", str(good), "--measured", str(torn)])  # fmt: skip
+    assert res.exit_code == 2 and "torn.mcap" in res.output
+    assert not (out / "1-good" / "report.json").exists()  # no search ran
