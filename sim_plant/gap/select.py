@@ -297,6 +297,17 @@ def _round(
     return rows, trials
 
 
+def _refit_without(
+    engine: Engine, current: FitResult, gone: set[str], new: Candidate | None = None
+) -> FitResult:
+    """The current model without the effects keyed in ``gone`` (plus ``new``), refitted from the
+    values the rest had."""
+    rest = tuple(c for c in current.candidates if c.key not in gone)
+    params = {k: v for k, v in current.params.items() if k not in gone}
+    cands = rest if new is None else (*rest, new)
+    return engine.fit(cands, warm=replace(current, candidates=rest, params=params))
+
+
 def _replacing(engine: Engine, current: FitResult, trial: Trial, rules: Rules) -> Trial:
     """A candidate that pushes an accepted effect to a bound of its range explains what that
     effect stood in for (joint damping taken first for a sensor delay goes to 0 once the delay
@@ -306,11 +317,7 @@ def _replacing(engine: Engine, current: FitResult, trial: Trial, rules: Rules) -
     stuck = {label.rsplit(".", 1)[0] for label in trial.fit.at_bound}
     if trial.passed or not stuck or new in stuck:
         return trial
-    rest = tuple(c for c in current.candidates if c.key not in stuck)
-    params = {k: v for k, v in current.params.items() if k not in stuck}
-    res = engine.fit(
-        (*rest, trial.candidate), warm=replace(current, candidates=rest, params=params)
-    )
+    res = _refit_without(engine, current, stuck, trial.candidate)
     reasons = judge(current, res, rules)
     if reasons:
         return trial
@@ -344,9 +351,7 @@ def recheck_alikes(
             if t.passed and t.candidate.key not in taken and related(c, t.candidate)
         }
         for a in alts.values():
-            rest = tuple(x for x in current.candidates if x != c)
-            params = {k: v for k, v in current.params.items() if k != c.key}
-            res = engine.fit((*rest, a), warm=replace(current, candidates=rest, params=params))
+            res = _refit_without(engine, current, {c.key}, a)
             ok = not res.at_bound and not res.insignificant and res.ci_finite
             if not ok or not at_noise(base.held_chi2n, res.held_chi2n, rules):
                 continue
@@ -372,9 +377,7 @@ def prune(engine: Engine, current: FitResult, rules: Rules) -> tuple[FitResult, 
         best: FitResult | None = None
         gone = ""
         for c in current.candidates:
-            rest = tuple(x for x in current.candidates if x != c)
-            params = {k: v for k, v in current.params.items() if k != c.key}
-            res = engine.fit(rest, warm=replace(current, candidates=rest, params=params))
+            res = _refit_without(engine, current, {c.key})
             ok = not res.at_bound and not res.insignificant and res.ci_finite
             small = res.held_chi2n <= (1.0 + rules.min_rel_drop) * current.held_chi2n
             if ok and small and (best is None or res.held_chi2n < best.held_chi2n):
