@@ -18,15 +18,14 @@ from typing import Any
 
 import numpy as np
 
+from sim_plant.gap.select import Candidate
 from sim_plant.gap.stats import GapDataError
 
 
 def effect_key(entry: dict[str, Any]) -> str:
-    """``name#muscle@selector=value``, as the suite and the screening table name candidates."""
-    k = entry["name"] if entry.get("muscle") is None else f"{entry['name']}#{entry['muscle']}"
-    for s, v in sorted((entry.get("where") or {}).items()):
-        k += f"@{s}={v}"
-    return k
+    """A report entry's candidate key (``name#muscle@selector=value``, ``Candidate.key``)."""
+    selector, at = next(iter((entry.get("where") or {}).items()), (None, None))
+    return Candidate(entry["name"], entry.get("muscle"), selector, at).key
 
 
 def _roles(doc: dict[str, Any]) -> dict[str, tuple[str, dict[str, Any]]]:

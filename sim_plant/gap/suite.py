@@ -29,7 +29,7 @@ from sim_plant.effects import REGISTRY, make_effect
 from sim_plant.gap.data import Measured
 from sim_plant.gap.engine import TwinEngine
 from sim_plant.gap.find import find
-from sim_plant.gap.library import EQUIVALENT, SEPARATE_BY, selector_choices
+from sim_plant.gap.library import EQUIVALENT, known_look_alikes, selector_choices
 from sim_plant.gap.record import record
 from sim_plant.gap.select import Candidate, Rules
 
@@ -124,8 +124,9 @@ def excluded_with(name: str, robot: str, look_alikes: bool = False) -> list[str]
     """What a pass that hides ``name`` leaves out of the library with it: the effect, and those
     that give the very same data (``library.EQUIVALENT``, both ways) or are declared not
     separable from it on this robot (``NOT_SEPARABLE``); else the right answer would be those.
-    ``look_alikes``: also its declared look-alikes (``library.SEPARATE_BY``), which a recording
-    of the default program may not tell from it, so that no stand-in at the noise is left."""
+    ``look_alikes``: also its declared look-alikes (``library.known_look_alikes``), which a
+    recording of the default program may not tell from it, so that no stand-in at the noise is
+    left."""
     out = {name}
     for of, eqs in EQUIVALENT.items():
         for eq in eqs:
@@ -136,7 +137,7 @@ def excluded_with(name: str, robot: str, look_alikes: bool = False) -> list[str]
         if name in names:
             out |= names
     if look_alikes:  # of the effect and of its equivalents (slack is an encoder offset)
-        out |= {n for pair in SEPARATE_BY if pair & out for n in pair}
+        out |= {n for x in sorted(out) for n in known_look_alikes(x)}
     return sorted(out)
 
 
