@@ -166,6 +166,10 @@ def find(
         "look_alikes": _look_alikes(sel, effects, exclude),
         "pruned": sel.pruned,
         "swapped": [{"taken": a, "now": b} for a, b in sel.swapped],
+        "merged": [
+            {"taken": pair.split("+"), "now": one, "held_out_chi2n": [h_pair, h_one]}
+            for pair, one, h_pair, h_one in sel.merged
+        ],  # fmt: skip
         "excluded": sorted(exclude),
         "verdict_floor": rules.verdict_floor,
         "not_tried": {n: "the recording has no temperature channel" for n in not_tried},
@@ -243,6 +247,8 @@ def _look_alikes(
     - ``at_floor``: a candidate that also brings the held-out gap to the verdict's floor
       (``select.at_noise``) (the taken one is preferred by its lower held-out χ²/N, but the verdict
       would have taken either);
+    - ``two_for_one``: two effects that together fit as well as the one taken in their place
+      (``select.two_for_one``; ``alike`` is "A+B");
     - ``exact``: an effect that gives the very same sensor data (encoder offset and slack);
     - ``excluded``: a known look-alike of the taken effect (``library.SEPARATE_BY``,
       ``EQUIVALENT``) that ``--exclude`` left out, so the data was never asked about it.
@@ -259,6 +265,11 @@ def _look_alikes(
         for best, others in groups.items():
             for other in others:
                 out.append(entry(best, other, kind, held_out_chi2n=[held[best], held[other]]))
+    for pair, one, h_pair, h_one in sel.merged:  # the pair fits as well: said, with a program
+        a, b = _effect_of(one), _effect_of(pair.split("+")[0])
+        out.append({"taken": one, "alike": pair, "kind": "two_for_one",
+                    "held_out_chi2n": [h_one, h_pair], "separate_by": separation(a, b),
+                    "program": separating_program(a, b)})  # fmt: skip
     for e in effects:
         for q in e.get("equivalent", []):
             if q["name"] != e["name"]:

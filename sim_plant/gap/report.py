@@ -222,6 +222,8 @@ def markdown(
                 how = "held-out chi2/N {:.4g} and {:.4g}".format(*la["held_out_chi2n"])
                 if kind == "at_floor":
                     how += ", both at the noise floor"
+                elif kind == "two_for_one":
+                    how += ": the two together fit as well as the one, which is taken"
             rec = (
                 f"Record that with `rmae gap record --program {la['program']}`."
                 if la.get("program")

@@ -175,6 +175,8 @@ class Selection:
     pruned: list[str] = field(default_factory=list)
     # (taken, put in its place): a declared look-alike refitted with the final set did better
     swapped: list[tuple[str, str]] = field(default_factory=list)
+    # ("A+B", C, held-out χ²/N with A and B, with C): one effect took the place of two
+    merged: list[tuple[str, str, float, float]] = field(default_factory=list)
 
     @property
     def partial(self) -> bool:
@@ -366,6 +368,49 @@ def recheck_alikes(
     return current, ties, alikes, swapped
 
 
+def two_for_one(
+    engine: Engine,
+    base: FitResult,
+    current: FitResult,
+    trials: list[Trial],
+    related: Related,
+    rules: Rules,
+) -> tuple[FitResult, list[tuple[str, str, float, float]]]:
+    """Two taken effects that together stand in for one: a candidate declared a look-alike of
+    both (a longer link, of a payload and of a lighter link: together they put the torque and
+    the inertia where the longer link does) is refitted with the rest in their place. The
+    greedy adds one effect a round, so it cannot take back two stand-ins for the one that both
+    imitate. Where the single one ends at the noise and held out within ``Rules.tie_rel`` of the
+    pair, it takes their place: the data does not ask for the extra effect. Returns the model
+    and each merge as (the pair as "A+B", the one taken for it, the pair's and its held-out
+    χ²/N)."""
+    merged: list[tuple[str, str, float, float]] = []
+    done = False
+    while not done and len(current.candidates) >= 2:
+        done = True
+        taken = {x.key for x in current.candidates}
+        alts = {t.candidate.key: t.candidate for t in trials
+                if t.passed and t.candidate.key not in taken}  # fmt: skip
+        pairs = [(a, b) for i, a in enumerate(current.candidates)
+                 for b in current.candidates[i + 1 :]]  # fmt: skip
+        best: tuple[FitResult, str, str] | None = None
+        for a, b in pairs:
+            for c in alts.values():
+                if not (related(a, c) and related(b, c)):
+                    continue
+                res = _refit_without(engine, current, {a.key, b.key}, c)
+                ok = not res.at_bound and not res.insignificant and res.ci_finite
+                tied = res.held_chi2n <= current.held_chi2n * (1.0 + rules.tie_rel)
+                good = ok and tied and at_noise(base.held_chi2n, res.held_chi2n, rules)
+                if good and (best is None or res.held_chi2n < best[0].held_chi2n):
+                    best = (res, f"{a.key}+{b.key}", c.key)
+        if best is not None:
+            res, pair, one = best
+            merged.append((pair, one, current.held_chi2n, res.held_chi2n))
+            current, done = res, False
+    return current, merged
+
+
 def prune(engine: Engine, current: FitResult, rules: Rules) -> tuple[FitResult, list[str]]:
     """The backward step of the greedy: an effect taken early can be left redundant by the joint
     refits that followed (arm5: an encoder offset taken before the moved attachment point that
@@ -449,6 +494,7 @@ def greedy(
         # taken effect) are not spent on it
         current, pruned = prune(engine, current, rules)
     swapped: list[tuple[str, str]] = []
+    merged: list[tuple[str, str, float, float]] = []
     if related is not None and at_noise(base.held_chi2n, current.held_chi2n, rules):
         current, more_ties, more_alikes, swapped = recheck_alikes(
             engine, base, current, all_trials, related, rules
@@ -459,6 +505,12 @@ def greedy(
         for old_key, _new_key in swapped:
             ties.pop(old_key, None)
             alikes.pop(old_key, None)
+        current, merged = two_for_one(engine, base, current, all_trials, related, rules)
+        for pair, one, _, _ in merged:
+            log.info("%s taken in the place of %s", one, pair)
+            for old_key in pair.split("+"):
+                ties.pop(old_key, None)
+                alikes.pop(old_key, None)
     if pruned:
         log.info("backward step dropped %s: held-out chi2/N %.4g", ", ".join(pruned),
                  current.held_chi2n)  # fmt: skip
@@ -477,5 +529,6 @@ def greedy(
     else:
         verdict = "unexplained"
     return Selection(
-        verdict, base, current, all_trials, screens, ties, accepted, alikes, pruned, swapped
-    )
+        verdict, base, current, all_trials, screens, ties, accepted, alikes, pruned, swapped,
+        merged
+    )  # fmt: skip

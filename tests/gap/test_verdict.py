@@ -228,3 +228,36 @@ def test_a_look_alike_better_with_everything_in_takes_the_place() -> None:
     assert sel.trials[0].candidate.key == "e", story
     assert sel.swapped == [("e", "d")], story
     assert sorted(c.key for c in sel.final.candidates) == ["b", "d"] and sel.verdict == "effects"
+
+
+def _two_stand_ins(extra: float = 0.0) -> LinearEngine:
+    """y = 3 d + 2 b (+ ``extra`` w); a = d + 0.4 b + 0.3 w and c = -w together span d: the
+    greedy takes a (it carries part of b), then c, then b, one a round."""
+    eng = LinearEngine({"d": 3.0, "b": 2.0}, seed=3)
+    w = np.random.default_rng(8).normal(size=len(eng.y))
+    eng.X["a"] = eng.X["d"] + 0.4 * eng.X["b"] + 0.3 * w
+    eng.X["c"] = -w
+    eng.y = eng.y - extra * w
+    return eng
+
+
+def _alike_of_d(a: Candidate, b: Candidate) -> bool:
+    return {a.key, b.key} in ({"a", "d"}, {"c", "d"})
+
+
+def test_two_stand_ins_give_way_to_the_one_they_imitate() -> None:
+    lib = [Candidate(k) for k in "abcde"]
+    plain = greedy(_two_stand_ins(), lib)
+    assert plain.accepted == ["a", "c", "b"] and plain.merged == []
+    sel = greedy(_two_stand_ins(), lib, related=_alike_of_d)
+    assert sorted(c.key for c in sel.final.candidates) == ["b", "d"] and sel.verdict == "effects"
+    [(pair, one, h_pair, h_one)] = sel.merged
+    assert (pair, one) == ("a+c", "d") and h_one <= h_pair * 1.01
+    assert "a" not in sel.ties and "c" not in sel.alikes
+    assert sel.final.params["d"]["beta"] == pytest.approx(3.0, abs=0.1)
+
+
+def test_a_pair_that_fits_measurably_better_than_the_one_is_kept() -> None:
+    # the data holds a part of w that d cannot carry: a + c + b is the better model
+    sel = greedy(_two_stand_ins(extra=0.3), [Candidate(k) for k in "abcde"], related=_alike_of_d)
+    assert sel.merged == [] and sorted(c.key for c in sel.final.candidates) == ["a", "b", "c"]
