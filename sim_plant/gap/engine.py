@@ -22,7 +22,7 @@ from sim_plant.effects.thermal import TEMPERATURE
 from sim_plant.gap import library as lib
 from sim_plant.gap import screen as sc
 from sim_plant.gap.data import Measured
-from sim_plant.gap.fit import FreeParam, fit
+from sim_plant.gap.fit import FitOutput, FreeParam, fit
 from sim_plant.gap.select import Candidate, FitResult, Screened
 from sim_plant.gap.stats import GapDataError
 from sim_plant.plant import SimPlant
@@ -78,6 +78,8 @@ class EngineConfig:
     enough_chi2n: float | None = 1.05
     # a screened step that goes past its probe is checked by one replay there (``screen``)
     check_extrapolation: bool = True
+    # no joint refit after a new candidate's own fit left it at nominal (``TwinEngine._fit``)
+    skip_idle_refit: bool = True
 
 
 class TwinEngine:
@@ -245,22 +247,34 @@ class TwinEngine:
                                      enough_chi2n=self.cfg.enough_chi2n)  # fmt: skip
         stage = fit_from(new_free, lambda x: self.train_residual(cands, unpack(x, new_free)),
                          self._starts(new, new_free))  # fmt: skip
-        res = stage
-        if len(free) > len(new_free):
+        res, fitted = stage, new_free
+        if len(free) > len(new_free) and not (
+            self.cfg.skip_idle_refit and _insignificant(new_free, stage, cands) == new_free
+        ):
+            # the joint refit lets the accepted effects absorb what the new one now explains; a
+            # new one that the data did not move from nominal, with the rest held at their
+            # optimum, leaves nothing to absorb, and the trial is rejected as indistinguishable
             x0 = np.array([base[p.key][p.name] if p.key in base else 0.0 for p in free])
             x0[-len(new_free) :] = stage.values
             res = fit_from(free, lambda x: self.train_residual(cands, unpack(x, free)), [x0])
-        params = unpack(res.values, free)
-        ci: Params = {}
-        insignificant = []
-        for p, v, w in zip(free, res.values, res.ci, strict=True):
+            fitted = free
+        params = unpack(res.values, fitted)
+        # intervals of the accepted effects held at their values come from the fit they had
+        ci: Params = {k: dict(v) for k, v in (warm.ci.items() if warm else ()) if k in params}
+        for p, w in zip(fitted, res.ci, strict=True):
             ci.setdefault(p.key, {})[p.name] = float(w)
-            if abs(v - p.nominal) <= w:
-                insignificant.append(p.label)
-        for c in cands:  # a displacement is doubtful only when none of its components is seen
-            if lib.how(c.effect).vector:
-                labels = [p.label for p in free if p.key == c.key]
-                if not set(labels) <= set(insignificant):
-                    insignificant = [x for x in insignificant if x not in labels]
+        insignificant = [p.label for p in _insignificant(fitted, res, cands)]
         return FitResult(cands, params, ci, res.cost, res.n_res, self.held_chi2n(cands, params),
                          res.at_bound, insignificant)  # fmt: skip
+
+
+def _insignificant(
+    free: list[FreeParam], res: FitOutput, cands: tuple[Candidate, ...]
+) -> list[FreeParam]:
+    """The parameters whose fitted value lies within its 95 % interval of nominal; a
+    displacement (``vector`` effect) is doubtful only when none of its components is seen."""
+    out = [p for p, v, w in zip(free, res.values, res.ci, strict=True) if abs(v - p.nominal) <= w]
+    for c in cands:
+        if lib.how(c.effect).vector and not all(p in out for p in free if p.key == c.key):
+            out = [p for p in out if p.key != c.key]
+    return out

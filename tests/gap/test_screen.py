@@ -89,3 +89,24 @@ def test_a_step_far_past_its_probe_is_checked_by_a_replay_there() -> None:
     assert checked.replays == plain.replays + 1
     # the replay at the step did better than the line predicted: that is what ranks
     assert checked.chi2 < plain.chi2
+
+
+def test_no_joint_refit_after_a_new_candidate_its_own_fit_left_at_nominal() -> None:
+    spec = load_robot("elbow1")
+    m = record(spec, [make_effect("payload_mass", mass_kg=0.3)], seed=5, config=SHORT)
+    sigma = np.full(spec.D + 2 * spec.M, 0.05)
+    payload, bias = Candidate("payload_mass"), Candidate("loadcell_bias", 2)
+    out = {}
+    for skip in (False, True):
+        eng = TwinEngine(spec, m, sigma, [0, 1], [2], EngineConfig(skip_idle_refit=skip))
+        warm = eng.fit((payload,), None)
+        n0 = eng.evaluations
+        res = eng.fit((payload, bias), warm)
+        out[skip] = (res, eng.evaluations - n0, warm)
+    (plain, n_plain, _), (skipped, n_skipped, warm) = out[False], out[True]
+    # no bias is hidden: either way the trial is rejected as indistinguishable from nominal
+    assert {"loadcell_bias#2.bias_n"} <= set(plain.insignificant) & set(skipped.insignificant)
+    # the accepted payload stays where its own fit put it, with that fit's interval
+    assert skipped.params["payload_mass"] == warm.params["payload_mass"]
+    assert skipped.ci["payload_mass"] == warm.ci["payload_mass"]
+    assert n_skipped < n_plain
