@@ -261,3 +261,14 @@ def test_a_pair_that_fits_measurably_better_than_the_one_is_kept() -> None:
     # the data holds a part of w that d cannot carry: a + c + b is the better model
     sel = greedy(_two_stand_ins(extra=0.3), [Candidate(k) for k in "abcde"], related=_alike_of_d)
     assert sel.merged == [] and sorted(c.key for c in sel.final.candidates) == ["a", "b", "c"]
+
+
+def test_a_merge_is_reported_as_a_two_for_one_look_alike() -> None:
+    from sim_plant.gap.find import _look_alikes
+
+    sel = greedy(_two_stand_ins(), [Candidate(k) for k in "abcde"], related=_alike_of_d)
+    [entry] = [x for x in _look_alikes(sel, [], ()) if x["kind"] == "two_for_one"]
+    assert entry["taken"] == "d" and entry["alike"] == "a+c"
+    assert entry["program"] == "separate:d,a" and entry["separate_by"]
+    h_one, h_pair = entry["held_out_chi2n"]
+    assert h_one == sel.final.held_chi2n and h_pair == sel.merged[0][2]
