@@ -127,6 +127,10 @@ class Rules:
     # not white, or a σ that the rest frames estimate poorly.
     verdict_floor: float = 1.1
     tie_rel: float = 0.01  # alternatives within this relative held-out margin are reported as ties
+    # a declared look-alike screened within this fraction of one fitted in the same round is
+    # fitted only where that one reached the noise (two route points of one wire over a
+    # constant moment arm screen alike to 0.1 % and fit alike)
+    alike_screen_rel: float = 0.005
 
 
 @dataclass
@@ -287,6 +291,14 @@ def _round(
             row.why = (f"screened chi2 {row.screened.chi2:.4g} > {rules.screen_margin} x "
                        f"{floor_chi2:.4g} of a passing fit at the noise floor")  # fmt: skip
             continue
+        twin = _screened_twin(row, trials, related, rules) if not alike else None
+        if twin is not None:
+            # the screen cannot tell it from a declared look-alike fitted in this round, and
+            # that one did not reach the noise (else ``alike`` above): its fit adds nothing
+            row.fitted = False
+            row.why = (f"screened within {rules.alike_screen_rel:.1%} of its declared "
+                       f"look-alike {twin}, fitted and not at the noise")  # fmt: skip
+            continue
         res = engine.fit((*current.candidates, row.candidate), warm=current)
         trial = Trial(k, row.candidate, row.screened.chi2, res, judge(current, res, rules))
         trial = _replacing(engine, current, trial, rules)
@@ -297,6 +309,20 @@ def _round(
         if floor_chi2 is None and trial.passed and res.held_chi2n <= rules.verdict_floor:
             floor_chi2, at_noise_fit = engine.screen_chi2(res), row.candidate
     return rows, trials
+
+
+def _screened_twin(
+    row: ScreenRow, trials: list[Trial], related: Related | None, rules: Rules
+) -> str | None:
+    """The key of a candidate fitted in this round that is a declared look-alike of ``row``'s
+    and screened within ``Rules.alike_screen_rel`` of it (None: there is none)."""
+    if related is None:
+        return None
+    for t in trials:
+        close = abs(row.screened.chi2 - t.screen_chi2) <= rules.alike_screen_rel * t.screen_chi2
+        if close and related(t.candidate, row.candidate):
+            return t.candidate.key
+    return None
 
 
 def _refit_without(

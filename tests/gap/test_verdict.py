@@ -272,3 +272,23 @@ def test_a_merge_is_reported_as_a_two_for_one_look_alike() -> None:
     assert entry["program"] == "separate:d,a" and entry["separate_by"]
     h_one, h_pair = entry["held_out_chi2n"]
     assert h_one == sel.final.held_chi2n and h_pair == sel.merged[0][2]
+
+
+def test_a_look_alike_that_screens_the_same_is_not_fitted_again_below_the_noise() -> None:
+    def make() -> LinearEngine:
+        # d explains part of y; what is left is outside the library, so no fit reaches the noise
+        eng = LinearEngine({"d": 1.0}, seed=11)
+        eng.y = eng.y + 2.0 * np.sin(np.arange(len(eng.y)) * 0.013)
+        z = np.random.default_rng(4).normal(size=len(eng.y))
+        eng.X["e"] = eng.X["d"] + 0.01 * z  # the screen cannot tell e from d
+        return eng
+
+    lib = [Candidate(k) for k in "abcde"]
+    plain = greedy(make(), lib)
+    assert {"d", "e"} <= {t.candidate.key for t in plain.trials if t.round == 0}
+    told = greedy(make(), lib, related=lambda a, b: {a.key, b.key} == {"d", "e"})
+    assert told.verdict == "unexplained"
+    first = {r.candidate.key: r for r in told.screens[0]}
+    fitted = [t.candidate.key for t in told.trials if t.round == 0]
+    skipped = "e" if "d" in fitted else "d"
+    assert skipped not in fitted and "look-alike" in first[skipped].why
