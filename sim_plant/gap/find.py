@@ -132,6 +132,7 @@ def find(
     left = _remaining(spec, engine, final_pred, nominal_pred, sel, channels, rules)
     effects = rep.effect_entries(sel.final.candidates, sel.final.params, sel.final.ci)
     _add_route_equivalents(spec, effects, m.theta_rad[:: max(1, m.n_frames // 400)])
+    _mark_length_only(sel, effects)
     if sel.verdict != "effects":
         # a model that does not fit leaves a residual correlated in time: its intervals, taken
         # from the training residual as if the frames were independent, are widened by √τ
@@ -231,6 +232,22 @@ def _remaining(spec: RobotSpec, engine: TwinEngine, final_pred: dict[int, np.nda
             "params": best.fit.params.get(best.candidate.key, {}), "why": best.reasons,
         }  # fmt: skip
     return left
+
+
+def _mark_length_only(sel: Selection, effects: list[dict[str, Any]]) -> None:
+    """A moved route point that ties with an encoder offset of its muscle changes only the
+    muscle's length by a constant here (a wire on its wrap over the whole range): the data fixes
+    that constant, not the point; its components are one of a family of moves that make it,
+    and their intervals, from the local Jacobian, do not show that."""
+    for c, e in zip(sel.final.candidates, effects, strict=True):
+        if c.effect != "attachment_offset":
+            continue
+        offsets = [k for k in sel.ties.get(c.key, []) if k == f"encoder_offset#{c.muscle}"]
+        if offsets:
+            e["identified"] = "length change only"
+            e["ci_note"] = (f"ties with {offsets[0]}: the data sees only the constant length "
+                            "change this move makes, and other moves of the point make the "
+                            "same; measure the point on the robot")  # fmt: skip
 
 
 def _effect_of(key: str) -> str:

@@ -292,3 +292,24 @@ def test_a_look_alike_that_screens_the_same_is_not_fitted_again_below_the_noise(
     fitted = [t.candidate.key for t in told.trials if t.round == 0]
     skipped = "e" if "d" in fitted else "d"
     assert skipped not in fitted and "look-alike" in first[skipped].why
+
+
+def test_a_point_that_ties_with_an_encoder_offset_is_marked_length_change_only() -> None:
+    from types import SimpleNamespace
+
+    from sim_plant.gap.find import _mark_length_only
+
+    point, other = Candidate("attachment_offset", 3, "point", 2), Candidate("payload_mass")
+    ties = {point.key: ["attachment_offset#3@point=1", "encoder_offset#3"]}
+    sel = SimpleNamespace(final=SimpleNamespace(candidates=(point, other)), ties=ties)
+    effects = [{"name": "attachment_offset", "ci": {}}, {"name": "payload_mass", "ci": {}}]
+    _mark_length_only(sel, effects)  # type: ignore[arg-type]
+    assert (
+        effects[0]["identified"] == "length change only"
+        and "encoder_offset#3" in (effects[0]["ci_note"])
+    )
+    assert "identified" not in effects[1]
+    sel.ties = {point.key: ["encoder_offset#2"]}  # another muscle's offset says nothing
+    effects = [{"name": "attachment_offset", "ci": {}}, {"name": "payload_mass", "ci": {}}]
+    _mark_length_only(sel, effects)  # type: ignore[arg-type]
+    assert "identified" not in effects[0]
