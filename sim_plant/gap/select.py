@@ -107,6 +107,8 @@ class Rules:
     # χ² is within this factor of that fit's χ² on the screening data (else it cannot tie)
     screen_margin: float = 1.1
     max_effects: int = 3
+    # rounds the greedy runs once the gap is within the search's floor but not the verdict's
+    rounds_past_floor: int = 1
     # the search's floor: once the held-out gap is within the suite's criterion (``at_floor``)
     # the greedy stops, and a runner-up that screens worse than such a fit is not fitted
     floor_chi2n: float = 1.5
@@ -478,11 +480,19 @@ def greedy(
     alikes: dict[str, list[str]] = {}
     t0 = time.monotonic()
     log.info("nominal twin: held-out chi2/N %.4g; %d candidates", base.held_chi2n, len(library))
+    past_floor = 0  # rounds started with the gap within the search's floor
     for k in range(rules.max_effects):
         # on while the gap is above the verdict's floor: a stand-in between the two floors may
-        # leave room for the effect it stands in for, or for the second of a pair
+        # leave room for the effect it stands in for, or for the second of a pair; that takes
+        # one round, and further rounds there stack stand-ins on a gap the search accepts
         if k > 0 and at_noise(base.held_chi2n, current.held_chi2n, rules):
             break
+        if k > 0 and at_floor(base.held_chi2n, current.held_chi2n, rules):
+            past_floor += 1
+            if past_floor > rules.rounds_past_floor:
+                log.info("round %d not run: %d round(s) past the search's floor gave no fit at "
+                         "the noise", k + 1, rules.rounds_past_floor)  # fmt: skip
+                break
         rows, trials = _round(engine, current, library, rules, k, related)
         screens.append(rows)
         all_trials.extend(trials)

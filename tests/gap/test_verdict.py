@@ -313,3 +313,20 @@ def test_a_point_that_ties_with_an_encoder_offset_is_marked_length_change_only()
     effects = [{"name": "attachment_offset", "ci": {}}, {"name": "payload_mass", "ci": {}}]
     _mark_length_only(sel, effects)  # type: ignore[arg-type]
     assert "identified" not in effects[0]
+
+
+def test_one_round_past_the_searchs_floor_then_the_search_ends() -> None:
+    def make() -> LinearEngine:
+        # a takes the gap within the search's floor; b and c each lower what is left, but a
+        # part outside the library keeps it above the verdict's floor
+        eng = LinearEngine({"a": 1.5, "b": 0.4, "c": 0.3}, seed=2)
+        eng.y = eng.y + np.sqrt(0.4) * np.sin(np.arange(len(eng.y)) * 0.013)
+        return eng
+
+    lib = [Candidate(k) for k in "abcde"]
+    free = greedy(make(), lib, Rules(rounds_past_floor=2))
+    assert free.accepted == ["a", "b", "c"] and free.verdict == "unexplained"
+    sel = greedy(make(), lib)
+    assert sel.accepted == ["a", "b"] and sel.verdict == "unexplained"
+    assert at_floor(sel.baseline.held_chi2n, sel.trials[0].fit.held_chi2n, Rules())
+    assert len(sel.screens) == 2
