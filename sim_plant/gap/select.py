@@ -327,6 +327,12 @@ def _screened_twin(
     return None
 
 
+def _sound(res: FitResult) -> bool:
+    """A refit that may stand for the model: no parameter at a bound or indistinguishable from
+    nominal, and finite intervals (``judge``'s tests beyond the drop and the BIC)."""
+    return not res.at_bound and not res.insignificant and res.ci_finite
+
+
 def _refit_without(
     engine: Engine, current: FitResult, gone: set[str], new: Candidate | None = None
 ) -> FitResult:
@@ -382,8 +388,7 @@ def recheck_alikes(
         }
         for a in alts.values():
             res = _refit_without(engine, current, {c.key}, a)
-            ok = not res.at_bound and not res.insignificant and res.ci_finite
-            if not ok or not at_noise(base.held_chi2n, res.held_chi2n, rules):
+            if not _sound(res) or not at_noise(base.held_chi2n, res.held_chi2n, rules):
                 continue
             margin = rules.tie_rel * current.held_chi2n
             if res.held_chi2n < current.held_chi2n - margin:
@@ -413,9 +418,7 @@ def two_for_one(
     and each merge as (the pair as "A+B", the one taken for it, the pair's and its held-out
     χ²/N)."""
     merged: list[tuple[str, str, float, float]] = []
-    done = False
-    while not done and len(current.candidates) >= 2:
-        done = True
+    while len(current.candidates) >= 2:
         taken = {x.key for x in current.candidates}
         alts = {t.candidate.key: t.candidate for t in trials
                 if t.passed and t.candidate.key not in taken}  # fmt: skip
@@ -427,15 +430,15 @@ def two_for_one(
                 if not (related(a, c) and related(b, c)):
                     continue
                 res = _refit_without(engine, current, {a.key, b.key}, c)
-                ok = not res.at_bound and not res.insignificant and res.ci_finite
                 tied = res.held_chi2n <= current.held_chi2n * (1.0 + rules.tie_rel)
-                good = ok and tied and at_noise(base.held_chi2n, res.held_chi2n, rules)
+                good = _sound(res) and tied and at_noise(base.held_chi2n, res.held_chi2n, rules)
                 if good and (best is None or res.held_chi2n < best[0].held_chi2n):
                     best = (res, f"{a.key}+{b.key}", c.key)
-        if best is not None:
-            res, pair, one = best
-            merged.append((pair, one, current.held_chi2n, res.held_chi2n))
-            current, done = res, False
+        if best is None:
+            break
+        res, pair, one = best
+        merged.append((pair, one, current.held_chi2n, res.held_chi2n))
+        current = res
     return current, merged
 
 
@@ -451,9 +454,8 @@ def prune(engine: Engine, current: FitResult, rules: Rules) -> tuple[FitResult, 
         gone = ""
         for c in current.candidates:
             res = _refit_without(engine, current, {c.key})
-            ok = not res.at_bound and not res.insignificant and res.ci_finite
             small = res.held_chi2n <= (1.0 + rules.min_rel_drop) * current.held_chi2n
-            if ok and small and (best is None or res.held_chi2n < best.held_chi2n):
+            if _sound(res) and small and (best is None or res.held_chi2n < best.held_chi2n):
                 best, gone = res, c.key
         if best is None:
             break
