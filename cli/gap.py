@@ -124,8 +124,9 @@ def find(
         float | None,
         typer.Option(
             "--floor",
-            help="held-out chi2/N the verdict accepts as the noise (default "
-            "1.1); loosen it for noise that is not white",
+            help="held-out chi2/N the verdict accepts as the noise (default: the "
+            "recording's own from its sigma estimate, at most 1.1); loosen it for noise "
+            "that is not white",
         ),  # fmt: skip
     ] = None,
 ) -> None:
@@ -138,7 +139,7 @@ def find(
 
     if floor is not None and not floor >= 1.0:  # below 1 asks for less than the noise itself
         raise typer.BadParameter(f"{floor}: the floor is a chi2/N >= 1", param_hint="--floor")
-    rules = Rules() if floor is None else Rules(verdict_floor=floor)
+    rules = Rules() if floor is None else Rules(verdict_floor=floor, floor_from_noise=False)
 
     spec = _spec(robot)
     only = None if candidates is None else _names([candidates], "--candidates")

@@ -4,6 +4,7 @@ gap, and the corrected model. It is told nothing about how the data was made."""
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -30,7 +31,9 @@ from sim_plant.gap.stats import (
     GapDataError,
     chi2n,
     localise,
+    noise_floor,
     rest_mask,
+    rest_pairs,
     rmse,
     sigma_at_rest,
 )
@@ -44,8 +47,11 @@ def split(n_traj: int) -> tuple[list[int], list[int]]:
     return [k for k in range(n_traj) if k not in held], held
 
 
-def noise_sigma(m: Measured, nominal_pred: dict[int, np.ndarray], settle_frames: int) -> np.ndarray:
-    """Per-channel noise σ from the rest frames of the nominal twin's residual.
+def noise_sigma(
+    m: Measured, nominal_pred: dict[int, np.ndarray], settle_frames: int
+) -> tuple[np.ndarray, int]:
+    """Per-channel noise σ from the rest frames of the nominal twin's residual, and how many
+    frame pairs it comes from.
 
     The robot still moves a little while the commands rest (the stiffness loop is a force loop:
     the arm settles for a while after each move, more so with an unmodelled load); in the raw data
@@ -61,9 +67,9 @@ def noise_sigma(m: Measured, nominal_pred: dict[int, np.ndarray], settle_frames:
         res[s:e] = nominal_pred[k] - m.values()[s:e]
         scored[s + min(settle_frames, (e - s) // 2) : e] = True
     try:
-        return sigma_at_rest(res, mask & scored)
+        return sigma_at_rest(res, mask & scored), rest_pairs(mask & scored)
     except GapDataError:
-        return sigma_at_rest(m.values(), mask)
+        return sigma_at_rest(m.values(), mask), rest_pairs(mask)
 
 
 def _add_route_equivalents(
@@ -112,8 +118,12 @@ def find(
     train, held = split(len(m.starts))
     everything = train + held
     nominal_pred = replay(spec, [], m, sorted(everything))
-    sigma = noise_sigma(m, nominal_pred, (config or EngineConfig()).settle_frames)
+    sigma, pairs = noise_sigma(m, nominal_pred, (config or EngineConfig()).settle_frames)
     engine = TwinEngine(spec, m, sigma, train, held, config)
+    rules = rules or Rules()
+    if rules.floor_from_noise:  # tighter where this recording knows its σ better
+        own = noise_floor(pairs, len(sigma), rules.floor_z)
+        rules = replace(rules, verdict_floor=min(rules.verdict_floor, own))
     inputs = {TEMPERATURE} if m.temperature_c is not None else set()
     cands = [c for c in library(spec, exclude, inputs) if only is None or c.effect in only]
     # said in the report: a user without the channel learns what the data cannot test
@@ -123,7 +133,6 @@ def find(
     if not cands:
         why = f"; {not_tried} need a temperature channel" if not_tried else ""
         raise GapDataError(f"no candidate effects left (only={only}, exclude={exclude}){why}")
-    rules = rules or Rules()
     sel = greedy(engine, cands, rules, related=declared_alike)
     final_pred = engine.predict(sel.final.candidates, sel.final.params, everything)
     r0, meas = _stack(engine, nominal_pred, everything)
@@ -173,6 +182,7 @@ def find(
         ],  # fmt: skip
         "excluded": sorted(exclude),
         "verdict_floor": rules.verdict_floor,
+        "sigma_rest_pairs": pairs,
         "not_tried": {n: "the recording has no temperature channel" for n in not_tried},
         "trials": _trials(sel),
         "screening": _screening(sel),

@@ -16,6 +16,11 @@ from sim_plant.gap.select import Candidate, Selection
 MODEL_KIND = "rmae.twin_model"
 
 
+def _floor_source(doc: dict[str, Any]) -> str:
+    pairs = doc.get("sigma_rest_pairs")
+    return f" (σ from {pairs} frame pairs at rest)" if pairs else ""
+
+
 def effect_entries(
     cands: tuple[Candidate, ...],
     params: dict[str, dict[str, float]],
@@ -176,7 +181,8 @@ def markdown(
                           f"on {on} ({vals}): this data cannot tell them apart.", ""]  # fmt: skip
     lines += [
         f"Held-out chi2/N: {doc['held_out_gap_before']:.3g} (nominal) -> "
-        f"{doc['held_out_gap_after']:.3g} (corrected); noise floor 1.",
+        f"{doc['held_out_gap_after']:.3g} (corrected); noise floor 1, the verdict's "
+        f"{doc['verdict_floor']:.3g}{_floor_source(doc)}.",
         "",
         "| channel | chi2/N before | chi2/N after | RMSE before | RMSE after |",
         "|---|---|---|---|---|",

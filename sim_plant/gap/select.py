@@ -128,6 +128,11 @@ class Rules:
     # recording: the σ error is what limits. ``gap find --floor`` loosens it for noise that is
     # not white, or a σ that the rest frames estimate poorly.
     verdict_floor: float = 1.1
+    # ``find`` tightens the verdict's floor to the recording's own (``stats.noise_floor``: 1 +
+    # ``floor_z`` errors of χ²/N from the σ estimate, which falls with rest frames and channels),
+    # never loosens it; ``gap find --floor`` sets the floor as given
+    floor_from_noise: bool = True
+    floor_z: float = 3.0
     tie_rel: float = 0.01  # alternatives within this relative held-out margin are reported as ties
     # a declared look-alike screened within this fraction of one fitted in the same round is
     # fitted only where that one reached the noise (two route points of one wire over a

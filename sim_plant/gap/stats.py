@@ -11,6 +11,10 @@ import math
 import numpy as np
 
 _MAD_TO_SIGMA = 1.4826
+# relative standard error of ``sigma_at_rest``'s σ from n rest pairs of white noise, times √n:
+# 1.166 for the MAD of n independent samples (its efficiency 0.368), more here because
+# neighbouring first differences share a frame (a Monte Carlo over n = 200-3000 gives 1.25-1.28)
+_MAD_REL_SE = 1.27
 
 
 class GapDataError(ValueError):
@@ -58,6 +62,27 @@ def sigma_at_rest(values: np.ndarray, mask: np.ndarray, floor: float = 1e-9) -> 
     med = np.median(diffs, axis=0)
     sigma = _MAD_TO_SIGMA * np.median(np.abs(diffs - med), axis=0) / math.sqrt(2.0)
     return np.asarray(np.maximum(sigma, floor), dtype=float)
+
+
+def rest_pairs(mask: np.ndarray) -> int:
+    """How many frame pairs at rest ``sigma_at_rest`` estimates σ from."""
+    mask = np.asarray(mask, dtype=bool)
+    return int((mask[1:] & mask[:-1]).sum())
+
+
+def noise_floor(n_pairs: int, n_channels: int, z: float = 3.0) -> float:
+    """The held-out χ²/N that noise alone stays below, with σ from ``n_pairs`` rest pairs.
+
+    χ²/N of a channel scales as σ̂⁻², so a σ̂ off by its relative error e moves it by 2e; the
+    mean over ``n_channels`` channels, whose σ are estimated independently, by 2e/√C. The floor
+    is ``z`` such errors above 1: a recording with many rest frames or many channels knows its
+    noise better and allows less.
+    """
+    if n_pairs < 1 or n_channels < 1:
+        raise GapDataError(
+            f"a noise floor needs rest pairs and channels, got {n_pairs} and {n_channels}"
+        )
+    return 1.0 + z * 2.0 * _MAD_REL_SE / math.sqrt(n_pairs * n_channels)
 
 
 def chi2n(residual: np.ndarray, sigma: np.ndarray) -> np.ndarray:

@@ -5,7 +5,10 @@ slow tests in ``tests/gap`` run a few of its cases.
 A case is identified when the named effects are exactly the hidden ones (on the same muscle and
 the same joint, wrap or body) with every hidden parameter within 10 %, or, where the two are not
 separable from the sensors, the declared other one (``NOT_SEPARABLE``; exact equivalents such as
-slack = -encoder offset also have their parameter checked through ``library.EQUIVALENT``).
+slack = -encoder offset also have their parameter checked through ``library.EQUIVALENT``). A moved
+point that the report marks "length change only" (a wire on its wrap over the recorded range,
+where the data fixes the length change and not the point) is judged by that length change: within
+10 % of the hidden move's over the recorded postures, as an encoder offset is.
 
 The gap is closed when the held-out χ²/N after the fix is at the noise floor (≤ 1.5) and 80 %
 smaller than before. That is asked for literally where the gap before is clearly above the noise
@@ -32,6 +35,7 @@ from sim_plant.gap.find import find
 from sim_plant.gap.library import EQUIVALENT, known_look_alikes, selector_choices
 from sim_plant.gap.record import record
 from sim_plant.gap.select import Candidate, Rules
+from sim_plant.model import RouteProbe
 
 # hidden at magnitudes a real robot shows; per-muscle ones get a muscle by seed, effects with a
 # selector (joint, wrap, body) a part by seed where the robot has more than one
@@ -91,6 +95,7 @@ NOT_SEPARABLE: dict[str, set[frozenset[str]]] = {
 }
 _SELECTORS = ("joint", "wrap", "body", "point")
 CLEARLY_ABOVE_NOISE = 5.0  # held-out χ²/N before from which the plain 80 % can be asked for
+LENGTH_ONLY_REL = 0.1  # a point named by its length change: within 10 % of the hidden change
 
 
 def key(name: str, muscle: int | None, where: dict[str, int] | None = None) -> str:
@@ -233,8 +238,44 @@ def _as_equivalent(
     return None
 
 
-def judge(case: dict[str, Any], doc: dict[str, Any]) -> tuple[bool, str]:
+def length_change_mm(
+    spec: RobotSpec, muscle: int, params: dict[str, float], theta_rad: np.ndarray
+) -> np.ndarray:
+    """(N,) change of muscle ``muscle``'s true (wrapped) route length [mm] that the moved point
+    ``params`` (dx/dy/dz_mm and its ``point``) makes at postures ``theta_rad`` (N, D)."""
+    moved = make_effect("attachment_offset", muscle=muscle, **params).on_spec(spec)
+    i = spec.muscle_index(muscle)
+    before = RouteProbe(spec).route_lengths_mm(theta_rad)[:, i]
+    return np.asarray(RouteProbe(moved).route_lengths_mm(theta_rad)[:, i] - before)
+
+
+def _length_close(
+    case: dict[str, Any], muscle: int, hidden: dict[str, float], got: dict[str, float],
+    theta_rad: np.ndarray,
+) -> str | None:  # fmt: skip
+    """None where the named point changes its muscle's length as the hidden one does, within
+    ``LENGTH_ONLY_REL`` of the hidden change's size at every posture; else why not."""
+    spec = load_robot(case["robot"])
+    point = {"point": hidden.get("point", 0)}
+    want = length_change_mm(spec, muscle, hidden, theta_rad)
+    have = length_change_mm(spec, muscle, {**got, **point}, theta_rad)
+    worst = float(np.max(np.abs(have - want)))
+    tol = LENGTH_ONLY_REL * float(np.max(np.abs(want)))
+    if worst > tol:
+        return (f"attachment_offset#{muscle}: length change off by up to {worst:.2f} mm "
+                f"(allowed {tol:.2f})")  # fmt: skip
+    return None
+
+
+def judge(
+    case: dict[str, Any], doc: dict[str, Any], theta_rad: np.ndarray | None = None
+) -> tuple[bool, str]:
+    """(identified, why). ``theta_rad``: the recorded postures (N, D), over which a point named
+    by its length change only is judged; without them such a point is judged as any other (the
+    wire may leave its wrap outside the recorded range, where the two moves differ)."""
     named = {key(e["name"], e.get("muscle"), e.get("where")): e["params"] for e in doc["effects"]}
+    length_only = {key(e["name"], e.get("muscle"), e.get("where")) for e in doc["effects"]
+                   if e.get("identified") == "length change only"}  # fmt: skip
     if not case["hidden"]:
         return doc["verdict"] == "none", f"verdict {doc['verdict']}"
     if len(named) != len(case["hidden"]):
@@ -245,6 +286,11 @@ def judge(case: dict[str, Any], doc: dict[str, Any]) -> tuple[bool, str]:
         k, params = _split(name, muscle, hidden_params)
         if k in named:
             bad = _close(params, named[k], k)
+            if bad and k in length_only and muscle is not None and theta_rad is not None:
+                bad = _length_close(case, muscle, hidden_params, named[k], theta_rad)
+                if bad is None:
+                    notes.append(f"{k} named by the length change it makes (the point itself "
+                                 "is not identifiable on this recording)")  # fmt: skip
             if bad:
                 return False, bad
             continue
@@ -380,7 +426,7 @@ def run_case(case: dict[str, Any]) -> dict[str, Any]:
             "record_s": t1 - t0, "cpu_find_s": doc.get("cpu_seconds"),
             "full_fits": len(doc["fit_log"]), "evaluations": doc["evaluations"],
         }  # fmt: skip
-    ok, why = judge(case, doc)
+    ok, why = judge(case, doc, m.theta_rad[:: max(1, m.n_frames // 400)])
     before, after = doc["held_out_gap_before"], doc["held_out_gap_after"]
     truth = truth_held_chi2n(spec, m, doc, case) if case["hidden"] else before
     return {

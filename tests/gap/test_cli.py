@@ -96,7 +96,9 @@ def test_the_floor_option_reaches_the_verdicts_rule(tmp_path: Path, monkeypatch)
     res = runner.invoke(app, [*args, "--floor", "1.4"])
     assert res.exit_code == 0, res.output
     assert seen["rules"].verdict_floor == 1.4 and json.loads(res.output)["verdict_floor"] == 1.4
+    assert not seen["rules"].floor_from_noise  # the user's floor is used as given
     res = runner.invoke(app, args)
     assert res.exit_code == 0 and seen["rules"].verdict_floor == 1.1
+    assert seen["rules"].floor_from_noise
     res = runner.invoke(app, [*args, "--floor", "0.8"])
     assert res.exit_code == 2 and "the floor is a chi2/N >= 1" in _text(res.output)

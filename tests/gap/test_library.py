@@ -152,3 +152,23 @@ def test_a_miss_whose_report_lists_the_truth_as_a_look_alike_is_told_apart() -> 
                             "kind": "tie"}]}  # fmt: skip
     assert suite.truth_as_look_alike(case, doc) == ["encoder_offset#2"]
     assert suite.truth_as_look_alike(case, {"look_alikes": []}) == []
+
+
+def test_a_point_named_by_its_length_change_only_is_judged_by_that_change() -> None:
+    # elbow1's extensor lies on the elbow cylinder over the recorded range: the seed-100 case named
+    # its insertion 6.9 mm off across the wire, with the same constant length change
+    hidden = {"dx_mm": 4.0, "dy_mm": 0.0, "dz_mm": -15.0, "point": 2}
+    case = {"robot": "elbow1", "seed": 100, "hidden": [("attachment_offset", 3, hidden)]}
+    across = {"dx_mm": -1.458, "dy_mm": -4.261, "dz_mm": -14.864}
+    effect = {"name": "attachment_offset", "muscle": 3, "where": {"point": 2}, "params": across,
+              "identified": "length change only"}  # fmt: skip
+    theta = np.linspace(0.1, 2.1, 60)[:, None]
+    ok, why = suite.judge(case, {"effects": [effect]}, theta)
+    assert ok and "length change" in why
+    # the same point unmarked, or judged without the recorded postures, is a miss by its place
+    assert not suite.judge(case, {"effects": [{**effect, "identified": "yes"}]}, theta)[0]
+    assert not suite.judge(case, {"effects": [effect]})[0]
+    # a marked point whose length change is off (10 mm short along the wire) is still a miss
+    short = {**effect, "params": {"dx_mm": 4.0, "dy_mm": 0.0, "dz_mm": -5.0}}
+    ok, why = suite.judge(case, {"effects": [short]}, theta)
+    assert not ok and "length change off" in why

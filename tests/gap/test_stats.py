@@ -76,3 +76,26 @@ def test_localise_names_the_channel_and_the_velocity_sign() -> None:
     worst = out["worst_channels"][0]
     assert worst["channel"] == "b"
     assert worst["by_velocity_sign"]["positive"] > 10 * worst["by_velocity_sign"]["negative"]
+
+
+def test_noise_floor_is_the_spread_that_the_sigma_estimate_gives_chi2n() -> None:
+    # σ estimated at rest from n pairs, then χ²/N of fresh noise with it: its spread over many
+    # recordings is what noise_floor predicts, and noise alone seldom ends above the floor
+    from sim_plant.gap.stats import noise_floor, rest_pairs
+
+    rng = np.random.default_rng(3)
+    n, C, reps = 400, 5, 300
+    mask = np.ones(n + 1, dtype=bool)
+    assert rest_pairs(mask) == n
+    scores = []
+    for _ in range(reps):
+        sig = sigma_at_rest(rng.normal(size=(n + 1, C)), mask)
+        scores.append(chi2n(rng.normal(size=(4000, C)), sig).mean())
+    sd = noise_floor(n, C, z=1.0) - 1.0
+    assert abs(np.std(scores) / sd - 1.0) < 0.12
+    assert np.mean(np.array(scores) > noise_floor(n, C)) < 0.02
+    # more rest frames or more channels: a tighter floor
+    assert noise_floor(4 * n, C) - 1 == pytest.approx((noise_floor(n, C) - 1) / 2)
+    assert noise_floor(n, 4 * C) < noise_floor(n, C)
+    with pytest.raises(GapDataError, match="rest pairs"):
+        noise_floor(0, C)
