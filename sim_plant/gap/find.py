@@ -121,8 +121,8 @@ def find(
     sigma, pairs = noise_sigma(m, nominal_pred, (config or EngineConfig()).settle_frames)
     engine = TwinEngine(spec, m, sigma, train, held, config)
     rules = rules or Rules()
-    if rules.floor_from_noise:  # tighter where this recording knows its σ better
-        own = noise_floor(pairs, len(sigma), rules.floor_z)
+    own = noise_floor(pairs, len(sigma), rules.floor_z) if rules.floor_from_noise else None
+    if own is not None:  # tighter where this recording knows its σ better
         rules = replace(rules, verdict_floor=min(rules.verdict_floor, own))
     inputs = {TEMPERATURE} if m.temperature_c is not None else set()
     cands = [c for c in library(spec, exclude, inputs) if only is None or c.effect in only]
@@ -183,6 +183,7 @@ def find(
         "excluded": sorted(exclude),
         "verdict_floor": rules.verdict_floor,
         "sigma_rest_pairs": pairs,
+        "noise_floor_own": own,  # None: the floor was set (``--floor``)
         "not_tried": {n: "the recording has no temperature channel" for n in not_tried},
         "trials": _trials(sel),
         "screening": _screening(sel),

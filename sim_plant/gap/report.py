@@ -17,8 +17,16 @@ MODEL_KIND = "rmae.twin_model"
 
 
 def _floor_source(doc: dict[str, Any]) -> str:
-    pairs = doc.get("sigma_rest_pairs")
-    return f" (σ from {pairs} frame pairs at rest)" if pairs else ""
+    """Where the verdict's floor came from, for report.md's gap line."""
+    pairs, own = doc.get("sigma_rest_pairs"), doc.get("noise_floor_own")
+    if not pairs:
+        return ""
+    if own is None:
+        return f", as set (σ from {pairs} frame pairs at rest)"
+    if own > doc["verdict_floor"]:
+        return (f" (σ from {pairs} frame pairs at rest would allow {own:.3g}; the floor is "
+                "never looser than the default)")  # fmt: skip
+    return f" (the error of σ from {pairs} frame pairs at rest)"
 
 
 def effect_entries(

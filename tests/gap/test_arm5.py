@@ -12,6 +12,7 @@ from sim_plant.gap.excitation import ExcitationConfig
 from sim_plant.gap.find import find
 from sim_plant.gap.record import record
 from sim_plant.gap.select import Rules
+from sim_plant.gap.stats import noise_floor
 from sim_plant.gap.suite import gap_closed, key, truth_held_chi2n
 
 SHORT = ExcitationConfig(trajectories=3, moves_per_trajectory=2)
@@ -57,3 +58,8 @@ def test_the_effect_is_named_where_it_sits(arm5, hidden, expect, only) -> None:
         if p not in ("joint", "body"):
             assert abs(named[expect][p] - v) <= 0.1 * abs(v)
     assert gap["at_floor"] and gap["closed"], gap
+    # the verdict's floor is this recording's own (σ's error over its rest pairs, 25 channels)
+    own = noise_floor(doc["sigma_rest_pairs"], arm5.D + 2 * arm5.M)
+    assert doc["noise_floor_own"] == pytest.approx(own)
+    assert doc["verdict_floor"] == pytest.approx(min(1.1, own))
+    assert doc["held_out_gap_after"] <= doc["verdict_floor"]

@@ -330,3 +330,15 @@ def test_one_round_past_the_searchs_floor_then_the_search_ends() -> None:
     assert sel.accepted == ["a", "b"] and sel.verdict == "unexplained"
     assert at_floor(sel.baseline.held_chi2n, sel.trials[0].fit.held_chi2n, Rules())
     assert len(sel.screens) == 2
+
+
+def test_report_md_says_where_the_verdicts_floor_came_from() -> None:
+    from sim_plant.gap.report import _floor_source
+
+    own = _floor_source({"sigma_rest_pairs": 848, "noise_floor_own": 1.052, "verdict_floor": 1.052})
+    assert "error of σ from 848" in own
+    capped = _floor_source({"sigma_rest_pairs": 439, "noise_floor_own": 1.14, "verdict_floor": 1.1})
+    assert "would allow 1.14" in capped and "never looser" in capped
+    assert "as set" in _floor_source({"sigma_rest_pairs": 848, "noise_floor_own": None,
+                                      "verdict_floor": 1.4})  # fmt: skip
+    assert _floor_source({"verdict_floor": 1.1}) == ""  # a report written before the field
