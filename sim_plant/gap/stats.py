@@ -13,7 +13,8 @@ import numpy as np
 _MAD_TO_SIGMA = 1.4826
 # relative standard error of ``sigma_at_rest``'s σ from n rest pairs of white noise, times √n:
 # 1.166 for the MAD of n independent samples (its efficiency 0.368), more here because
-# neighbouring first differences share a frame (a Monte Carlo over n = 200-3000 gives 1.25-1.28)
+# neighbouring first differences share a frame (taken from a Monte Carlo of sigma_at_rest, which
+# tests/gap/test_stats.py repeats)
 _MAD_REL_SE = 1.27
 
 

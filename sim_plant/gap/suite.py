@@ -238,15 +238,18 @@ def _as_equivalent(
     return None
 
 
-def length_change_mm(
-    spec: RobotSpec, muscle: int, params: dict[str, float], theta_rad: np.ndarray
-) -> np.ndarray:
-    """(N,) change of muscle ``muscle``'s true (wrapped) route length [mm] that the moved point
-    ``params`` (dx/dy/dz_mm and its ``point``) makes at postures ``theta_rad`` (N, D)."""
-    moved = make_effect("attachment_offset", muscle=muscle, **params).on_spec(spec)
+def length_changes_mm(
+    spec: RobotSpec, muscle: int, moves: list[dict[str, float]], theta_rad: np.ndarray
+) -> list[np.ndarray]:
+    """(N,) change of muscle ``muscle``'s true (wrapped) route length [mm] that each moved point
+    of ``moves`` (dx/dy/dz_mm and its ``point``) makes at postures ``theta_rad`` (N, D)."""
     i = spec.muscle_index(muscle)
     before = RouteProbe(spec).route_lengths_mm(theta_rad)[:, i]
-    return np.asarray(RouteProbe(moved).route_lengths_mm(theta_rad)[:, i] - before)
+    out = []
+    for params in moves:
+        moved = make_effect("attachment_offset", muscle=muscle, **params).on_spec(spec)
+        out.append(np.asarray(RouteProbe(moved).route_lengths_mm(theta_rad)[:, i] - before))
+    return out
 
 
 def _length_close(
@@ -255,10 +258,8 @@ def _length_close(
 ) -> str | None:  # fmt: skip
     """None where the named point changes its muscle's length as the hidden one does, within
     ``LENGTH_ONLY_REL`` of the hidden change's size at every posture; else why not."""
-    spec = load_robot(case["robot"])
-    point = {"point": hidden.get("point", 0)}
-    want = length_change_mm(spec, muscle, hidden, theta_rad)
-    have = length_change_mm(spec, muscle, {**got, **point}, theta_rad)
+    named = {**got, "point": hidden.get("point", 0)}
+    want, have = length_changes_mm(load_robot(case["robot"]), muscle, [hidden, named], theta_rad)
     worst = float(np.max(np.abs(have - want)))
     tol = LENGTH_ONLY_REL * float(np.max(np.abs(want)))
     if worst > tol:
