@@ -41,6 +41,8 @@ class Cell:
     learned_without_r: int | None = None
     reinit_error_mm: float | None = None
     detector_ready_at_cut: bool | None = None
+    bend_closest_rad: float | None = None  # the nearest the bent joints came while it waited
+    bend_trim_rad: dict[str, float] = field(default_factory=dict)  # added to their targets
     error: str | None = None
 
     def result(self) -> dict[str, Any]:
@@ -68,6 +70,8 @@ class Cell:
             "learned_without_r": self.learned_without_r,
             "reinit_error_mm": self.reinit_error_mm,
             "detector_ready_at_cut": self.detector_ready_at_cut,
+            "bend_closest_rad": self.bend_closest_rad,
+            "bend_trim_rad": dict(self.bend_trim_rad),
             "injected_t_s": self.injected_t_s,
             "error": self.error,
         }

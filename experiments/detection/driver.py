@@ -50,6 +50,12 @@ from schemas.messages import (
 
 log = logging.getLogger("experiments.detection")
 SLACK_WATCH_S = 5.0  # plant time after a repair or a (b) verdict in which slack is looked for
+BEND_TOL_RAD = 0.15  # a bent joint is there within this of its angle
+# a bent target's commanded angle is trimmed by this share of the joint's error at the end of the
+# last bent target, up to BEND_TRIM_MAX_RAD: the arm's controller can miss a posture by more than
+# BEND_TOL_RAD for minutes (arm5 after some repairs), and a warm-up cut then never came
+BEND_GAIN = 0.5
+BEND_TRIM_MAX_RAD = 0.5
 
 
 class DetectionDriver(ServiceBase[ScenarioSettings]):
@@ -98,6 +104,8 @@ class DetectionDriver(ServiceBase[ScenarioSettings]):
         self._settling: dict[str, Any] | None = None
         self._low_from_mm: dict[int, float] = {}  # a low muscle's length when it went low
         self.f_low_n = 0.0
+        self.bend_trim: dict[int, float] = {}  # joint index -> trim of its bent target [rad]
+        self._bend_sent = False  # the last target bent the joints
 
     # --- wiring --------------------------------------------------------------------------------
     def setup(self) -> None:
@@ -205,6 +213,11 @@ class DetectionDriver(ServiceBase[ScenarioSettings]):
         elif self._cut_now(cell):
             cell.injected_t_s = round(self.t_s, 3)
             cell.detector_ready_at_cut = bool(self.detector.get("ready"))
+            if cell.bend and self.spec is not None:
+                names = self.spec.joint_names
+                cell.bend_trim_rad = {
+                    j: round(self.bend_trim.get(names.index(j), 0.0), 3) for j in cell.bend
+                }
             self._enter("cut")
             self._spawn(self._inject, cell)
         elif self.phase == "cut":
@@ -238,7 +251,24 @@ class DetectionDriver(ServiceBase[ScenarioSettings]):
         if self.spec is None or frame is None or frame.theta_rad is None:
             return False
         names = self.spec.joint_names
-        return all(abs(frame.theta_rad[names.index(j)] - a) < 0.15 for j, a in cell.bend.items())
+        off = max(abs(frame.theta_rad[names.index(j)] - a) for j, a in cell.bend.items())
+        waiting = self.phase in ("wait", "restarting", "restarted")
+        if waiting and (cell.bend_closest_rad is None or off < cell.bend_closest_rad):
+            cell.bend_closest_rad = round(off, 3)
+        return off < BEND_TOL_RAD
+
+    def _bent_target(self, d: int, angle: float) -> float:
+        """Joint ``d``'s commanded angle for a target that bends it to ``angle``: the angle plus
+        a trim that grows by BEND_GAIN of the error the joint ended the last bent target with."""
+        assert self.spec is not None
+        frame = self.last_frame
+        trim = self.bend_trim.get(d, 0.0)
+        if self._bend_sent and frame is not None and frame.theta_rad is not None:
+            err = angle - float(frame.theta_rad[d])
+            trim = float(np.clip(trim + BEND_GAIN * err, -BEND_TRIM_MAX_RAD, BEND_TRIM_MAX_RAD))
+            self.bend_trim[d] = trim
+        lo, hi = self.spec.joint_ranges_rad()[d]
+        return float(np.clip(angle + trim, lo, hi))
 
     def _due(self, cell: Cell) -> bool:
         waited = self.t_s - self.phase_since_s
@@ -383,9 +413,13 @@ class DetectionDriver(ServiceBase[ScenarioSettings]):
         assert self.spec is not None
         theta = sample_postures(self.spec, 1, self.rng)[0]
         cell = self._cell()
-        if cell is not None and cell.bend and self.phase in ("wait", "restarting", "restarted"):
+        bending = cell is not None and bool(cell.bend)
+        bending = bending and self.phase in ("wait", "restarting", "restarted")
+        if cell is not None and bending:
             for joint, angle in cell.bend.items():
-                theta[self.spec.joint_names.index(joint)] = angle
+                d = self.spec.joint_names.index(joint)
+                theta[d] = self._bent_target(d, angle)
+        self._bend_sent = bending
         self.target_seq += 1
         self.targets.put(
             JointTarget(seq=self.target_seq, t_ns=t_ns, theta_ref_rad=[float(x) for x in theta])

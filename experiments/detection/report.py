@@ -79,7 +79,7 @@ def _markdown(doc: dict[str, Any]) -> list[str]:
     if failed:
         lines += ["", "Cells that did not run to a verdict:", ""]
         lines += [f"- cell {k} (#{c['muscle']} {c['kind']} @ {c['when']}): {c['error']}"
-                  for k, c in failed]  # fmt: skip
+                  f"{_bend_note(c)}" for k, c in failed]  # fmt: skip
     lines += ["", "False alarms in the intact period from a cold start:", ""]
     lines += md_table(
         ["robot", "minutes", "mode", "hidden effects", "CPU hog", "alarms", "cleared (c)",
@@ -125,3 +125,11 @@ def summary_text(doc: dict[str, Any]) -> str:
         f"service on the new rupture state; false alarms in {fa['minutes']} min intact: "
         f"{fa['alarms']} ({fa['cleared_c']} cleared as (c), {fa['false_verdicts']} false verdicts)"
     )
+
+
+def _bend_note(cell: dict[str, Any]) -> str:
+    """How near a cell that waits for bent joints came to them, if it never cut."""
+    closest = cell.get("bend_closest_rad")
+    if not cell.get("bend") or closest is None or cell.get("injected_t_s") is not None:
+        return ""
+    return f" (its bent joints came within {closest:.2f} rad of {cell['bend']})"

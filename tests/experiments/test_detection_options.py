@@ -40,7 +40,7 @@ def test_a_bent_cell_is_cut_only_once_its_joints_are_there():
     spec = load_robot("arm5")
     (cell,) = plan_cells("arm5", True, "lockstep", ("ready_1s",), ("8:b",))
     drv = DetectionDriver.__new__(DetectionDriver)  # the cut rule alone, no bus
-    drv.spec, drv.last_frame = spec, None
+    drv.spec, drv.last_frame, drv.phase = spec, None, "wait"
     assert not drv._bent(cell)
     e = spec.joint_names.index("E-p")
     theta = [0.0] * spec.D
@@ -49,6 +49,54 @@ def test_a_bent_cell_is_cut_only_once_its_joints_are_there():
     theta[e] = 1.45
     drv.last_frame = frame(spec, 2).model_copy(update={"theta_rad": theta})
     assert drv._bent(cell)
+
+
+def test_a_bent_target_is_trimmed_by_the_error_the_joint_ended_the_last_one_with():
+    from experiments.detection.driver import BEND_TRIM_MAX_RAD, DetectionDriver
+    from schemas.robots import load_robot
+    from tests.system.busutil import frame
+
+    spec = load_robot("arm5")
+    (cell,) = plan_cells("arm5", True, "lockstep", ("ready_1s",), ("8:b",))
+    drv = DetectionDriver.__new__(DetectionDriver)  # the target rule alone, no bus
+    drv.spec, drv.last_frame, drv.bend_trim, drv._bend_sent = spec, None, {}, False
+    e = spec.joint_names.index("E-p")
+
+    def at(angle: float) -> None:
+        theta = [0.0] * spec.D
+        theta[e] = angle
+        drv.last_frame = frame(spec, 1).model_copy(update={"theta_rad": theta})
+
+    at(0.2)  # the arm anywhere: the first bent target is the angle itself
+    assert drv._bent_target(e, 1.4) == pytest.approx(1.4)
+    drv._bend_sent = True
+    at(1.2)  # it ended 0.2 rad short: the next asks for half of that more
+    assert drv._bent_target(e, 1.4) == pytest.approx(1.5)
+    at(1.3)  # still 0.1 short: the trim grows
+    assert drv._bent_target(e, 1.4) == pytest.approx(1.55)
+    at(1.4)  # there: the trim stays
+    assert drv._bent_target(e, 1.4) == pytest.approx(1.55)
+    for _ in range(20):  # a joint that never follows: the trim is bounded, the angle in range
+        at(0.0)
+        got = drv._bent_target(e, 1.4)
+    assert drv.bend_trim[e] == pytest.approx(BEND_TRIM_MAX_RAD)
+    lo, hi = spec.joint_ranges_rad()[e]
+    assert lo <= got <= hi and got == pytest.approx(min(hi, 1.4 + BEND_TRIM_MAX_RAD))
+    # while it waits, how near the joint came is kept for the report
+    drv.phase = "wait"
+    at(1.0)
+    assert not drv._bent(cell) and cell.bend_closest_rad == pytest.approx(0.4)
+    at(1.3)
+    assert drv._bent(cell) and cell.bend_closest_rad == pytest.approx(0.1)
+
+
+def test_a_cell_that_never_cut_says_how_near_its_bent_joints_came():
+    from experiments.detection.report import _bend_note
+
+    cell = {"bend": {"E-p": 1.4}, "bend_closest_rad": 0.31, "injected_t_s": None}
+    assert _bend_note(cell) == " (its bent joints came within 0.31 rad of {'E-p': 1.4})"
+    assert _bend_note({**cell, "injected_t_s": 12.0}) == ""
+    assert _bend_note({"bend": {}, "bend_closest_rad": None, "injected_t_s": None}) == ""
 
 
 def test_a_muscle_the_robot_lacks_is_named():
