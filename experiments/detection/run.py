@@ -15,10 +15,11 @@ from pathlib import Path
 from typing import Any
 
 from experiments.detection.cells import EXTRA_WHENS, WHENS, Cell
-from experiments.detection.conditions import cpu_hog, emulated_robot
+from experiments.detection.conditions import cpu_hog
 from experiments.detection.driver import DetectionDriver
 from experiments.detection.report import summary_text, write_report
 from experiments.harness.driver import SERVICES, ScenarioSettings
+from experiments.harness.emulated import emulated_robot
 from robot.guard import ALARM_FRAMES, LOW_FRAC
 from schemas.messages import Status
 from schemas.robots import load_robot
