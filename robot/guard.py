@@ -19,9 +19,15 @@ verifier cleared as (c) is muted until its tension is back over the threshold fo
 watched. After a repair, or a (b) verdict that moved a length origin, the guard raises nothing
 for ``settle_frames``: the muscle is re-tensioned or re-zeroed and the controller re-plans for
 the whole robot, and a synergist goes slack for a moment, which is not a break (its frames stay
-suspect). A cut in that window that keeps its
-tension at 0 ((a), motor off) is raised when it ends; a wire end that comes off and catches
-again within it (b) is not. The thresholds come from the robot's description alone.
+suspect). A cut in that window that keeps its tension at 0 ((a), motor off) is raised when it
+ends. A wire end that comes off and catches again within it (b) is taut again by then; so a
+muscle that, while low in the window, wound in more than ``wind_mm`` (the description's
+dl_verify_thre_mm, past which the pull test reads (b)) since its tension fell is raised when the
+window ends, taut or not, and on every frame after until a verdict on it. A (b) winds its whole
+slack (57 mm in the paper's), a cut wire towards the over-wind stop; a synergist that went slack
+winds a few millimetres more than its route shortened meanwhile. It is pulled once the window is
+over, when the new plan has settled: a pull on a muscle still slack from the re-plan can read
+(b). The thresholds come from the robot's description alone.
 """
 
 from __future__ import annotations
@@ -57,6 +63,10 @@ class RuptureGuard:
     muted: set[int] = field(default_factory=set)
     settle_frames: int = SETTLE_FRAMES
     quiet: int = 0  # frames left in which nothing is raised
+    wind_mm: float = float("inf")
+    low_from_mm: np.ndarray = field(default_factory=lambda: np.zeros(0))  # length when it fell
+    wound: set[int] = field(default_factory=set)  # wound past wind_mm while low in the window
+    pending: set[int] = field(default_factory=set)  # wound far, raised until a verdict on it
 
     @classmethod
     def for_control(
@@ -72,21 +82,33 @@ class RuptureGuard:
             raise ValueError(f"alarm_frames must be at least 1, got {alarm_frames}")
         if settle_frames < 0:
             raise ValueError(f"settle_frames must be at least 0, got {settle_frames}")
-        return cls(low_frac * control.f_bias_n, alarm_frames, settle_frames=settle_frames)
+        return cls(
+            low_frac * control.f_bias_n,
+            alarm_frames,
+            settle_frames=settle_frames,
+            wind_mm=control.dl_verify_thre_mm,
+        )
 
     @classmethod
     def off(cls) -> RuptureGuard:
         """A guard that never calls a muscle low (the learned detector alone, e.g. offline)."""
         return cls(float("-inf"))
 
-    def check(self, tension_n: object, r: object | None = None) -> GuardCheck:
+    def check(
+        self, tension_n: object, r: object | None = None, length_mm: object | None = None
+    ) -> GuardCheck:
+        """One frame. With ``length_mm`` (the measured lengths) a muscle that winds in past
+        ``wind_mm`` while low in the settling window is raised when the window ends."""
         f = np.asarray(tension_n, dtype=float).reshape(-1)
         if self.low.shape != f.shape:
             self.low = np.zeros(f.shape, dtype=int)
             self.recovered = np.zeros(f.shape, dtype=int)
+            self.low_from_mm = np.full(f.shape, np.nan)
         watched = np.ones(f.shape, dtype=bool) if r is None else np.asarray(r).reshape(-1) > 0
         is_low = (f < self.f_low_n) & watched
         self.low = np.where(is_low, self.low + 1, 0)
+        if length_mm is not None:
+            self._follow_wind(np.asarray(length_mm, dtype=float).reshape(-1), is_low)
         self.recovered = np.where(is_low, 0, self.recovered + 1)
         for j in list(self.muted):
             if self.recovered[j] >= self.alarm_frames:
@@ -97,18 +119,47 @@ class RuptureGuard:
         if self.quiet > 0:
             self.quiet -= 1
             raised = []
+            if self.quiet == 0:  # the window ends: what wound in far in it is raised from now
+                self.pending |= self.wound
+                self.wound.clear()
+        if self.quiet == 0 and self.pending:
+            # raised on every frame until a verdict on it (``forget``, ``clear``) or r_j = 0
+            self.pending = {j for j in self.pending if watched[j] and j not in self.muted}
+            raised = sorted(set(raised) | self.pending)
         suspect = [int(j) for j in np.flatnonzero(is_low) if j not in self.muted]
         return GuardCheck(raised, suspect, self.low.copy())
 
+    def _follow_wind(self, l_mm: np.ndarray, is_low: np.ndarray) -> None:
+        """How far each low muscle has wound in since its tension fell, noted in the window."""
+        if l_mm.shape != is_low.shape:
+            return
+        start = np.where(np.isnan(self.low_from_mm), l_mm, self.low_from_mm)
+        self.low_from_mm = np.where(is_low, start, np.nan)
+        if self.quiet > 0:
+            far = is_low & (start - l_mm > self.wind_mm)
+            self.wound |= {int(j) for j in np.flatnonzero(far)}
+
     def settle(self) -> None:
-        """A repair: raise nothing for ``settle_frames`` frames."""
+        """A repair: raise nothing for ``settle_frames`` frames. How far a muscle winds is
+        measured from here on (a repair or a (b) re-zeroes an encoder); a muscle already noted
+        as wound far is still raised, when this window ends."""
         self.quiet = self.settle_frames
+        self.low_from_mm = np.full(self.low_from_mm.shape, np.nan)
 
     def clear(self, j: int) -> None:
         """Muscle ``j`` was found working (c): quiet until its tension has recovered."""
         self.muted.add(int(j))
+        self.forget(j)
+
+    def forget(self, j: int) -> None:
+        """A verdict on muscle ``j``: what it wound in the window is answered."""
+        self.wound.discard(int(j))
+        self.pending.discard(int(j))
 
     def reset(self) -> None:
         self.low = np.zeros(0, dtype=int)
         self.recovered = np.zeros(0, dtype=int)
+        self.low_from_mm = np.zeros(0)
         self.muted.clear()
+        self.wound.clear()
+        self.pending.clear()

@@ -160,6 +160,8 @@ class DetectorCore(ServiceCore):
             j = self.spec.muscle_index(number)
             if state.states[j] not in ("a", "b"):
                 self.guard.clear(j)  # raised, and not found broken: quiet until it recovers
+            else:
+                self.guard.forget(j)
         self.raised = []
         moved = [i for i in new_breaks(old, state) if state.states[i] == "b"]
         if repairs(old, state) or moved:
@@ -189,7 +191,7 @@ class DetectorCore(ServiceCore):
         t_s = frame.t_ns * 1e-9
         f, l = np.asarray(frame.tension_n), np.asarray(frame.length_mm)
         r = None if self.rupture is None else self.rupture.r
-        seen = self.guard.check(f, r)
+        seen = self.guard.check(f, r, l)
         numbers = self.spec.muscles
         guard = [numbers[j].number for j in seen.raised]
         suspect = {numbers[j].number for j in seen.suspect}

@@ -85,3 +85,51 @@ def test_after_a_new_rupture_state_the_guard_settles_before_it_raises() -> None:
     seen = [g.check([15.0, 0.0, 30.0]) for _ in range(60)]
     assert all(s.suspect == [1] for s in seen), "its frames stay suspect"
     assert not any(s.raised for s in seen[:50]) and seen[50].raised == [1]
+
+
+def test_a_wire_end_that_comes_off_and_catches_in_the_window_is_raised_when_it_ends() -> None:
+    """(b) in the settling window: low while the motor winds its slack in (57 mm), taut again
+    before the window ends; raised at its end and on every frame after, until a verdict."""
+    g = RuptureGuard.for_control(SPEC.control, settle_frames=50)
+    assert g.wind_mm == SPEC.control.dl_verify_thre_mm
+    l = np.array([100.0, 120.0, 90.0])
+    g.settle()
+    for _ in range(5):
+        assert g.check([15.0, 16.0, 30.0], length_mm=l).raised == []
+    for k in range(20):  # the end off: no tension while #2 winds 3 mm a frame
+        seen = g.check([15.0, 0.0, 30.0], length_mm=l - [0.0, 3.0 * (k + 1), 0.0])
+        assert seen.raised == [] and seen.suspect == [1]
+    for _ in range(24):  # caught 60 mm short, taut: nothing raised inside the window
+        assert g.check([15.0, 16.0, 30.0], length_mm=l - [0.0, 60.0, 0.0]).raised == []
+    assert g.check([15.0, 16.0, 30.0], length_mm=l - [0.0, 60.0, 0.0]).raised == [1]
+    assert g.check([15.0, 16.0, 30.0], length_mm=l - [0.0, 60.0, 0.0]).raised == [1]
+    g.forget(1)  # the verdict
+    assert g.check([15.0, 16.0, 30.0], length_mm=l - [0.0, 60.0, 0.0]).raised == []
+
+
+def test_a_synergist_slack_for_a_moment_in_the_window_is_not_raised() -> None:
+    """A slack wire taken up in a few millimetres stays quiet; so does one found working (c),
+    and a muscle that winds far outside the window is the ordinary guard's."""
+    g = RuptureGuard.for_control(SPEC.control, settle_frames=50)
+    l = np.array([100.0, 120.0, 90.0])
+    g.settle()
+    for k in range(15):  # #1 slack, wound in 8 mm, then taut
+        g.check([15.0, 16.0, 0.5], length_mm=l - [0.0, 0.0, 0.5 * k])
+    seen = [g.check([15.0, 16.0, 30.0], length_mm=l - [0.0, 0.0, 8.0]) for _ in range(60)]
+    assert not any(s.raised for s in seen)
+    # wound far but found working before the window ends: not raised
+    g.settle()
+    for k in range(20):
+        g.check([0.0, 16.0, 30.0], length_mm=l - [3.0 * (k + 1), 0.0, 0.0])
+    g.clear(0)
+    seen = [g.check([15.0, 16.0, 30.0], length_mm=l - [60.0, 0.0, 0.0]) for _ in range(40)]
+    assert not any(s.raised for s in seen)
+    # a settle measures the wind anew: a re-zeroed encoder of a low muscle is no wind-in
+    g = RuptureGuard.for_control(SPEC.control, settle_frames=50)
+    for _ in range(3):
+        g.check([15.0, 0.0, 30.0], length_mm=l)
+    g.settle()
+    seen = [g.check([15.0, 0.0, 30.0], length_mm=l - [0.0, 57.0, 0.0]) for _ in range(51)]
+    assert not any(s.raised for s in seen[:50])
+    assert seen[50].raised == [1], "low all through: raised when the window ends, as before"
+    assert 1 not in g.pending, "raised for its low tension, not for a wind-in"
