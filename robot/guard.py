@@ -22,12 +22,13 @@ the whole robot, and a synergist goes slack for a moment, which is not a break (
 suspect). A cut in that window that keeps its tension at 0 ((a), motor off) is raised when it
 ends. A wire end that comes off and catches again within it (b) is taut again by then; so a
 muscle that, while low in the window, wound in more than ``wind_mm`` (the description's
-dl_verify_thre_mm, past which the pull test reads (b)) since its tension fell is raised when the
-window ends, taut or not, and on every frame after until a verdict on it. A (b) winds its whole
-slack (57 mm in the paper's), a cut wire towards the over-wind stop; a synergist that went slack
-winds a few millimetres more than its route shortened meanwhile. It is pulled once the window is
-over, when the new plan has settled: a pull on a muscle still slack from the re-plan can read
-(b). The thresholds come from the robot's description alone.
+dl_verify_thre_mm, past which the pull test reads (b)) since its tension fell is suspect from
+then on, taut or not, and raised when the window ends and on every frame after, until a verdict
+on it. A (b) winds its whole slack (57 mm in the paper's), a cut wire towards the over-wind
+stop; a synergist that went slack winds a few millimetres more than its route shortened
+meanwhile. It is pulled once the window is over, when the new plan has settled: a pull on a
+muscle still slack from the re-plan can read (b). The thresholds come from the robot's
+description alone.
 """
 
 from __future__ import annotations
@@ -126,7 +127,10 @@ class RuptureGuard:
             # raised on every frame until a verdict on it (``forget``, ``clear``) or r_j = 0
             self.pending = {j for j in self.pending if watched[j] and j not in self.muted}
             raised = sorted(set(raised) | self.pending)
-        suspect = [int(j) for j in np.flatnonzero(is_low) if j not in self.muted]
+        # a muscle that wound in far in the window is suspect until its verdict, taut or not:
+        # a (b) that caught again must not teach the statistics either
+        low = {int(j) for j in np.flatnonzero(is_low)}
+        suspect = sorted((low | self.wound | self.pending) - self.muted)
         return GuardCheck(raised, suspect, self.low.copy())
 
     def _follow_wind(self, l_mm: np.ndarray, is_low: np.ndarray) -> None:

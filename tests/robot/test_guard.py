@@ -100,11 +100,13 @@ def test_a_wire_end_that_comes_off_and_catches_in_the_window_is_raised_when_it_e
         seen = g.check([15.0, 0.0, 30.0], length_mm=l - [0.0, 3.0 * (k + 1), 0.0])
         assert seen.raised == [] and seen.suspect == [1]
     for _ in range(24):  # caught 60 mm short, taut: nothing raised inside the window
-        assert g.check([15.0, 16.0, 30.0], length_mm=l - [0.0, 60.0, 0.0]).raised == []
+        seen = g.check([15.0, 16.0, 30.0], length_mm=l - [0.0, 60.0, 0.0])
+        assert seen.raised == [] and seen.suspect == [1], "taut, but its frames stay out"
     assert g.check([15.0, 16.0, 30.0], length_mm=l - [0.0, 60.0, 0.0]).raised == [1]
     assert g.check([15.0, 16.0, 30.0], length_mm=l - [0.0, 60.0, 0.0]).raised == [1]
     g.forget(1)  # the verdict
-    assert g.check([15.0, 16.0, 30.0], length_mm=l - [0.0, 60.0, 0.0]).raised == []
+    seen = g.check([15.0, 16.0, 30.0], length_mm=l - [0.0, 60.0, 0.0])
+    assert seen.raised == [] and seen.suspect == []
 
 
 def test_a_synergist_slack_for_a_moment_in_the_window_is_not_raised() -> None:
@@ -116,7 +118,7 @@ def test_a_synergist_slack_for_a_moment_in_the_window_is_not_raised() -> None:
     for k in range(15):  # #1 slack, wound in 8 mm, then taut
         g.check([15.0, 16.0, 0.5], length_mm=l - [0.0, 0.0, 0.5 * k])
     seen = [g.check([15.0, 16.0, 30.0], length_mm=l - [0.0, 0.0, 8.0]) for _ in range(60)]
-    assert not any(s.raised for s in seen)
+    assert not any(s.raised or s.suspect for s in seen)
     # wound far but found working before the window ends: not raised
     g.settle()
     for k in range(20):
