@@ -22,7 +22,8 @@ the whole robot, and a synergist goes slack for a moment, which is not a break (
 suspect). A cut in that window that keeps its tension at 0 ((a), motor off) is raised when it
 ends. A wire end that comes off and catches again within it (b) is taut again by then; so a
 muscle that, while low in the window, wound in more than ``wind_mm`` (the description's
-dl_verify_thre_mm, past which the pull test reads (b)) since its tension fell is suspect from
+dl_verify_thre_mm, past which the pull test reads (b)) since its tension fell, beyond what its
+route shortened meanwhile (``for_robot``: robot.geometry's straight lines), is suspect from
 then on, taut or not, and raised when the window ends and on every frame after, until a verdict
 on it. A (b) winds its whole slack (57 mm in the paper's), a cut wire towards the over-wind
 stop; a synergist that went slack winds a few millimetres more than its route shortened
@@ -37,7 +38,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from schemas.robot import ControlSpec
+from robot.geometry import GeometricModel
+from schemas.robot import ControlSpec, RobotSpec
 
 LOW_FRAC = 0.2  # of f_bias: intact muscles in fast motion stay well over it on both twins
 ALARM_FRAMES = 10  # one tenth of a second at 100 Hz
@@ -68,6 +70,7 @@ class RuptureGuard:
     low_from_mm: np.ndarray = field(default_factory=lambda: np.zeros(0))  # length when it fell
     wound: set[int] = field(default_factory=set)  # wound past wind_mm while low in the window
     pending: set[int] = field(default_factory=set)  # wound far, raised until a verdict on it
+    routes: GeometricModel | None = None  # route lengths, to tell winding from the joint's motion
 
     @classmethod
     def for_control(
@@ -91,15 +94,35 @@ class RuptureGuard:
         )
 
     @classmethod
+    def for_robot(
+        cls,
+        spec: RobotSpec,
+        low_frac: float = LOW_FRAC,
+        alarm_frames: int = ALARM_FRAMES,
+        settle_frames: int = SETTLE_FRAMES,
+    ) -> RuptureGuard:
+        """The guard of ``spec``'s muscles; the settling window's wind-in is measured against
+        the route (straight lines, robot.geometry), so what the joint's motion shortened is not
+        counted."""
+        guard = cls.for_control(spec.control, low_frac, alarm_frames, settle_frames)
+        guard.routes = GeometricModel(spec)
+        return guard
+
+    @classmethod
     def off(cls) -> RuptureGuard:
         """A guard that never calls a muscle low (the learned detector alone, e.g. offline)."""
         return cls(float("-inf"))
 
     def check(
-        self, tension_n: object, r: object | None = None, length_mm: object | None = None
+        self,
+        tension_n: object,
+        r: object | None = None,
+        length_mm: object | None = None,
+        theta_rad: object | None = None,
     ) -> GuardCheck:
         """One frame. With ``length_mm`` (the measured lengths) a muscle that winds in past
-        ``wind_mm`` while low in the settling window is raised when the window ends."""
+        ``wind_mm`` while low in the settling window is raised when the window ends; with
+        ``theta_rad`` too, and ``routes``, beyond what its route shortened meanwhile."""
         f = np.asarray(tension_n, dtype=float).reshape(-1)
         if self.low.shape != f.shape:
             self.low = np.zeros(f.shape, dtype=int)
@@ -109,7 +132,7 @@ class RuptureGuard:
         is_low = (f < self.f_low_n) & watched
         self.low = np.where(is_low, self.low + 1, 0)
         if length_mm is not None:
-            self._follow_wind(np.asarray(length_mm, dtype=float).reshape(-1), is_low)
+            self._follow_wind(np.asarray(length_mm, dtype=float).reshape(-1), is_low, theta_rad)
         self.recovered = np.where(is_low, 0, self.recovered + 1)
         for j in list(self.muted):
             if self.recovered[j] >= self.alarm_frames:
@@ -133,14 +156,25 @@ class RuptureGuard:
         suspect = sorted((low | self.wound | self.pending) - self.muted)
         return GuardCheck(raised, suspect, self.low.copy())
 
-    def _follow_wind(self, l_mm: np.ndarray, is_low: np.ndarray) -> None:
-        """How far each low muscle has wound in since its tension fell, noted in the window."""
+    def _follow_wind(self, l_mm: np.ndarray, is_low: np.ndarray, theta_rad: object) -> None:
+        """How far each low muscle has wound in since its tension fell, noted in the window:
+        the fall of its reading less its route (l − route(θ)), or of the reading alone without
+        routes."""
         if l_mm.shape != is_low.shape:
             return
-        start = np.where(np.isnan(self.low_from_mm), l_mm, self.low_from_mm)
+        if not is_low.any():
+            self.low_from_mm = np.full(l_mm.shape, np.nan)
+            return
+        slack = l_mm
+        if self.routes is not None:
+            if theta_rad is None:
+                return  # no posture in this frame: the wind-in waits for the next
+            theta = np.asarray(theta_rad, dtype=float).reshape(1, -1)
+            slack = l_mm - self.routes.route_lengths_mm(theta)[0]
+        start = np.where(np.isnan(self.low_from_mm), slack, self.low_from_mm)
         self.low_from_mm = np.where(is_low, start, np.nan)
         if self.quiet > 0:
-            far = is_low & (start - l_mm > self.wind_mm)
+            far = is_low & (start - slack > self.wind_mm)
             self.wound |= {int(j) for j in np.flatnonzero(far)}
 
     def settle(self) -> None:

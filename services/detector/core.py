@@ -81,7 +81,7 @@ class DetectorCore(ServiceCore):
 
     def __post_init__(self) -> None:
         if self.guard is None:
-            self.guard = RuptureGuard.for_control(self.spec.control)
+            self.guard = RuptureGuard.for_robot(self.spec)
 
     @property
     def state(self) -> RuptureState | None:
@@ -191,7 +191,7 @@ class DetectorCore(ServiceCore):
         t_s = frame.t_ns * 1e-9
         f, l = np.asarray(frame.tension_n), np.asarray(frame.length_mm)
         r = None if self.rupture is None else self.rupture.r
-        seen = self.guard.check(f, r, l)
+        seen = self.guard.check(f, r, l, frame.theta_rad)
         numbers = self.spec.muscles
         guard = [numbers[j].number for j in seen.raised]
         suspect = {numbers[j].number for j in seen.suspect}

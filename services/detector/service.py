@@ -55,8 +55,8 @@ class DetectorService(CoreService[DetectorSettings, DetectorCore]):
     def build_core(self, spec: RobotSpec) -> DetectorCore:
         s = self.settings
         params = DetectParams(n_data=s.n_data, c_thre=s.c_thre, min_samples=s.min_samples)
-        guard = RuptureGuard.for_control(
-            spec.control, s.guard_low_frac, s.guard_frames, s.guard_settle_frames
+        guard = RuptureGuard.for_robot(
+            spec, s.guard_low_frac, s.guard_frames, s.guard_settle_frames
         )
         return DetectorCore(
             spec,

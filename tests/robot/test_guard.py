@@ -135,3 +135,32 @@ def test_a_synergist_slack_for_a_moment_in_the_window_is_not_raised() -> None:
     assert not any(s.raised for s in seen[:50])
     assert seen[50].raised == [1], "low all through: raised when the window ends, as before"
     assert 1 not in g.pending, "raised for its low tension, not for a wind-in"
+
+
+def test_with_routes_the_joints_motion_is_not_wind_in() -> None:
+    """A flexor slack while the elbow flexes: its reading falls with its route (taken up as the
+    joint moves), which is no wind-in; a wire end off with the joint still winds its slack."""
+    from robot.geometry import GeometricModel
+
+    g = RuptureGuard.for_robot(SPEC, settle_frames=100)
+    route = GeometricModel(SPEC).route_lengths_mm
+    theta = np.linspace(0.5, 1.5, 40)[:, None]  # flexing 1 rad: #1's route shortens
+    l = route(theta) - 20.0
+    assert l[0, 0] - l[-1, 0] > 2 * g.wind_mm, "the route alone shortens far past wind_mm"
+    g.settle()
+    for k in range(40):
+        g.check([0.0, 16.0, 30.0], length_mm=l[k] + [1.0, 0.0, 0.0], theta_rad=theta[k])
+    assert g.wound == set()
+    raw = RuptureGuard.for_control(SPEC.control, settle_frames=100)  # no routes: counted
+    raw.settle()
+    for k in range(40):
+        raw.check([0.0, 16.0, 30.0], length_mm=l[k], theta_rad=theta[k])
+    assert raw.wound == {0}
+    # the elbow still, #2 winds 57 mm in
+    g.settle()
+    for k in range(20):
+        g.check([15.0, 0.0, 30.0], length_mm=l[0] - [0.0, 3.0 * k, 0.0], theta_rad=theta[0])
+    assert g.wound == {1}
+    # a frame without a posture leaves the measure as it was
+    g.check([15.0, 0.0, 30.0], length_mm=l[0] - [0.0, 200.0, 0.0])
+    assert g.wound == {1}
