@@ -162,7 +162,7 @@ class RuptureGuard:
         routes."""
         if l_mm.shape != is_low.shape:
             return
-        if not is_low.any():
+        if self.quiet == 0 or not is_low.any():  # only the window's winding is looked at
             self.low_from_mm = np.full(l_mm.shape, np.nan)
             return
         slack = l_mm
@@ -173,9 +173,8 @@ class RuptureGuard:
             slack = l_mm - self.routes.route_lengths_mm(theta)[0]
         start = np.where(np.isnan(self.low_from_mm), slack, self.low_from_mm)
         self.low_from_mm = np.where(is_low, start, np.nan)
-        if self.quiet > 0:
-            far = is_low & (start - slack > self.wind_mm)
-            self.wound |= {int(j) for j in np.flatnonzero(far)}
+        far = is_low & (start - slack > self.wind_mm)
+        self.wound |= {int(j) for j in np.flatnonzero(far)}
 
     def settle(self) -> None:
         """A repair: raise nothing for ``settle_frames`` frames. How far a muscle winds is
