@@ -221,6 +221,11 @@ class VerifyParams:
     # after the flagged muscles, the other intact muscles with d_j > backup_ratio · C at the
     # alarm are tested too, until one reads (a) or (b) (rmae.verifier.verification_order)
     backup_ratio: float = 1.0
+    # an alarm that persists on muscles just found working (c) moves on to the most anomalous
+    # other intact muscle only if its d_j is over escalate_frac · C: one far under C has no
+    # anomaly of its own to explain, and a pull on it can read a false (b) (docs/system.md); a
+    # broken muscle far under C is the guard's, whose tension collapsed
+    escalate_frac: float = 0.5
     # Beyond the paper: a muscle that already carries this much at the pull's start [N] has its
     # wire on, whatever the pull shows: at the gateway's tension clip (a controller commanding
     # every wire in as far as it may) the pull cannot raise it, and "no rise" read as (a). Its
@@ -240,6 +245,8 @@ class VerifyParams:
             raise RmaeInputError(f"wind_in_window must be >= 2, got {self.wind_in_window}")
         if not (np.isfinite(self.wind_in_still_mm) and self.wind_in_still_mm > 0):
             raise RmaeInputError(f"wind_in_still_mm must be > 0, got {self.wind_in_still_mm}")
+        if not 0.0 <= self.escalate_frac <= 1.0:
+            raise RmaeInputError(f"escalate_frac must be in [0, 1], got {self.escalate_frac}")
 
     @property
     def max_test_frames(self) -> int:

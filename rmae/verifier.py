@@ -135,6 +135,7 @@ def verification_order(
     c_thre: float,
     cleared: set[int] | frozenset[int],
     backup_ratio: float = 1.0,
+    escalate_frac: float = 0.0,
 ) -> tuple[list[int], list[int]]:
     """Which muscles (0-based) an alarm sends to the pull test: (to test, backups).
 
@@ -145,7 +146,7 @@ def verification_order(
     4.1), #1 flagged, and the alarm need not come back once #1 reads (c)). Muscles in
     ``cleared`` (just found working) are not tested again; if every flagged muscle is cleared,
     the most anomalous other intact muscle is tested instead, since the alarm that persists is
-    not theirs.
+    not theirs, if its d_j is over ``escalate_frac · c_thre`` (none else: nothing to test).
     """
     if not 0.0 < backup_ratio <= 1.0:
         raise RmaeInputError(f"backup_ratio must be in (0, 1], got {backup_ratio}")
@@ -155,7 +156,8 @@ def verification_order(
     todo = [j for j in flagged if rr[j] > 0 and j not in cleared]
     if not todo:
         flagged_intact = [j for j in flagged if rr[j] > 0]
-        return (ranked[:1] if flagged_intact else []), []
+        near = [j for j in ranked[:1] if dd[j] > escalate_frac * c_thre]
+        return (near if flagged_intact else []), []
     return todo, [j for j in ranked if dd[j] > backup_ratio * c_thre and j not in todo]
 
 

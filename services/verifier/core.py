@@ -19,7 +19,12 @@ synergists along, so the detector may flag a working muscle first. The pull test
 working, (c); the alarm comes back on the
 next frame, on the same muscle. Testing it again would loop until the detector absorbs the broken
 robot into its anomaly model and falls silent. Instead, an alarm that names only muscles found
-working within ``recheck_s`` is put on the most anomalous intact muscle not yet cleared.
+working within ``recheck_s`` is put on the most anomalous intact muscle not yet cleared, if its
+d_j is over ``VerifyParams.escalate_frac`` · C (half of it): a muscle far under C has no anomaly
+of its own to explain, and a pull on it for a borderline alarm can read a false (b)
+(docs/system.md); a broken one far under C is the guard's, whose tension collapsed. With none
+over it the alarm is left (``escalations_refused``) until the cleared muscle's ``recheck_s``
+has passed.
 
 Backups (beyond the paper, which tests every muscle with d_j > C): the detector's isolation flags
 the one muscle whose exclusion best explains the frame, but the others near C (over
@@ -181,10 +186,13 @@ class VerifierCore(ServiceCore):
             report.threshold,
             {idx(n) for n in recent},
             self.params.backup_ratio,
+            self.params.escalate_frac,
         )
-        if not todo:
-            return []  # nothing intact flagged
         flagged = [n for n in report.flagged if self.state.r[idx(n)] == 1]
+        if not todo:
+            if flagged and set(flagged) <= recent:
+                self.counts["escalations_refused"] += 1  # reports: nothing near C to move on to
+            return []  # nothing intact flagged, or nothing left to explain it
         if set(flagged) <= recent:
             self.counts["escalations"] += 1
             nxt = num(todo[0])

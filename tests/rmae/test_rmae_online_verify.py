@@ -235,3 +235,10 @@ def test_verification_order_moves_on_from_muscles_just_found_working():
     assert verification_order([42.0, 26.0, 8.0], [0], [1, 1, 1], 30.0, {0}) == ([1], [])
     # nothing flagged that is intact: nothing to test
     assert verification_order([42.0, 26.0, 8.0], [1], [1, 0, 1], 30.0, set()) == ([], [])
+    # a borderline alarm on arm5's #2 that persisted after #2, #3 and #5 read (c): the next
+    # most anomalous, #6 at d 8.8, is far under C and is not pulled for it (it read a false (b))
+    d = [1.1, 32.0, 25.5, 6.5, 9.3, 8.8, 5.6, 1.2, 4.0, 0.5]
+    r = [1] * 10
+    assert verification_order(d, [1], r, 30.0, {1, 2, 4}) == ([5], [])  # as before: #6
+    assert verification_order(d, [1], r, 30.0, {1, 2, 4}, escalate_frac=0.5) == ([], [])
+    assert verification_order(d, [1], r, 30.0, {1}, escalate_frac=0.5) == ([2], [])  # #3: 25.5

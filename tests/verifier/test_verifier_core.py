@@ -125,6 +125,20 @@ def test_an_alarm_that_persists_after_c_moves_to_the_next_suspect(spec):
     assert core.queue == [2] and core.counts["escalations"] == 1
 
 
+def test_an_alarm_that_persists_moves_only_to_a_muscle_near_the_threshold(spec):
+    """#1 found working (c); the alarm comes back on #1 and the others are far under C: no
+    muscle is pulled for it, and the report is counted."""
+    core = VerifierCore.for_spec(spec)
+    assert core.params.escalate_frac == 0.5
+    core.cleared[1] = 10.0
+    report = AnomalyReport(
+        answers_seq=5, t_ns=10_020_000_000, d=[31.0, 9.0, 8.0], flagged=[1], threshold=30.0
+    )
+    assert core.on_anomaly(report, 10.02) == []
+    assert not core.busy and core.counts["escalations_refused"] == 1
+    assert core.counts["escalations"] == 0
+
+
 def test_a_later_alarm_on_a_cleared_muscle_tests_it_again(spec):
     core = VerifierCore.for_spec(spec)
     core.cleared[1] = 10.0
