@@ -39,6 +39,7 @@ class Cell:
     rupture_version: int | None = None
     versions: dict[str, int | None] = field(default_factory=dict)
     learned_without_r: int | None = None
+    learned_without_r_after_s: list[float] = field(default_factory=list)
     reinit_error_mm: float | None = None
     detector_ready_at_cut: bool | None = None
     bend_closest_rad: float | None = None  # the nearest the bent joints came while it waited
@@ -68,6 +69,7 @@ class Cell:
                 and all(v is not None and v >= want for v in self.versions.values())
             ),
             "learned_without_r": self.learned_without_r,
+            "learned_without_r_after_s": list(self.learned_without_r_after_s),
             "reinit_error_mm": self.reinit_error_mm,
             "detector_ready_at_cut": self.detector_ready_at_cut,
             "bend_closest_rad": self.bend_closest_rad,

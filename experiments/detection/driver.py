@@ -330,11 +330,14 @@ class DetectionDriver(ServiceBase[ScenarioSettings]):
             if name == "learner" and st is not None and cell.injected_t_s is not None:
                 cut_ns = (self.t0_ns or 0) + int(cell.injected_t_s * 1e9)
                 stored = st.detail.get("stored_recent", [])
-                cell.learned_without_r = sum(
-                    1
+                late = [
+                    t_ns
                     for t_ns, version in stored
                     if t_ns >= cut_ns and (version is None or version < (cell.rupture_version or 0))
-                )
+                ]
+                cell.learned_without_r = len(late)
+                # how long after the cut each such sample's frame was
+                cell.learned_without_r_after_s = [round((t - cut_ns) * 1e-9, 3) for t in late]
         self._repair(cell)
 
     def _repair(self, cell: Cell) -> None:
