@@ -24,6 +24,7 @@ other than the controller and the verifier.
 from __future__ import annotations
 
 import collections
+import logging
 import random
 import time
 from collections import Counter
@@ -62,6 +63,8 @@ from schemas.messages import (
 )
 from schemas.robot import RobotSpec
 from schemas.robots import load_robot
+
+log = logging.getLogger("experiments.chaos")
 
 KINDS = ("random", "mutated", "wrong_schema", "wrong_robot", "nan_inf", "old_seq", "time_back")
 HUGE_EVERY, HUGE_MAX = 100, 20  # one payload in 100 is huge, at most 20 per key and identity
@@ -260,21 +263,43 @@ def send_requests(
     if answered:
         pending: collections.deque[Any] = collections.deque()
         for _, payload, enc in items:
-            pending.append(session.get(key, payload=payload, encoding=zenoh.Encoding(enc),
-                                       timeout=5.0))  # fmt: skip
+            pending.append((session.get(key, payload=payload, encoding=zenoh.Encoding(enc),
+                                        timeout=ASK_TIMEOUT_S), time.monotonic()))  # fmt: skip
             if len(pending) >= WINDOW:
-                seen += sum(1 for _ in pending.popleft())
-        return seen + sum(1 for replies in pending for _ in replies)
+                replies, t0 = pending.popleft()
+                seen += _drain(replies, t0, ASK_TIMEOUT_S)
+        return seen + sum(_drain(replies, t0, ASK_TIMEOUT_S) for replies, t0 in pending)
     for start in range(0, len(items), BURST):
+        t0 = time.monotonic()
         burst = [session.get(key, payload=payload, encoding=zenoh.Encoding(enc),
                              timeout=DENIED_TIMEOUT_S)
                  for _, payload, enc in items[start : start + BURST]]  # fmt: skip
-        seen += sum(1 for replies in burst for _ in replies)  # each ends at its timeout
+        seen += sum(_drain(replies, t0, DENIED_TIMEOUT_S) for replies in burst)
     return seen
+
+
+def _drain(replies: Any, sent_s: float, timeout_s: float) -> int:
+    """The replies of one get, until it ends (its channel closes, at the latest at its timeout),
+    or GRACE_S past its timeout: a get whose channel never closed once stopped the fuzz."""
+    n = 0
+    while True:
+        try:
+            item = replies.try_recv()
+        except zenoh.ZError:
+            return n  # ended
+        if item is not None:
+            n += 1
+        elif time.monotonic() - sent_s > timeout_s + GRACE_S:
+            log.warning("a get on the fuzz was still open %.1f s after its timeout", GRACE_S)
+            return n
+        else:
+            time.sleep(0.001)
 
 
 WINDOW = 8  # requests in flight per key: half a service's request queue (16)
 BURST, DENIED_TIMEOUT_S = 2_000, 0.5  # requests the router drops: per burst, and its wait
+ASK_TIMEOUT_S = 5.0  # an allowed request's wait for its reply
+GRACE_S = 5.0  # how long past its timeout a get's replies are waited for
 
 
 def may(identity: str, name: str) -> bool:
