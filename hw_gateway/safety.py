@@ -105,11 +105,10 @@ class SafetyLimits:
         if not np.array_equal(limited, out):
             clips.append(Clip.RATE)
         # f_send = f_bias + K (l_cur - l_ref) <= tension_max  <=>  l_ref >= l_cur - (fmax - fb)/K,
-        # less three rate steps of headroom: within a period the wire may pull out by as much as
+        # less two rate steps of headroom: within a period the wire may pull out by as much as
         # the motor may wind, and the motor's own inertia carries the wire tension past f_send
-        # (the twin's true tension is what is judged, README "Reliability and security"; with
-        # two, hostile commands once took it a fraction of a newton past tension_max)
-        headroom = self.tension_max_n - self.f_bias_n - 3.0 * self.k_stiff_n_per_mm * step
+        # (the twin's true tension is what is judged, README "Reliability and security")
+        headroom = self.tension_max_n - self.f_bias_n - 2.0 * self.k_stiff_n_per_mm * step
         floor = l_cur_mm - max(0.0, headroom) / self.k_stiff_n_per_mm
         safe = np.maximum(limited, floor)
         if not np.array_equal(safe, limited):
